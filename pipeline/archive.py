@@ -1,0 +1,69 @@
+"""netCDF archives: CF attributes, provenance, atomic writes."""
+
+from __future__ import annotations
+
+import datetime as dt
+import os
+import shutil
+import subprocess
+import tempfile
+from functools import cache
+from pathlib import Path
+
+import xarray as xr
+
+from pipeline import __version__
+from pipeline.scene import Scene
+
+
+@cache
+def openfoam_version() -> str:
+    """The installed OpenFOAM's version, or 'none'."""
+    if shutil.which("foamVersion") is None and shutil.which("blockMesh") is None:
+        return "none"
+    try:
+        out = subprocess.run(
+            ["dpkg-query", "-W", "-f=${Version}", "openfoam"],
+            capture_output=True, text=True, check=True, timeout=10,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return f"v{out.split('.')[0]} (Debian {out})" if out else "unknown"
+
+
+def provenance(scene: Scene, *, wall_time_s: float, title: str) -> dict[str, str | float]:
+    """Global attributes every archive carries."""
+    return {
+        "Conventions": "CF-1.10",
+        "title": title,
+        "institution": "heapfoam",
+        "source": f"heapfoam {__version__}",
+        "history": f"{dt.datetime.now(dt.UTC).isoformat(timespec='seconds')} created by heapfoam",
+        "references": "heap formation under an oscillating plate over a submerged bed (J. Fluid Mech.)",
+        "heapfoam_version": __version__,
+        "openfoam_version": openfoam_version(),
+        "scene_name": scene.name,
+        "scene": scene.to_json(),
+        "wall_time_s": float(wall_time_s),
+    }
+
+
+def write(ds: xr.Dataset, path: Path) -> Path:
+    """Write to a temporary file beside `path`, then rename: a crash never leaves half a file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=".nc.tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        ds.to_netcdf(tmp, engine="netcdf4")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def read(path: Path) -> xr.Dataset:
+    """Open an archive fully into memory (the file is closed again)."""
+    with xr.open_dataset(path, engine="netcdf4") as ds:
+        return ds.load()

@@ -1,0 +1,147 @@
+"""The `heapfoam` command line (DESIGN section 8). Errors print one line and exit with status 2."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from pipeline import archive, plate, plots, theory
+from pipeline.errors import HeapfoamError, OptionError
+from pipeline.heap.model import MODELS
+from pipeline.heap.run import TIERS, run_heap
+from pipeline.heap.schemes import SCHEMES
+from pipeline.scene import Scene, builtin_names, load_scene
+
+RUNS = Path("runs")
+
+
+def derived(scene: Scene) -> dict[str, Any]:
+    """The numbers a scene implies, with their units in the key names."""
+    fail = theory.failure(scene)
+    tau = theory.tau(scene)
+    onset = theory.repose_onset(scene.bed.repose_angle)
+    f = scene.forcing.frequency
+    return {
+        "p0_pa": theory.pressure_amplitude(scene),
+        "tau_s": tau,
+        "epsilon": theory.epsilon(scene),
+        "repose_onset_t": onset,
+        "repose_onset_s": onset * tau,
+        "repose_onset_cycles": onset * tau * f,
+        "darcy_factor": theory.darcy_factor(scene),
+        "forcing_to_resistance": 1.0 / (f * tau),
+        "period_s": 1.0 / f,
+        "gap_to_half_width": scene.gap.height / scene.plate.half_width,
+        "amplitude_to_gap": scene.forcing.amplitude / scene.gap.height,
+        "lid_parameter": scene.omega**2 * scene.tank.water_depth / 9.81,
+        "stokes_layer_m": math.sqrt(2.0 * scene.fluid.kinematic_viscosity / scene.omega),
+        "failure": {
+            "fails": fail.fails,
+            "weight_ratio": fail.weight_ratio,
+            "half_extent_m": fail.half_extent,
+            "depth_m": fail.depth,
+            "phase_start": fail.phase_start,
+            "phase_end": fail.phase_end,
+        },
+    }
+
+
+def show_data(scene: Scene) -> dict[str, Any]:
+    out: dict[str, Any] = {"scene": scene.to_dict(), "derived": derived(scene)}
+    if scene.plate.kind == "flexible":
+        out["plate_modes"] = [vars(m) for m in plate.paper_modes(scene)]
+    return out
+
+
+def _print_tree(data: dict[str, Any], indent: str = "") -> None:
+    for key, value in data.items():
+        if isinstance(value, dict):
+            print(f"{indent}{key}:")
+            _print_tree(value, indent + "  ")
+        elif isinstance(value, list):
+            print(f"{indent}{key}:")
+            for item in value:
+                print(f"{indent}  - " + ", ".join(f"{k} = {_fmt(v)}" for k, v in item.items()))
+        else:
+            print(f"{indent}{key} = {_fmt(value)}")
+
+
+def _fmt(value: Any) -> str:
+    return f"{value:.6g}" if isinstance(value, float) else str(value)
+
+
+def cmd_scenes(args: argparse.Namespace) -> None:
+    for name in builtin_names():
+        print(f"{name:18s} {load_scene(name).description}")
+
+
+def cmd_show(args: argparse.Namespace) -> None:
+    data = show_data(load_scene(args.scene))
+    if args.json:
+        print(json.dumps(data, indent=2, sort_keys=True))
+    else:
+        _print_tree(data)
+
+
+def cmd_heap(args: argparse.Namespace) -> None:
+    scene = load_scene(args.scene)
+    changes = {
+        key: value
+        for key, value in (
+            ("model", args.model),
+            ("scheme", args.scheme),
+            ("cells", args.cells),
+            ("t_end", args.t_end),
+        )
+        if value is not None
+    }
+    if changes:
+        scene = scene.replace("heap", **changes)
+    out = Path(args.out) if args.out else RUNS / scene.name / f"heap-{args.pressure}.nc"
+    if out.suffix != ".nc":
+        raise OptionError(f"--out {out}: the archive must end in .nc")
+    ds = run_heap(scene, pressure=args.pressure, runs=RUNS, progress=True)
+    archive.write(ds, out)
+    png = out.with_suffix(".png")
+    plots.save(plots.heap_profiles(ds), png)
+    print(
+        f"{out}: {ds.attrs['model']} on {args.pressure} pressure, {ds.attrs['scheme']}, "
+        f"stopped at {ds.attrs['stop']} t~ = {ds.attrs['t_stop']:.5f} "
+        f"({ds['time_s'].values[-1]:.1f} s, {ds['cycles'].values[-1]:.0f} cycles), "
+        f"centre h/W = {ds['h'].values[-1, 0]:.5f}; plot {png}"
+    )
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="heapfoam", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+    sub.add_parser("scenes", help="list the built-in scenes").set_defaults(func=cmd_scenes)
+    show = sub.add_parser("show", help="resolved scene and derived numbers")
+    show.add_argument("scene", help="built-in scene name or path to a scene TOML file")
+    show.add_argument("--json", action="store_true", help="machine-readable output")
+    show.set_defaults(func=cmd_show)
+    heap = sub.add_parser("heap", help="grow the heap on a bed pressure and archive it")
+    heap.add_argument("scene")
+    heap.add_argument("--pressure", choices=list(TIERS), default="theory")
+    heap.add_argument("--model", choices=list(MODELS))
+    heap.add_argument("--scheme", choices=list(SCHEMES))
+    heap.add_argument("--cells", type=int)
+    heap.add_argument("--t-end", type=float, help="end time t~ (default: stop at the repose slope)")
+    heap.add_argument("--out", help="archive path (default runs/<scene>/heap-<pressure>.nc)")
+    heap.set_defaults(func=cmd_heap)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        args.func(args)
+    except HeapfoamError as exc:
+        message = " ".join(str(exc).split())  # one line, whatever the cause printed
+        print(f"heapfoam: error: {message}", file=sys.stderr)
+        return 2
+    return 0

@@ -1,0 +1,65 @@
+"""The method of characteristics for the heap model, exact at the nodes up to an ODE tolerance.
+
+Along dx/dt = a(x, h), dh/dt = b(x, h) from a flat bed (h = 0 at t = 0). For each output time
+t_k and node x_j, the foot x0 with X(t_k; x0) = x_j is found by Newton's method on the forward
+map; all (t_k, x_j) pairs are integrated as one system in the rescaled time s = t / t_k, so a
+single DOP853 solve per Newton iteration serves every output time.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from pipeline.errors import StabilityError
+from pipeline.heap.field import Array
+from pipeline.heap.model import Balance
+
+RTOL = 1e-12
+ATOL = 1e-14
+NEWTON_TOL = 1e-13
+NEWTON_ITERATIONS = 12
+
+
+def _endpoints(model: Balance, feet: Array, times: Array) -> tuple[Array, Array]:
+    """Positions and heights at s = 1 of characteristics from (feet, 0), each scaled to its time."""
+    shape = feet.shape
+    scale = np.broadcast_to(times[:, None], shape).ravel()
+    n = feet.size
+
+    def rhs(_s: float, state: Array) -> Array:
+        a, b = model.rates(state[:n], state[n:])
+        return np.concatenate([scale * a, scale * b])
+
+    start = np.concatenate([feet.ravel(), np.zeros(n)])
+    sol = solve_ivp(rhs, (0.0, 1.0), start, method="DOP853", rtol=RTOL, atol=ATOL)
+    if not sol.success:
+        raise StabilityError(f"method of characteristics: the ODE solver failed: {sol.message}")
+    end = sol.y[:, -1]
+    return end[:n].reshape(shape), end[n:].reshape(shape)
+
+
+def characteristics(model: Balance, x: Array, times: Array) -> Array:
+    """h(t_k, x_j) for a bed flat at t = 0; returns an array of shape (len(times), len(x))."""
+    times = np.asarray(times, float)
+    out = np.zeros((times.size, x.size))
+    live = times > 0
+    if not live.any():
+        return out
+    t = times[live]
+    # First guess: the forward map from the nodes themselves, inverted by interpolation.
+    pos, _ = _endpoints(model, np.broadcast_to(x, (t.size, x.size)).copy(), t)
+    feet = np.stack([np.interp(x, p, x) for p in pos])
+    stretch = np.stack([np.interp(f, x, np.gradient(p, x)) for f, p in zip(feet, pos, strict=True)])
+    for _ in range(NEWTON_ITERATIONS):
+        pos, height = _endpoints(model, feet, t)
+        miss = pos - x
+        if np.max(np.abs(miss)) < NEWTON_TOL:
+            break
+        feet = feet - miss / stretch
+    else:
+        raise StabilityError(
+            f"method of characteristics: the feet did not converge (miss {np.max(np.abs(miss)):.2e})"
+        )
+    out[live] = height
+    return out

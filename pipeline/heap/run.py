@@ -1,0 +1,112 @@
+"""From a scene and a pressure tier to a heap archive (DESIGN section 8, heap*.nc)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from pipeline import archive, theory
+from pipeline.errors import OptionError, SceneError
+from pipeline.heap.field import BedField, ModalField
+from pipeline.heap.model import make_model
+from pipeline.heap.schemes import get_scheme
+from pipeline.heap.solve import Evolution, evolve, steepest_slope
+from pipeline.scene import Scene
+
+# Each pressure tier turns a scene into a dimensionless bed field g = p_s / P0.
+TIERS: dict[str, Callable[[Scene, Path], BedField]] = {
+    "theory": lambda scene, runs: ModalField.theory(),
+}
+
+
+def bed_field(scene: Scene, pressure: str, runs: Path) -> BedField:
+    if pressure not in TIERS:
+        raise OptionError(f"unknown pressure tier {pressure!r}; allowed: {', '.join(TIERS)}")
+    return TIERS[pressure](scene, runs)
+
+
+def mobile_depth(scene: Scene) -> float:
+    """The depth of the moving layer d~ = d/W for `exner`."""
+    W = scene.plate.half_width
+    choice = scene.heap.mobile_depth
+    if choice == "half-width":
+        return 1.0
+    if choice == "bed":
+        return scene.tank.bed_depth / W
+    fail = theory.failure(scene)
+    if not fail.fails:
+        raise SceneError(
+            f"[heap] mobile_depth = 'failure', but the bed of {scene.name!r} does not fail "
+            f"(weight/suction gradient = {fail.weight_ratio:.3g} >= 1); use 'half-width' or 'bed'"
+        )
+    return fail.depth / W
+
+
+def run_heap(
+    scene: Scene,
+    *,
+    pressure: str = "theory",
+    runs: Path = Path("runs"),
+    progress: bool = False,
+) -> xr.Dataset:
+    """Grow the heap of `scene` on the bed field of a pressure tier; return its archive."""
+    h = scene.heap
+    field = bed_field(scene, pressure, runs)
+    model = make_model(h.model, field, mobile_depth=mobile_depth(scene))
+    scheme = get_scheme(h.scheme)
+    repose = math.tan(math.radians(scene.bed.repose_angle))
+    W = scene.plate.half_width
+    ev = evolve(
+        model,
+        scheme,
+        length=field.length,
+        cells=h.cells,
+        repose_slope=repose,
+        t_end=None if math.isnan(h.t_end) else h.t_end,
+        output_interval=h.output_interval,
+        h_max=(scene.gap.height - scene.forcing.amplitude) / W,
+        progress=progress,
+    )
+    return heap_dataset(scene, ev, pressure=pressure, repose_slope=repose)
+
+
+def heap_dataset(scene: Scene, ev: Evolution, *, pressure: str, repose_slope: float) -> xr.Dataset:
+    tau = theory.tau(scene)
+    dx = ev.x[1] - ev.x[0]
+    slopes = np.array([steepest_slope(row, dx) for row in ev.h])
+    ds = xr.Dataset(
+        {
+            "h": (("t", "x"), ev.h, {"long_name": "bed height above the flat bed, h/W",
+                                     "units": "1"}),
+            "h_2_12": (("t", "x"), theory.heap_linear(ev.x[None, :], ev.t[:, None]),
+                       {"long_name": "heap of eq. (2.12) (paper-linear under eq. 2.1), h/W",
+                        "units": "1"}),
+            "slope_max": ("t", slopes, {"long_name": "steepest slope max|dh/dx|", "units": "1"}),
+            "time_s": ("t", ev.t * tau, {"long_name": "physical time t~ tau", "units": "s"}),
+            "cycles": ("t", ev.t * tau * scene.forcing.frequency,
+                       {"long_name": "plate oscillation cycles", "units": "1"}),
+        },
+        coords={
+            "t": ("t", ev.t, {"long_name": "dimensionless time t/tau", "units": "1",
+                              "standard_name": "time"}),
+            "x": ("x", ev.x, {"long_name": "distance from the plate centre x/W", "units": "1"}),
+        },
+    )
+    ds.attrs = archive.provenance(scene, wall_time_s=ev.wall_s, title=f"heap of {scene.name}")
+    ds.attrs.update(
+        model=scene.heap.model,
+        pressure=pressure,
+        scheme=scene.heap.scheme,
+        cells=int(scene.heap.cells),
+        tau_s=float(tau),
+        p0_pa=float(theory.pressure_amplitude(scene)),
+        stop=ev.stop,
+        t_stop=float(ev.t[-1]),
+        repose_slope=float(repose_slope),
+        steps=int(ev.steps),
+    )
+    return ds

@@ -1,0 +1,348 @@
+"""Scenes: one TOML file in SI units, loaded into frozen dataclasses and validated once.
+
+A scene is everything a run needs: the plate, the gap, the tank, the bed, the fluid, the
+forcing, the CFD mesh and the heap model. Every number carries its unit in its field's
+metadata; the loader refuses unknown and missing keys, non-finite values, values outside a
+physically plausible range (which catches unit slips such as a plate of 3.75 m) and
+inconsistent combinations (A >= H, a mesh too coarse to hold the plate).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from pipeline.errors import SceneError
+
+GRAVITY = 9.81  # [m/s^2]
+NAME_PATTERN = re.compile(r"^[A-Za-z0-9_-]+$")
+# Cells across the plate half-width W for each CFD mesh level.
+MESH_LEVELS = {"coarse": 16, "medium": 32, "fine": 64}
+HEAP_MODELS = ("paper-linear", "paper", "exner")
+HEAP_SCHEMES = ("upwind", "muscl", "weno5", "characteristics")
+MOBILE_DEPTHS = ("half-width", "failure", "bed")
+PLATE_KINDS = ("rigid", "flexible")
+
+
+def _num(unit: str, lo: float, hi: float, doc: str, default: Any = dataclasses.MISSING) -> Any:
+    """A numeric field allowed in [lo, hi] (a plausibility range in SI units)."""
+    return field(default=default, metadata={"unit": unit, "range": (lo, hi), "doc": doc})
+
+
+def _choice(choices: tuple[str, ...], doc: str, default: Any = dataclasses.MISSING) -> Any:
+    return field(default=default, metadata={"choices": choices, "doc": doc})
+
+
+@dataclass(frozen=True)
+class Plate:
+    """The oscillated plate; the CFD slice runs along its length 2W."""
+
+    kind: str = _choice(PLATE_KINDS, "rigid or flexible")
+    half_width: float = _num("m", 5e-3, 0.5, "W, half the plate length [m]")
+    thickness: float = _num("m", 1e-4, 0.05, "plate thickness H_plate [m]")
+    span: float = _num("m", 5e-3, 1.0, "plate width across the slice, a [m]")
+    youngs_modulus: float = _num("Pa", 1e6, 1e12, "Young's modulus E [Pa]", math.nan)
+    poisson_ratio: float = _num("1", 0.0, 0.5, "Poisson's ratio nu [-]", math.nan)
+    density: float = _num("kg/m^3", 100.0, 25000.0, "plate material density [kg/m^3]", math.nan)
+
+
+@dataclass(frozen=True)
+class Gap:
+    height: float = _num("m", 1e-3, 0.5, "H, bed surface to plate underside at rest [m]")
+
+
+@dataclass(frozen=True)
+class Tank:
+    half_width: float = _num("m", 5e-3, 5.0, "L, tank centre to side wall [m]")
+    water_depth: float = _num("m", 2e-3, 5.0, "H_water, bed surface to free surface [m]")
+    bed_depth: float = _num("m", 1e-3, 5.0, "D, bed surface to tank floor [m]")
+
+
+@dataclass(frozen=True)
+class Bed:
+    permeability: float = _num("m^2", 1e-16, 1e-6, "kappa [m^2]")
+    particle_density: float = _num("kg/m^3", 1000.0, 25000.0, "rho_p [kg/m^3]")
+    particle_diameter: float = _num("m", 1e-6, 0.05, "d_p [m]")
+    concentration: float = _num("1", 0.05, 0.74, "solid volume fraction c [-]")
+    repose_angle: float = _num("deg", 1.0, 60.0, "angle of repose [degrees]")
+
+
+@dataclass(frozen=True)
+class Fluid:
+    density: float = _num("kg/m^3", 500.0, 2000.0, "rho_f [kg/m^3]")
+    kinematic_viscosity: float = _num("m^2/s", 1e-7, 1e-3, "nu_f [m^2/s]")
+
+
+@dataclass(frozen=True)
+class Forcing:
+    """Plate displacement A sin(2 pi f t); A is the largest displacement along the plate."""
+
+    amplitude: float = _num("m", 1e-6, 0.1, "A [m]")
+    frequency: float = _num("Hz", 0.1, 1000.0, "f [Hz]")
+
+
+@dataclass(frozen=True)
+class Mesh:
+    level: str = _choice(tuple(MESH_LEVELS), "CFD mesh level", "coarse")
+    steps_per_period: int = _num("1", 8, 4000, "CFD time steps per plate period", 60)
+    max_periods: int = _num("1", 2, 200, "most periods the CFD runs before giving up", 8)
+    periodic_tolerance: float = _num(
+        "1", 1e-8, 0.1, "cycle-to-cycle change of p_s that counts as periodic", 1e-3
+    )
+
+    @property
+    def cells_per_half_width(self) -> int:
+        return MESH_LEVELS[self.level]
+
+
+@dataclass(frozen=True)
+class Heap:
+    model: str = _choice(HEAP_MODELS, "heap-model variant", "paper")
+    scheme: str = _choice(HEAP_SCHEMES, "numerical scheme", "weno5")
+    cells: int = _num("1", 8, 100000, "cells across the heap domain", 200)
+    t_end: float = _num("1", 1e-6, 100.0, "end time t~ (NaN: stop at the repose slope)", math.nan)
+    output_interval: float = _num("1", 1e-5, 10.0, "t~ between archived profiles", 0.01)
+    mobile_depth: str = _choice(MOBILE_DEPTHS, "depth of the moving layer (exner)", "half-width")
+
+
+SECTIONS: dict[str, type] = {
+    "plate": Plate,
+    "gap": Gap,
+    "tank": Tank,
+    "bed": Bed,
+    "fluid": Fluid,
+    "forcing": Forcing,
+    "mesh": Mesh,
+    "heap": Heap,
+}
+OPTIONAL_SECTIONS = ("mesh", "heap")
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A validated scene. Build it with `load_scene` or `scene_from_dict`."""
+
+    name: str
+    description: str
+    plate: Plate
+    gap: Gap
+    tank: Tank
+    bed: Bed
+    fluid: Fluid
+    forcing: Forcing
+    mesh: Mesh
+    heap: Heap
+    assumptions: dict[str, str]
+
+    @property
+    def omega(self) -> float:
+        """Angular frequency 2 pi f [rad/s]."""
+        return 2.0 * math.pi * self.forcing.frequency
+
+    def to_dict(self) -> dict[str, Any]:
+        """The resolved scene as plain data (NaN options are left out)."""
+        out: dict[str, Any] = {"name": self.name, "description": self.description}
+        for section in SECTIONS:
+            values = dataclasses.asdict(getattr(self, section))
+            out[section] = {
+                k: v for k, v in values.items() if not (isinstance(v, float) and math.isnan(v))
+            }
+        out["assumptions"] = dict(self.assumptions)
+        return out
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+    def replace(self, section: str, **changes: Any) -> Scene:
+        """A copy with some values of one section changed, validated again."""
+        data = self.to_dict()
+        data[section] = {**data[section], **changes}
+        return scene_from_dict(data, source=f"{self.name} with {section} {changes}")
+
+
+def builtin_names() -> list[str]:
+    folder = resources.files("pipeline") / "scenes"
+    return sorted(p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def load_scene(spec: str | Path) -> Scene:
+    """Load a built-in scene by name, or a scene file by path."""
+    spec = str(spec)
+    if spec in builtin_names():
+        text = (resources.files("pipeline") / "scenes" / f"{spec}.toml").read_text()
+        source = f"built-in scene {spec!r}"
+    else:
+        path = Path(spec)
+        if not path.is_file():
+            raise SceneError(
+                f"scene {spec!r}: no such file, and not a built-in scene "
+                f"(built-in: {', '.join(builtin_names())})"
+            )
+        text = path.read_text()
+        source = str(path)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"{source}: not valid TOML: {exc}") from None
+    return scene_from_dict(data, source=source)
+
+
+def scene_from_dict(data: dict[str, Any], *, source: str = "scene") -> Scene:
+    """Validate plain data (as parsed from TOML) into a Scene."""
+    allowed = {"name", "description", "assumptions", *SECTIONS}
+    _refuse_unknown(source, "", data, allowed)
+    name = data.get("name")
+    if not isinstance(name, str):
+        raise SceneError(f"{source}: key 'name' is missing or not a string")
+    if not NAME_PATTERN.match(name):
+        raise SceneError(
+            f"{source}: name = {name!r} may hold only letters, digits, '_' and '-' "
+            "(it becomes a folder and reaches OpenFOAM dictionaries)"
+        )
+    data = dict(data)
+    data.setdefault("description", "")
+    forcing = data.get("forcing")
+    if isinstance(forcing, dict) and "amplitude_diameters" in forcing:
+        data["forcing"] = _amplitude_from_diameters(source, forcing, data.get("bed"))
+    sections = {}
+    for key, cls in SECTIONS.items():
+        raw = data.get(key, {} if key in OPTIONAL_SECTIONS else None)
+        if not isinstance(raw, dict):
+            raise SceneError(f"{source}: section [{key}] is missing")
+        sections[key] = _load_section(source, key, cls, raw)
+    assumptions = data.get("assumptions", {})
+    if not isinstance(assumptions, dict) or not all(
+        isinstance(v, str) for v in assumptions.values()
+    ):
+        raise SceneError(f"{source}: [assumptions] must map 'section.key' to a reason string")
+    for key in assumptions:
+        section, _, name_ = key.partition(".")
+        known = SECTIONS.get(section)
+        if known is None or name_ not in {f.name for f in dataclasses.fields(known)}:
+            raise SceneError(f"{source}: assumptions names {key!r}, which is not a scene key")
+    scene = Scene(
+        name=name,
+        description=str(data["description"]),
+        assumptions=dict(assumptions),
+        **sections,
+    )
+    _check_consistency(source, scene)
+    return scene
+
+
+def _refuse_unknown(source: str, where: str, data: dict, allowed: set[str]) -> None:
+    unknown = sorted(set(data) - allowed)
+    if unknown:
+        place = f"[{where}] " if where else ""
+        raise SceneError(
+            f"{source}: unknown key {place}{unknown[0]!r}; allowed: {', '.join(sorted(allowed))}"
+        )
+
+
+def _amplitude_from_diameters(source: str, forcing: dict, bed: Any) -> dict:
+    """The paper gives amplitudes in particle diameters; A = n d_p."""
+    if "amplitude" in forcing:
+        raise SceneError(
+            f"{source}: [forcing] gives both 'amplitude' and 'amplitude_diameters'; give one"
+        )
+    n = forcing["amplitude_diameters"]
+    d_p = bed.get("particle_diameter") if isinstance(bed, dict) else None
+    if not _is_number(n) or not _is_number(d_p):
+        raise SceneError(
+            f"{source}: [forcing] amplitude_diameters = {n!r} needs a number and "
+            "[bed] particle_diameter"
+        )
+    rest = {k: v for k, v in forcing.items() if k != "amplitude_diameters"}
+    return {**rest, "amplitude": float(n) * float(d_p)}
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _load_section(source: str, key: str, cls: type, raw: dict) -> Any:
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    _refuse_unknown(source, key, raw, set(fields))
+    values = {}
+    for name, spec in fields.items():
+        where = f"{source}: [{key}] {name}"
+        if name not in raw:
+            if spec.default is dataclasses.MISSING:
+                raise SceneError(f"{where} is missing ({spec.metadata['doc']})")
+            continue
+        value = raw[name]
+        if "choices" in spec.metadata:
+            choices = spec.metadata["choices"]
+            if value not in choices:
+                raise SceneError(f"{where} = {value!r}; allowed: {', '.join(choices)}")
+        else:
+            values[name] = _check_number(where, value, spec)
+            continue
+        values[name] = value
+    return cls(**values)
+
+
+def _check_number(where: str, value: Any, spec: dataclasses.Field) -> float | int:
+    unit = spec.metadata["unit"]
+    lo, hi = spec.metadata["range"]
+    if not _is_number(value):
+        raise SceneError(f"{where} = {value!r} is not a number (expected {unit})")
+    if spec.type == "int":
+        if not isinstance(value, int):
+            raise SceneError(f"{where} = {value!r} must be a whole number")
+    elif not math.isfinite(value):
+        raise SceneError(f"{where} = {value!r} is not finite")
+    if not lo <= value <= hi:
+        raise SceneError(
+            f"{where} = {value!r} {unit} is outside the allowed range [{lo:g}, {hi:g}] {unit}; "
+            "scene values are SI units (metres, seconds, kilograms)"
+        )
+    return value if spec.type == "int" else float(value)
+
+
+def _check_consistency(source: str, scene: Scene) -> None:
+    """Rules that tie several values together."""
+    p, g, t, f = scene.plate, scene.gap, scene.tank, scene.forcing
+
+    def fail(message: str) -> None:
+        raise SceneError(f"{source}: {message}")
+
+    if f.amplitude >= g.height:
+        fail(
+            f"[forcing] amplitude = {f.amplitude:g} m must be below [gap] height = "
+            f"{g.height:g} m (the plate would reach the bed)"
+        )
+    if t.half_width <= p.half_width:
+        fail(
+            f"[tank] half_width = {t.half_width:g} m must exceed [plate] half_width = "
+            f"{p.half_width:g} m (the plate must fit in the tank)"
+        )
+    top = g.height + p.thickness + f.amplitude
+    if t.water_depth <= top:
+        fail(
+            f"[tank] water_depth = {t.water_depth:g} m must exceed gap + plate thickness + "
+            f"amplitude = {top:g} m (the plate must stay submerged)"
+        )
+    if p.kind == "flexible":
+        for name in ("youngs_modulus", "poisson_ratio", "density"):
+            if math.isnan(getattr(p, name)):
+                fail(f"[plate] {name} is missing; a flexible plate needs it")
+    dx = p.half_width / scene.mesh.cells_per_half_width
+    narrowest = g.height - f.amplitude
+    if narrowest < 2.0 * dx:
+        fail(
+            f"[mesh] level = {scene.mesh.level!r} gives cells of {dx:.3g} m, too coarse for the "
+            f"narrowest gap H - A = {narrowest:.3g} m (needs 2 cells); choose a finer level"
+        )
+    if p.thickness < 0.25 * dx:
+        fail(
+            f"[mesh] level = {scene.mesh.level!r} gives cells of {dx:.3g} m, too coarse to hold a "
+            f"plate of thickness {p.thickness:g} m; choose a finer level"
+        )
