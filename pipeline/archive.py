@@ -24,7 +24,10 @@ def openfoam_version() -> str:
     try:
         out = subprocess.run(
             ["dpkg-query", "-W", "-f=${Version}", "openfoam"],
-            capture_output=True, text=True, check=True, timeout=10,
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=10,
         ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return "unknown"
@@ -39,7 +42,7 @@ def provenance(scene: Scene, *, wall_time_s: float, title: str) -> dict[str, str
         "institution": "heapfoam",
         "source": f"heapfoam {__version__}",
         "history": f"{dt.datetime.now(dt.UTC).isoformat(timespec='seconds')} created by heapfoam",
-        "references": "heap formation under an oscillating plate over a submerged bed (J. Fluid Mech.)",
+        "references": "particle motion in a bed under an oscillated plate (J. Fluid Mech.)",
         "heapfoam_version": __version__,
         "openfoam_version": openfoam_version(),
         "scene_name": scene.name,

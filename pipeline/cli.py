@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from pipeline import archive, plate, plots, theory
+from pipeline import __version__, archive, plate, plots, theory
 from pipeline.errors import HeapfoamError, OptionError
 from pipeline.heap.model import MODELS
 from pipeline.heap.run import TIERS, run_heap
@@ -118,6 +118,7 @@ def cmd_heap(args: argparse.Namespace) -> None:
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="heapfoam", description=__doc__)
+    p.add_argument("--version", action="version", version=f"heapfoam {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
     sub.add_parser("scenes", help="list the built-in scenes").set_defaults(func=cmd_scenes)
     show = sub.add_parser("show", help="resolved scene and derived numbers")

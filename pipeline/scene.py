@@ -169,7 +169,9 @@ class Scene:
 
 def builtin_names() -> list[str]:
     folder = resources.files("pipeline") / "scenes"
-    return sorted(p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml"))
+    return sorted(
+        p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml")
+    )
 
 
 def load_scene(spec: str | Path) -> Scene:
@@ -291,6 +293,7 @@ def _load_section(source: str, key: str, cls: type, raw: dict) -> Any:
 
 def _check_number(where: str, value: Any, spec: dataclasses.Field) -> float | int:
     unit = spec.metadata["unit"]
+    shown = "" if unit == "1" else f" {unit}"
     lo, hi = spec.metadata["range"]
     if not _is_number(value):
         raise SceneError(f"{where} = {value!r} is not a number (expected {unit})")
@@ -301,7 +304,7 @@ def _check_number(where: str, value: Any, spec: dataclasses.Field) -> float | in
         raise SceneError(f"{where} = {value!r} is not finite")
     if not lo <= value <= hi:
         raise SceneError(
-            f"{where} = {value!r} {unit} is outside the allowed range [{lo:g}, {hi:g}] {unit}; "
+            f"{where} = {value!r}{shown} is outside the allowed range [{lo:g}, {hi:g}]{shown}; "
             "scene values are SI units (metres, seconds, kilograms)"
         )
     return value if spec.type == "int" else float(value)

@@ -22,7 +22,9 @@ def pressure_amplitude(scene: Scene) -> float:
     """P0 = (64/pi) rho_f A W f^2 W/H, the amplitude of (2.1) [Pa]."""
     s = scene
     W, H = s.plate.half_width, s.gap.height
-    return 64.0 / math.pi * s.fluid.density * s.forcing.amplitude * W * s.forcing.frequency**2 * W / H
+    return (
+        64.0 / math.pi * s.fluid.density * s.forcing.amplitude * W * s.forcing.frequency**2 * W / H
+    )
 
 
 def pressure(scene: Scene, x: ArrayLike, y: ArrayLike, t: ArrayLike) -> Array:
@@ -41,8 +43,12 @@ def suction_pressure(scene: Scene, x: ArrayLike, y: ArrayLike) -> Array:
 def darcy_factor(scene: Scene) -> float:
     """32 (kappa/nu_f) f W/H, the prefactor of (2.4)-(2.5) [-]; also W/(A f tau)."""
     s = scene
-    return 32.0 * s.bed.permeability / s.fluid.kinematic_viscosity * s.forcing.frequency * (
-        s.plate.half_width / s.gap.height
+    return (
+        32.0
+        * s.bed.permeability
+        / s.fluid.kinematic_viscosity
+        * s.forcing.frequency
+        * (s.plate.half_width / s.gap.height)
     )
 
 

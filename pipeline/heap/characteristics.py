@@ -2,8 +2,8 @@
 
 Along dx/dt = a(x, h), dh/dt = b(x, h) from a flat bed (h = 0 at t = 0). For each output time
 t_k and node x_j, the foot x0 with X(t_k; x0) = x_j is found by Newton's method on the forward
-map; all (t_k, x_j) pairs are integrated as one system in the rescaled time s = t / t_k, so a
-single DOP853 solve per Newton iteration serves every output time.
+map (secant updates of dX/dx0); all (t_k, x_j) pairs are integrated as one system in the
+rescaled time s = t / t_k, so a single DOP853 solve per iteration serves every output time.
 """
 
 from __future__ import annotations
@@ -51,15 +51,23 @@ def characteristics(model: Balance, x: Array, times: Array) -> Array:
     pos, _ = _endpoints(model, np.broadcast_to(x, (t.size, x.size)).copy(), t)
     feet = np.stack([np.interp(x, p, x) for p in pos])
     stretch = np.stack([np.interp(f, x, np.gradient(p, x)) for f, p in zip(feet, pos, strict=True)])
+    previous = None
     for _ in range(NEWTON_ITERATIONS):
         pos, height = _endpoints(model, feet, t)
         miss = pos - x
         if np.max(np.abs(miss)) < NEWTON_TOL:
             break
+        if previous is not None:  # secant update of dX/dx0 where the foot moved measurably
+            moved = np.abs(feet - previous[0]) > 1e-12
+            stretch = np.where(
+                moved, (pos - previous[1]) / np.where(moved, feet - previous[0], 1), stretch
+            )
+        previous = (feet, pos)
         feet = feet - miss / stretch
     else:
         raise StabilityError(
-            f"method of characteristics: the feet did not converge (miss {np.max(np.abs(miss)):.2e})"
+            "method of characteristics: the feet did not converge "
+            f"(miss {np.max(np.abs(miss)):.2e})"
         )
     out[live] = height
     return out

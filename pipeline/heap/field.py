@@ -60,7 +60,9 @@ class ModalField:
         """
         x, g = np.asarray(x, float), np.asarray(g, float)
         if modes < 1 or modes > x.size // 2:
-            raise OptionError(f"modes = {modes}: need 1 <= modes <= {x.size // 2} for {x.size} points")
+            raise OptionError(
+                f"modes = {modes}: need 1 <= modes <= {x.size // 2} for {x.size} points"
+            )
         k = np.arange(0, modes + 1) * np.pi / length
         basis = np.cos(np.outer(x, k))
         coef, *_ = np.linalg.lstsq(basis, g, rcond=None)

@@ -46,7 +46,7 @@ class PaperLinear:
 
     def source(self, x: Array, h: Array) -> Array:
         zero = np.zeros_like(x)
-        a, b = self.rates(x, h)
+        _, b = self.rates(x, h)
         return b + TWO_OVER_PI * self.field(x, zero, dx=2, dy=-1) * h
 
 

@@ -80,19 +80,30 @@ def heap_dataset(scene: Scene, ev: Evolution, *, pressure: str, repose_slope: fl
     slopes = np.array([steepest_slope(row, dx) for row in ev.h])
     ds = xr.Dataset(
         {
-            "h": (("t", "x"), ev.h, {"long_name": "bed height above the flat bed, h/W",
-                                     "units": "1"}),
-            "h_2_12": (("t", "x"), theory.heap_linear(ev.x[None, :], ev.t[:, None]),
-                       {"long_name": "heap of eq. (2.12) (paper-linear under eq. 2.1), h/W",
-                        "units": "1"}),
+            "h": (
+                ("t", "x"),
+                ev.h,
+                {"long_name": "bed height above the flat bed, h/W", "units": "1"},
+            ),
+            "h_2_12": (
+                ("t", "x"),
+                theory.heap_linear(ev.x[None, :], ev.t[:, None]),
+                {"long_name": "heap of eq. (2.12) (paper-linear under eq. 2.1), h/W", "units": "1"},
+            ),
             "slope_max": ("t", slopes, {"long_name": "steepest slope max|dh/dx|", "units": "1"}),
             "time_s": ("t", ev.t * tau, {"long_name": "physical time t~ tau", "units": "s"}),
-            "cycles": ("t", ev.t * tau * scene.forcing.frequency,
-                       {"long_name": "plate oscillation cycles", "units": "1"}),
+            "cycles": (
+                "t",
+                ev.t * tau * scene.forcing.frequency,
+                {"long_name": "plate oscillation cycles", "units": "1"},
+            ),
         },
         coords={
-            "t": ("t", ev.t, {"long_name": "dimensionless time t/tau", "units": "1",
-                              "standard_name": "time"}),
+            "t": (
+                "t",
+                ev.t,
+                {"long_name": "dimensionless time t/tau", "units": "1", "standard_name": "time"},
+            ),
             "x": ("x", ev.x, {"long_name": "distance from the plate centre x/W", "units": "1"}),
         },
     )

@@ -83,8 +83,13 @@ def evolve(
         raise OptionError(f"t_end = {t_end!r}: must be a positive number")
     x, dx = cell_centres(length, cells)
     start = time.perf_counter()
-    bar = tqdm(total=t_end, disable=not progress, unit="t~", desc=f"heap {scheme.name}",
-               bar_format="{l_bar}{bar}| {n:.3f}/{total_fmt} t~ [{elapsed}<{remaining}]")
+    bar = tqdm(
+        total=t_end,
+        disable=not progress,
+        unit="t~",
+        desc=f"heap {scheme.name}",
+        bar_format="{l_bar}{bar}| {n:.3f}/{total_fmt} t~ [{elapsed}<{remaining}]",
+    )
     try:
         if scheme.operator is None:
             t, h, stop, steps = _by_characteristics(
@@ -93,8 +98,16 @@ def evolve(
             _check(h[-1], float(t[-1]), scheme, h_max)
         else:
             t, h, stop, steps = _by_steps(
-                model, scheme, x, dx, repose_slope, t_end, output_interval,
-                scheme.cfl if cfl is None else cfl, h_max, bar,
+                model,
+                scheme,
+                x,
+                dx,
+                repose_slope,
+                t_end,
+                output_interval,
+                scheme.cfl if cfl is None else cfl,
+                h_max,
+                bar,
             )
     finally:
         bar.close()
@@ -102,8 +115,16 @@ def evolve(
 
 
 def _by_steps(
-    model: Balance, scheme: Scheme, x: Array, dx: float, repose_slope: float,
-    t_end: float | None, output_interval: float, cfl: float, h_max: float, bar: tqdm,
+    model: Balance,
+    scheme: Scheme,
+    x: Array,
+    dx: float,
+    repose_slope: float,
+    t_end: float | None,
+    output_interval: float,
+    cfl: float,
+    h_max: float,
+    bar: tqdm,
 ) -> tuple[Array, Array, str, int]:
     limit = T_GIVE_UP if t_end is None else t_end
     h = np.zeros_like(x)
@@ -149,8 +170,13 @@ def _by_steps(
 
 
 def _by_characteristics(
-    model: Balance, x: Array, dx: float, repose_slope: float,
-    t_end: float | None, output_interval: float, bar: tqdm,
+    model: Balance,
+    x: Array,
+    dx: float,
+    repose_slope: float,
+    t_end: float | None,
+    output_interval: float,
+    bar: tqdm,
 ) -> tuple[Array, Array, str, int]:
     solves = 0
 
@@ -174,7 +200,7 @@ def _by_characteristics(
         t_end = brentq(
             lambda s: steepest_slope(profile(s), dx) - repose_slope, lo, hi, xtol=1e-14, rtol=1e-14
         )
-    count = int(math.floor(t_end / output_interval * (1 + 1e-12)))
+    count = math.floor(t_end / output_interval * (1 + 1e-12))
     times = np.arange(count + 1) * output_interval
     if t_end - times[-1] > 1e-12 * t_end:
         times = np.append(times, t_end)
@@ -187,4 +213,3 @@ def _by_characteristics(
 def final_slope(evolution: Evolution) -> float:
     dx = evolution.x[1] - evolution.x[0]
     return steepest_slope(evolution.h[-1], dx)
-

@@ -1,0 +1,14 @@
+import os
+import shutil
+
+import pytest
+
+IN_CI = os.environ.get("CI", "").lower() == "true"
+
+
+def require_openfoam() -> None:
+    """Skip without OpenFOAM on a developer machine; in CI a missing OpenFOAM is a failure."""
+    if shutil.which("pimpleFoam") is None:
+        if IN_CI:
+            pytest.fail("OpenFOAM (pimpleFoam) is not installed, and CI must run it")
+        pytest.skip("OpenFOAM is not installed")
