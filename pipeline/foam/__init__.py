@@ -1,0 +1,1 @@
+"""The OpenFOAM tier: case generation, execution and reading what the case sampled."""
