@@ -116,6 +116,13 @@ def cmd_heap(args: argparse.Namespace) -> None:
     )
 
 
+def cmd_bench(args: argparse.Namespace) -> None:
+    from pipeline import bench  # matplotlib-heavy studies load only when asked for
+
+    path = bench.run(RUNS / "bench", quick=args.quick)
+    print(path.read_text())
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="heapfoam", description=__doc__)
     p.add_argument("--version", action="version", version=f"heapfoam {__version__}")
@@ -134,6 +141,9 @@ def parser() -> argparse.ArgumentParser:
     heap.add_argument("--t-end", type=float, help="end time t~ (default: stop at the repose slope)")
     heap.add_argument("--out", help="archive path (default runs/<scene>/heap-<pressure>.nc)")
     heap.set_defaults(func=cmd_heap)
+    bench = sub.add_parser("bench", help="speed against error; writes runs/bench/")
+    bench.add_argument("--quick", action="store_true", help="CI-sized studies")
+    bench.set_defaults(func=cmd_bench)
     return p
 
 

@@ -1,0 +1,50 @@
+import numpy as np
+import pytest
+import xarray as xr
+
+from pipeline import archive
+from pipeline.heap.run import run_heap
+from pipeline.scene import load_scene
+
+
+@pytest.fixture(scope="module")
+def heap_ds() -> xr.Dataset:
+    scene = load_scene("square-15hz").replace("heap", cells=48)
+    return run_heap(scene)
+
+
+def test_heap_archive_round_trips(tmp_path, heap_ds):
+    path = archive.write(heap_ds, tmp_path / "heap.nc")
+    xr.testing.assert_identical(archive.read(path), heap_ds)
+
+
+def test_heap_archive_layout_and_cf_attributes(heap_ds):
+    assert heap_ds["h"].dims == ("t", "x")
+    for name in list(heap_ds.variables):
+        assert "units" in heap_ds[name].attrs, name
+        assert "long_name" in heap_ds[name].attrs, name
+    a = heap_ds.attrs
+    assert a["Conventions"] == "CF-1.10"
+    for key in (
+        "model",
+        "pressure",
+        "scheme",
+        "cells",
+        "tau_s",
+        "scene",
+        "heapfoam_version",
+        "openfoam_version",
+        "wall_time_s",
+    ):
+        assert key in a, key
+    assert load_scene("square-15hz").replace("heap", cells=48).to_json() == a["scene"]
+
+
+def test_failed_write_leaves_the_earlier_archive(tmp_path, heap_ds):
+    path = archive.write(heap_ds, tmp_path / "heap.nc")
+    before = path.read_bytes()
+    broken = heap_ds.assign(bad=("t", np.array([object()] * heap_ds.sizes["t"])))
+    with pytest.raises(Exception):  # noqa: B017 - whatever netCDF raises, the old file stays
+        archive.write(broken, path)
+    assert path.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["heap.nc"]

@@ -1,0 +1,108 @@
+import json
+import re
+import subprocess
+import sys
+from importlib import resources
+
+import pytest
+
+from pipeline import archive
+from pipeline.scene import builtin_names
+
+
+def heapfoam(*args: str, cwd=None) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "pipeline", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=300,
+    )
+
+
+def square_toml() -> str:
+    return (resources.files("pipeline") / "scenes" / "square-15hz.toml").read_text()
+
+
+def test_scenes_lists_every_builtin():
+    out = heapfoam("scenes")
+    assert out.returncode == 0
+    assert [line.split()[0] for line in out.stdout.splitlines()] == builtin_names()
+
+
+def test_show_json_has_the_contract_keys():
+    data = json.loads(heapfoam("show", "square-15hz", "--json").stdout)
+    assert {"p0_pa", "tau_s", "epsilon", "repose_onset_t"} <= set(data["derived"])
+    assert "plate_modes" not in data
+    flexible = json.loads(heapfoam("show", "flexible-60hz", "--json").stdout)
+    modes = flexible["plate_modes"]
+    assert [m["mode"] for m in modes] == [1, 2]
+    assert all({"f_dry_hz", "f_wet_hz"} <= set(m) for m in modes)
+
+
+def test_show_prints_derived_numbers():
+    out = heapfoam("show", "square-15hz").stdout
+    assert "p0_pa = 352.98" in out and "repose_onset_t = 0.1934" in out
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda t: None, r"no such file, and not a built-in scene"),
+        (lambda t: t.replace("[plate]", "[plate"), r"not valid TOML"),
+        (lambda t: t.replace("[plate]", "[plate]\ncolour = 1"), r"unknown key \[plate\] 'colour'"),
+        (lambda t: t.replace("amplitude = 1.15e-3", "amplitude = 0.03"), r"must be below \[gap\]"),
+        (lambda t: t.replace('"square-15hz"', '"a/b"'), r"name = 'a/b' may hold only"),
+        (lambda t: t.replace('"square-15hz"', '"a#b"'), r"name = 'a#b' may hold only"),
+    ],
+)
+@pytest.mark.parametrize("command", ["show", "heap"])
+def test_bad_input_is_one_line_and_status_2(tmp_path, edit, message, command):
+    path = tmp_path / "scene.toml"
+    text = edit(square_toml())
+    if text is not None:
+        path.write_text(text)
+    out = heapfoam(command, str(path), cwd=tmp_path)
+    assert out.returncode == 2
+    assert out.stderr.startswith("heapfoam: error: ")
+    assert len(out.stderr.strip().splitlines()) == 1, out.stderr
+    assert "Traceback" not in out.stderr
+    assert re.search(message, out.stderr), out.stderr
+    assert not (tmp_path / "runs").exists()
+
+
+def test_heap_writes_archive_and_plot(tmp_path):
+    out = heapfoam(
+        "heap",
+        "square-15hz",
+        "--model",
+        "exner",
+        "--scheme",
+        "muscl",
+        "--cells",
+        "64",
+        "--out",
+        str(tmp_path / "h.nc"),
+    )
+    assert out.returncode == 0, out.stderr
+    ds = archive.read(tmp_path / "h.nc")
+    assert (ds.attrs["model"], ds.attrs["scheme"], ds.attrs["cells"]) == ("exner", "muscl", 64)
+    assert ds.attrs["stop"] == "repose"
+    png = (tmp_path / "h.png").read_bytes()
+    assert png.startswith(b"\x89PNG") and len(png) > 20000
+
+
+def test_heap_default_archive_path_and_t_end(tmp_path):
+    out = heapfoam("heap", "square-15hz", "--t-end", "0.05", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    ds = archive.read(tmp_path / "runs" / "square-15hz" / "heap-theory.nc")
+    assert ds.attrs["stop"] == "t_end" and ds["t"].values[-1] == pytest.approx(0.05)
+
+
+def test_bad_options_are_refused(tmp_path):
+    out = heapfoam("heap", "square-15hz", "--out", str(tmp_path / "h.txt"))
+    assert out.returncode == 2 and "must end in .nc" in out.stderr
+    out = heapfoam("heap", "square-15hz", "--cells", "3", cwd=tmp_path)
+    assert out.returncode == 2 and "cells = 3 is outside the allowed range" in out.stderr
+    out = heapfoam("heap", "square-15hz", "--scheme", "spectral")
+    assert out.returncode == 2 and "invalid choice: 'spectral'" in out.stderr
