@@ -1,0 +1,127 @@
+"""The potential tier: linear inviscid flow in the scene's real geometry (DESIGN section 2).
+
+Laplace's equation for the velocity potential of a unit upward plate velocity, phi_1, on the
+2D half domain 0 <= x <= L, 0 <= y <= H_water with the plate (0 <= x <= W, H <= y <= H + t_p)
+cut out: d(phi)/dn = n_y on the plate, no flux through the symmetry plane, the tank wall and the
+(low-permeability) bed, phi = 0 on the pressure-release top. The plate velocity is
+A omega cos(omega t), so p = -rho d(phi)/dt = rho A omega^2 phi_1 sin(omega t): the in-phase
+bed pressure is p_s(x) = rho A omega^2 phi_1(x, 0).
+
+`setting="periodic"` solves the setting of (2.1) instead: a periodic plate array, i.e. only the
+gap under the plate, 0 <= x <= W, 0 <= y <= H, with p = 0 at the plate edge x = W and no tank.
+
+Finite volumes on a rectilinear grid (second order), one sparse direct solve.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from scipy.sparse.linalg import spsolve
+
+from pipeline.errors import OptionError
+from pipeline.scene import Scene
+
+Array = NDArray[np.float64]
+SETTINGS = ("tank", "periodic")
+
+
+@dataclass(frozen=True)
+class PotentialSolution:
+    x: Array  # cell centres along the bed [m]
+    phi_bed: Array  # phi_1 at the bed surface y = 0 for unit plate velocity [m]
+    p_s: Array  # in-phase bed pressure amplitude [Pa]
+    cells: int
+    setting: str
+    spacing: float  # target cell size [m]
+
+
+def _segments(edges: list[float], spacing: float) -> Array:
+    """Face coordinates: each interval between given edges split uniformly, ~spacing wide."""
+    faces = [edges[0]]
+    for a, b in itertools.pairwise(edges):
+        n = max(2, round((b - a) / spacing))
+        faces.extend(np.linspace(a, b, n + 1)[1:])
+    return np.array(faces)
+
+
+def solve(
+    scene: Scene, *, cells_per_half_width: int = 64, setting: str = "tank"
+) -> PotentialSolution:
+    """phi_1 on the scene's geometry and the bed pressure it implies."""
+    if setting not in SETTINGS:
+        raise OptionError(f"potential setting {setting!r}; allowed: {', '.join(SETTINGS)}")
+    if cells_per_half_width < 4:
+        raise OptionError(f"cells_per_half_width = {cells_per_half_width}: need at least 4")
+    W, H, tp = scene.plate.half_width, scene.gap.height, scene.plate.thickness
+    L, top = scene.tank.half_width, scene.tank.water_depth
+    h = W / cells_per_half_width
+    if setting == "tank":
+        xf = _segments([0.0, W, L], h)
+        yf = _segments([0.0, H, H + tp, top], h)
+    else:
+        xf = _segments([0.0, W], h)
+        yf = _segments([0.0, H], h)
+    xc, yc = 0.5 * (xf[1:] + xf[:-1]), 0.5 * (yf[1:] + yf[:-1])
+    dx, dy = np.diff(xf), np.diff(yf)
+    nx, ny = dx.size, dy.size
+    fluid = np.ones((nx, ny), bool)
+    if setting == "tank":
+        fluid[np.ix_(xc < W, (yc > H) & (yc < H + tp))] = False
+    index = -np.ones((nx, ny), int)
+    index[fluid] = np.arange(fluid.sum())
+    n = int(fluid.sum())
+    rows, cols, vals = [], [], []
+    rhs = np.zeros(n)
+    diag = np.zeros(n)
+
+    def couple(a: Array, b: Array, trans: Array) -> None:
+        """Interior faces between fluid cells a and b (index arrays) of transmissibility trans."""
+        rows.extend([a, b])
+        cols.extend([b, a])
+        vals.extend([-trans, -trans])
+        np.add.at(diag, a, trans)
+        np.add.at(diag, b, trans)
+
+    # x-faces between cells (i, j) and (i+1, j)
+    tx = dy[None, :] / (0.5 * (dx[:-1] + dx[1:]))[:, None] * np.ones((nx - 1, ny))
+    a, b = index[:-1, :], index[1:, :]
+    both = (a >= 0) & (b >= 0)
+    couple(a[both], b[both], tx[both])
+    # y-faces between cells (i, j) and (i, j+1); fluid against plate gets the plate's flux
+    ty = dx[:, None] / (0.5 * (dy[:-1] + dy[1:]))[None, :] * np.ones((nx, ny - 1))
+    a, b = index[:, :-1], index[:, 1:]
+    both = (a >= 0) & (b >= 0)
+    couple(a[both], b[both], ty[both])
+    width = np.broadcast_to(dx[:, None], (nx, ny - 1))
+    below_plate = (a >= 0) & (b < 0)  # outward normal +y: d(phi)/dn = +1
+    np.add.at(rhs, a[below_plate], width[below_plate])
+    above_plate = (a < 0) & (b >= 0)  # outward normal -y: d(phi)/dn = -1
+    np.add.at(rhs, b[above_plate], -width[above_plate])
+    # the top edge: phi = 0 (tank lid), or the plate underside moving at unit speed (periodic)
+    last = index[:, -1]
+    if setting == "tank":
+        diag[last] += dx / (0.5 * dy[-1])
+    else:
+        rhs[last] += dx
+        diag[index[-1, :]] += dy / (0.5 * dx[-1])  # phi = 0 at the plate edge x = W
+    matrix = sp.csr_matrix(
+        (
+            np.concatenate([*vals, diag]),
+            (np.concatenate([*rows, np.arange(n)]), np.concatenate([*cols, np.arange(n)])),
+        ),
+        shape=(n, n),
+    )
+    phi = spsolve(matrix.tocsc(), rhs)
+    # phi at y = 0 from the two lowest rows, with d(phi)/dy = 0 there: phi = c0 + c2 y^2
+    p1, p2 = phi[index[:, 0]], phi[index[:, 1]]
+    c2 = (p2 - p1) / (yc[1] ** 2 - yc[0] ** 2)
+    phi_bed = p1 - c2 * yc[0] ** 2
+    f = scene.forcing
+    p_s = scene.fluid.density * f.amplitude * (2.0 * math.pi * f.frequency) ** 2 * phi_bed
+    return PotentialSolution(xc, phi_bed, p_s, n, setting, h)
