@@ -96,6 +96,7 @@ def cmd_heap(args: argparse.Namespace) -> None:
             ("scheme", args.scheme),
             ("cells", args.cells),
             ("t_end", args.t_end),
+            ("cfl", args.cfl),
         )
         if value is not None
     }
@@ -139,6 +140,7 @@ def parser() -> argparse.ArgumentParser:
     heap.add_argument("--scheme", choices=list(SCHEMES))
     heap.add_argument("--cells", type=int)
     heap.add_argument("--t-end", type=float, help="end time t~ (default: stop at the repose slope)")
+    heap.add_argument("--cfl", type=float, help="Courant number (default: the scheme's)")
     heap.add_argument("--out", help="archive path (default runs/<scene>/heap-<pressure>.nc)")
     heap.set_defaults(func=cmd_heap)
     bench = sub.add_parser("bench", help="speed against error; writes runs/bench/")

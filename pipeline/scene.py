@@ -110,6 +110,7 @@ class Heap:
     t_end: float = _num("1", 1e-6, 100.0, "end time t~ (NaN: stop at the repose slope)", math.nan)
     output_interval: float = _num("1", 1e-5, 10.0, "t~ between archived profiles", 0.01)
     mobile_depth: str = _choice(MOBILE_DEPTHS, "depth of the moving layer (exner)", "half-width")
+    cfl: float = _num("1", 1e-3, 10.0, "Courant number (NaN: the scheme's default)", math.nan)
 
 
 SECTIONS: dict[str, type] = {

@@ -162,8 +162,12 @@ def test_repose_stop_lands_on_the_onset(name):
     np.testing.assert_allclose(np.diff(ev.t[:-1]), 0.01, rtol=1e-9)
 
 
-def test_heap_reaching_the_plate_is_refused():
-    with pytest.raises(StabilityError, match=r"the heap reaches the plate .* earlier end time"):
+def test_heap_reaching_the_plate_is_refused_before_it_runs():
+    """With exp(pi h/2) kept the centre obeys dh/dt = e^{pi h/2} under (2.1) (h_x = 0 there),
+    so h = -(2/pi) ln(1 - pi t/2) reaches h_max at t = (2/pi)(1 - e^{-pi h_max/2})."""
+    h_max = 0.53
+    reach = 2 / np.pi * (1 - np.exp(-np.pi * h_max / 2))
+    with pytest.raises(StabilityError, match=r"would reach the plate .* at t~ = 0.3597") as info:
         evolve(
             make_model("paper", THEORY),
             SCHEMES["weno5"],
@@ -171,8 +175,48 @@ def test_heap_reaching_the_plate_is_refused():
             cells=64,
             repose_slope=np.inf,
             t_end=3.0,
-            h_max=0.53,
+            h_max=h_max,
         )
+    assert f"{reach:.4g}" in str(info.value)
+    # paper-linear grows like t at the centre and runs to t~ = 3
+    ev = evolve(
+        make_model("paper-linear", THEORY),
+        SCHEMES["characteristics"],
+        length=2.0,
+        cells=64,
+        repose_slope=np.inf,
+        t_end=3.0,
+        h_max=3.5,
+        output_interval=1.0,
+    )
+    assert np.max(np.abs(ev.h[-1] - theory.heap_linear(ev.x, 3.0))) < 1e-8
+
+
+@pytest.mark.parametrize("name", GRID_SCHEMES)
+def test_time_step_past_the_stability_limit_is_refused(name):
+    scheme = SCHEMES[name]
+    model = make_model("paper-linear", THEORY)
+    with pytest.raises(OptionError, match=rf"cfl = {1.2 * scheme.cfl_max:g} is past the stab"):
+        evolve(
+            model,
+            scheme,
+            length=2.0,
+            cells=64,
+            repose_slope=np.inf,
+            t_end=0.5,
+            cfl=1.2 * scheme.cfl_max,
+        )
+    ev = evolve(
+        model,
+        scheme,
+        length=2.0,
+        cells=64,
+        repose_slope=np.inf,
+        t_end=0.5,
+        cfl=scheme.cfl_max,
+        output_interval=0.5,
+    )
+    assert np.max(np.abs(ev.h[-1] - theory.heap_linear(ev.x, 0.5))) < 0.02
 
 
 def test_bad_options():

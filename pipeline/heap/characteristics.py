@@ -71,3 +71,32 @@ def characteristics(model: Balance, x: Array, times: Array) -> Array:
         )
     out[live] = height
     return out
+
+
+def reach_time(model: Balance, *, length: float, h_max: float, t_end: float) -> float | None:
+    """The first t~ <= t_end at which a characteristic from a flat bed reaches h_max, or None.
+
+    A cheap forward sweep (the characteristics are the exact solution, on moving points), run
+    before a long request so that one past the model's range is refused before it starts.
+    """
+    x0 = np.linspace(0.0, length, 65)
+    n = x0.size
+
+    def rhs(_t: float, state: Array) -> Array:
+        a, b = model.rates(state[:n], state[n:])
+        return np.concatenate([a, b])
+
+    def touches(_t: float, state: Array) -> float:
+        return h_max - np.max(state[n:])
+
+    touches.terminal = True  # type: ignore[attr-defined]
+    sol = solve_ivp(
+        rhs,
+        (0.0, t_end),
+        np.concatenate([x0, np.zeros(n)]),
+        method="DOP853",
+        rtol=1e-8,
+        atol=1e-10,
+        events=touches,
+    )
+    return float(sol.t_events[0][0]) if sol.t_events[0].size else None

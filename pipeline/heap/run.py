@@ -69,6 +69,7 @@ def run_heap(
         t_end=None if math.isnan(h.t_end) else h.t_end,
         output_interval=h.output_interval,
         h_max=(scene.gap.height - scene.forcing.amplitude) / W,
+        cfl=None if math.isnan(h.cfl) else h.cfl,
         progress=progress,
     )
     return heap_dataset(scene, ev, pressure=pressure, repose_slope=repose)

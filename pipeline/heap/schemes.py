@@ -9,6 +9,7 @@ of characteristics integrates the characteristic form instead (`characteristics.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -25,7 +26,8 @@ Operator = Callable[[Balance, Array, Array, float], Array]
 class Scheme:
     name: str
     order: int | None  # design order of accuracy; None: exact at the nodes up to an ODE tolerance
-    cfl: float  # Courant number of the stable time step dt = cfl dx / max|a|
+    cfl: float  # default Courant number: dt = cfl dx / max|a|
+    cfl_max: float  # the stability limit of the scheme with its stepper
     operator: Operator | None  # None: not a grid scheme (method of characteristics)
     stages: tuple[tuple[float, float, float], ...] = ()  # SSP-RK: u_i = c0 u + c1 u_{i-1} + c2 dt L
     description: str = ""
@@ -127,11 +129,13 @@ EULER = ((0.0, 1.0, 1.0),)
 SSPRK2 = ((0.0, 1.0, 1.0), (0.5, 0.5, 0.5))
 SSPRK3 = ((0.0, 1.0, 1.0), (0.75, 0.25, 0.25), (1 / 3, 2 / 3, 2 / 3))
 
-register(Scheme("upwind", 1, 0.9, upwind, EULER, "first-order upwind, forward Euler"))
-register(Scheme("muscl", 2, 0.5, muscl, SSPRK2, "MUSCL with van Leer limiter, SSP-RK2"))
-register(Scheme("weno5", 5, 0.5, weno5, SSPRK3, "WENO5-Z finite differences, SSP-RK3"))
+# Stability limits: upwind + Euler is monotone for cfl <= 1; MUSCL (TVD limiter) with SSP-RK2
+# and WENO5 with SSP-RK3 are held to the same bound (SSP coefficient 1), which the tests check.
+register(Scheme("upwind", 1, 0.9, 1.0, upwind, EULER, "first-order upwind, forward Euler"))
+register(Scheme("muscl", 2, 0.5, 1.0, muscl, SSPRK2, "MUSCL with van Leer limiter, SSP-RK2"))
+register(Scheme("weno5", 5, 0.5, 1.0, weno5, SSPRK3, "WENO5-Z finite differences, SSP-RK3"))
 register(
-    Scheme("characteristics", None, 0.0, None, (), "method of characteristics, DOP853 to 1e-12")
+    Scheme("characteristics", None, 0.0, math.inf, None, (), "method of characteristics, DOP853")
 )
 
 

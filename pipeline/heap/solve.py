@@ -17,7 +17,7 @@ from scipy.optimize import brentq
 from tqdm import tqdm
 
 from pipeline.errors import OptionError, StabilityError
-from pipeline.heap.characteristics import characteristics
+from pipeline.heap.characteristics import characteristics, reach_time
 from pipeline.heap.field import Array
 from pipeline.heap.model import Balance
 from pipeline.heap.schemes import Scheme, step
@@ -81,6 +81,19 @@ def evolve(
         raise OptionError(f"cells = {cells}: need at least 8")
     if t_end is not None and not (math.isfinite(t_end) and t_end > 0):
         raise OptionError(f"t_end = {t_end!r}: must be a positive number")
+    if cfl is not None and not 0 < cfl <= scheme.cfl_max:
+        raise OptionError(
+            f"cfl = {cfl:g} is past the stability limit of scheme {scheme.name!r} "
+            f"(0 < cfl <= {scheme.cfl_max:g}: dt <= cfl dx / max|a|); choose a smaller cfl"
+        )
+    if t_end is not None and math.isfinite(h_max):
+        reach = reach_time(model, length=length, h_max=h_max, t_end=t_end)
+        if reach is not None:
+            raise StabilityError(
+                f"t_end = {t_end:g}: the heap would reach the plate (h~ = (H - A)/W = "
+                f"{h_max:.3g}) at t~ = {reach:.4g}, where the model leaves its range; "
+                "choose an earlier end time (or paper-linear, whose growth stays bounded)"
+            )
     x, dx = cell_centres(length, cells)
     start = time.perf_counter()
     bar = tqdm(

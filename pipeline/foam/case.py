@@ -1,0 +1,413 @@
+"""Generate the OpenFOAM case of a scene from the runnable template `foam_templates/plate-bed`.
+
+Every number of the case lives in one file, `<case>/parameters`, which every dictionary of
+the template `#include`s. This module computes those numbers from a validated `Scene` and
+writes them with PyFoam; it also writes `<case>/case.json` (the resolved scene, the level and
+the parameters) so that a changed scene is detectable.
+
+Mesh layout (see the template README): x levels 0, W, L; y levels -D, 0, H, H + t_p, H_w.
+With dx = W / n (n cells across the plate half-width, from the mesh level):
+
+* 0 < x < W: n uniform cells; W < x < L: geometric, first cell <= dx at the plate edge,
+  expansion `OUTER_EXPANSION` to the side wall;
+* the wall-adjacent cells at the bed surface, both plate faces and in the plate row are
+  <= h_w = `WALL_FRACTION` dx; the gap is graded from both walls to cells of
+  `GAP_EXPANSION` h_w in its middle, the bed and the water above the plate grow away from the
+  bed surface and the plate top.
+
+Only validated, finite numbers (and words from fixed tuples) reach the dictionaries: an
+OpenFOAM dictionary can run code (`#codeStream`), so nothing a user types is copied through.
+"""
+
+from __future__ import annotations
+
+import filecmp
+import json
+import math
+import shutil
+from pathlib import Path
+from typing import Any
+
+from PyFoam.Basics.DataStructures import DictProxy
+from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
+
+from pipeline.errors import OptionError
+from pipeline.scene import MESH_LEVELS, Scene
+
+TEMPLATE = Path(__file__).resolve().parents[2] / "foam_templates" / "plate-bed"
+PARAMETERS = "parameters"
+CASE_JSON = "case.json"
+TIME_SCHEMES = ("backward", "Euler")
+
+# Mesh layout, in units of dx = W / cells_per_half_width (see the module docstring).
+WALL_FRACTION = 0.25  # wall-adjacent cell height / dx
+GAP_EXPANSION = 4.0  # mid-gap cell / wall cell
+BED_EXPANSION = 10.0  # deepest bed cell / bed-surface cell
+ABOVE_EXPANSION = 6.0  # cell at the lid / cell on the plate top
+OUTER_EXPANSION = 10.0  # cell at the side wall / cell at the plate edge
+Z_FRACTION = 0.05  # one-cell thickness in z / W (any value: the z direction is empty)
+
+SAMPLE_OFFSET = 1e-6  # [m] sampling points sit this far inside the boundaries
+SAMPLES_PER_HALF_WIDTH = 75  # bed-line sampling density, points per W
+BED_LINE_FRACTIONS = (0.125, 0.25, 0.5, 0.75)  # depths of bedLine1..4 / D
+
+# Normalised (dimensionless) linear-solver residuals; OpenFOAM scales each residual by the
+# field's own magnitude, so these do not depend on the scene.
+SOLVER_CONTROLS: dict[str, float | int] = {
+    "pTolerance": 1e-8,
+    "pRelTol": 0.01,
+    "pcorrTolerance": 1e-8,
+    "UTolerance": 1e-9,
+    "motionTolerance": 1e-12,
+    "nOuterCorrectors": 2,
+    "nCorrectors": 2,
+    "nNonOrthCorr": 1,
+}
+
+# [unit] meaning, written as a comment after each entry of `parameters`.
+DOC: dict[str, str] = {
+    "plateHalfWidth": "[m] W, plate half-width (plate spans 0 <= x <= W)",
+    "tankHalfWidth": "[m] L, tank half-width (side wall at x = L)",
+    "bedDepth": "[m] D, particle bed depth (bed is -D < y < 0)",
+    "gapHeight": "[m] H, plate underside height above the bed surface",
+    "plateThickness": "[m] tp, plate thickness",
+    "waterDepth": "[m] Hw, pressure-release lid height above the bed surface",
+    "amplitude": "[m] A, plate displacement amplitude (y)",
+    "frequency": "[Hz] f (documentation; omega is used)",
+    "permeability": "[m^2] kappa (documentation; darcyCoeff is used)",
+    "nu": "[m^2/s] kinematic viscosity",
+    "omega": "[rad/s] 2 pi f",
+    "darcyCoeff": "[1/m^2] Darcy d = 1/kappa (isotropic)",
+    "yBedBottom": "[m] -D",
+    "yPlateTop": "[m] H + tp",
+    "motionDiffusivityAlpha": "[1/m] 1/H; mesh-motion diffusivity exp(-alpha distanceToPlate)",
+    "zThickness": "[m] one-cell thickness in z (empty direction)",
+    "zMid": "[m] zThickness/2, z of the sampling points",
+    "nxPlate": "[-] cells in x over 0..W (uniform)",
+    "nxOuter": "[-] cells in x over W..L",
+    "gradeXOuter": "[-] expansion ratio (last/first cell) over W..L",
+    "nyBed": "[-] cells in y over the bed -D..0",
+    "gradeYBed": "[-] expansion ratio over the bed (< 1: fine at the bed surface)",
+    "nyGap": "[-] cells in y over the gap 0..H",
+    "gradeYGap": "[-] multi-grading over the gap: fine at the bed surface and the plate",
+    "nyPlate": "[-] cells in y over the plate thickness H..H+tp (uniform)",
+    "nyAbove": "[-] cells in y over H+tp..Hw",
+    "gradeYAbove": "[-] expansion ratio over H+tp..Hw (fine at the plate top)",
+    "timeScheme": "[-] ddt scheme (fvSchemes)",
+    "deltaT": "[s] 1/(f stepsPerPeriod)",
+    "stepsPerPeriod": "[-] time steps per plate period (documentation; deltaT is used)",
+    "endTime": "[s] maxPeriods/f; the runner ends each one-period chunk earlier",
+    "writeEverySteps": "[-] field writes every stepsPerPeriod/4 steps: T/4, T/2, 3T/4, T, ...",
+    "sampleEverySteps": "[-] bed pressure sampling interval in time steps",
+    "writePrecision": "[-] significant digits of written fields and points",
+    "timePrecision": "[-] significant digits of time-directory names",
+    "pTolerance": "[-] p solver tolerance (normalised residual)",
+    "pRelTol": "[-] p relative tolerance of the non-final correctors",
+    "pcorrTolerance": "[-] pcorr (correctPhi) tolerance (normalised residual)",
+    "UTolerance": "[-] U solver tolerance (normalised residual)",
+    "motionTolerance": "[-] cellDisplacement solver tolerance (normalised residual)",
+    "nOuterCorrectors": "[-] PIMPLE outer correctors",
+    "nCorrectors": "[-] PIMPLE pressure correctors",
+    "nNonOrthCorr": "[-] PIMPLE non-orthogonal correctors",
+    "sampleXStart": "[m] first x of the horizontal bed lines",
+    "sampleXEnd": "[m] L - 1e-6, last x of the horizontal bed lines",
+    "sampleYSurface": "[m] y of the bed-surface line",
+    "sampleYDeep": "[m] -D + 1e-6, bottom of the vertical bed line",
+    "nSampleX": "[-] points on each horizontal bed line",
+    "nSampleDepth": "[-] points on the vertical bed line x = 1e-6",
+    "bedLineY1": "[m] y of bed line 1 (-D/8)",
+    "bedLineY2": "[m] y of bed line 2 (-D/4)",
+    "bedLineY3": "[m] y of bed line 3 (-D/2)",
+    "bedLineY4": "[m] y of bed line 4 (-3D/4)",
+    "nSubdomains": "[-] decomposePar subdomains (method simple)",
+    "nSubdomainsX": "[-] simple decomposition: splits in x",
+}
+WORDS: dict[str, tuple[str, ...]] = {"timeScheme": TIME_SCHEMES}
+COUNTS = frozenset(
+    name for name in DOC if name.startswith(("nx", "ny", "nS", "nO", "nC", "nN")) or name in
+    {"stepsPerPeriod", "writeEverySteps", "sampleEverySteps", "writePrecision", "timePrecision"}
+)
+
+
+def resolve_cells(scene: Scene, level: str | None = None, cells: int | None = None) -> int:
+    """Cells across the plate half-width W: `cells` if given, else the level's (MESH_LEVELS)."""
+    if cells is not None:
+        if isinstance(cells, bool) or not isinstance(cells, int) or not 2 <= cells <= 1000:
+            raise OptionError(f"cells_per_half_width = {cells!r}; allowed: a whole number 2..1000")
+        return cells
+    name = scene.mesh.level if level is None else level
+    if name not in MESH_LEVELS:
+        raise OptionError(f"mesh level {name!r}; allowed: {', '.join(MESH_LEVELS)}")
+    return MESH_LEVELS[name]
+
+
+def graded_cells(length: float, first: float, expansion: float) -> int:
+    """Fewest cells over `length` [m] whose first cell is <= `first` [m].
+
+    The cells form a geometric progression whose last cell is `expansion` times the first
+    (blockMesh simpleGrading); one cell cannot be graded, so n = 1 only if length <= first.
+    """
+    for n in range(1, 100_001):
+        if n == 1:
+            size = length
+        elif expansion == 1.0:
+            size = length / n
+        else:
+            r = expansion ** (1.0 / (n - 1))
+            size = length * (r - 1.0) / (r**n - 1.0)
+        if size <= first * (1.0 + 1e-12):
+            return n
+    raise OptionError(f"a graded block of {length:g} m needs more than 100000 cells")
+
+
+def mesh_layout(scene: Scene, cells_per_half_width: int) -> dict[str, Any]:
+    """blockMesh cell counts and gradings for n = `cells_per_half_width` cells across W."""
+    W, L = scene.plate.half_width, scene.tank.half_width
+    H, tp = scene.gap.height, scene.plate.thickness
+    D, Hw = scene.tank.bed_depth, scene.tank.water_depth
+    dx = W / cells_per_half_width
+    wall = WALL_FRACTION * dx
+    half_gap = graded_cells(0.5 * H, wall, GAP_EXPANSION)
+    return {
+        "nxPlate": cells_per_half_width,
+        "nxOuter": graded_cells(L - W, dx, OUTER_EXPANSION),
+        "gradeXOuter": OUTER_EXPANSION,
+        "nyBed": graded_cells(D, wall, BED_EXPANSION),
+        "gradeYBed": 1.0 / BED_EXPANSION,
+        "nyGap": 2 * half_gap,
+        # Both halves of the gap hold the same number of cells, graded towards the walls.
+        "gradeYGap": [[0.5, 0.5, GAP_EXPANSION], [0.5, 0.5, 1.0 / GAP_EXPANSION]],
+        "nyPlate": max(2, math.ceil(tp / wall - 1e-9)),
+        "nyAbove": graded_cells(Hw - H - tp, wall, ABOVE_EXPANSION),
+        "gradeYAbove": ABOVE_EXPANSION,
+    }
+
+
+def cell_count(parameters: dict[str, Any]) -> int:
+    """Cells of the blockMesh layout: 8 blocks minus the plate hole."""
+    p = parameters
+    ny = p["nyBed"] + p["nyGap"] + p["nyPlate"] + p["nyAbove"]
+    return (p["nxPlate"] + p["nxOuter"]) * ny - p["nxPlate"] * p["nyPlate"]
+
+
+def case_parameters(
+    scene: Scene,
+    level: str | None = None,
+    *,
+    cells_per_half_width: int | None = None,
+    time_scheme: str = "backward",
+    n_subdomains: int = 2,
+) -> dict[str, Any]:
+    """Every entry of the template's `parameters` file, computed from the scene.
+
+    `level` is a MESH_LEVELS name (default: the scene's); `cells_per_half_width` overrides it
+    with an explicit number of cells across W (tests, studies). deltaT = 1/(f steps) [s],
+    writes every quarter period (so T/4 and 3T/4, the extreme plate positions, are written).
+    """
+    s, m = scene, scene.mesh
+    n = resolve_cells(scene, level, cells_per_half_width)
+    if time_scheme not in TIME_SCHEMES:
+        raise OptionError(f"time_scheme = {time_scheme!r}; allowed: {', '.join(TIME_SCHEMES)}")
+    if isinstance(n_subdomains, bool) or not isinstance(n_subdomains, int) or n_subdomains < 1:
+        raise OptionError(f"n_subdomains = {n_subdomains!r}; allowed: a whole number >= 1")
+    steps = m.steps_per_period
+    if steps % 4:
+        raise OptionError(
+            f"[mesh] steps_per_period = {steps} must be a multiple of 4 (fields are written "
+            "at T/4 and 3T/4, the extreme plate positions)"
+        )
+    W, L, D = s.plate.half_width, s.tank.half_width, s.tank.bed_depth
+    H, tp = s.gap.height, s.plate.thickness
+    f = s.forcing.frequency
+    z = Z_FRACTION * W
+    params: dict[str, Any] = {
+        "plateHalfWidth": W,
+        "tankHalfWidth": L,
+        "bedDepth": D,
+        "gapHeight": H,
+        "plateThickness": tp,
+        "waterDepth": s.tank.water_depth,
+        "amplitude": s.forcing.amplitude,
+        "frequency": f,
+        "permeability": s.bed.permeability,
+        "nu": s.fluid.kinematic_viscosity,
+        "omega": 2.0 * math.pi * f,
+        "darcyCoeff": 1.0 / s.bed.permeability,
+        "yBedBottom": -D,
+        "yPlateTop": H + tp,
+        "motionDiffusivityAlpha": 1.0 / H,
+        "zThickness": z,
+        "zMid": 0.5 * z,
+        **mesh_layout(scene, n),
+        "timeScheme": time_scheme,
+        "deltaT": 1.0 / (f * steps),
+        "stepsPerPeriod": steps,
+        "endTime": m.max_periods / f,
+        "writeEverySteps": steps // 4,
+        "sampleEverySteps": 1,
+        "writePrecision": 15,
+        "timePrecision": 10,
+        **SOLVER_CONTROLS,
+        "sampleXStart": SAMPLE_OFFSET,
+        "sampleXEnd": L - SAMPLE_OFFSET,
+        "sampleYSurface": -SAMPLE_OFFSET,
+        "sampleYDeep": -D + SAMPLE_OFFSET,
+        "nSampleX": round(SAMPLES_PER_HALF_WIDTH * L / W) + 1,
+        "nSampleDepth": round(SAMPLES_PER_HALF_WIDTH * D / W) + 1,
+        **{f"bedLineY{i}": -D * q for i, q in enumerate(BED_LINE_FRACTIONS, start=1)},
+        "nSubdomains": n_subdomains,
+        "nSubdomainsX": n_subdomains,
+    }
+    _validate(params)
+    return params
+
+
+def _validate(params: dict[str, Any]) -> None:
+    """Refuse anything but finite numbers and fixed words: these reach OpenFOAM dictionaries."""
+    unknown = sorted(set(params) ^ set(DOC))
+    if unknown:
+        raise OptionError(f"parameters {unknown} are not documented template entries")
+
+    def check(name: str, value: Any) -> None:
+        if isinstance(value, list):
+            for v in value:
+                check(name, v)
+        elif isinstance(value, bool) or not isinstance(value, int | float):
+            raise OptionError(f"parameter {name} = {value!r} is not a number")
+        elif not math.isfinite(value):
+            raise OptionError(f"parameter {name} = {value!r} is not finite")
+
+    for name, value in params.items():
+        if name in WORDS:
+            if value not in WORDS[name]:
+                raise OptionError(f"parameter {name} = {value!r}; allowed: {WORDS[name]}")
+            continue
+        check(name, value)
+        if name in COUNTS and not (isinstance(value, int) and value > 0):
+            raise OptionError(f"parameter {name} = {value!r} must be a positive whole number")
+
+
+def parameters_text(params: dict[str, Any]) -> str:
+    """The `parameters` file as PyFoam writes it (floats at full, round-trip precision)."""
+    content = DictProxy()
+    for name, value in params.items():
+        content[name] = value
+        content.addDecoration(name, f"// {DOC[name]}")
+    writer = ParsedParameterFile("parameters", noHeader=True, dontRead=True, createZipped=False)
+    writer.content = content
+    return str(writer)
+
+
+def case_record(scene: Scene, params: dict[str, Any], *, level: str | None, cells: int) -> str:
+    """`case.json`: what the case was generated from, stable across regenerations."""
+    record = {
+        "template": TEMPLATE.name,
+        "scene": scene.to_dict(),
+        "level": level,
+        "cells_per_half_width": cells,
+        "cells": cell_count(params),
+        "parameters": params,
+    }
+    return json.dumps(record, indent=2, sort_keys=True) + "\n"
+
+
+def read_record(case_dir: Path) -> dict[str, Any]:
+    """The case's `case.json` (raises OptionError if the folder is not a generated case)."""
+    path = Path(case_dir) / CASE_JSON
+    if not path.is_file():
+        raise OptionError(f"{case_dir}: no {CASE_JSON}; generate the case first")
+    return json.loads(path.read_text())
+
+
+def generate(
+    scene: Scene,
+    case_dir: Path,
+    *,
+    level: str | None = None,
+    cells_per_half_width: int | None = None,
+    time_scheme: str = "backward",
+    n_subdomains: int = 2,
+) -> Path:
+    """Write the case of `scene` into `case_dir` (the CLI passes runs/<scene>/case).
+
+    Files whose content would not change are left alone (bytes and modification times), so a
+    regeneration with the same inputs is a no-op for Make. If `case.json` changes (a changed
+    scene, level or option), the outputs of an earlier run in the case (mesh, time folders,
+    samples, logs) are removed: they no longer belong to it. A non-empty folder that is not a
+    generated case is refused rather than overwritten.
+    """
+    case_dir = Path(case_dir)
+    params = case_parameters(
+        scene,
+        level,
+        cells_per_half_width=cells_per_half_width,
+        time_scheme=time_scheme,
+        n_subdomains=n_subdomains,
+    )
+    cells = resolve_cells(scene, level, cells_per_half_width)
+    shown_level = None if cells_per_half_width is not None else (level or scene.mesh.level)
+    record = case_record(scene, params, level=shown_level, cells=cells)
+    record_path = case_dir / CASE_JSON
+    if case_dir.exists():
+        if not case_dir.is_dir():
+            raise OptionError(f"case folder {case_dir} exists and is not a folder")
+        if any(case_dir.iterdir()) and not record_path.is_file():
+            raise OptionError(
+                f"case folder {case_dir} is not empty and holds no {CASE_JSON}: "
+                "refusing to overwrite something that is not a heapfoam case"
+            )
+        if record_path.is_file() and record_path.read_text() != record:
+            clean_outputs(case_dir)
+    case_dir.mkdir(parents=True, exist_ok=True)
+    _copy_tree(TEMPLATE, case_dir)
+    _write_if_changed(case_dir / PARAMETERS, parameters_text(params))
+    _write_if_changed(record_path, record)
+    return case_dir
+
+
+def clean_outputs(case_dir: Path) -> None:
+    """Remove what a run left in a generated case: mesh, time folders, samples, logs."""
+    case_dir = Path(case_dir)
+    for path in case_dir.iterdir():
+        if (
+            path.name in {"postProcessing", "dynamicCode"}
+            or path.name.startswith(("processor", "log."))
+            or _is_time_name(path.name)
+        ):
+            if path.is_dir() and not path.is_symlink():
+                shutil.rmtree(path)
+            else:
+                path.unlink()
+    mesh = case_dir / "constant" / "polyMesh"
+    if mesh.is_dir():
+        shutil.rmtree(mesh)
+    (case_dir / "system" / "chunkControl").unlink(missing_ok=True)
+
+
+def _is_time_name(name: str) -> bool:
+    """A time folder written by a run (the initial `0` belongs to the template)."""
+    try:
+        return float(name) > 0.0
+    except ValueError:
+        return False
+
+
+def _copy_tree(source: Path, target: Path) -> None:
+    """Copy the template, skipping its own prototype parameters and files already equal."""
+    for path in sorted(source.rglob("*")):
+        rel = path.relative_to(source)
+        dest = target / rel
+        if path.is_dir():
+            dest.mkdir(parents=True, exist_ok=True)
+        elif rel.as_posix() != PARAMETERS and not (
+            dest.is_file() and filecmp.cmp(path, dest, shallow=False)
+        ):
+            shutil.copy2(path, dest)
+
+
+def _write_if_changed(path: Path, text: str) -> None:
+    if path.is_file() and path.read_text() == text:
+        return
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)

@@ -1,0 +1,412 @@
+"""Bed pressure of a finished OpenFOAM run: `pressure.nc` (DESIGN sections 5 and 8).
+
+The case samples the kinematic pressure on six lines in the bed at every time step
+(`pipeline.foam.sampling`). Over the last whole period(s) each sampled point is fitted as
+
+    p(t) = p_mean + p_s sin(2 pi f t) + p_c cos(2 pi f t) + residual,
+
+with p = rho_f * (kinematic p) [Pa]. p_s is in phase with the plate displacement A sin(2 pi f t)
+(the largest suction is -p_s, at the plate's lowest point) and is what the heap model uses; eq.
+(2.1) has p_s = P0 e^{pi y/2W} cos(pi x/2W), p_c = 0, P0 = (64/pi) rho_f A W f^2 W/H.
+
+The headline number is the projection of p_s on the mode of (2.1),
+
+    Pi = (2/W) int_0^W p_s(x) cos(pi x / 2W) dx / P0        [-],
+
+which is 1 for (2.1) itself (`projection_ratio`).
+
+Layout of the archive (every variable and coordinate has `units` and `long_name`):
+  coords   time [s], x [m] (bed-surface points), depth [m] (down the column at x = x[0]),
+           y_bed [m] and x_bed [m] (the sampled rows in the porous zone)
+  p_bed(time, x)                       rho * kinematic p on the bed surface [Pa]
+  p_mean, p_s, p_c, residual (x)       the first-harmonic fit on the surface [Pa]
+  p_theory(x)                          (2.1) at y = 0, coefficient of sin(2 pi f t) [Pa]
+  p_s_depth, p_theory_depth,
+  p_extension_depth (depth)            sampled, (2.1) and harmonic-extension decay [Pa]
+  p_s_bed(y_bed, x_bed)                p_s on the surface and the four bed lines [Pa]
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+from numpy.typing import ArrayLike, NDArray
+
+from pipeline import archive, theory
+from pipeline.errors import HeapfoamError, OptionError
+from pipeline.foam.sampling import SampledSet, read_set
+from pipeline.harmonic import Harmonic, first_harmonic
+from pipeline.scene import Scene
+
+Array = NDArray[np.float64]
+
+SURFACE = "bedSurface"
+COLUMN = "bedDepth"
+LINES = ("bedLine1", "bedLine2", "bedLine3", "bedLine4")
+# Where the template puts the bed lines when its `parameters` file cannot tell (template README):
+# y = -D/8, -D/4, -D/2, -3D/4, and the surface line at y = -1e-6.
+LINE_DEPTH_FRACTIONS = (0.125, 0.25, 0.5, 0.75)
+SURFACE_OFFSET = 1e-6  # [m] sampling points sit this far inside the bed
+# Scene values a case's `parameters` must repeat; a mismatch means the case is another scene's.
+CHECKED_PARAMETERS = {
+    "plateHalfWidth": lambda s: s.plate.half_width,
+    "tankHalfWidth": lambda s: s.tank.half_width,
+    "bedDepth": lambda s: s.tank.bed_depth,
+    "gapHeight": lambda s: s.gap.height,
+    "amplitude": lambda s: s.forcing.amplitude,
+    "frequency": lambda s: s.forcing.frequency,
+}
+
+
+def projection_ratio(x: ArrayLike, p_s: ArrayLike, W: float, P0: float) -> float:
+    """Pi = (2/W) int_0^W p_s(x) cos(pi x / 2W) dx / P0 [-]: p_s projected on the mode of (2.1).
+
+    x [m] ascending, p_s [Pa] at x, W the plate half-width [m], P0 the amplitude of (2.1) [Pa];
+    any consistent length and pressure units do. Trapezoidal rule on the samples in [0, W], with
+    p_s interpolated linearly at x = W and held constant from the first sample back to x = 0
+    (sampled profiles start 1e-6 m off the symmetry plane, where dp_s/dx = 0). The trapezoidal
+    rule is the exact integral of the linear interpolant, which is what cell-point sampling
+    delivers, and for (2.1) itself it is exact to round-off when 0 and W are nodes (every odd
+    derivative of cos^2(pi x/2W) vanishes at both ends).
+    """
+    x = np.asarray(x, float)
+    p = np.asarray(p_s, float)
+    if x.ndim != 1 or x.shape != p.shape:
+        raise OptionError(f"x and p_s must be 1-D of one length; got {x.shape} and {p.shape}")
+    if not (W > 0 and math.isfinite(W) and P0 != 0 and math.isfinite(P0)):
+        raise OptionError(f"W = {W!r}, P0 = {P0!r}: need a finite W > 0 and a finite P0 != 0")
+    if np.any(np.diff(x) <= 0):
+        raise OptionError("x must be strictly ascending")
+    if x[0] > 0.01 * W or x[-1] < W * (1.0 - 1e-9):
+        raise OptionError(
+            f"samples cover [{x[0]:.6g}, {x[-1]:.6g}]; the projection needs [0, W = {W:.6g}]"
+        )
+    inside = (x > 0.0) & (x < W)
+    xs = np.concatenate([[0.0], x[inside], [W]])
+    ps = np.concatenate([[p[0]], p[inside], [np.interp(W, x, p)]])
+    return float(2.0 / W * np.trapezoid(ps * np.cos(0.5 * np.pi * xs / W), xs) / P0)
+
+
+@dataclass(frozen=True)
+class FitWindow:
+    """The fitted samples: the last `periods` whole periods, (t1 - periods T, t1]."""
+
+    start: float  # t0 [s], excluded
+    end: float  # t1 [s], included
+    periods: int
+    keep: NDArray[np.bool_]  # which sampled times fall in the window
+
+
+def fit_window(time: Array, frequency: float, *, periods: int = 1, back: int = 0) -> FitWindow:
+    """The window of the last `periods` whole periods, shifted `back` periods earlier.
+
+    Membership allows half a sampling interval: OpenFOAM names its time folders with 8
+    significant digits, so the sample that opens a window (t = t0, the same phase as t1) can
+    land either side of t0 by ~1e-9 s, and it must not be fitted twice.
+    """
+    if periods < 1:
+        raise OptionError(f"periods = {periods}: need 1 or more")
+    t = np.asarray(time, float)
+    if t.size < 4:
+        raise HeapfoamError(f"{t.size} sampled times; the harmonic fit needs a whole period")
+    period = 1.0 / frequency
+    step = float(np.median(np.diff(t)))
+    t1 = float(t[-1]) - back * period
+    t0 = t1 - periods * period
+    # A whole period is held if its first sample is one interval after t0 (at most).
+    if t[0] > t0 + 1.5 * step:
+        raise HeapfoamError(
+            f"the samples span {(t[-1] - t[0] + step) / period:.3g} periods of {period:.6g} s; "
+            f"fitting {periods} period(s), {back} back from the end, needs "
+            f"{periods + back}: run the case longer"
+        )
+    keep = (t > t0 + 0.5 * step) & (t <= t1 + 0.5 * step)
+    return FitWindow(t0, t1, periods, keep)
+
+
+def fit(time: Array, p: Array, frequency: float, window: FitWindow) -> Harmonic:
+    """First harmonic (pipeline.harmonic) of p[time, ...] over `window`.
+
+    first_harmonic fits (t_last - periods T, t_last] of what it is given and drops a sample at
+    the open end; it is handed a placeholder pinned exactly there, so the membership decided
+    by `fit_window` is the one used whatever the rounding of the time names.
+    """
+    inside = np.asarray(time, float)[window.keep]
+    t = np.concatenate([[inside[-1] - window.periods / frequency], inside])
+    values = np.asarray(p, float)[window.keep]
+    values = np.concatenate([values[:1], values])
+    return first_harmonic(t, values, frequency, periods=window.periods)
+
+
+def read_parameters(case_dir: Path) -> dict[str, float]:
+    """The numeric entries `name value;` of the case's `parameters` file ({} without one)."""
+    path = Path(case_dir) / "parameters"
+    if not path.is_file():
+        return {}
+    found: dict[str, float] = {}
+    pattern = re.compile(r"^\s*([A-Za-z][A-Za-z0-9_]*)\s+([-+0-9.eE]+)\s*;")
+    for line in path.read_text().splitlines():
+        m = pattern.match(line)
+        if m:
+            try:
+                found[m.group(1)] = float(m.group(2))
+            except ValueError:
+                continue
+    return found
+
+
+def check_case_matches(scene: Scene, parameters: dict[str, float], case_dir: Path) -> None:
+    """Refuse a case whose `parameters` describe another scene (relative mismatch > 1e-6)."""
+    for key, value_of in CHECKED_PARAMETERS.items():
+        if key not in parameters:
+            continue
+        want, got = value_of(scene), parameters[key]
+        if not math.isclose(want, got, rel_tol=1e-6):
+            raise HeapfoamError(
+                f"{case_dir}: parameters has {key} = {got:.6g}, but scene {scene.name!r} "
+                f"needs {want:.6g}: the case was made for another scene"
+            )
+
+
+def mesh_cells(case_dir: Path) -> int:
+    """nCells from the header note of constant/polyMesh/owner, or -1 when it is not there."""
+    owner = Path(case_dir) / "constant" / "polyMesh" / "owner"
+    if owner.is_file():
+        with owner.open() as fh:
+            head = fh.read(4096)
+        m = re.search(r"nCells:\s*(\d+)", head)
+        if m:
+            return int(m.group(1))
+    return -1
+
+
+def solver_wall_time(case_dir: Path) -> float:
+    """The last `ClockTime = N s` of log.pimpleFoam [s] (whole seconds), NaN without one."""
+    log = Path(case_dir) / "log.pimpleFoam"
+    if not log.is_file():
+        return math.nan
+    with log.open("rb") as fh:
+        fh.seek(0, 2)
+        fh.seek(max(0, fh.tell() - 65536))
+        tail = fh.read().decode(errors="replace")
+    found = re.findall(r"ClockTime\s*=\s*([0-9.eE+-]+)\s*s", tail)
+    return float(found[-1]) if found else math.nan
+
+
+def _common_times(sets: list[SampledSet]) -> Array:
+    """Times every set holds (an interrupted step can lack some sets)."""
+    common = sets[0].time
+    for s in sets[1:]:
+        common = np.intersect1d(common, s.time)
+    return common
+
+
+def _on(s: SampledSet, times: Array) -> Array:
+    return s.p[np.isin(s.time, times)]
+
+
+def _line_heights(scene: Scene, parameters: dict[str, float]) -> list[float]:
+    """y of the surface line and bedLine1..4 [m], from `parameters` where it has them."""
+    D = scene.tank.bed_depth
+    ys = [parameters.get("sampleYSurface", -SURFACE_OFFSET)]
+    for i, frac in enumerate(LINE_DEPTH_FRACTIONS, start=1):
+        ys.append(parameters.get(f"bedLineY{i}", -frac * D))
+    return ys
+
+
+def extract(
+    scene: Scene,
+    case_dir: Path,
+    *,
+    cfd_wall_s: float | None = None,
+    cells: int | None = None,
+    periods: int = 1,
+) -> xr.Dataset:
+    """Build pressure.nc (DESIGN sections 5 and 8) from the bed sampling of a finished case.
+
+    The first harmonic is fitted over the last `periods` whole periods. Periodicity is
+    measured, not assumed: the same fit one period earlier gives `periodic_change` =
+    max|p_s - p_s(previous period)| / max|p_s| on the surface, compared with the scene's
+    mesh.periodic_tolerance (attribute `periodic` = "yes", "no", or "unknown" when the run
+    holds too few periods). `cells` and `cfd_wall_s` default to what the case records
+    (constant/polyMesh/owner, log.pimpleFoam); -1 and NaN when it records nothing.
+    """
+    case_dir = Path(case_dir)
+    parameters = read_parameters(case_dir)
+    check_case_matches(scene, parameters, case_dir)
+    W, L, D = scene.plate.half_width, scene.tank.half_width, scene.tank.bed_depth
+    f, rho = scene.forcing.frequency, scene.fluid.density
+    P0 = theory.pressure_amplitude(scene)
+
+    surface = read_set(case_dir, SURFACE)
+    column = read_set(case_dir, COLUMN)
+    lines = [read_set(case_dir, name) for name in LINES]
+    for line in lines:
+        if not np.allclose(line.coord, lines[0].coord, rtol=0, atol=1e-9):
+            raise HeapfoamError(f"{case_dir}: the bed lines are not sampled at the same x")
+    times = _common_times([surface, column, *lines])
+    window = fit_window(times, f, periods=periods)
+
+    def harmonic(s: SampledSet) -> Harmonic:
+        return fit(times, rho * _on(s, times), f, window)
+
+    top = harmonic(surface)
+    deep = harmonic(column)
+    rows = [harmonic(line) for line in lines]
+    try:
+        before = fit(times, rho * _on(surface, times), f, fit_window(times, f, back=periods))
+        change = float(np.max(np.abs(top.p_s - before.p_s)) / np.max(np.abs(top.p_s)))
+    except HeapfoamError:
+        change = math.nan
+    tolerance = scene.mesh.periodic_tolerance
+    periodic = "unknown" if math.isnan(change) else ("yes" if change <= tolerance else "no")
+
+    x = surface.coord
+    quarter = 0.25 / f  # sin(2 pi f t) = 1, cos = 0: (2.1) gives its in-phase amplitude
+    depth = -column.coord
+    x_column = float(parameters.get("sampleXStart", x[0]))
+    ys = _line_heights(scene, parameters)
+    # Surface and lines share x in the template; the surface row is moved onto the line points
+    # (a no-op there) so that p_s_bed is one rectangular grid.
+    bed_rows = [np.interp(lines[0].coord, x, top.p_s)] + [r.p_s for r in rows]
+    order = np.argsort(ys)
+    y_bed = np.asarray(ys)[order]
+    p_s_bed = np.asarray(bed_rows)[order]
+
+    proj_s = projection_ratio(x, top.p_s, W, P0)
+    proj_c = projection_ratio(x, top.p_c, W, P0)
+    amplitude = np.hypot(top.p_s, top.p_c)
+    rel_residual = float(np.sqrt(np.sum(top.residual**2) / np.sum(0.5 * amplitude**2)))
+
+    pa = "Pa"
+    ds = xr.Dataset(
+        {
+            "p_bed": (
+                ("time", "x"),
+                rho * _on(surface, times),
+                _attrs(pa, "dynamic pressure at the bed surface (rho_f times OpenFOAM's p)"),
+            ),
+            "p_mean": ("x", top.mean, _attrs(pa, "mean bed-surface pressure over the fit")),
+            "p_s": (
+                "x",
+                top.p_s,
+                _attrs(pa, "bed-surface pressure in phase with the plate, coefficient of sin"),
+            ),
+            "p_c": (
+                "x",
+                top.p_c,
+                _attrs(pa, "bed-surface pressure in quadrature with the plate, coefficient of cos"),
+            ),
+            "residual": (
+                "x",
+                top.residual,
+                _attrs(pa, "rms over the fit window of what the first harmonic leaves"),
+            ),
+            "p_theory": (
+                "x",
+                theory.pressure(scene, x, 0.0, quarter),
+                _attrs(pa, "eq. (2.1) at y = 0, coefficient of sin: P0 cos(pi x/2W)"),
+            ),
+            "p_s_depth": (
+                "depth",
+                deep.p_s,
+                _attrs(pa, "in-phase pressure down the bed column at x = x_column"),
+            ),
+            "p_theory_depth": (
+                "depth",
+                theory.pressure(scene, x_column, -depth, quarter),
+                _attrs(pa, "eq. (2.1) at x = x_column: P0 exp(-pi depth/2W) cos(pi x/2W)"),
+            ),
+            "p_s_bed": (
+                ("y_bed", "x_bed"),
+                p_s_bed,
+                _attrs(pa, "in-phase pressure sampled in the porous bed (surface and bed lines)"),
+            ),
+        },
+        coords={
+            "time": ("time", times, _attrs("s", "time since the plate started")),
+            "x": ("x", x, _attrs("m", "distance from the plate centre along the bed surface")),
+            "depth": ("depth", depth, _attrs("m", "depth below the bed surface, -y")),
+            "y_bed": ("y_bed", y_bed, _attrs("m", "height of a sampled bed row (y = 0: surface)")),
+            "x_bed": ("x_bed", lines[0].coord, _attrs("m", "distance from the plate centre")),
+        },
+    )
+    ds["p_extension_depth"] = (
+        "depth",
+        _extension_column(ds, scene, x_column),
+        _attrs(pa, "harmonic extension of p_s into a bed of depth D, at x = x_column"),
+    )
+    wall = float(solver_wall_time(case_dir) if cfd_wall_s is None else cfd_wall_s)
+    # The archive's wall time is the CFD's: extracting takes a fraction of a second.
+    ds.attrs = archive.provenance(
+        scene, wall_time_s=wall, title=f"bed pressure of {scene.name} (OpenFOAM)"
+    )
+    ds.attrs.update(
+        tier="foam",
+        case=str(case_dir),
+        p0_pa=float(P0),
+        projection_ratio=proj_s,
+        projection_ratio_c=proj_c,
+        phase_lag_rad=float(math.atan2(-proj_c, proj_s)),
+        phase_lag_centre_rad=float(math.atan2(-top.p_c[0], top.p_s[0])),
+        phase_lag_convention=(
+            "p = R sin(2 pi f t - lag); phase_lag_rad from the projections of p_s and p_c on "
+            "cos(pi x/2W) over [0, W], phase_lag_centre_rad at x = x[0]; > 0: pressure lags"
+        ),
+        harmonic_residual=rel_residual,
+        fit_t0_s=window.start,
+        fit_t1_s=window.end,
+        fit_periods=int(periods),
+        sampled_periods=float((times[-1] - times[0] + np.median(np.diff(times))) * f),
+        periodic_change=change,
+        periodic_tolerance=float(tolerance),
+        periodic=periodic,
+        x_column_m=x_column,
+        tank_half_width_m=float(L),
+        bed_depth_m=float(D),
+        plate_half_width_m=float(W),
+        cells=int(mesh_cells(case_dir) if cells is None else cells),
+        cfd_wall_s=wall,
+    )
+    return ds
+
+
+def _attrs(units: str, long_name: str) -> dict[str, str]:
+    return {"units": units, "long_name": long_name}
+
+
+def _extension_column(ds: xr.Dataset, scene: Scene, x_column: float) -> Array:
+    """p_s continued into the bed as a harmonic (Darcy) field, down the sampled column [Pa].
+
+    The cosine series of `foamfield.harmonic_extension` leaves out the mean (it drives no flow);
+    it is added back here so the column compares with p_s_depth directly. For a least-squares
+    fit the residual is orthogonal to the constant, so the mean coefficient is the mean misfit.
+    """
+    from pipeline.heap.foamfield import harmonic_extension  # heap imports nothing of this module
+
+    W = scene.plate.half_width
+    P0 = theory.pressure_amplitude(scene)
+    field = harmonic_extension(ds, scene)
+    xs = ds["x"].values / W
+    mean = float(np.mean(ds["p_s"].values / P0 - field(xs, np.zeros_like(xs))))
+    depth = ds["depth"].values / W
+    return P0 * (field(np.full_like(depth, x_column / W), -depth) + mean)
+
+
+def extract_to(
+    scene: Scene,
+    case_dir: Path,
+    out_path: Path,
+    *,
+    cfd_wall_s: float | None = None,
+    cells: int | None = None,
+    periods: int = 1,
+) -> Path:
+    """extract() and write the archive atomically (archive.write: temporary name, rename)."""
+    ds = extract(scene, case_dir, cfd_wall_s=cfd_wall_s, cells=cells, periods=periods)
+    return archive.write(ds, Path(out_path))
