@@ -31,22 +31,30 @@ class Harmonic:
 
     @property
     def phase_lag(self) -> Array:
-        """Lag of the pressure behind -(plate acceleration) direction, atan2(p_c, p_s) [rad]."""
-        return np.arctan2(self.p_c, self.p_s)
+        """p = R sin(2 pi f t - lag): lag = atan2(-p_c, p_s) [rad], > 0 when the pressure lags."""
+        return np.arctan2(-self.p_c, self.p_s)
 
 
 def first_harmonic(t: Array, p: Array, frequency: float, *, periods: int = 1) -> Harmonic:
-    """Least-squares fit over the last `periods` whole periods of samples p[time, ...]."""
+    """Least-squares fit over the last `periods` whole periods of samples p[time, ...].
+
+    The window (t1 - periods T, t1] holds its end sample, not its start (the same phase);
+    membership allows half a sampling interval, because OpenFOAM's time names carry 8
+    significant digits and the opening sample can land a hair either side of t1 - periods T.
+    """
     t = np.asarray(t, float)
     p = np.asarray(p, float)
+    if t.size < 4:
+        raise OptionError(f"only {t.size} samples; need 4 or more")
     period = 1.0 / frequency
+    half_step = 0.5 * float(np.median(np.diff(t)))
     t1 = t[-1]
     t0 = t1 - periods * period
-    if t0 < t[0] - 1e-9 * period:
+    if t0 < t[0] - 3 * half_step:
         raise OptionError(
             f"periods = {periods}: the samples span {(t1 - t[0]) / period:.3g} periods only"
         )
-    keep = t > t0 + 1e-9 * period  # one period holds its end point, not its start
+    keep = t > t0 + half_step
     if keep.sum() < 4:
         raise OptionError(f"only {keep.sum()} samples in the fitted window; need 4 or more")
     w = 2.0 * math.pi * frequency * t[keep]

@@ -41,6 +41,7 @@ from pipeline import archive, theory
 from pipeline.errors import HeapfoamError, OptionError
 from pipeline.foam.sampling import SampledSet, read_set
 from pipeline.harmonic import Harmonic, first_harmonic
+from pipeline.heap.foamfield import harmonic_extension
 from pipeline.scene import Scene
 
 Array = NDArray[np.float64]
@@ -130,17 +131,14 @@ def fit_window(time: Array, frequency: float, *, periods: int = 1, back: int = 0
 
 
 def fit(time: Array, p: Array, frequency: float, window: FitWindow) -> Harmonic:
-    """First harmonic (pipeline.harmonic) of p[time, ...] over `window`.
-
-    first_harmonic fits (t_last - periods T, t_last] of what it is given and drops a sample at
-    the open end; it is handed a placeholder pinned exactly there, so the membership decided
-    by `fit_window` is the one used whatever the rounding of the time names.
-    """
-    inside = np.asarray(time, float)[window.keep]
-    t = np.concatenate([[inside[-1] - window.periods / frequency], inside])
-    values = np.asarray(p, float)[window.keep]
-    values = np.concatenate([values[:1], values])
-    return first_harmonic(t, values, frequency, periods=window.periods)
+    """First harmonic (pipeline.harmonic) of p[time, ...] over `window`."""
+    keep = window.keep
+    return first_harmonic(
+        np.asarray(time, float)[keep],
+        np.asarray(p, float)[keep],
+        frequency,
+        periods=window.periods,
+    )
 
 
 def read_parameters(case_dir: Path) -> dict[str, float]:
@@ -259,7 +257,8 @@ def extract(
     deep = harmonic(column)
     rows = [harmonic(line) for line in lines]
     try:
-        before = fit(times, rho * _on(surface, times), f, fit_window(times, f, back=periods))
+        earlier = fit_window(times, f, periods=periods, back=periods)
+        before = fit(times, rho * _on(surface, times), f, earlier)
         change = float(np.max(np.abs(top.p_s - before.p_s)) / np.max(np.abs(top.p_s)))
     except HeapfoamError:
         change = math.nan
@@ -331,8 +330,16 @@ def extract(
         coords={
             "time": ("time", times, _attrs("s", "time since the plate started")),
             "x": ("x", x, _attrs("m", "distance from the plate centre along the bed surface")),
-            "depth": ("depth", depth, _attrs("m", "depth below the bed surface, -y")),
-            "y_bed": ("y_bed", y_bed, _attrs("m", "height of a sampled bed row (y = 0: surface)")),
+            "depth": (
+                "depth",
+                depth,
+                {**_attrs("m", "depth below the bed surface, -y"), "positive": "down"},
+            ),
+            "y_bed": (
+                "y_bed",
+                y_bed,
+                {**_attrs("m", "height of a sampled bed row (y = 0: surface)"), "positive": "up"},
+            ),
             "x_bed": ("x_bed", lines[0].coord, _attrs("m", "distance from the plate centre")),
         },
     )
@@ -387,8 +394,6 @@ def _extension_column(ds: xr.Dataset, scene: Scene, x_column: float) -> Array:
     it is added back here so the column compares with p_s_depth directly. For a least-squares
     fit the residual is orthogonal to the constant, so the mean coefficient is the mean misfit.
     """
-    from pipeline.heap.foamfield import harmonic_extension  # heap imports nothing of this module
-
     W = scene.plate.half_width
     P0 = theory.pressure_amplitude(scene)
     field = harmonic_extension(ds, scene)

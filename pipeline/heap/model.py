@@ -83,8 +83,9 @@ class Exner:
     With U~ = (2/pi) K dg/dx: F = (2/pi) [G_x(x, h) - G_x(x, -d)], G = int g dy, and S = 0, so
     the bed volume over the domain is conserved exactly (no flux at both ends). The flow
     through the floor of the mobile layer, V(-d), is left out, as (2.6) leaves it out.
-    Characteristic form: a = (2/pi) g_x(x, h), b = -dF/dx|_h = (2/pi) [g_y(x, h) - g_y(x, -d)]
-    (Laplace: G_xx = -g_y).
+    Characteristic form: a = (2/pi) g_x(x, h), b = -dF/dx|_h, which for a harmonic field is
+    (2/pi) [g_y(x, h) - g_y(x, -d)] (G_xx = -g_y); computed as -dF/dx so that it holds for
+    sampled fields that are harmonic only approximately.
 
     For g = e^{pi y/2} cos(pi x/2):
       h_t - e^{pi h/2} sin(pi x/2) h_x = (e^{pi h/2} - e^{-pi d/2}) cos(pi x/2).
@@ -99,7 +100,8 @@ class Exner:
     def rates(self, x: Array, h: Array) -> tuple[Array, Array]:
         f = self.field
         floor = np.full_like(h, -self.mobile_depth)
-        return TWO_OVER_PI * f(x, h, dx=1), TWO_OVER_PI * (f(x, h, dy=1) - f(x, floor, dy=1))
+        flux_x = TWO_OVER_PI * (f(x, h, dx=2, dy=-1) - f(x, floor, dx=2, dy=-1))
+        return TWO_OVER_PI * f(x, h, dx=1), -flux_x
 
     def flux(self, x: Array, h: Array) -> Array:
         f = self.field
