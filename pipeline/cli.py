@@ -9,12 +9,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from pipeline import __version__, archive, plate, plots, theory
-from pipeline.errors import HeapfoamError, OptionError
+from pipeline import __version__, archive, plate, stages, theory
+from pipeline.errors import HeapfoamError
 from pipeline.heap.model import MODELS
-from pipeline.heap.run import TIERS, run_heap
+from pipeline.heap.run import BED_FIELDS, TIERS
 from pipeline.heap.schemes import SCHEMES
-from pipeline.scene import Scene, builtin_names, load_scene
+from pipeline.scene import MESH_LEVELS, Scene, builtin_names, load_scene
 
 RUNS = Path("runs")
 
@@ -102,19 +102,40 @@ def cmd_heap(args: argparse.Namespace) -> None:
     }
     if changes:
         scene = scene.replace("heap", **changes)
-    out = Path(args.out) if args.out else RUNS / scene.name / f"heap-{args.pressure}.nc"
-    if out.suffix != ".nc":
-        raise OptionError(f"--out {out}: the archive must end in .nc")
-    ds = run_heap(scene, pressure=args.pressure, runs=RUNS, progress=True)
-    archive.write(ds, out)
-    png = out.with_suffix(".png")
-    plots.save(plots.heap_profiles(ds), png)
+    ds = stages.heap(scene, RUNS, pressure=args.pressure, field=args.field, out=args.out)
     print(
-        f"{out}: {ds.attrs['model']} on {args.pressure} pressure, {ds.attrs['scheme']}, "
-        f"stopped at {ds.attrs['stop']} t~ = {ds.attrs['t_stop']:.5f} "
+        f"{ds.attrs['model']} on {args.pressure} pressure ({ds.attrs['bed_field']}), "
+        f"{ds.attrs['scheme']}: stopped at {ds.attrs['stop']} t~ = {ds.attrs['t_stop']:.5f} "
         f"({ds['time_s'].values[-1]:.1f} s, {ds['cycles'].values[-1]:.0f} cycles), "
-        f"centre h/W = {ds['h'].values[-1, 0]:.5f}; plot {png}"
+        f"centre h/W = {ds['h'].values[-1, 0]:.5f}"
     )
+
+
+def cmd_generate(args: argparse.Namespace) -> None:
+    print(stages.generate(load_scene(args.scene), RUNS, level=args.level))
+
+
+def cmd_solve(args: argparse.Namespace) -> None:
+    entry = stages.solve(load_scene(args.scene), RUNS, np=args.np)
+    state = "periodic" if entry["converged"] else "NOT periodic"
+    print(
+        f"{entry['periods']} periods, {state} (change {entry['change']:.2e}), "
+        f"{entry['cells']} cells"
+    )
+
+
+def cmd_extract(args: argparse.Namespace) -> None:
+    path = stages.extract(load_scene(args.scene), RUNS, tier=args.tier)
+    ds = archive.read(path)
+    print(f"{path}: projection on (2.1)'s mode / P0 = {ds.attrs['projection_ratio']:.4f}")
+
+
+def cmd_compare(args: argparse.Namespace) -> None:
+    print(stages.compare(load_scene(args.scene), RUNS).read_text())
+
+
+def cmd_run(args: argparse.Namespace) -> None:
+    print(stages.run(load_scene(args.scene), RUNS, np=args.np).read_text())
 
 
 def cmd_bench(args: argparse.Namespace) -> None:
@@ -133,9 +154,31 @@ def parser() -> argparse.ArgumentParser:
     show.add_argument("scene", help="built-in scene name or path to a scene TOML file")
     show.add_argument("--json", action="store_true", help="machine-readable output")
     show.set_defaults(func=cmd_show)
+    generate = sub.add_parser("generate", help="write the OpenFOAM case runs/<scene>/case/")
+    generate.add_argument("scene")
+    generate.add_argument("--level", choices=list(MESH_LEVELS), help="mesh level (default: scene)")
+    generate.set_defaults(func=cmd_generate)
+    for name, func, text in (
+        ("solve", cmd_solve, "run OpenFOAM until the flow is periodic (resumable)"),
+        ("run", cmd_run, "every stage, from the scene to the comparison"),
+    ):
+        cmd = sub.add_parser(name, help=text)
+        cmd.add_argument("scene")
+        cmd.add_argument("--np", type=int, default=2, help="MPI ranks (1: serial; default 2)")
+        cmd.set_defaults(func=func)
+    extract = sub.add_parser("extract", help="bed pressure archive runs/<scene>/pressure*.nc")
+    extract.add_argument("scene")
+    extract.add_argument("--tier", choices=["foam", "potential"], default="foam")
+    extract.set_defaults(func=cmd_extract)
     heap = sub.add_parser("heap", help="grow the heap on a bed pressure and archive it")
     heap.add_argument("scene")
     heap.add_argument("--pressure", choices=list(TIERS), default="theory")
+    heap.add_argument(
+        "--field",
+        choices=list(BED_FIELDS),
+        default="sampled",
+        help="foam: the sampled porous zone or the harmonic extension",
+    )
     heap.add_argument("--model", choices=list(MODELS))
     heap.add_argument("--scheme", choices=list(SCHEMES))
     heap.add_argument("--cells", type=int)
@@ -143,6 +186,9 @@ def parser() -> argparse.ArgumentParser:
     heap.add_argument("--cfl", type=float, help="Courant number (default: the scheme's)")
     heap.add_argument("--out", help="archive path (default runs/<scene>/heap-<pressure>.nc)")
     heap.set_defaults(func=cmd_heap)
+    compare = sub.add_parser("compare", help="compare.png and summary.md from the archives")
+    compare.add_argument("scene")
+    compare.set_defaults(func=cmd_compare)
     bench = sub.add_parser("bench", help="speed against error; writes runs/bench/")
     bench.add_argument("--quick", action="store_true", help="CI-sized studies")
     bench.set_defaults(func=cmd_bench)

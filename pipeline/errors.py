@@ -15,3 +15,7 @@ class OptionError(HeapfoamError, ValueError):
 
 class StabilityError(HeapfoamError, ArithmeticError):
     """A computation left its stable range (non-finite values, a blown-up solution)."""
+
+
+class SolverError(HeapfoamError, RuntimeError):
+    """An OpenFOAM tool failed; the message names it and carries the tail of its log."""

@@ -57,77 +57,94 @@ def save(fig: Figure, path) -> None:
 TIER_STYLE = {"theory": ("k", "--"), "potential": ("tab:blue", "-."), "foam": ("tab:red", "-")}
 
 
-def bed_pressure(pressures: dict[str, xr.Dataset], *, half_width: float, p0: float) -> Figure:
+def _style(tier: str) -> dict[str, str]:
+    colour, ls = TIER_STYLE.get(tier, ("tab:green", ":"))
+    return {"color": colour, "ls": ls}
+
+
+def _pressure_panel(ax, pressures: dict[str, xr.Dataset], half_width: float, p0: float) -> None:
     """p_s / P0 against x / W for each tier's pressure archive, and (2.1)."""
-    fig, ax = plt.subplots(figsize=(7, 4.2), constrained_layout=True)
     first = next(iter(pressures.values()))
-    x = first["x"].values / half_width
     ax.plot(
-        x, first["p_theory"].values / p0, color="k", ls="--", label="theory (2.1), projection 1"
+        first["x"].values / half_width,
+        first["p_theory"].values / p0,
+        label="theory (2.1), projection 1",
+        **_style("theory"),
     )
     for tier, ds in pressures.items():
-        colour, style = TIER_STYLE.get(tier, ("tab:green", ":"))
-        label = f"{tier}, projection {ds.attrs['projection_ratio']:.4f}"
         ax.plot(
-            ds["x"].values / half_width, ds["p_s"].values / p0, color=colour, ls=style, label=label
+            ds["x"].values / half_width,
+            ds["p_s"].values / p0,
+            label=f"{tier}, projection {ds.attrs['projection_ratio']:.4f}",
+            **_style(tier),
         )
-        if "p_c" in ds and tier == "foam":
-            ax.plot(
-                ds["x"].values / half_width,
-                ds["p_c"].values / p0,
-                color=colour,
-                ls=":",
-                lw=0.9,
-                label="foam, quadrature p_c",
-            )
+    if "foam" in pressures:
+        foam = pressures["foam"]
+        ax.plot(
+            foam["x"].values / half_width,
+            foam["p_c"].values / p0,
+            color="tab:red",
+            ls=":",
+            lw=0.9,
+            label="foam, quadrature p_c",
+        )
     ax.axvline(1.0, color="0.6", lw=0.6)
     ax.axhline(0.0, color="0.6", lw=0.6)
-    ax.set(xlabel="x / W", ylabel="p_s / P0", title="in-phase bed-surface pressure")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    return fig
+    ax.set(xlabel="x / W", ylabel="p_s / P0", title="(a) in-phase bed-surface pressure")
 
 
-def bed_decay(ds: xr.Dataset, *, half_width: float) -> Figure:
-    """The decay of p_s into the bed below the plate centre: sampled, (2.1), harmonic extension."""
-    fig, ax = plt.subplots(figsize=(5.5, 4.2), constrained_layout=True)
-    depth = ds["depth"].values / half_width
-    surface = ds["p_s_depth"].values[0]
-    ax.plot(ds["p_s_depth"].values / surface, -depth, "tab:red", label="foam, sampled")
-    if "p_extension_depth" in ds:
-        ax.plot(
-            ds["p_extension_depth"].values / surface,
-            -depth,
-            "tab:orange",
-            ls="-.",
-            label="harmonic extension of the surface",
-        )
-    theory = ds["p_theory_depth"].values
-    ax.plot(theory / theory[0], -depth, "k--", label="(2.1): exp(pi y / 2W)")
-    ax.set(xlabel="p_s(y) / p_s(0) at x = 0", ylabel="y / W", title="decay into the bed")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    return fig
+def _decay_panel(ax, pressures: dict[str, xr.Dataset], half_width: float) -> None:
+    """The decay of p_s into the bed below the plate centre."""
+    for tier, ds in pressures.items():
+        depth = ds["depth"].values / half_width
+        p = ds["p_s_depth"].values
+        label = "foam, sampled" if tier == "foam" else f"{tier}, harmonic extension"
+        ax.plot(p / p[0], -depth, label=label, **_style(tier))
+        if "p_extension_depth" in ds:
+            e = ds["p_extension_depth"].values
+            ax.plot(
+                e / p[0],
+                -depth,
+                color="tab:orange",
+                ls="-.",
+                label=f"{tier}, harmonic extension of its surface",
+            )
+        theory = ds["p_theory_depth"].values
+    ax.plot(theory / theory[0], -depth, label="(2.1): exp(pi y / 2W)", **_style("theory"))
+    ax.set(xlabel="p_s(y) / p_s(0) at x = 0", ylabel="y / W", title="(b) decay into the bed")
 
 
-def heap_comparison(heaps: dict[str, xr.Dataset]) -> Figure:
+def _heap_panel(ax, heaps: dict[str, xr.Dataset]) -> None:
     """Heap profiles driven by each pressure tier at the same t~ (the earliest stop time)."""
-    fig, ax = plt.subplots(figsize=(7, 4.2), constrained_layout=True)
     t_common = min(float(ds["t"].values[-1]) for ds in heaps.values())
     for tier, ds in heaps.items():
-        colour, style = TIER_STYLE.get(tier, ("tab:green", ":"))
-        row = ds["h"].sel(t=t_common, method="nearest")
+        i = int(np.argmin(np.abs(ds["t"].values - t_common)))
         ax.plot(
             ds["x"].values,
-            row.values,
-            color=colour,
-            ls=style,
-            label=f"{tier} pressure (t~ = {float(row['t']):.4f})",
+            ds["h"].values[i],
+            label=f"{tier} pressure, t~ = {float(ds['t'][i]):.4f}",
+            **_style(tier),
         )
     ax.axhline(0.0, color="0.6", lw=0.6)
-    ax.set(xlabel="x / W", ylabel="h / W", title="heap profiles at the same t~")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.set(xlabel="x / W", ylabel="h / W", title="(c) heap profiles at the same t~")
+
+
+def comparison(pressures: dict[str, xr.Dataset], heaps: dict[str, xr.Dataset], *, scene) -> Figure:
+    """compare.png: bed pressure, its decay, heap profiles, centre height, tier by tier."""
+    fig, axes = plt.subplots(2, 2, figsize=(12, 8.5), constrained_layout=True)
+    W = scene.plate.half_width
+    p0 = next(iter(pressures.values())).attrs["p0_pa"]
+    _pressure_panel(axes[0, 0], pressures, W, p0)
+    _decay_panel(axes[0, 1], pressures, W)
+    _heap_panel(axes[1, 0], heaps)
+    ax = axes[1, 1]
+    for tier, ds in heaps.items():
+        ax.plot(ds["t"].values, ds["h"].values[:, 0], label=tier, **_style(tier))
+    ax.set(xlabel="t~ = t / tau", ylabel="h(0) / W", title="(d) centre height")
+    for ax in axes.flat:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(f"{scene.name}: bed pressure and heaps by tier", fontsize=10)
     return fig
 
 
@@ -135,10 +152,9 @@ def centre_height(heaps: dict[str, xr.Dataset]) -> Figure:
     """Centre height against t~, physical time and plate cycles."""
     fig, axes = plt.subplots(1, 3, figsize=(13, 4), constrained_layout=True)
     for tier, ds in heaps.items():
-        colour, style = TIER_STYLE.get(tier, ("tab:green", ":"))
         h0 = ds["h"].values[:, 0]
         for ax, key in zip(axes, ("t", "time_s", "cycles"), strict=True):
-            ax.plot(ds[key].values, h0, color=colour, ls=style, label=tier)
+            ax.plot(ds[key].values, h0, label=tier, **_style(tier))
     for ax, label in zip(axes, ("t~ = t / tau", "time [s]", "plate cycles"), strict=True):
         ax.set(xlabel=label, ylabel="h(0) / W")
         ax.grid(alpha=0.3)

@@ -17,13 +17,16 @@ from __future__ import annotations
 
 import itertools
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+import xarray as xr
 from numpy.typing import NDArray
 from scipy.sparse.linalg import spsolve
 
+from pipeline import archive, theory
 from pipeline.errors import OptionError
 from pipeline.scene import Scene
 
@@ -125,3 +128,72 @@ def solve(
     f = scene.forcing
     p_s = scene.fluid.density * f.amplitude * (2.0 * math.pi * f.frequency) ** 2 * phi_bed
     return PotentialSolution(xc, phi_bed, p_s, n, setting, h)
+
+
+def potential_dataset(scene: Scene, *, cells_per_half_width: int = 64) -> xr.Dataset:
+    """pressure-potential.nc: the layout of pressure.nc without a time axis (tier "potential")."""
+    from pipeline.pressure import extension_column, projection_ratio
+
+    start = time.perf_counter()
+    sol = solve(scene, cells_per_half_width=cells_per_half_width)
+    wall = time.perf_counter() - start
+    W, D = scene.plate.half_width, scene.tank.bed_depth
+    P0 = theory.pressure_amplitude(scene)
+    quarter = 0.25 / scene.forcing.frequency  # sin(2 pi f t) = 1: (2.1)'s in-phase amplitude
+    depth = np.linspace(0.0, D, 101)
+    zeros = np.zeros_like(sol.x)
+
+    def attrs(long_name: str, units: str = "Pa") -> dict[str, str]:
+        return {"units": units, "long_name": long_name}
+
+    ds = xr.Dataset(
+        {
+            "p_s": (
+                "x",
+                sol.p_s,
+                attrs("bed-surface pressure in phase with the plate (potential)"),
+            ),
+            "p_c": ("x", zeros, attrs("quadrature pressure: none in linear inviscid flow")),
+            "p_theory": (
+                "x",
+                theory.pressure(scene, sol.x, 0.0, quarter),
+                attrs("eq. (2.1) at y = 0, coefficient of sin: P0 cos(pi x/2W)"),
+            ),
+            "p_theory_depth": (
+                "depth",
+                theory.pressure(scene, 0.0, -depth, quarter),
+                attrs("eq. (2.1) at x = 0: P0 exp(-pi depth/2W)"),
+            ),
+        },
+        coords={
+            "x": ("x", sol.x, attrs("distance from the plate centre along the bed surface", "m")),
+            "depth": (
+                "depth",
+                depth,
+                {**attrs("depth below the bed surface, -y", "m"), "positive": "down"},
+            ),
+        },
+    )
+    ds.attrs = archive.provenance(
+        scene, wall_time_s=wall, title=f"bed pressure of {scene.name} (potential flow)"
+    )
+    ds.attrs.update(
+        tier="potential",
+        setting=sol.setting,
+        p0_pa=float(P0),
+        projection_ratio=projection_ratio(sol.x, sol.p_s, W, P0),
+        phase_lag_rad=0.0,
+        harmonic_residual=0.0,
+        cells=int(sol.cells),
+        cells_per_half_width=int(cells_per_half_width),
+        tank_half_width_m=float(scene.tank.half_width),
+        bed_depth_m=float(D),
+        plate_half_width_m=float(W),
+    )
+    # The potential tier stops at the bed surface; into the bed it is the harmonic extension.
+    ds["p_s_depth"] = (
+        "depth",
+        extension_column(ds, scene, 0.0),
+        attrs("harmonic extension of p_s into a bed of depth D, at x = 0"),
+    )
+    return ds

@@ -345,7 +345,7 @@ def extract(
     )
     ds["p_extension_depth"] = (
         "depth",
-        _extension_column(ds, scene, x_column),
+        extension_column(ds, scene, x_column),
         _attrs(pa, "harmonic extension of p_s into a bed of depth D, at x = x_column"),
     )
     wall = float(solver_wall_time(case_dir) if cfd_wall_s is None else cfd_wall_s)
@@ -387,7 +387,7 @@ def _attrs(units: str, long_name: str) -> dict[str, str]:
     return {"units": units, "long_name": long_name}
 
 
-def _extension_column(ds: xr.Dataset, scene: Scene, x_column: float) -> Array:
+def extension_column(ds: xr.Dataset, scene: Scene, x_column: float) -> Array:
     """p_s continued into the bed as a harmonic (Darcy) field, down the sampled column [Pa].
 
     The cosine series of `foamfield.harmonic_extension` leaves out the mean (it drives no flow);

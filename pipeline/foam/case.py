@@ -45,6 +45,7 @@ GAP_EXPANSION = 4.0  # mid-gap cell / wall cell
 BED_EXPANSION = 10.0  # deepest bed cell / bed-surface cell
 ABOVE_EXPANSION = 6.0  # cell at the lid / cell on the plate top
 OUTER_EXPANSION = 10.0  # cell at the side wall / cell at the plate edge
+EDGE_EXPANSION = 4.0  # cell at x = 0 / cell at the plate edge x = W
 Z_FRACTION = 0.05  # one-cell thickness in z / W (any value: the z direction is empty)
 
 SAMPLE_OFFSET = 1e-6  # [m] sampling points sit this far inside the boundaries
@@ -83,7 +84,8 @@ DOC: dict[str, str] = {
     "motionDiffusivityAlpha": "[1/m] 1/H; mesh-motion diffusivity exp(-alpha distanceToPlate)",
     "zThickness": "[m] one-cell thickness in z (empty direction)",
     "zMid": "[m] zThickness/2, z of the sampling points",
-    "nxPlate": "[-] cells in x over 0..W (uniform)",
+    "nxPlate": "[-] cells in x over 0..W",
+    "gradeXPlate": "[-] expansion ratio over 0..W (< 1: fine at the plate edge)",
     "nxOuter": "[-] cells in x over W..L",
     "gradeXOuter": "[-] expansion ratio (last/first cell) over W..L",
     "nyBed": "[-] cells in y over the bed -D..0",
@@ -124,8 +126,11 @@ DOC: dict[str, str] = {
 }
 WORDS: dict[str, tuple[str, ...]] = {"timeScheme": TIME_SCHEMES}
 COUNTS = frozenset(
-    name for name in DOC if name.startswith(("nx", "ny", "nS", "nO", "nC", "nN")) or name in
-    {"stepsPerPeriod", "writeEverySteps", "sampleEverySteps", "writePrecision", "timePrecision"}
+    name
+    for name in DOC
+    if name.startswith(("nx", "ny", "nS", "nO", "nC", "nN"))
+    or name
+    in {"stepsPerPeriod", "writeEverySteps", "sampleEverySteps", "writePrecision", "timePrecision"}
 )
 
 
@@ -141,21 +146,23 @@ def resolve_cells(scene: Scene, level: str | None = None, cells: int | None = No
     return MESH_LEVELS[name]
 
 
-def graded_cells(length: float, first: float, expansion: float) -> int:
-    """Fewest cells over `length` [m] whose first cell is <= `first` [m].
+def smallest_cell(length: float, cells: int, expansion: float) -> float:
+    """Smallest cell [m] of `cells` cells over `length` [m], largest/smallest = `expansion`.
 
-    The cells form a geometric progression whose last cell is `expansion` times the first
-    (blockMesh simpleGrading); one cell cannot be graded, so n = 1 only if length <= first.
+    The cells form a geometric progression (blockMesh simpleGrading); one cell is not graded.
     """
+    if cells == 1:
+        return length
+    if expansion == 1.0:
+        return length / cells
+    r = expansion ** (1.0 / (cells - 1))
+    return length * (r - 1.0) / (r**cells - 1.0)
+
+
+def graded_cells(length: float, first: float, expansion: float) -> int:
+    """Fewest cells over `length` [m] whose smallest cell is <= `first` [m]."""
     for n in range(1, 100_001):
-        if n == 1:
-            size = length
-        elif expansion == 1.0:
-            size = length / n
-        else:
-            r = expansion ** (1.0 / (n - 1))
-            size = length * (r - 1.0) / (r**n - 1.0)
-        if size <= first * (1.0 + 1e-12):
+        if smallest_cell(length, n, expansion) <= first * (1.0 + 1e-12):
             return n
     raise OptionError(f"a graded block of {length:g} m needs more than 100000 cells")
 
@@ -167,10 +174,12 @@ def mesh_layout(scene: Scene, cells_per_half_width: int) -> dict[str, Any]:
     D, Hw = scene.tank.bed_depth, scene.tank.water_depth
     dx = W / cells_per_half_width
     wall = WALL_FRACTION * dx
+    edge = smallest_cell(W, cells_per_half_width, EDGE_EXPANSION)
     half_gap = graded_cells(0.5 * H, wall, GAP_EXPANSION)
     return {
         "nxPlate": cells_per_half_width,
-        "nxOuter": graded_cells(L - W, dx, OUTER_EXPANSION),
+        "gradeXPlate": 1.0 / EDGE_EXPANSION,
+        "nxOuter": graded_cells(L - W, edge, OUTER_EXPANSION),
         "gradeXOuter": OUTER_EXPANSION,
         "nyBed": graded_cells(D, wall, BED_EXPANSION),
         "gradeYBed": 1.0 / BED_EXPANSION,

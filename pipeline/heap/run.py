@@ -12,21 +12,50 @@ import xarray as xr
 from pipeline import archive, theory
 from pipeline.errors import OptionError, SceneError
 from pipeline.heap.field import BedField, ModalField
+from pipeline.heap.foamfield import SampledField, harmonic_extension
 from pipeline.heap.model import make_model
 from pipeline.heap.schemes import get_scheme
 from pipeline.heap.solve import Evolution, evolve, steepest_slope
 from pipeline.scene import Scene
 
+BED_FIELDS = ("sampled", "extension")
+
+
+def pressure_archive(scene: Scene, tier: str, runs: Path) -> Path:
+    """Where a tier's bed-pressure archive lives."""
+    name = {"foam": "pressure.nc", "potential": "pressure-potential.nc"}[tier]
+    return runs / scene.name / name
+
+
+def _archived(scene: Scene, tier: str, runs: Path, bed_field: str) -> BedField:
+    path = pressure_archive(scene, tier, runs)
+    if not path.is_file():
+        flag = " --tier potential" if tier == "potential" else ""
+        raise OptionError(
+            f"--pressure {tier} needs {path}; make it with `heapfoam extract {scene.name}{flag}`"
+        )
+    ds = archive.read(path)
+    if bed_field == "sampled" and "p_s_bed" in ds:
+        return SampledField.from_dataset(ds, scene)
+    return harmonic_extension(ds, scene)
+
+
 # Each pressure tier turns a scene into a dimensionless bed field g = p_s / P0.
-TIERS: dict[str, Callable[[Scene, Path], BedField]] = {
-    "theory": lambda scene, runs: ModalField.theory(),
+TIERS: dict[str, Callable[[Scene, Path, str], BedField]] = {
+    "theory": lambda scene, runs, bed_field: ModalField.theory(),
+    "potential": lambda scene, runs, bed_field: _archived(scene, "potential", runs, "extension"),
+    "foam": lambda scene, runs, bed_field: _archived(scene, "foam", runs, bed_field),
 }
 
 
-def bed_field(scene: Scene, pressure: str, runs: Path) -> BedField:
+def bed_field(scene: Scene, pressure: str, runs: Path, field: str = "sampled") -> BedField:
+    """The bed field of a tier; `field` picks the CFD's sampled porous zone or the harmonic
+    extension of its surface profile (the potential tier has only the latter)."""
     if pressure not in TIERS:
         raise OptionError(f"unknown pressure tier {pressure!r}; allowed: {', '.join(TIERS)}")
-    return TIERS[pressure](scene, runs)
+    if field not in BED_FIELDS:
+        raise OptionError(f"unknown bed field {field!r}; allowed: {', '.join(BED_FIELDS)}")
+    return TIERS[pressure](scene, runs, field)
 
 
 def mobile_depth(scene: Scene) -> float:
@@ -50,20 +79,21 @@ def run_heap(
     scene: Scene,
     *,
     pressure: str = "theory",
+    field: str = "sampled",
     runs: Path = Path("runs"),
     progress: bool = False,
 ) -> xr.Dataset:
     """Grow the heap of `scene` on the bed field of a pressure tier; return its archive."""
     h = scene.heap
-    field = bed_field(scene, pressure, runs)
-    model = make_model(h.model, field, mobile_depth=mobile_depth(scene))
+    bed = bed_field(scene, pressure, runs, field)
+    model = make_model(h.model, bed, mobile_depth=mobile_depth(scene))
     scheme = get_scheme(h.scheme)
     repose = math.tan(math.radians(scene.bed.repose_angle))
     W = scene.plate.half_width
     ev = evolve(
         model,
         scheme,
-        length=field.length,
+        length=bed.length,
         cells=h.cells,
         repose_slope=repose,
         t_end=None if math.isnan(h.t_end) else h.t_end,
@@ -72,10 +102,13 @@ def run_heap(
         cfl=None if math.isnan(h.cfl) else h.cfl,
         progress=progress,
     )
-    return heap_dataset(scene, ev, pressure=pressure, repose_slope=repose)
+    used = {"theory": "analytic", "potential": "extension"}.get(pressure, field)
+    return heap_dataset(scene, ev, pressure=pressure, bed_field=used, repose_slope=repose)
 
 
-def heap_dataset(scene: Scene, ev: Evolution, *, pressure: str, repose_slope: float) -> xr.Dataset:
+def heap_dataset(
+    scene: Scene, ev: Evolution, *, pressure: str, bed_field: str, repose_slope: float
+) -> xr.Dataset:
     tau = theory.tau(scene)
     dx = ev.x[1] - ev.x[0]
     slopes = np.array([steepest_slope(row, dx) for row in ev.h])
@@ -112,6 +145,7 @@ def heap_dataset(scene: Scene, ev: Evolution, *, pressure: str, repose_slope: fl
     ds.attrs.update(
         model=scene.heap.model,
         pressure=pressure,
+        bed_field=bed_field,
         scheme=scene.heap.scheme,
         cells=int(scene.heap.cells),
         tau_s=float(tau),

@@ -1,0 +1,212 @@
+"""The stages of a run, each a function of a scene and the runs folder (DESIGN section 1).
+
+    generate -> solve -> extract (foam; potential) -> heap (theory, potential, foam) -> compare
+
+Every stage records its wall time in runs/<scene>/stages.json, which `compare` reports.
+Stages are cheap to repeat: `generate` leaves an unchanged case untouched, and `solve` returns
+at once for a case that is already periodic, so a repeated `run` runs no OpenFOAM.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import xarray as xr
+
+from pipeline import archive, plots
+from pipeline.errors import OptionError
+from pipeline.heap.run import pressure_archive, run_heap
+from pipeline.scene import Scene
+
+HEAP_TIERS = ("theory", "potential", "foam")
+
+
+def folder(scene: Scene, runs: Path) -> Path:
+    return Path(runs) / scene.name
+
+
+def case_folder(scene: Scene, runs: Path) -> Path:
+    return folder(scene, runs) / "case"
+
+
+def heap_archive(scene: Scene, runs: Path, pressure: str, field: str = "sampled") -> Path:
+    suffix = "-extension" if pressure == "foam" and field == "extension" else ""
+    return folder(scene, runs) / f"heap-{pressure}{suffix}.nc"
+
+
+def _record(scene: Scene, runs: Path, stage: str, entry: dict[str, Any]) -> None:
+    path = folder(scene, runs) / "stages.json"
+    data = json.loads(path.read_text()) if path.is_file() else {}
+    data[stage] = entry
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    tmp.replace(path)
+
+
+def recorded(scene: Scene, runs: Path) -> dict[str, Any]:
+    path = folder(scene, runs) / "stages.json"
+    return json.loads(path.read_text()) if path.is_file() else {}
+
+
+def generate(scene: Scene, runs: Path, *, level: str | None = None) -> Path:
+    from pipeline.foam import case
+
+    start = time.perf_counter()
+    path = case.generate(scene, case_folder(scene, runs), level=level)
+    cells = case.read_record(path)["cells"]
+    _record(scene, runs, "generate", {"wall_s": time.perf_counter() - start, "cells": cells})
+    return path
+
+
+def solve(scene: Scene, runs: Path, *, np: int = 2, progress: bool = True) -> dict[str, Any]:
+    from pipeline.foam import runner
+
+    case_dir = case_folder(scene, runs)
+    if not (case_dir / "case.json").is_file():
+        raise OptionError(f"no case in {case_dir}; run `heapfoam generate {scene.name}` first")
+    result = runner.solve(scene, case_dir, np=np, progress=progress)
+    entry = {
+        "periods": result.periods,
+        "converged": result.converged,
+        "change": result.change,
+        "changes": list(result.changes),
+        "cells": result.cells,
+        "np": np,
+    }
+    if result.stage_seconds:  # a finished case returns at once: keep the times of the real run
+        entry["stage_seconds"] = result.stage_seconds
+    else:
+        entry["stage_seconds"] = recorded(scene, runs).get("solve", {}).get("stage_seconds", {})
+    _record(scene, runs, "solve", entry)
+    return entry
+
+
+def extract(scene: Scene, runs: Path, *, tier: str = "foam") -> Path:
+    from pipeline import potential, pressure
+
+    start = time.perf_counter()
+    out = pressure_archive(scene, tier, runs)
+    if tier == "foam":
+        solved = recorded(scene, runs).get("solve", {})
+        cfd = sum(solved.get("stage_seconds", {}).values()) or None
+        pressure.extract_to(scene, case_folder(scene, runs), out, cfd_wall_s=cfd)
+    elif tier == "potential":
+        archive.write(potential.potential_dataset(scene), out)
+    else:
+        raise OptionError(f"unknown extraction tier {tier!r}; allowed: foam, potential")
+    _record(scene, runs, f"extract-{tier}", {"wall_s": time.perf_counter() - start})
+    return out
+
+
+def heap(
+    scene: Scene,
+    runs: Path,
+    *,
+    pressure: str = "theory",
+    field: str = "sampled",
+    out: Path | None = None,
+    progress: bool = True,
+) -> xr.Dataset:
+    out = heap_archive(scene, runs, pressure, field) if out is None else Path(out)
+    if out.suffix != ".nc":
+        raise OptionError(f"--out {out}: the archive must end in .nc")
+    ds = run_heap(scene, pressure=pressure, field=field, runs=runs, progress=progress)
+    archive.write(ds, out)
+    plots.save(plots.heap_profiles(ds), out.with_suffix(".png"))
+    _record(scene, runs, f"heap-{pressure}", {"wall_s": ds.attrs["wall_time_s"], "path": str(out)})
+    return ds
+
+
+def compare(scene: Scene, runs: Path) -> Path:
+    """compare.png, centre-height.png and summary.md from the archives of the other stages."""
+    start = time.perf_counter()
+    root = folder(scene, runs)
+    pressures = {
+        tier: archive.read(path)
+        for tier in ("foam", "potential")
+        if (path := pressure_archive(scene, tier, runs)).is_file()
+    }
+    heaps = {
+        tier: archive.read(path)
+        for tier in HEAP_TIERS
+        if (path := heap_archive(scene, runs, tier)).is_file()
+    }
+    if "foam" not in pressures or not heaps:
+        raise OptionError(
+            f"compare needs {pressure_archive(scene, 'foam', runs)} and heap archives in {root}; "
+            f"run `heapfoam run {scene.name}`"
+        )
+    plots.save(plots.comparison(pressures, heaps, scene=scene), root / "compare.png")
+    plots.save(plots.centre_height(heaps), root / "centre-height.png")
+    _record(scene, runs, "compare", {"wall_s": time.perf_counter() - start})
+    summary = root / "summary.md"
+    tmp = summary.with_suffix(".md.tmp")
+    tmp.write_text(summary_text(scene, pressures, heaps, recorded(scene, runs)))
+    tmp.replace(summary)
+    return summary
+
+
+def summary_text(
+    scene: Scene,
+    pressures: dict[str, xr.Dataset],
+    heaps: dict[str, xr.Dataset],
+    stages: dict[str, Any],
+) -> str:
+    foam = pressures["foam"]
+    a = foam.attrs
+    lines = [
+        f"# {scene.name}: OpenFOAM against eq. (2.1)",
+        "",
+        scene.description,
+        "",
+        "| bed pressure | projection on cos(pi x/2W), / P0 | phase lag [rad] | harmonic residual |",
+        "|---|---:|---:|---:|",
+        "| theory (2.1) | 1 | 0 | 0 |",
+    ]
+    for tier, ds in pressures.items():
+        t = ds.attrs
+        lines.append(
+            f"| {tier} | {t['projection_ratio']:.4f} | {t.get('phase_lag_rad', 0.0):.4f} | "
+            f"{t.get('harmonic_residual', 0.0):.4f} |"
+        )
+    lines += [
+        "",
+        f"P0 = {a['p0_pa']:.2f} Pa. CFD: {a['cells']} cells, periodic change "
+        f"{a['periodic_change']:.2e} (tolerance {a['periodic_tolerance']:.0e}: {a['periodic']}), "
+        f"fitted over [{a['fit_t0_s']:.4f}, {a['fit_t1_s']:.4f}] s.",
+        "",
+        "| heap driven by | model | scheme | stop | t~ | time [s] | cycles | centre h/W |",
+        "|---|---|---|---|---:|---:|---:|---:|",
+    ]
+    for tier, ds in heaps.items():
+        t = ds.attrs
+        lines.append(
+            f"| {tier} ({t['bed_field']}) | {t['model']} | {t['scheme']} | {t['stop']} | "
+            f"{t['t_stop']:.4f} | {ds['time_s'].values[-1]:.1f} | {ds['cycles'].values[-1]:.0f} | "
+            f"{ds['h'].values[-1, 0]:.4f} |"
+        )
+    lines += ["", "| stage | wall time [s] |", "|---|---:|"]
+    for stage, entry in stages.items():
+        if stage == "solve":
+            for tool, seconds in entry.get("stage_seconds", {}).items():
+                lines.append(f"| solve: {tool} | {seconds:.2f} |")
+        elif isinstance(entry.get("wall_s"), float) and math.isfinite(entry["wall_s"]):
+            lines.append(f"| {stage} | {entry['wall_s']:.2f} |")
+    lines.append("")
+    return "\n".join(lines)
+
+
+def run(scene: Scene, runs: Path, *, np: int = 2, progress: bool = True) -> Path:
+    """Every stage, in order; returns summary.md."""
+    generate(scene, runs)
+    solve(scene, runs, np=np, progress=progress)
+    for tier in ("foam", "potential"):
+        extract(scene, runs, tier=tier)
+    for tier in HEAP_TIERS:
+        heap(scene, runs, pressure=tier, progress=progress)
+    return compare(scene, runs)
