@@ -1,0 +1,68 @@
+"""The stages after the CFD, on the committed OpenFOAM sample (no OpenFOAM needed)."""
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from pipeline import archive, stages
+from pipeline.errors import OptionError
+from pipeline.scene import load_scene
+
+SAMPLE = Path(__file__).parent / "data" / "square-15hz-c1"
+SQUARE = load_scene("square-15hz").replace("heap", cells=100)
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory) -> Path:
+    runs = tmp_path_factory.mktemp("runs")
+    shutil.copytree(SAMPLE, stages.case_folder(SQUARE, runs))
+    for tier in ("foam", "potential"):
+        stages.extract(SQUARE, runs, tier=tier)
+    for tier in stages.HEAP_TIERS:
+        stages.heap(SQUARE, runs, pressure=tier, progress=False)
+    stages.heap(SQUARE, runs, pressure="foam", field="extension", progress=False)
+    stages.compare(SQUARE, runs)
+    return runs
+
+
+def test_compare_writes_figures_and_a_summary_of_the_archives(runs):
+    root = stages.folder(SQUARE, runs)
+    for name in ("compare.png", "centre-height.png", "heap-foam.png", "heap-theory.png"):
+        assert (root / name).read_bytes().startswith(b"\x89PNG"), name
+    summary = (root / "summary.md").read_text()
+    foam = archive.read(root / "pressure.nc")
+    potential = archive.read(root / "pressure-potential.nc")
+    assert f"| foam | {foam.attrs['projection_ratio']:.4f} |" in summary
+    assert f"| potential | {potential.attrs['projection_ratio']:.4f} |" in summary
+    assert f"{foam.attrs['cells']} cells" in summary
+    for tier in stages.HEAP_TIERS:
+        heap = archive.read(stages.heap_archive(SQUARE, runs, tier))
+        assert f"| {heap.attrs['t_stop']:.4f} |" in summary
+    assert "| extract-foam |" in summary and "| heap-theory |" in summary
+
+
+def test_potential_and_foam_projections_agree_within_3_percent(runs):
+    root = stages.folder(SQUARE, runs)
+    foam = archive.read(root / "pressure.nc").attrs["projection_ratio"]
+    potential = archive.read(root / "pressure-potential.nc").attrs["projection_ratio"]
+    assert abs(potential / foam - 1) < 0.03
+    assert foam > 2.0  # both far from (2.1)'s 1
+
+
+def test_foam_heap_from_sampled_field_and_from_extension_agree(runs):
+    """Stated tolerance: 2.5 % in stop time and 3 % in centre height (tests/test_foamfield)."""
+    sampled = archive.read(stages.heap_archive(SQUARE, runs, "foam"))
+    extension = archive.read(stages.heap_archive(SQUARE, runs, "foam", "extension"))
+    assert (sampled.attrs["bed_field"], extension.attrs["bed_field"]) == ("sampled", "extension")
+    assert extension.attrs["t_stop"] == pytest.approx(sampled.attrs["t_stop"], rel=0.025)
+    assert extension["h"].values[-1, 0] == pytest.approx(sampled["h"].values[-1, 0], rel=0.03)
+
+
+def test_heap_on_a_missing_pressure_archive_says_how_to_make_it(tmp_path):
+    with pytest.raises(OptionError, match=r"--pressure foam needs .*pressure.nc; make it with"):
+        stages.heap(SQUARE, tmp_path, pressure="foam", progress=False)
+    with pytest.raises(OptionError, match=r"heapfoam extract square-15hz --tier potential"):
+        stages.heap(SQUARE, tmp_path, pressure="potential", progress=False)
+    with pytest.raises(OptionError, match=r"compare needs .*pressure.nc"):
+        stages.compare(SQUARE, tmp_path)
