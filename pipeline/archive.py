@@ -70,3 +70,26 @@ def read(path: Path) -> xr.Dataset:
     """Open an archive fully into memory (the file is closed again)."""
     with xr.open_dataset(path, engine="netcdf4") as ds:
         return ds.load()
+
+
+def write_heap_surface(ds: xr.Dataset, path: Path) -> Path:
+    """The heap h~(t~, x~) as a surface ParaView opens (VTK unstructured grid, via meshio).
+
+    Points are (x~, t~, h~); quads join neighbouring profiles; point data h carries h~.
+    """
+    import meshio
+    import numpy as np
+
+    x, t, h = ds["x"].values, ds["t"].values, ds["h"].values
+    nt, nx = h.shape
+    X, T = np.meshgrid(x, t)
+    points = np.column_stack([X.ravel(), T.ravel(), h.ravel()])
+    i, j = np.meshgrid(np.arange(nt - 1), np.arange(nx - 1), indexing="ij")
+    corner = (i * nx + j).ravel()
+    quads = np.column_stack([corner, corner + 1, corner + nx + 1, corner + nx])
+    mesh = meshio.Mesh(points, [("quad", quads)], point_data={"h": h.ravel()})
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    meshio.write(tmp, mesh, file_format="vtu")
+    os.replace(tmp, path)
+    return path

@@ -118,6 +118,7 @@ def heap(
     ds = run_heap(scene, pressure=pressure, field=field, runs=runs, progress=progress)
     archive.write(ds, out)
     plots.save(plots.heap_profiles(ds), out.with_suffix(".png"))
+    archive.write_heap_surface(ds, out.with_suffix(".vtu"))
     _record(scene, runs, f"heap-{pressure}", {"wall_s": ds.attrs["wall_time_s"], "path": str(out)})
     return ds
 

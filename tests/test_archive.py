@@ -48,3 +48,15 @@ def test_failed_write_leaves_the_earlier_archive(tmp_path, heap_ds):
         archive.write(broken, path)
     assert path.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["heap.nc"]
+
+
+def test_heap_surface_opens_as_vtk(tmp_path, heap_ds):
+    import meshio
+
+    path = archive.write_heap_surface(heap_ds, tmp_path / "heap.vtu")
+    mesh = meshio.read(path)
+    nt, nx = heap_ds["h"].shape
+    assert mesh.points.shape == (nt * nx, 3)
+    assert mesh.cells_dict["quad"].shape == ((nt - 1) * (nx - 1), 4)
+    np.testing.assert_array_equal(mesh.point_data["h"], heap_ds["h"].values.ravel())
+    np.testing.assert_array_equal(mesh.points[:, 2], heap_ds["h"].values.ravel())
