@@ -4,19 +4,35 @@ VENV := .venv
 HEAPFOAM := $(VENV)/bin/heapfoam
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo heap test lint bench
+.PHONY: setup demo case solve extract heap compare test lint bench
 
 setup: $(STAMP)
 
 $(STAMP): pyproject.toml scripts/setup.sh
 	bash scripts/setup.sh
 
+# Each stage is cheap to repeat: an unchanged case is not rewritten and a periodic run is not
+# rerun, so a second `make demo` runs no OpenFOAM.
 demo: setup
-	$(HEAPFOAM) show $(SCENE)
-	$(HEAPFOAM) heap $(SCENE) --pressure theory
+	$(HEAPFOAM) run $(SCENE)
 
-heap: setup
+case: setup
+	$(HEAPFOAM) generate $(SCENE)
+
+solve: case
+	$(HEAPFOAM) solve $(SCENE)
+
+extract: solve
+	$(HEAPFOAM) extract $(SCENE)
+	$(HEAPFOAM) extract $(SCENE) --tier potential
+
+heap: extract
 	$(HEAPFOAM) heap $(SCENE) --pressure theory
+	$(HEAPFOAM) heap $(SCENE) --pressure potential
+	$(HEAPFOAM) heap $(SCENE) --pressure foam
+
+compare: heap
+	$(HEAPFOAM) compare $(SCENE)
 
 lint: setup
 	$(VENV)/bin/ruff check pipeline tests

@@ -78,6 +78,15 @@ def _pressure_panel(ax, pressures: dict[str, xr.Dataset], half_width: float, p0:
             label=f"{tier}, projection {ds.attrs['projection_ratio']:.4f}",
             **_style(tier),
         )
+    if "potential" in pressures:
+        gap = pressures["potential"]
+        ax.plot(
+            gap["x_gap"].values / half_width,
+            gap["p_s_periodic"].values / p0,
+            color="tab:cyan",
+            ls=":",
+            label="potential, periodic array (p = 0 at x = W)",
+        )
     if "foam" in pressures:
         foam = pressures["foam"]
         ax.plot(

@@ -130,6 +130,17 @@ def solve(
     return PotentialSolution(xc, phi_bed, p_s, n, setting, h)
 
 
+def gap_projection(scene: Scene) -> float:
+    """The projection ratio of the periodic setting, exactly: s / sinh(s), s = pi H / 2W.
+
+    Under the plate phi = sum a_n cos(k_n x) cosh(k_n y), k_n = (n + 1/2) pi / W, with
+    a_n k_n sinh(k_n H) the cosine coefficient of the plate velocity; the n = 0 term is the
+    projection on cos(pi x / 2W). As H/W -> 0 it tends to 1: (2.1) is the thin-gap limit.
+    """
+    s = 0.5 * math.pi * scene.gap.height / scene.plate.half_width
+    return s / math.sinh(s)
+
+
 def potential_dataset(scene: Scene, *, cells_per_half_width: int = 64) -> xr.Dataset:
     """pressure-potential.nc: the layout of pressure.nc without a time axis (tier "potential")."""
     from pipeline.pressure import extension_column, projection_ratio
@@ -137,6 +148,9 @@ def potential_dataset(scene: Scene, *, cells_per_half_width: int = 64) -> xr.Dat
     start = time.perf_counter()
     sol = solve(scene, cells_per_half_width=cells_per_half_width)
     wall = time.perf_counter() - start
+    gap = solve(scene, cells_per_half_width=cells_per_half_width, setting="periodic")
+    x_gap = np.append(gap.x, scene.plate.half_width)  # p = 0 at the plate edge
+    p_gap = np.append(gap.p_s, 0.0)
     W, D = scene.plate.half_width, scene.tank.bed_depth
     P0 = theory.pressure_amplitude(scene)
     quarter = 0.25 / scene.forcing.frequency  # sin(2 pi f t) = 1: (2.1)'s in-phase amplitude
@@ -159,6 +173,14 @@ def potential_dataset(scene: Scene, *, cells_per_half_width: int = 64) -> xr.Dat
                 theory.pressure(scene, sol.x, 0.0, quarter),
                 attrs("eq. (2.1) at y = 0, coefficient of sin: P0 cos(pi x/2W)"),
             ),
+            "p_s_periodic": (
+                "x_gap",
+                p_gap,
+                attrs(
+                    "in-phase bed pressure under a periodic plate array, p = 0 at the plate "
+                    "edge (the setting of eq. 2.1)"
+                ),
+            ),
             "p_theory_depth": (
                 "depth",
                 theory.pressure(scene, 0.0, -depth, quarter),
@@ -167,6 +189,7 @@ def potential_dataset(scene: Scene, *, cells_per_half_width: int = 64) -> xr.Dat
         },
         coords={
             "x": ("x", sol.x, attrs("distance from the plate centre along the bed surface", "m")),
+            "x_gap": ("x_gap", x_gap, attrs("distance from the plate centre (periodic)", "m")),
             "depth": (
                 "depth",
                 depth,
@@ -182,6 +205,8 @@ def potential_dataset(scene: Scene, *, cells_per_half_width: int = 64) -> xr.Dat
         setting=sol.setting,
         p0_pa=float(P0),
         projection_ratio=projection_ratio(sol.x, sol.p_s, W, P0),
+        projection_ratio_periodic=projection_ratio(x_gap, p_gap, W, P0),
+        projection_ratio_periodic_exact=gap_projection(scene),
         phase_lag_rad=0.0,
         harmonic_residual=0.0,
         cells=int(sol.cells),

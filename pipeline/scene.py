@@ -24,7 +24,7 @@ from pipeline.errors import SceneError
 GRAVITY = 9.81  # [m/s^2]
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9_-]+$")
 # Cells across the plate half-width W for each CFD mesh level.
-MESH_LEVELS = {"coarse": 16, "medium": 32, "fine": 64}
+MESH_LEVELS = {"coarse": 12, "medium": 24, "fine": 48}
 HEAP_MODELS = ("paper-linear", "paper", "exner")
 HEAP_SCHEMES = ("upwind", "muscl", "weno5", "characteristics")
 MOBILE_DEPTHS = ("half-width", "failure", "bed")

@@ -175,6 +175,8 @@ def summary_text(
             f"| {tier} | {t['projection_ratio']:.4f} | {t.get('phase_lag_rad', 0.0):.4f} | "
             f"{t.get('harmonic_residual', 0.0):.4f} |"
         )
+    if "potential" in pressures:
+        lines += ["", decomposition_table(pressures)]
     lines += [
         "",
         f"P0 = {a['p0_pa']:.2f} Pa. CFD: {a['cells']} cells, periodic change "
@@ -199,6 +201,40 @@ def summary_text(
         elif isinstance(entry.get("wall_s"), float) and math.isfinite(entry["wall_s"]):
             lines.append(f"| {stage} | {entry['wall_s']:.2f} |")
     lines.append("")
+    return "\n".join(lines)
+
+
+def decomposition_table(pressures: dict[str, xr.Dataset]) -> str:
+    """From (2.1) to the CFD one step at a time, each step with what it adds."""
+    pot = pressures["potential"].attrs
+    steps = [
+        ("(2.1): thin gap, periodic plate array, lowest mode", 1.0),
+        (
+            "potential flow, periodic array (p = 0 at the plate edges): finite H/W",
+            pot["projection_ratio_periodic"],
+        ),
+        (
+            "potential flow in the real tank: plate edge free, walls, thickness, lid",
+            pot["projection_ratio"],
+        ),
+    ]
+    if "foam" in pressures:
+        steps.append(
+            (
+                "OpenFOAM: viscosity, nonlinearity, Darcy bed",
+                pressures["foam"].attrs["projection_ratio"],
+            )
+        )
+    lines = ["| step | projection / P0 | factor over the step before |", "|---|---:|---:|"]
+    previous = None
+    for label, value in steps:
+        factor = "" if previous is None else f"{value / previous:.4f}"
+        lines.append(f"| {label} | {value:.4f} | {factor} |")
+        previous = value
+    lines.append(
+        f"\nPeriodic array, exactly: s / sinh(s) with s = pi H / 2W: "
+        f"{pot['projection_ratio_periodic_exact']:.4f}."
+    )
     return "\n".join(lines)
 
 

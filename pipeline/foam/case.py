@@ -44,8 +44,8 @@ WALL_FRACTION = 0.25  # wall-adjacent cell height / dx
 GAP_EXPANSION = 4.0  # mid-gap cell / wall cell
 BED_EXPANSION = 10.0  # deepest bed cell / bed-surface cell
 ABOVE_EXPANSION = 6.0  # cell at the lid / cell on the plate top
-OUTER_EXPANSION = 10.0  # cell at the side wall / cell at the plate edge
-EDGE_EXPANSION = 4.0  # cell at x = 0 / cell at the plate edge x = W
+OUTER_LAST = 4.0  # cell at the side wall / dx (the outer block grows from the edge cell)
+EDGE_EXPANSION = 10.0  # cell at x = 0 / cell at the plate edge x = W (the edge flow needs it)
 Z_FRACTION = 0.05  # one-cell thickness in z / W (any value: the z direction is empty)
 
 SAMPLE_OFFSET = 1e-6  # [m] sampling points sit this far inside the boundaries
@@ -175,12 +175,13 @@ def mesh_layout(scene: Scene, cells_per_half_width: int) -> dict[str, Any]:
     dx = W / cells_per_half_width
     wall = WALL_FRACTION * dx
     edge = smallest_cell(W, cells_per_half_width, EDGE_EXPANSION)
+    outer = max(1.0, OUTER_LAST * dx / edge)
     half_gap = graded_cells(0.5 * H, wall, GAP_EXPANSION)
     return {
         "nxPlate": cells_per_half_width,
         "gradeXPlate": 1.0 / EDGE_EXPANSION,
-        "nxOuter": graded_cells(L - W, edge, OUTER_EXPANSION),
-        "gradeXOuter": OUTER_EXPANSION,
+        "nxOuter": graded_cells(L - W, edge, outer),
+        "gradeXOuter": outer,
         "nyBed": graded_cells(D, wall, BED_EXPANSION),
         "gradeYBed": 1.0 / BED_EXPANSION,
         "nyGap": 2 * half_gap,
