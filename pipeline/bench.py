@@ -22,7 +22,7 @@ from pipeline.heap.field import ModalField
 from pipeline.heap.model import MODELS, make_model
 from pipeline.heap.schemes import SCHEMES
 from pipeline.heap.solve import evolve
-from pipeline.scene import load_scene
+from pipeline.scene import MESH_LEVELS, load_scene
 
 T_BENCH = 0.2
 CELLS = (25, 50, 100, 200, 400, 800)
@@ -128,6 +128,87 @@ def models_at_repose(*, cells: int = 400) -> list[dict[str, float | str]]:
     return rows
 
 
+def cfd_levels(out: Path, *, quick: bool = False, ranks: int = 2) -> xr.Dataset:
+    """The CFD on square-15hz at every mesh level and two time schemes: wall time of the
+    solver stages (one run each; the CFD is too slow for repeats) and the projection ratio,
+    with its error against the finest level with `backward`."""
+    from pipeline import pressure
+    from pipeline.foam import case, runner
+
+    scene = load_scene("square-15hz")
+    levels = ["coarse", "medium"] if quick else list(MESH_LEVELS)
+    schemes = ["backward"] if quick else ["backward", "Euler"]
+    wall = np.full((len(levels), len(schemes)), np.nan)
+    ratio = np.full_like(wall, np.nan)
+    cells = np.zeros(len(levels), int)
+    periods = np.zeros_like(wall)
+    for i, level in enumerate(levels):
+        for j, scheme in enumerate(schemes):
+            case_dir = out / f"cfd-{level}-{scheme}" / "case"
+            case.generate(scene, case_dir, level=level, time_scheme=scheme, n_subdomains=ranks)
+            case.clean_outputs(case_dir)  # time a whole run, not a resumed one
+            result = runner.solve(scene, case_dir, np=ranks, progress=False)
+            wall[i, j] = sum(result.stage_seconds.values())
+            periods[i, j] = result.periods
+            cells[i] = result.cells
+            ratio[i, j] = pressure.extract(scene, case_dir).attrs["projection_ratio"]
+    reference = ratio[-1, 0]
+    ds = xr.Dataset(
+        {
+            "wall_s": (
+                ("level", "time_scheme"),
+                wall,
+                {"long_name": f"wall time of mesh tools and solver, np = {ranks}", "units": "s"},
+            ),
+            "projection_ratio": (
+                ("level", "time_scheme"),
+                ratio,
+                {"long_name": "projection of p_s on cos(pi x/2W) / P0", "units": "1"},
+            ),
+            "error": (
+                ("level", "time_scheme"),
+                np.abs(ratio / reference - 1.0),
+                {"long_name": f"relative difference from {levels[-1]}/backward", "units": "1"},
+            ),
+            "periods": (
+                ("level", "time_scheme"),
+                periods,
+                {"long_name": "periods run until periodic", "units": "1"},
+            ),
+            "cells": ("level", cells, {"long_name": "mesh cells", "units": "1"}),
+        },
+        coords={
+            "level": ("level", levels, {"long_name": "mesh level", "units": "1"}),
+            "time_scheme": (
+                "time_scheme",
+                schemes,
+                {"long_name": "OpenFOAM ddtScheme", "units": "1"},
+            ),
+        },
+    )
+    ds.attrs = archive.provenance(
+        scene, wall_time_s=float(np.nansum(wall)), title="CFD mesh levels: speed against error"
+    )
+    return ds
+
+
+def cfd_table(ds: xr.Dataset) -> str:
+    lines = [
+        "| level | cells | time scheme | periods | wall [s] | projection / P0 | "
+        "difference from finest |",
+        "|---|---:|---|---:|---:|---:|---:|",
+    ]
+    for level in ds["level"].values:
+        for scheme in ds["time_scheme"].values:
+            v = ds.sel(level=level, time_scheme=scheme)
+            lines.append(
+                f"| {level} | {int(v['cells'])} | {scheme} | {int(v['periods'])} | "
+                f"{float(v['wall_s']):.1f} | {float(v['projection_ratio']):.4f} | "
+                f"{float(v['error']):.2%} |"
+            )
+    return "\n".join(lines)
+
+
 def scheme_table(ds: xr.Dataset) -> str:
     lines = ["| scheme | cells | median wall [ms] | max error vs (2.12) |", "|---|---:|---:|---:|"]
     for s in ds["scheme"].values:
@@ -181,6 +262,8 @@ def run(out: Path, *, quick: bool = False) -> Path:
     archive.write(ds, out / "heap-schemes.nc")
     plots.save(scheme_figure(ds), out / "heap-schemes.png")
     rows = models_at_repose(cells=100 if quick else 400)
+    cfd = cfd_levels(out, quick=quick)
+    archive.write(cfd, out / "cfd-levels.nc")
     text = [
         "# heapfoam benchmarks",
         "",
@@ -196,6 +279,10 @@ def run(out: Path, *, quick: bool = False) -> Path:
         "",
         model_table(rows),
         f"\n(2.12)'s closed-form onset: t~ = {theory.repose_onset(17.0):.5f}.",
+        "",
+        "## CFD on square-15hz: mesh levels and time schemes (one run each, 2 ranks)",
+        "",
+        cfd_table(cfd),
         "",
     ]
     path = out / "bench.md"

@@ -1,0 +1,56 @@
+"""`heapfoam run` end to end on a coarse mesh: real OpenFOAM, real archives, real plots."""
+
+import subprocess
+import sys
+from importlib import resources
+from pathlib import Path
+
+import pytest
+
+from pipeline import archive
+from tests.conftest import require_openfoam
+
+pytestmark = pytest.mark.foam
+
+
+def heapfoam(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "pipeline", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=900,
+    )
+
+
+def test_run_every_stage_then_again_without_openfoam(tmp_path):
+    require_openfoam()
+    text = (resources.files("pipeline") / "scenes" / "square-15hz.toml").read_text()
+    text = text.replace('name = "square-15hz"', 'name = "square-e2e"')
+    text += '\n[mesh]\nlevel = "coarse"\nmax_periods = 4\nperiodic_tolerance = 0.01\n'
+    (tmp_path / "scene.toml").write_text(text)
+    first = heapfoam("run", "scene.toml", "--np", "1", cwd=tmp_path)
+    assert first.returncode == 0, first.stderr[-3000:]
+    root = tmp_path / "runs" / "square-e2e"
+    for name in (
+        "pressure.nc",
+        "pressure-potential.nc",
+        "heap-theory.nc",
+        "heap-foam.nc",
+        "heap-potential.nc",
+        "compare.png",
+        "centre-height.png",
+        "summary.md",
+    ):
+        assert (root / name).is_file(), name
+    foam = archive.read(root / "pressure.nc")
+    assert foam.attrs["tier"] == "foam" and foam.sizes["time"] > 100
+    assert 1.8 < foam.attrs["projection_ratio"] < 2.5  # measured 2.13 on this mesh
+    heap = archive.read(root / "heap-foam.nc")
+    assert heap.attrs["pressure"] == "foam" and heap.attrs["stop"] == "repose"
+    log = root / "case" / "log.pimpleFoam"
+    before = (log.stat().st_mtime_ns, log.stat().st_size)
+    second = heapfoam("run", "scene.toml", "--np", "1", cwd=tmp_path)
+    assert second.returncode == 0, second.stderr[-3000:]
+    assert (log.stat().st_mtime_ns, log.stat().st_size) == before  # no OpenFOAM the second time
+    assert "| solve: pimpleFoam |" in (root / "summary.md").read_text()
