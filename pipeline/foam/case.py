@@ -6,14 +6,16 @@ writes them with PyFoam; it also writes `<case>/case.json` (the resolved scene, 
 the parameters) so that a changed scene is detectable.
 
 Mesh layout (see the template README): x levels 0, W, L; y levels -D, 0, H, H + t_p, H_w.
-With dx = W / n (n cells across the plate half-width, from the mesh level):
+With n cells across the plate half-width (the mesh level's MESH_LEVELS entry) and dx = W / n:
 
-* 0 < x < W: n uniform cells; W < x < L: geometric, first cell <= dx at the plate edge,
-  expansion `OUTER_EXPANSION` to the side wall;
-* the wall-adjacent cells at the bed surface, both plate faces and in the plate row are
-  <= h_w = `WALL_FRACTION` dx; the gap is graded from both walls to cells of
-  `GAP_EXPANSION` h_w in its middle, the bed and the water above the plate grow away from the
-  bed surface and the plate top.
+* 0 < x < W: n cells graded towards the plate edge, `EDGE_EXPANSION` times finer at x = W
+  than at x = 0. The bed pressure under the plate is set, up to a nearly uniform offset, by
+  the flow round the plate edge; a uniform x spacing converges only to first order there and
+  costs cells where the squeeze flow is smooth (measured: README "Mesh levels");
+* W < x < L: geometric, from the edge cell up to `OUTER_LAST` dx at the side wall;
+* the cells against the bed surface, both plate faces and in the plate row are
+  <= h_w = `WALL_FRACTION` dx; the gap is graded from both walls to `GAP_EXPANSION` h_w in its
+  middle; the bed and the water above the plate grow away from the bed surface and the plate.
 
 Only validated, finite numbers (and words from fixed tuples) reach the dictionaries: an
 OpenFOAM dictionary can run code (`#codeStream`), so nothing a user types is copied through.
@@ -39,7 +41,8 @@ PARAMETERS = "parameters"
 CASE_JSON = "case.json"
 TIME_SCHEMES = ("backward", "Euler")
 
-# Mesh layout, in units of dx = W / cells_per_half_width (see the module docstring).
+# Mesh layout, in units of dx = W / cells_per_half_width (see the module docstring). Changing
+# any of these changes every case: regenerate tests/golden (tests/test_foam_case.py).
 WALL_FRACTION = 0.25  # wall-adjacent cell height / dx
 GAP_EXPANSION = 4.0  # mid-gap cell / wall cell
 BED_EXPANSION = 10.0  # deepest bed cell / bed-surface cell

@@ -15,15 +15,18 @@ is below `scene.mesh.periodic_tolerance`, or gives up (converged = False) after
 
 A run interrupted by a signal or a killed process resumes from its last complete written time
 (fields are written every quarter period) on the next `solve`; the mesh is not rebuilt once it
-exists. A failing tool raises `SolverError` with the tail of its log. Nothing outside the case
-folder is touched.
+exists. A case generated from another scene than the one passed is refused (OptionError):
+regenerate it. A failing tool raises `SolverError` with the tail of its log. Nothing outside
+the case folder is touched.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import re
+import shutil
 import signal
 import subprocess
 import threading
@@ -36,10 +39,11 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from tqdm import tqdm
 
-from pipeline.errors import SolverError
+from pipeline.errors import OptionError, SolverError
 from pipeline.foam.case import read_record
-from pipeline.foam.sampling import read_set
+from pipeline.foam.sampling import SETS, read_set, sample_times
 from pipeline.harmonic import first_harmonic
 from pipeline.scene import Scene
 
@@ -215,9 +219,16 @@ def _time_dirs(root: Path) -> list[tuple[float, Path]]:
 
 
 def _complete(folder: Path) -> bool:
-    """A written time folder whose restart files are all there and closed (not cut short)."""
-    for name in RESTART_FILES:
-        path = folder / name
+    """A written time folder to restart from: the restart files there, every file closed.
+
+    A process killed while writing leaves a file cut short (U_0, meshPhi, ...); OpenFOAM
+    closes every ascii file it writes with the END_MARK banner, so a missing banner shows it.
+    """
+    if not all((folder / name).is_file() for name in (*RESTART_FILES, "uniform/time")):
+        return False
+    for path in folder.rglob("*"):
+        if not path.is_file():
+            continue
         try:
             size = path.stat().st_size
             with open(path, "rb") as fh:
@@ -226,7 +237,7 @@ def _complete(folder: Path) -> bool:
                     return False
         except OSError:
             return False
-    return (folder / "uniform" / "time").is_file()
+    return True
 
 
 def _latest_complete(root: Path) -> float:
@@ -239,8 +250,6 @@ def _latest_complete(root: Path) -> float:
 
 
 def _remove_tree(path: Path) -> None:
-    import shutil
-
     shutil.rmtree(path, ignore_errors=True)
 
 
@@ -348,6 +357,61 @@ def _mesh(case_dir: Path, stages: dict[str, float]) -> None:
         )
 
 
+def _restart_time(case_dir: Path, params: dict[str, Any]) -> tuple[float, float]:
+    """(latest, latest in the case root) [s]: the furthest complete written time, serial or
+    decomposed, and the one the case root holds.
+
+    Time folders cut short by an interruption are dropped, and so is a written time whose
+    bed samples were not all written (OpenFOAM writes them after the fields, and does not
+    sample the time it starts from): a restart from it would leave a hole in the period fit.
+    """
+    while True:
+        root = _latest_complete(case_dir)
+        procs = _latest_parallel(case_dir, len(_processor_dirs(case_dir)))
+        latest = max(root, procs or 0.0)
+        if latest == 0.0 or _sampled(case_dir, latest, params):
+            break
+        for folder_root in (case_dir, *_processor_dirs(case_dir)):
+            for t, folder in _time_dirs(folder_root):
+                if abs(t - latest) <= 1e-9 * latest:
+                    _remove_tree(folder)
+    for t, folder in sample_times(case_dir):  # after the restart time: rewritten by the run
+        if t > latest + 0.5 * float(params["deltaT"]):
+            _remove_tree(folder)
+    return latest, root
+
+
+def _lay_out(case_dir: Path, np: int, latest: float, root: float, stages: dict) -> None:
+    """Bring the latest time to where the next chunk reads it: processor* or the root."""
+    if np > 1:
+        if _latest_parallel(case_dir, np) != latest:
+            # fresh, or continuing serial results (or another rank count) in parallel
+            stages["decomposePar"] = run_tool(
+                case_dir, ["decomposePar", "-force", "-latestTime"], log="log.decomposePar"
+            )
+    elif root < latest:  # an earlier parallel run got further: continue from it serially
+        stages["reconstructPar"] = run_tool(
+            case_dir, ["reconstructPar", "-newTimes"], log="log.reconstructPar"
+        )
+
+
+def _sampled(case_dir: Path, t: float, params: dict[str, Any]) -> bool:
+    """Every set of the bed sampling was written, whole, at time t."""
+    points = {name: params["nSampleX"] for name in SETS}
+    points["bedDepth"] = params["nSampleDepth"]
+    for when, folder in sample_times(case_dir):
+        if abs(when - t) <= 1e-9 * t:
+            for name, n in points.items():
+                path = folder / f"{name}_p.xy"
+                if not path.is_file():
+                    return False
+                data = path.read_bytes()
+                if not data.endswith(b"\n") or data.count(b"\n") != n:
+                    return False
+            return True
+    return False
+
+
 def solve(scene: Scene, case_dir: Path, *, np: int = 2, progress: bool = True) -> SolveResult:
     """Run the generated case until the bed pressure is periodic (module docstring).
 
@@ -355,10 +419,14 @@ def solve(scene: Scene, case_dir: Path, *, np: int = 2, progress: bool = True) -
     (the case must be generated with n_subdomains = np). Resumes whatever an earlier,
     interrupted call left; a finished case returns at once.
     """
-    from tqdm import tqdm
-
     case_dir = Path(case_dir)
-    params = read_record(case_dir)["parameters"]
+    record = read_record(case_dir)
+    if record["scene"] != json.loads(json.dumps(scene.to_dict())):
+        raise OptionError(
+            f"{case_dir} was generated from another scene than {scene.name!r} as given now; "
+            "generate the case again"
+        )
+    params = record["parameters"]
     if np > 1 and params["nSubdomains"] != np:
         raise SolverError(
             f"np = {np}, but the case in {case_dir} is decomposed into "
@@ -375,27 +443,13 @@ def solve(scene: Scene, case_dir: Path, *, np: int = 2, progress: bool = True) -
             for stale in _processor_dirs(case_dir):
                 _remove_tree(stale)
             _mesh(case_dir, stages)
-        latest = _latest_complete(case_dir)
-        if np > 1:
-            latest_par = _latest_parallel(case_dir, np)
-            if latest_par is None or latest_par < latest:
-                stages["decomposePar"] = run_tool(
-                    case_dir, ["decomposePar", "-force", "-latestTime"], log="log.decomposePar"
-                )
-                latest_par = _latest_parallel(case_dir, np) or latest
-            latest = latest_par
-        elif (latest_par := _latest_parallel(case_dir, len(_processor_dirs(case_dir)))) and (
-            latest_par > latest
-        ):  # an earlier parallel run got further: continue from it serially
-            stages["reconstructPar"] = run_tool(
-                case_dir, ["reconstructPar", "-newTimes"], log="log.reconstructPar"
-            )
-            latest = _latest_complete(case_dir)
-
+        latest, root = _restart_time(case_dir, params)
         done = math.floor(latest / period + 1e-6)
         changes = _history(case_dir, f, done, dt)
         converged = bool(changes) and changes[-1] < m.periodic_tolerance
         previous = period_fit(case_dir, f, done, dt) if done >= 1 else None
+        if not converged and done < m.max_periods:
+            _lay_out(case_dir, np, latest, root, stages)
         bar = tqdm(
             total=round(m.max_periods * period, 12),
             initial=round(latest, 12),
@@ -434,7 +488,9 @@ def solve(scene: Scene, case_dir: Path, *, np: int = 2, progress: bool = True) -
             bar.close()
         if solver_seconds:
             stages["pimpleFoam"] = solver_seconds
-        if np > 1 and solver_seconds:
+        par = _latest_parallel(case_dir, len(_processor_dirs(case_dir)))
+        if par is not None and _latest_complete(case_dir) < par:
+            # fields and moved points home: checkMesh -time and bed_displacement read them
             stages["reconstructPar"] = run_tool(
                 case_dir, ["reconstructPar", "-newTimes"], log="log.reconstructPar"
             )

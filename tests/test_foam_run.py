@@ -1,0 +1,244 @@
+"""Real OpenFOAM runs on a tiny mesh: serial = parallel, a frozen bed, sound meshes at the
+extreme plate positions, exact resume after a signal, failures that carry their log, and (slow)
+convergence of the bed pressure over the three mesh levels.
+
+The tiny case has 6 cells across W (387 cells) and 24 steps per period; it runs exactly
+3 periods (periodic_tolerance at its floor, 1e-8, is never reached), which keeps every test
+comparing the same thing.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.errors import OptionError, SolverError
+from pipeline.foam.case import cell_count, generate, read_record
+from pipeline.foam.runner import (
+    TIME_LINE,
+    bed_displacement,
+    check_mesh_at_extremes,
+    period_fit,
+    solve,
+)
+from pipeline.foam.sampling import read_set
+from pipeline.harmonic import first_harmonic
+from pipeline.scene import Scene, load_scene
+from pipeline.theory import pressure_amplitude
+
+try:  # `python -m pytest` puts the repository on sys.path, the `pytest` script does not
+    from tests.conftest import require_openfoam
+except ModuleNotFoundError:
+    from conftest import require_openfoam
+
+pytestmark = pytest.mark.foam
+
+TINY_CELLS = 6  # cells across W
+PERIODS = 3
+REPO = Path(__file__).resolve().parents[1]
+
+
+def tiny_scene() -> Scene:
+    return load_scene("square-15hz").replace(
+        "mesh", steps_per_period=24, max_periods=PERIODS, periodic_tolerance=1e-8
+    )
+
+
+def tiny_case(path: Path) -> Path:
+    return generate(tiny_scene(), path, cells_per_half_width=TINY_CELLS)
+
+
+def last_p_s(case: Path) -> np.ndarray:
+    scene = tiny_scene()
+    dt = 1.0 / (scene.forcing.frequency * scene.mesh.steps_per_period)
+    return period_fit(case, scene.forcing.frequency, PERIODS, dt)
+
+
+def rel(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+@pytest.fixture(scope="module")
+def serial(tmp_path_factory):
+    require_openfoam()
+    case = tiny_case(tmp_path_factory.mktemp("serial") / "case")
+    return case, solve(tiny_scene(), case, np=1, progress=False)
+
+
+@pytest.fixture(scope="module")
+def parallel(tmp_path_factory):
+    require_openfoam()
+    case = tiny_case(tmp_path_factory.mktemp("parallel") / "case")
+    return case, solve(tiny_scene(), case, np=2, progress=False)
+
+
+def test_serial_run_reports_what_it_did(serial):
+    case, result = serial
+    assert result.periods == PERIODS and not result.converged
+    assert len(result.changes) == PERIODS - 1 and result.change == result.changes[-1]
+    assert result.cells == cell_count(read_record(case)["parameters"])  # blockMesh's count
+    assert set(result.stage_seconds) == {"blockMesh", "topoSet", "checkMesh", "pimpleFoam"}
+    assert (case / "log.pimpleFoam").read_text().count("// heapfoam: pimpleFoam") == PERIODS
+
+
+def test_serial_and_parallel_agree(serial, parallel):
+    require_openfoam()
+    (s_case, _), (p_case, p_result) = serial, parallel
+    assert {"decomposePar", "reconstructPar"} <= set(p_result.stage_seconds)
+    assert rel(last_p_s(p_case), last_p_s(s_case)) < 1e-3
+    # reconstructPar brought the fields home: the last period end is in the case root
+    assert any(p.name.startswith("0.2") for p in p_case.iterdir())
+
+
+def test_the_bed_does_not_move_and_the_mesh_holds(serial, parallel):
+    require_openfoam()
+    for case, _ in (serial, parallel):
+        assert bed_displacement(case) < 1e-9  # [m]
+        checks = check_mesh_at_extremes(case)
+        assert set(checks) == {"T/4", "3T/4"}
+        assert checks["T/4"]["time"] == pytest.approx(1 / 60, rel=1e-6)
+        assert all(c["ok"] for c in checks.values()), checks
+
+
+def test_a_finished_case_is_not_run_again(serial):
+    require_openfoam()
+    case, first = serial
+    again = solve(tiny_scene(), case, np=1, progress=False)
+    assert again.stage_seconds == {}  # no mesh tool, no solver
+    assert again.periods == first.periods and again.changes == first.changes
+
+
+@pytest.mark.parametrize(
+    ("target", "sig"),
+    [("python", signal.SIGTERM), ("python", signal.SIGINT), ("solver", signal.SIGKILL)],
+)
+def test_an_interrupted_run_resumes_exactly(serial, tmp_path, target, sig):
+    require_openfoam()
+    case = tiny_case(tmp_path / "case")
+    code = (
+        "import sys; from pathlib import Path; from pipeline.scene import load_scene; "
+        "from pipeline.foam.runner import solve; "
+        f"s = load_scene('square-15hz').replace('mesh', steps_per_period=24, "
+        f"max_periods={PERIODS}, periodic_tolerance=1e-8); "
+        "solve(s, Path(sys.argv[1]), np=1, progress=False)"
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code, str(case)], cwd=REPO, stderr=subprocess.DEVNULL
+    )
+    log = case / "log.pimpleFoam"
+    deadline = time.monotonic() + 60
+    # stop it in the middle of the second period, after the write at 1.25 T
+    while time.monotonic() < deadline and proc.poll() is None:
+        times = TIME_LINE.findall(log.read_bytes()) if log.is_file() else []
+        if times and float(times[-1]) > 1.3 / 15:
+            break
+        time.sleep(0.005)
+    if target == "python":
+        proc.send_signal(sig)
+    else:
+        solvers = [p for p in _processes_in(case) if "pimpleFoam" in _command(p)]
+        assert solvers, "the solver had already stopped"
+        os.kill(solvers[0], sig)
+    assert proc.wait(timeout=30) != 0, "the run finished before it could be interrupted"
+    assert not list(case.glob("0.2*")), "stopped before the end"
+    assert not any("pimpleFoam" in _command(p) for p in _processes_in(case)), "left running"
+
+    resumed = solve(tiny_scene(), case, np=1, progress=False)
+    assert "blockMesh" not in resumed.stage_seconds  # the mesh is not rebuilt
+    assert resumed.periods == PERIODS
+    assert rel(last_p_s(case), last_p_s(serial[0])) < 1e-6
+
+
+def _command(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace")
+    except OSError:
+        return ""
+
+
+def _processes_in(case: Path) -> list[int]:
+    """Processes whose working directory is the case (a leftover solver would be one)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if Path(os.readlink(entry / "cwd")) == case.resolve():
+                    found.append(int(entry.name))
+            except OSError:
+                continue
+    return found
+
+
+def test_a_case_from_another_scene_is_refused(tmp_path):
+    case = tiny_case(tmp_path / "case")
+    other = tiny_scene().replace("forcing", frequency=20.0)
+    with pytest.raises(OptionError, match="generated from another scene"):
+        solve(other, case, np=1, progress=False)
+    assert not (case / "log.blockMesh").exists()  # refused before anything ran
+
+
+@pytest.mark.parametrize(
+    ("file", "old", "new", "tool", "says"),
+    [
+        ("system/fvSolution", "GAMG", "noSuchSolver", "pimpleFoam", "noSuchSolver"),
+        ("system/blockMeshDict", "hex (0 1 4 3", "hex (0 1 4 99", "blockMesh", "FOAM FATAL"),
+    ],
+)
+def test_a_failing_tool_raises_with_its_log(tmp_path, file, old, new, tool, says):
+    require_openfoam()
+    case = tiny_case(tmp_path / "case")
+    path = case / file
+    path.write_text(path.read_text().replace(old, new, 1))
+    outside = sorted(p.name for p in tmp_path.iterdir())
+    with pytest.raises(SolverError, match=rf"^{tool} failed") as caught:
+        solve(tiny_scene(), case, np=1, progress=False)
+    message = str(caught.value)
+    assert f"log.{tool}" in message and says in message
+    assert 5 <= len(message.splitlines()) <= 25  # the tail of the log, not all of it
+    assert sorted(p.name for p in tmp_path.iterdir()) == outside
+    assert (case / file).read_text().count(new) == 1  # the case is left as it was
+
+
+def projection(case: Path, scene: Scene, *, periods: int) -> float:
+    """(2/W) int_0^W p_s cos(pi x/2W) dx / P0 over the last `periods` periods [-]."""
+    f, W = scene.forcing.frequency, scene.plate.half_width
+    s = read_set(case, "bedSurface")
+    p_s = scene.fluid.density * first_harmonic(s.time, s.p, f, periods=periods).p_s
+    under = s.coord <= W
+    x = s.coord[under]
+    integral = np.trapezoid(p_s[under] * np.cos(0.5 * math.pi * x / W), x)
+    return 2.0 / W * integral / pressure_amplitude(scene)
+
+
+@pytest.mark.slow
+def test_bed_pressure_converges_over_the_mesh_levels(tmp_path):
+    """Band: the coarse level's projection lies within 1.5 % of the fine level's, the medium
+    level's within 1 %, all in [2.10, 2.20].
+
+    Measured (T/60, backward, -np 2, 6 periods at most, fits over the last two periods):
+    2.1316 (coarse, 1668 cells, periodic after 5 periods), 2.1393 (medium, 6430), 2.1500
+    (fine, 25566). Medium and fine never become periodic to 1e-3: their edge vortices
+    alternate from one period to the next (1-2 % in single-period fits), so two periods are
+    fitted. About 5 minutes on 2 cores.
+    """
+    require_openfoam()
+    scene = load_scene("square-15hz").replace("mesh", max_periods=6)
+    found = {}
+    for level in ("coarse", "medium", "fine"):
+        case = generate(scene, tmp_path / level, level=level)
+        solve(scene, case, np=2, progress=False)
+        found[level] = projection(case, scene, periods=2)
+    print(json.dumps(found))
+    fine = found["fine"]
+    assert abs(found["coarse"] / fine - 1) < 0.015, found
+    assert abs(found["medium"] / fine - 1) < 0.01, found
+    assert all(2.10 < v < 2.20 for v in found.values()), found
