@@ -48,6 +48,16 @@ def test_run_every_stage_then_again_without_openfoam(tmp_path):
     assert 1.8 < foam.attrs["projection_ratio"] < 2.5  # measured 2.13 on this mesh
     heap = archive.read(root / "heap-foam.nc")
     assert heap.attrs["pressure"] == "foam" and heap.attrs["stop"] == "repose"
+    # the harmonic extension of the surface profile against the sampled porous zone: on this
+    # mesh the stop times differ by 2.5 % and the centre heights by 6.5 % (measured), the
+    # sampled field's vertical gradient at the surface being the less resolved
+    extension = heapfoam(
+        "heap", "scene.toml", "--pressure", "foam", "--field", "extension", cwd=tmp_path
+    )
+    assert extension.returncode == 0, extension.stderr[-3000:]
+    other = archive.read(root / "heap-foam-extension.nc")
+    assert other.attrs["t_stop"] == pytest.approx(heap.attrs["t_stop"], rel=0.04)
+    assert other["h"].values[-1, 0] == pytest.approx(heap["h"].values[-1, 0], rel=0.08)
     log = root / "case" / "log.pimpleFoam"
     before = (log.stat().st_mtime_ns, log.stat().st_size)
     second = heapfoam("run", "scene.toml", "--np", "1", cwd=tmp_path)
