@@ -330,12 +330,19 @@ def _history(case_dir: Path, frequency: float, periods: int, delta_t: float) -> 
 
 
 def _write_chunk_control(case_dir: Path, end_time: float) -> None:
-    # repr keeps all 17 digits; startFrom latestTime makes every chunk a restart.
-    text = (
-        "// written by heapfoam's runner: the current one-period chunk\n"
-        f"startFrom       latestTime;\nendTime         {end_time!r};\n"
+    """The current one-period chunk, written by PyFoam as `parameters` is (full precision);
+    startFrom latestTime makes every chunk a restart."""
+    from PyFoam.Basics.DataStructures import DictProxy
+    from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
+
+    content = DictProxy()
+    content["startFrom"] = "latestTime"
+    content["endTime"] = float(end_time)
+    writer = ParsedParameterFile(
+        str(Path(case_dir) / CHUNK_CONTROL), noHeader=True, dontRead=True, createZipped=False
     )
-    (Path(case_dir) / CHUNK_CONTROL).write_text(text)
+    writer.content = content
+    writer.writeFile()
 
 
 def _mesh(case_dir: Path, stages: dict[str, float]) -> None:
