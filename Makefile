@@ -41,5 +41,7 @@ lint: setup
 test: lint
 	$(VENV)/bin/python -m pytest -q
 
+# The benchmark tables, then the studies too slow for `make test` (pytest -m slow).
 bench: setup
 	$(HEAPFOAM) bench
+	$(VENV)/bin/python -m pytest -q -m slow

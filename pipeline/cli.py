@@ -54,6 +54,18 @@ def show_data(scene: Scene) -> dict[str, Any]:
     out: dict[str, Any] = {"scene": scene.to_dict(), "derived": derived(scene)}
     if scene.plate.kind == "flexible":
         out["plate_modes"] = [vars(m) for m in plate.paper_modes(scene)]
+        beam = plate.Beam.of(scene)
+        dry, wet = beam.frequencies(3, wet=False), beam.frequencies(3, wet=True)
+        out["beam_modes"] = [
+            {"mode": k + 1, "f_dry_hz": d, "f_wet_hz": w}
+            for k, (d, w) in enumerate(zip(dry, wet, strict=True))
+        ]
+        f = scene.forcing.frequency
+        out["drive"] = {
+            "frequency_hz": f,
+            "nearest_beam_mode": 1 + min(range(len(wet)), key=lambda k: abs(wet[k] - f)),
+            "shape_nodes_m": plate.shape_nodes(scene),
+        }
     return out
 
 
@@ -62,10 +74,12 @@ def _print_tree(data: dict[str, Any], indent: str = "") -> None:
         if isinstance(value, dict):
             print(f"{indent}{key}:")
             _print_tree(value, indent + "  ")
-        elif isinstance(value, list):
+        elif isinstance(value, list) and all(isinstance(item, dict) for item in value):
             print(f"{indent}{key}:")
             for item in value:
                 print(f"{indent}  - " + ", ".join(f"{k} = {_fmt(v)}" for k, v in item.items()))
+        elif isinstance(value, list):
+            print(f"{indent}{key} = [{', '.join(_fmt(v) for v in value)}]")
         else:
             print(f"{indent}{key} = {_fmt(value)}")
 

@@ -38,11 +38,19 @@ def test_show_json_has_the_contract_keys():
     modes = flexible["plate_modes"]
     assert [m["mode"] for m in modes] == [1, 2]
     assert all({"f_dry_hz", "f_wet_hz"} <= set(m) for m in modes)
+    beam = flexible["beam_modes"]
+    assert [round(m["f_wet_hz"]) for m in beam[:2]] == [41, 259]  # clamped-free, xi = 1.5
+    assert flexible["drive"]["nearest_beam_mode"] == 1
+    assert len(flexible["drive"]["shape_nodes_m"]) == 1
 
 
 def test_show_prints_derived_numbers():
     out = heapfoam("show", "square-15hz").stdout
     assert "p0_pa = 352.98" in out and "repose_onset_t = 0.1934" in out
+    flexible = heapfoam("show", "flexible-90hz")
+    assert flexible.returncode == 0, flexible.stderr
+    assert "nearest_beam_mode = 1" in flexible.stdout
+    assert "shape_nodes_m = [0.0489" in flexible.stdout
 
 
 @pytest.mark.parametrize(

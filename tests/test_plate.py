@@ -1,0 +1,56 @@
+import numpy as np
+import pytest
+
+from pipeline import plate
+from pipeline.scene import load_scene
+
+FLEX = load_scene("flexible-90hz")
+
+
+def test_cantilever_roots():
+    roots = plate.cantilever_roots(3)
+    np.testing.assert_allclose(roots, [1.875104, 4.694091, 7.854757], atol=1e-6)
+
+
+@pytest.mark.parametrize("wet", [False, True])
+def test_forced_response_resonates_at_the_eigenfrequencies(wet):
+    beam = plate.Beam.of(FLEX)
+    x = np.linspace(0.0, beam.length, 201)
+    for f in beam.frequencies(3, wet=wet):
+        near = np.max(np.abs(beam.forced_shape(x, f * (1 + 1e-7), wet=wet)))
+        off = np.max(np.abs(beam.forced_shape(x, f * 1.2, wet=wet)))
+        assert near > 1e5 * off
+
+
+def test_added_mass_lowers_the_frequencies_as_b5():
+    beam = plate.Beam.of(FLEX)
+    dry, wet = beam.frequencies(2, wet=False), beam.frequencies(2, wet=True)
+    ratio = np.sqrt(beam.mass / (beam.mass + beam.added_mass))
+    np.testing.assert_allclose(np.array(wet) / np.array(dry), ratio, rtol=1e-12)
+
+
+def test_deflection_tends_to_the_rigid_motion_as_the_plate_stiffens():
+    """Well below the first mode the bending part falls like (f / f_1)^2, i.e. like 1/E:
+    measured 0.198 at E = 1e11 Pa (f_1 = 243 Hz) and 0.0211 at 1e12 Pa (f_1 = 767 Hz)."""
+    spread = []
+    for E in (1e11, 1e12):
+        stiff = FLEX.replace("plate", youngs_modulus=E)
+        w = plate.deflection(stiff, np.linspace(0.0, stiff.plate.half_width, 51))
+        assert np.max(np.abs(w)) == pytest.approx(stiff.forcing.amplitude, rel=1e-12)
+        spread.append(1.0 - np.min(w) / np.max(w))
+    assert spread[-1] < 0.03
+    assert spread[0] / spread[1] == pytest.approx(10.0, rel=0.1)
+
+
+def test_rigid_plate_is_rigid():
+    scene = load_scene("square-15hz")
+    np.testing.assert_array_equal(plate.deflection(scene, [0.0, 0.01, 0.0375]), 1.15e-3)
+
+
+def test_largest_displacement_is_the_amplitude():
+    x = np.linspace(0.0, FLEX.plate.half_width, 2001)
+    w = plate.deflection(FLEX, x)
+    assert np.max(np.abs(w)) == pytest.approx(FLEX.forcing.amplitude, rel=1e-9)
+    nodes = plate.shape_nodes(FLEX)
+    assert len(nodes) == 1  # 90 Hz lies between the first (41 Hz) and second (259 Hz) modes
+    assert np.interp(nodes[0], x, w) == pytest.approx(0.0, abs=1e-9)
