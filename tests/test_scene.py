@@ -145,3 +145,36 @@ def test_replace_validates_again():
     assert scene.replace("heap", cells=64).heap.cells == 64
     with pytest.raises(SceneError, match=r"cells = 2 is outside the allowed range \[8, 100000\];"):
         scene.replace("heap", cells=2)
+
+
+def test_assumptions_must_be_reasons():
+    data = base()
+    data["assumptions"] = {"tank.bed_depth": 5}
+    with pytest.raises(SceneError, match=r"\[assumptions\] must map 'section.key' to a reason"):
+        scene_from_dict(data)
+
+
+def test_amplitude_in_diameters_needs_numbers():
+    data = base()
+    del data["forcing"]["amplitude"]
+    data["forcing"]["amplitude_diameters"] = "two"
+    with pytest.raises(SceneError, match=r"amplitude_diameters = 'two' needs a number"):
+        scene_from_dict(data)
+
+
+def test_mesh_too_coarse_for_the_plate_thickness():
+    data = base()
+    data["plate"]["thickness"] = 2e-4  # millimetre cells of the coarse level hold no 0.2 mm plate
+    data["mesh"] = {"level": "coarse"}
+    with pytest.raises(SceneError, match=r"too coarse to hold a plate of thickness 0.0002 m"):
+        scene_from_dict(data)
+
+
+def test_failure_depth_needs_a_failing_bed():
+    from pipeline.heap.run import mobile_depth
+
+    scene = load_scene("square-15hz").replace("heap", mobile_depth="failure")
+    assert mobile_depth(scene) == pytest.approx(0.0093215 / 0.0375, rel=1e-4)
+    calm = scene.replace("forcing", amplitude=1e-4)
+    with pytest.raises(SceneError, match=r"mobile_depth = 'failure', but the bed .* does not fail"):
+        mobile_depth(calm)
