@@ -26,10 +26,6 @@ class Harmonic:
     window: tuple[float, float]  # the fitted times [t0, t1]
 
     @property
-    def amplitude(self) -> Array:
-        return np.hypot(self.p_s, self.p_c)
-
-    @property
     def phase_lag(self) -> Array:
         """p = R sin(2 pi f t - lag): lag = atan2(-p_c, p_s) [rad], > 0 when the pressure lags."""
         return np.arctan2(-self.p_c, self.p_s)

@@ -138,3 +138,10 @@ def test_tau_and_p0_definitions():
     )
     # P0 is the largest value of (2.1), at the centre of the bed surface
     assert theory.pressure(s, 0.0, 0.0, 0.25 / 15) == pytest.approx(theory.pressure_amplitude(s))
+
+
+def test_two_heap_pressure_is_4_1():
+    """(4.1): largest suction at x = W/2, none at the centre and the edge."""
+    W = SQUARE.plate.half_width
+    p = theory.two_heap_pressure(SQUARE, np.array([0.0, 0.5 * W, W]), 0.0)
+    np.testing.assert_allclose(p, [0.0, -theory.pressure_amplitude(SQUARE), 0.0], atol=1e-9)

@@ -221,8 +221,3 @@ def _by_characteristics(
     solves += 1
     bar.update(bar.total - bar.n if bar.total else 0)
     return times, h, stop, solves
-
-
-def final_slope(evolution: Evolution) -> float:
-    dx = evolution.x[1] - evolution.x[0]
-    return steepest_slope(evolution.h[-1], dx)
