@@ -1,6 +1,7 @@
 """The potential tier: linear inviscid flow in the scene's real geometry (DESIGN section 2).
 
-Laplace's equation for the velocity potential of a unit upward plate velocity, phi_1, on the
+Laplace's equation for the velocity potential of a unit upward plate velocity, phi_1 (for a
+flexible plate: its bending shape w(x)/A from `plate.deflection`), on the
 2D half domain 0 <= x <= L, 0 <= y <= H_water with the plate (0 <= x <= W, H <= y <= H + t_p)
 cut out: d(phi)/dn = n_y on the plate, no flux through the symmetry plane, the tank wall and the
 (low-permeability) bed, phi = 0 on the pressure-release top. The plate velocity is
@@ -26,7 +27,7 @@ import xarray as xr
 from numpy.typing import NDArray
 from scipy.sparse.linalg import spsolve
 
-from pipeline import archive, theory
+from pipeline import archive, plate, theory
 from pipeline.errors import OptionError
 from pipeline.scene import Scene
 
@@ -101,17 +102,20 @@ def solve(
     a, b = index[:, :-1], index[:, 1:]
     both = (a >= 0) & (b >= 0)
     couple(a[both], b[both], ty[both])
-    width = np.broadcast_to(dx[:, None], (nx, ny - 1))
-    below_plate = (a >= 0) & (b < 0)  # outward normal +y: d(phi)/dn = +1
+    # The plate's velocity along x: uniform for a rigid plate, its bending shape for a
+    # flexible one, scaled so that the largest is 1.
+    shape = plate.deflection(scene, xc) / scene.forcing.amplitude
+    width = np.broadcast_to((dx * shape)[:, None], (nx, ny - 1))
+    below_plate = (a >= 0) & (b < 0)  # outward normal +y: d(phi)/dn = +v(x)
     np.add.at(rhs, a[below_plate], width[below_plate])
-    above_plate = (a < 0) & (b >= 0)  # outward normal -y: d(phi)/dn = -1
+    above_plate = (a < 0) & (b >= 0)  # outward normal -y: d(phi)/dn = -v(x)
     np.add.at(rhs, b[above_plate], -width[above_plate])
     # the top edge: phi = 0 (tank lid), or the plate underside moving at unit speed (periodic)
     last = index[:, -1]
     if setting == "tank":
         diag[last] += dx / (0.5 * dy[-1])
     else:
-        rhs[last] += dx
+        rhs[last] += dx * shape
         diag[index[-1, :]] += dy / (0.5 * dx[-1])  # phi = 0 at the plate edge x = W
     matrix = sp.csr_matrix(
         (

@@ -14,6 +14,7 @@ from pipeline.errors import OptionError, SceneError
 from pipeline.heap.field import BedField, ModalField
 from pipeline.heap.foamfield import SampledField, harmonic_extension
 from pipeline.heap.model import make_model
+from pipeline.heap.peaks import heap_count, heap_peaks
 from pipeline.heap.schemes import get_scheme
 from pipeline.heap.solve import Evolution, evolve, steepest_slope
 from pipeline.scene import Scene
@@ -35,6 +36,11 @@ def _archived(scene: Scene, tier: str, runs: Path, bed_field: str) -> BedField:
             f"--pressure {tier} needs {path}; make it with `heapfoam extract {scene.name}{flag}`"
         )
     ds = archive.read(path)
+    if scene.plate.kind == "flexible":
+        # Where a bending plate makes p_s change sign, that part of the bed is sucked in the
+        # other half of the cycle: each part fails under its own suction, so the mobile-phase
+        # field is |p_s| (the construction behind (4.1) and (4.3)), extended harmonically.
+        return harmonic_extension(ds.assign(p_s=abs(ds["p_s"])), scene)
     if bed_field == "sampled" and "p_s_bed" in ds:
         return SampledField.from_dataset(ds, scene)
     return harmonic_extension(ds, scene)
@@ -103,6 +109,8 @@ def run_heap(
         progress=progress,
     )
     used = {"theory": "analytic", "potential": "extension"}.get(pressure, field)
+    if pressure != "theory" and scene.plate.kind == "flexible":
+        used = "rectified extension"
     return heap_dataset(scene, ev, pressure=pressure, bed_field=used, repose_slope=repose)
 
 
@@ -155,4 +163,7 @@ def heap_dataset(
         repose_slope=float(repose_slope),
         steps=int(ev.steps),
     )
+    peaks = heap_peaks(ev.x, ev.h[-1])
+    ds.attrs["heap_peaks_x"] = " ".join(f"{p:.4f}" for p in peaks)  # x~, 0: on the centre line
+    ds.attrs["heap_count"] = heap_count(peaks)
     return ds
