@@ -89,3 +89,24 @@ def test_bad_settings():
         potential.solve(SQUARE, setting="array")
     with pytest.raises(OptionError, match=r"cells_per_half_width = 2: need at least 4"):
         potential.solve(SQUARE, cells_per_half_width=2)
+
+
+def test_a_stiff_bending_plate_presses_like_a_rigid_one():
+    """The plate's velocity follows plate.deflection; at E = 1e12 Pa its 90 Hz shape is within
+    2.1 % of rigid (tests/test_plate.py), and so is the bed pressure."""
+    flexible = load_scene("flexible-90hz").replace("plate", youngs_modulus=1e12)
+    rigid = flexible.replace("plate", kind="rigid")
+    p_flex = potential.solve(flexible, cells_per_half_width=24).p_s
+    p_rigid = potential.solve(rigid, cells_per_half_width=24).p_s
+    spread = np.max(np.abs(p_flex / p_rigid - 1))
+    assert 1e-3 < spread < 0.03
+
+
+def test_bending_plate_at_60hz_sucks_part_of_the_bed_in_the_other_half_cycle():
+    """Past the first beam mode (41 Hz) the centre and the tips move in opposition: p_s changes
+    sign along the bed (under (2.1) it never does under the plate)."""
+    scene = load_scene("flexible-60hz")
+    sol = potential.solve(scene, cells_per_half_width=24)
+    p = sol.p_s[sol.x <= scene.plate.half_width]
+    lobes = sorted([np.max(p), -np.min(p)])
+    assert lobes[0] > 0.05 * lobes[1]  # both signs, the smaller lobe over 5 % of the larger
