@@ -17,6 +17,14 @@ With n cells across the plate half-width (the mesh level's MESH_LEVELS entry) an
   <= h_w = `WALL_FRACTION` dx; the gap is graded from both walls to `GAP_EXPANSION` h_w in its
   middle; the bed and the water above the plate grow away from the bed surface and the plate.
 
+A flexible plate (`[plate] kind = "flexible"`) bends: its patch moves by y = w(x) sin(omega t),
+w = `pipeline.plate.deflection`. The overlay `foam_templates/plate-bed-flexible` replaces the
+plate's `oscillatingDisplacement` by `timeVaryingMappedFixedValue` (mapMethod nearest), and
+`generate` tabulates the motion in `constant/boundaryData/plate`: `points` = the plate patch
+points as blockMesh places them, one folder per time step t_n = n deltaT, 0 <= t_n <= endTime,
+each with the `pointDisplacement` of every point. The table's linear interpolation in time then
+returns the intended displacement at every solver time. A rigid plate's case is unchanged.
+
 Only validated, finite numbers (and words from fixed tuples) reach the dictionaries: an
 OpenFOAM dictionary can run code (`#codeStream`), so nothing a user types is copied through.
 """
@@ -37,6 +45,9 @@ from pipeline.errors import OptionError
 from pipeline.scene import MESH_LEVELS, Scene
 
 TEMPLATE = Path(__file__).resolve().parents[2] / "foam_templates" / "plate-bed"
+# Files that replace the template's own for a flexible plate (same relative paths).
+FLEXIBLE_OVERLAY = TEMPLATE.with_name("plate-bed-flexible")
+BOUNDARY_DATA = Path("constant") / "boundaryData" / "plate"
 PARAMETERS = "parameters"
 CASE_JSON = "case.json"
 TIME_SCHEMES = ("backward", "Euler")
@@ -372,8 +383,15 @@ def generate(
         if record_path.is_file() and record_path.read_text() != record:
             clean_outputs(case_dir)
     case_dir.mkdir(parents=True, exist_ok=True)
-    _copy_tree(TEMPLATE, case_dir)
+    flexible = scene.plate.kind == "flexible"
+    _copy_tree(TEMPLATE, case_dir, overlay=FLEXIBLE_OVERLAY if flexible else None)
     _write_if_changed(case_dir / PARAMETERS, parameters_text(params))
+    if flexible:
+        write_plate_motion(scene, params, case_dir)
+    elif (case_dir / BOUNDARY_DATA).exists():  # a rigid plate: the table would be stale
+        shutil.rmtree(case_dir / BOUNDARY_DATA)
+        if not any((case_dir / BOUNDARY_DATA.parent).iterdir()):
+            (case_dir / BOUNDARY_DATA.parent).rmdir()
     _write_if_changed(record_path, record)
     return case_dir
 
@@ -405,17 +423,98 @@ def _is_time_name(name: str) -> bool:
         return False
 
 
-def _copy_tree(source: Path, target: Path) -> None:
-    """Copy the template, skipping its own prototype parameters and files already equal."""
+def _copy_tree(source: Path, target: Path, *, overlay: Path | None = None) -> None:
+    """Copy the template, skipping its own prototype parameters and files already equal.
+
+    A file of `overlay` at the same relative path replaces the template's (the overlay holds
+    no new paths), so a file is written at most once and an unchanged case is left alone.
+    """
     for path in sorted(source.rglob("*")):
         rel = path.relative_to(source)
         dest = target / rel
+        if overlay is not None and (overlay / rel).is_file():
+            path = overlay / rel
         if path.is_dir():
             dest.mkdir(parents=True, exist_ok=True)
         elif rel.as_posix() != PARAMETERS and not (
             dest.is_file() and filecmp.cmp(path, dest, shallow=False)
         ):
             shutil.copy2(path, dest)
+
+
+# --- flexible plate: the tabulated plate motion -------------------------------------------
+
+
+def graded_positions(length: float, cells: int, expansion: float) -> list[float]:
+    """Node positions [m] of `cells` cells over 0..`length` [m], last/first cell = `expansion`.
+
+    blockMesh's simpleGrading: cell sizes in geometric progression, r = expansion^(1/(n-1)).
+    """
+    if cells == 1 or expansion == 1.0:
+        return [length * i / cells for i in range(cells + 1)]
+    r = expansion ** (1.0 / (cells - 1))
+    return [length * (1.0 - r**i) / (1.0 - r**cells) for i in range(cells)] + [length]
+
+
+def plate_patch_points(params: dict[str, Any]) -> list[tuple[float, float, float]]:
+    """The points [m] of patch `plate` as blockMesh places them (template blockMeshDict).
+
+    Underside y = H and top y = H + tp over the plate column's graded x nodes, the edge
+    x = W over its uniform y nodes in between, each at both z planes (0 and zThickness).
+    """
+    W, H, tp = params["plateHalfWidth"], params["gapHeight"], params["plateThickness"]
+    xs = graded_positions(W, params["nxPlate"], params["gradeXPlate"])
+    ny = params["nyPlate"]
+    faces = [(x, H) for x in xs] + [(x, H + tp) for x in xs]
+    edge = [(W, H + tp * j / ny) for j in range(1, ny)]
+    return [(x, y, z) for z in (0.0, params["zThickness"]) for x, y in faces + edge]
+
+
+def plate_motion_times(params: dict[str, Any]) -> list[float]:
+    """Table times [s]: every time step t_n = n deltaT from 0 to endTime, both included."""
+    dt = params["deltaT"]
+    steps = round(params["endTime"] / dt)
+    return [n * dt for n in range(steps + 1)]
+
+
+def _vector_list(rows: Any) -> str:
+    """An OpenFOAM ascii vector list (no header: the table is read as a raw list)."""
+    body = "\n".join(f"({x!r} {y!r} {z!r})" for x, y, z in rows)
+    return f"{len(rows)}\n(\n{body}\n)\n"
+
+
+def write_plate_motion(scene: Scene, params: dict[str, Any], case_dir: Path) -> None:
+    """`constant/boundaryData/plate`: the patch points and, at every time step t_n,
+    pointDisplacement = (0, w(x) sin(omega t_n), 0) [m] (w from `pipeline.plate.deflection`).
+
+    Sampling every time step makes the table's linear interpolation in time exact at the
+    solver's times. Folders of another table (a changed deltaT or endTime) are removed.
+    """
+    import numpy as np
+
+    from pipeline.plate import deflection
+
+    points = plate_patch_points(params)
+    w = np.asarray(deflection(scene, np.array([p[0] for p in points])), float)
+    if not np.all(np.isfinite(w)):
+        raise OptionError(f"scene {scene.name!r}: the plate deflection is not finite")
+    root = Path(case_dir) / BOUNDARY_DATA
+    root.mkdir(parents=True, exist_ok=True)
+    _write_if_changed(root / "points", _vector_list(points))
+    omega = params["omega"]
+    names = set()
+    for t in plate_motion_times(params):
+        name = "0" if t == 0.0 else repr(t)
+        names.add(name)
+        folder = root / name
+        folder.mkdir(exist_ok=True)
+        y = w * math.sin(omega * t)
+        _write_if_changed(
+            folder / "pointDisplacement", _vector_list([(0.0, float(v), 0.0) for v in y])
+        )
+    for stale in root.iterdir():
+        if stale.is_dir() and stale.name not in names:
+            shutil.rmtree(stale)
 
 
 def _write_if_changed(path: Path, text: str) -> None:

@@ -98,8 +98,12 @@ def run_tool(
     np: int = 1,
     append: bool = False,
     on_output: Callable[[bytes], None] | None = None,
+    cwd: Path | None = None,
 ) -> float:
     """Run an OpenFOAM tool in the case with its output in `<case>/<log>`; wall seconds.
+
+    `cwd` (a folder inside the case) runs the tool there with `-case <case>` instead; see
+    `_tool_cwd`.
 
     The tool runs in its own process group, so an interruption of Python (KeyboardInterrupt,
     SIGTERM turned into one by `solve`) stops exactly it, mpirun and its ranks included.
@@ -108,6 +112,8 @@ def run_tool(
     case_dir = Path(case_dir)
     tool = args[0]
     cmd = list(args)
+    if cwd is not None:
+        cmd += ["-case", str(case_dir.resolve())]
     if np > 1:
         cmd = ["mpirun", "-np", str(np), *cmd, "-parallel"]
     path = case_dir / log
@@ -118,10 +124,11 @@ def run_tool(
         out.flush()
         try:
             env = foam_env()
-            env["PWD"] = str(case_dir.resolve())  # else OpenFOAM warns "PWD is not the cwd()"
+            where = case_dir if cwd is None else Path(cwd)
+            env["PWD"] = str(where.resolve())  # else OpenFOAM warns "PWD is not the cwd()"
             proc = subprocess.Popen(
                 cmd,
-                cwd=case_dir,
+                cwd=where,
                 stdout=out,
                 stderr=subprocess.STDOUT,
                 stdin=subprocess.DEVNULL,
@@ -364,6 +371,47 @@ def _mesh(case_dir: Path, stages: dict[str, float]) -> None:
         )
 
 
+# v1912's timeVaryingMappedFixedValue point patch reads its `value` entry twice (the base
+# class and its own constructor); a nonuniform value is a compound token that can be taken only
+# once, so every tool reading a written pointDisplacement of a bending plate (pimpleFoam on
+# restart, decomposePar, reconstructPar) dies with "compound has already been transferred".
+# Without `value` the patch evaluates its table at the time read, which is the same value.
+PLATE_BLOCK = re.compile(rb"\n(\s*)plate\s*\{[^}]*\}")
+MAPPED_VALUE = re.compile(rb"\n\s*value\s+nonuniform[^;]*;")
+
+
+def _tool_cwd(case_dir: Path, scene: Scene) -> Path | None:
+    """Where processor-case tools (pimpleFoam -parallel, reconstructPar) must run.
+
+    v1912's timeVaryingMappedFixedValue point patch opens `Time::caseConstant()/boundaryData`
+    relative to the working directory, not the case: "../constant" for a processor case. Run
+    from `<case>/system` (with -case), that is `<case>/constant`. None: the case root.
+    """
+    return Path(case_dir) / "system" if scene.plate.kind == "flexible" else None
+
+
+def drop_mapped_plate_values(case_dir: Path) -> int:
+    """Remove the plate's nonuniform `value` from every written `pointDisplacement` (root and
+    processor*) whose plate patch is timeVaryingMappedFixedValue; returns the files changed."""
+    changed = 0
+    for root in (Path(case_dir), *_processor_dirs(Path(case_dir))):
+        for _, folder in _time_dirs(root):
+            path = folder / "pointDisplacement"
+            if not path.is_file():
+                continue
+            data = path.read_bytes()
+            block = PLATE_BLOCK.search(data)
+            if block is None or b"timeVaryingMappedFixedValue" not in block.group(0):
+                continue
+            fixed = MAPPED_VALUE.sub(b"", block.group(0))
+            if fixed != block.group(0):
+                tmp = path.with_name(path.name + ".tmp")
+                tmp.write_bytes(data[: block.start()] + fixed + data[block.end() :])
+                tmp.replace(path)
+                changed += 1
+    return changed
+
+
 def _restart_time(case_dir: Path, params: dict[str, Any]) -> tuple[float, float]:
     """(latest, latest in the case root) [s]: the furthest complete written time, serial or
     decomposed, and the one the case root holds.
@@ -388,7 +436,15 @@ def _restart_time(case_dir: Path, params: dict[str, Any]) -> tuple[float, float]
     return latest, root
 
 
-def _lay_out(case_dir: Path, np: int, latest: float, root: float, stages: dict) -> None:
+def _lay_out(
+    case_dir: Path,
+    np: int,
+    latest: float,
+    root: float,
+    stages: dict,
+    *,
+    tool_cwd: Path | None = None,
+) -> None:
     """Bring the latest time to where the next chunk reads it: processor* or the root."""
     if np > 1:
         if _latest_parallel(case_dir, np) != latest:
@@ -398,7 +454,7 @@ def _lay_out(case_dir: Path, np: int, latest: float, root: float, stages: dict) 
             )
     elif root < latest:  # an earlier parallel run got further: continue from it serially
         stages["reconstructPar"] = run_tool(
-            case_dir, ["reconstructPar", "-newTimes"], log="log.reconstructPar"
+            case_dir, ["reconstructPar", "-newTimes"], log="log.reconstructPar", cwd=tool_cwd
         )
 
 
@@ -456,7 +512,8 @@ def solve(scene: Scene, case_dir: Path, *, np: int = 2, progress: bool = True) -
         converged = bool(changes) and changes[-1] < m.periodic_tolerance
         previous = period_fit(case_dir, f, done, dt) if done >= 1 else None
         if not converged and done < m.max_periods:
-            _lay_out(case_dir, np, latest, root, stages)
+            drop_mapped_plate_values(case_dir)
+            _lay_out(case_dir, np, latest, root, stages, tool_cwd=_tool_cwd(case_dir, scene))
         bar = tqdm(
             total=round(m.max_periods * period, 12),
             initial=round(latest, 12),
@@ -476,6 +533,7 @@ def solve(scene: Scene, case_dir: Path, *, np: int = 2, progress: bool = True) -
         try:
             while not converged and done < m.max_periods:
                 _write_chunk_control(case_dir, (done + 1) * period)
+                drop_mapped_plate_values(case_dir)
                 solver_seconds += run_tool(
                     case_dir,
                     ["pimpleFoam"],
@@ -483,6 +541,7 @@ def solve(scene: Scene, case_dir: Path, *, np: int = 2, progress: bool = True) -
                     np=np,
                     append=True,
                     on_output=on_output,
+                    cwd=_tool_cwd(case_dir, scene) if np > 1 else None,
                 )
                 done += 1
                 p_s = period_fit(case_dir, f, done, dt)
@@ -498,9 +557,14 @@ def solve(scene: Scene, case_dir: Path, *, np: int = 2, progress: bool = True) -
         par = _latest_parallel(case_dir, len(_processor_dirs(case_dir)))
         if par is not None and _latest_complete(case_dir) < par:
             # fields and moved points home: checkMesh -time and bed_displacement read them
+            drop_mapped_plate_values(case_dir)
             stages["reconstructPar"] = run_tool(
-                case_dir, ["reconstructPar", "-newTimes"], log="log.reconstructPar"
+                case_dir,
+                ["reconstructPar", "-newTimes"],
+                log="log.reconstructPar",
+                cwd=_tool_cwd(case_dir, scene),
             )
+        drop_mapped_plate_values(case_dir)  # leave files every OpenFOAM tool can read
     return SolveResult(
         periods=done,
         converged=converged,
