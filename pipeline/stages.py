@@ -183,15 +183,16 @@ def summary_text(
         f"{a['periodic_change']:.2e} (tolerance {a['periodic_tolerance']:.0e}: {a['periodic']}), "
         f"fitted over [{a['fit_t0_s']:.4f}, {a['fit_t1_s']:.4f}] s.",
         "",
-        "| heap driven by | model | scheme | stop | t~ | time [s] | cycles | centre h/W |",
-        "|---|---|---|---|---:|---:|---:|---:|",
+        "| heap driven by | model | scheme | stop | t~ | time [s] | cycles | centre h/W | "
+        "heaps beneath the plate (peaks at x/W) |",
+        "|---|---|---|---|---:|---:|---:|---:|---|",
     ]
     for tier, ds in heaps.items():
         t = ds.attrs
         lines.append(
             f"| {tier} ({t['bed_field']}) | {t['model']} | {t['scheme']} | {t['stop']} | "
             f"{t['t_stop']:.4f} | {ds['time_s'].values[-1]:.1f} | {ds['cycles'].values[-1]:.0f} | "
-            f"{ds['h'].values[-1, 0]:.4f} |"
+            f"{ds['h'].values[-1, 0]:.4f} | {t['heap_count']} ({t['heap_peaks_x']}) |"
         )
     lines += ["", "| stage | wall time [s] |", "|---|---:|"]
     for stage, entry in stages.items():

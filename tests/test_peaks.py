@@ -37,3 +37,8 @@ def test_a_flat_topped_heap_is_one_heap():
     deep = np.exp(-((x - 0.8) ** 2) / 0.05) + np.exp(-((x + 0.8) ** 2) / 0.05)
     assert heap_peaks(x, deep) == [pytest.approx(0.8, abs=0.01)]
     assert heap_count(heap_peaks(x, deep)) == 2
+
+
+def test_only_heaps_beneath_the_plate_are_counted():
+    assert heap_count([0.0, 0.94, 3.3]) == 3
+    assert heap_count([0.0, 0.94, 3.3], under=4.0) == 5

@@ -52,6 +52,7 @@ def heap_peaks(x: Array, h: Array) -> list[float]:
     return peaks
 
 
-def heap_count(peaks: list[float]) -> int:
-    """Heaps under the whole plate: one on the centre line once, every other one twice."""
-    return sum(1 if p == 0.0 else 2 for p in peaks)
+def heap_count(peaks: list[float], *, under: float = 1.0) -> int:
+    """Heaps beneath the whole plate (|x~| <= under, the plate's half-width in W), as the
+    experiments count them: one on the centre line once, every other one twice (mirror)."""
+    return sum(1 if p == 0.0 else 2 for p in peaks if p <= under)

@@ -165,5 +165,5 @@ def heap_dataset(
     )
     peaks = heap_peaks(ev.x, ev.h[-1])
     ds.attrs["heap_peaks_x"] = " ".join(f"{p:.4f}" for p in peaks)  # x~, 0: on the centre line
-    ds.attrs["heap_count"] = heap_count(peaks)
+    ds.attrs["heap_count"] = heap_count(peaks)  # beneath the plate, |x~| <= 1
     return ds
