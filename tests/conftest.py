@@ -1,5 +1,8 @@
 import os
 import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -12,3 +15,14 @@ def require_openfoam() -> None:
         if IN_CI:
             pytest.fail("OpenFOAM (pimpleFoam) is not installed, and CI must run it")
         pytest.skip("OpenFOAM is not installed")
+
+
+def heapfoam(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    """The CLI as a user runs it, in a fresh process."""
+    return subprocess.run(
+        [sys.executable, "-m", "pipeline", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=900,
+    )

@@ -1,23 +1,12 @@
 import json
 import re
-import subprocess
-import sys
 from importlib import resources
 
 import pytest
 
 from pipeline import archive
 from pipeline.scene import builtin_names
-
-
-def heapfoam(*args: str, cwd=None) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "pipeline", *args],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        timeout=300,
-    )
+from tests.conftest import heapfoam
 
 
 def square_toml() -> str:

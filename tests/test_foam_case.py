@@ -32,11 +32,7 @@ from pipeline.foam.case import (
 )
 from pipeline.foam.runner import foam_env
 from pipeline.scene import MESH_LEVELS, Scene, scene_from_dict
-
-try:  # `python -m pytest` puts the repository on sys.path, the `pytest` script does not
-    from tests.conftest import require_openfoam
-except ModuleNotFoundError:
-    from conftest import require_openfoam
+from tests.conftest import require_openfoam
 
 GOLDEN = Path(__file__).parent / "golden"
 UPDATE = os.environ.get("HEAPFOAM_UPDATE_GOLDEN") == "1"

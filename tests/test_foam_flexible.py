@@ -29,11 +29,7 @@ from pipeline.foam.runner import (
 )
 from pipeline.plate import deflection
 from pipeline.scene import Scene, load_scene
-
-try:  # `python -m pytest` puts the repository on sys.path, the `pytest` script does not
-    from tests.conftest import require_openfoam
-except ModuleNotFoundError:
-    from conftest import require_openfoam
+from tests.conftest import require_openfoam
 
 TINY_CELLS = 6
 PERIODS = 2

@@ -34,11 +34,7 @@ from pipeline.foam.sampling import read_set
 from pipeline.harmonic import first_harmonic
 from pipeline.scene import Scene, load_scene
 from pipeline.theory import pressure_amplitude
-
-try:  # `python -m pytest` puts the repository on sys.path, the `pytest` script does not
-    from tests.conftest import require_openfoam
-except ModuleNotFoundError:
-    from conftest import require_openfoam
+from tests.conftest import require_openfoam
 
 pytestmark = pytest.mark.foam
 

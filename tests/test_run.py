@@ -1,26 +1,13 @@
 """`heapfoam run` end to end on a coarse mesh: real OpenFOAM, real archives, real plots."""
 
-import subprocess
-import sys
 from importlib import resources
-from pathlib import Path
 
 import pytest
 
 from pipeline import archive
-from tests.conftest import require_openfoam
+from tests.conftest import heapfoam, require_openfoam
 
 pytestmark = pytest.mark.foam
-
-
-def heapfoam(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "pipeline", *args],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        timeout=900,
-    )
 
 
 def test_run_every_stage_then_again_without_openfoam(tmp_path):
