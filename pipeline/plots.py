@@ -170,3 +170,54 @@ def centre_height(heaps: dict[str, xr.Dataset]) -> Figure:
     axes[0].legend(fontsize=8)
     fig.suptitle("centre height of the heap", fontsize=10)
     return fig
+
+
+def flexible_plate(pressures: dict[str, xr.Dataset], heap: xr.Dataset, *, scene) -> Figure:
+    """In the manner of the paper's figures 5, 6 and 8: the plate's deflection, the bed
+    pressure along the whole plate, and the heap profiles in time (mirrored about x = 0)."""
+    fig, (ax_w, ax_p, ax_h) = plt.subplots(3, 1, figsize=(7, 9), constrained_layout=True)
+    W = scene.plate.half_width
+    pot = pressures["potential"]
+    x = pot["x_plate"].values / W
+    w = pot["w_plate"].values / scene.forcing.amplitude
+    ax_w.plot(np.concatenate([-x[::-1], x]), np.concatenate([w[::-1], w]), "k")
+    ax_w.set(ylabel="w / A", title=f"(a) plate deflection at {scene.forcing.frequency:g} Hz")
+    p0 = pot.attrs["p0_pa"]
+    for tier, ds in pressures.items():
+        xs = ds["x"].values / W
+        keep = xs <= 1.5
+        ps = ds["p_s"].values[keep] / p0
+        ax_p.plot(
+            np.concatenate([-xs[keep][::-1], xs[keep]]),
+            np.concatenate([ps[::-1], ps]),
+            label=tier,
+            **_style(tier),
+        )
+    ax_p.set(ylabel="p_s / P0", title="(b) in-phase bed pressure (suction where it peaks)")
+    t = heap["t"].values
+    xh = heap["x"].values
+    keep = xh <= 1.5
+    picks = _equal_intervals(t, PROFILES)
+    colours = plt.cm.viridis(np.linspace(0.0, 0.9, picks.size))
+    for colour, i in zip(colours, picks, strict=True):
+        h = heap["h"].values[i][keep]
+        ax_h.plot(
+            np.concatenate([-xh[keep][::-1], xh[keep]]),
+            np.concatenate([h[::-1], h]),
+            color=colour,
+            label=f"t~ = {t[i]:.3f}",
+        )
+    ax_h.set(
+        xlabel="x / W",
+        ylabel="h / W",
+        title=f"(c) heaps driven by {heap.attrs['pressure']} pressure: "
+        f"{heap.attrs['heap_count']} beneath the plate",
+    )
+    for ax in (ax_w, ax_p, ax_h):
+        ax.axvline(-1.0, color="0.6", lw=0.6)
+        ax.axvline(1.0, color="0.6", lw=0.6)
+        ax.axhline(0.0, color="0.6", lw=0.6)
+        ax.grid(alpha=0.3)
+    ax_p.legend(fontsize=8)
+    ax_h.legend(fontsize=7, ncol=2)
+    return fig

@@ -160,6 +160,7 @@ def potential_dataset(scene: Scene, *, cells_per_half_width: int = 64) -> xr.Dat
     quarter = 0.25 / scene.forcing.frequency  # sin(2 pi f t) = 1: (2.1)'s in-phase amplitude
     depth = np.linspace(0.0, D, 101)
     zeros = np.zeros_like(sol.x)
+    x_plate = np.linspace(0.0, W, 101)
 
     def attrs(long_name: str, units: str = "Pa") -> dict[str, str]:
         return {"units": units, "long_name": long_name}
@@ -185,6 +186,11 @@ def potential_dataset(scene: Scene, *, cells_per_half_width: int = 64) -> xr.Dat
                     "edge (the setting of eq. 2.1)"
                 ),
             ),
+            "w_plate": (
+                "x_plate",
+                plate.deflection(scene, x_plate),
+                attrs("plate displacement amplitude, coefficient of sin(2 pi f t)", "m"),
+            ),
             "p_theory_depth": (
                 "depth",
                 theory.pressure(scene, 0.0, -depth, quarter),
@@ -193,6 +199,7 @@ def potential_dataset(scene: Scene, *, cells_per_half_width: int = 64) -> xr.Dat
         },
         coords={
             "x": ("x", sol.x, attrs("distance from the plate centre along the bed surface", "m")),
+            "x_plate": ("x_plate", x_plate, attrs("distance from the plate centre", "m")),
             "x_gap": ("x_gap", x_gap, attrs("distance from the plate centre (periodic)", "m")),
             "depth": (
                 "depth",

@@ -144,6 +144,10 @@ def compare(scene: Scene, runs: Path) -> Path:
         )
     plots.save(plots.comparison(pressures, heaps, scene=scene), root / "compare.png")
     plots.save(plots.centre_height(heaps), root / "centre-height.png")
+    if scene.plate.kind == "flexible" and "potential" in pressures:
+        plots.save(
+            plots.flexible_plate(pressures, heaps["foam"], scene=scene), root / "flexible.png"
+        )
     _record(scene, runs, "compare", {"wall_s": time.perf_counter() - start})
     summary = root / "summary.md"
     tmp = summary.with_suffix(".md.tmp")
