@@ -19,7 +19,7 @@ from pipeline.scene import Scene
 @cache
 def openfoam_version() -> str:
     """The installed OpenFOAM's version, or 'none'."""
-    if shutil.which("foamVersion") is None and shutil.which("blockMesh") is None:
+    if shutil.which("blockMesh") is None:
         return "none"
     try:
         out = subprocess.run(
@@ -32,6 +32,11 @@ def openfoam_version() -> str:
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     return f"v{out.split('.')[0]} (Debian {out})" if out else "unknown"
+
+
+def cf(units: str, long_name: str) -> dict[str, str]:
+    """The attributes every variable and coordinate carries."""
+    return {"units": units, "long_name": long_name}
 
 
 def provenance(scene: Scene, *, wall_time_s: float, title: str) -> dict[str, str | float]:

@@ -18,6 +18,7 @@ import numpy as np
 import xarray as xr
 
 from pipeline import archive, plots, theory
+from pipeline.archive import cf
 from pipeline.heap.field import ModalField
 from pipeline.heap.model import MODELS, make_model
 from pipeline.heap.schemes import SCHEMES
@@ -59,20 +60,17 @@ def heap_schemes(*, quick: bool = False) -> xr.Dataset:
             "wall_s": (
                 ("scheme", "cells"),
                 wall,
-                {
-                    "long_name": f"median wall time of {repeats} runs to t~ = {T_BENCH}",
-                    "units": "s",
-                },
+                cf("s", f"median wall time of {repeats} runs to t~ = {T_BENCH}"),
             ),
             "max_error": (
                 ("scheme", "cells"),
                 error,
-                {"long_name": "max |h - eq. (2.12)| at the end", "units": "1"},
+                cf("1", "max |h - eq. (2.12)| at the end"),
             ),
         },
         coords={
-            "scheme": ("scheme", names, {"long_name": "heap scheme", "units": "1"}),
-            "cells": ("cells", np.array(cells), {"long_name": "cells on [0, 2W]", "units": "1"}),
+            "scheme": ("scheme", names, cf("1", "heap scheme")),
+            "cells": ("cells", np.array(cells), cf("1", "cells on [0, 2W]")),
         },
     )
     ds.attrs = archive.provenance(
@@ -158,31 +156,31 @@ def cfd_levels(out: Path, *, quick: bool = False, ranks: int = 2) -> xr.Dataset:
             "wall_s": (
                 ("level", "time_scheme"),
                 wall,
-                {"long_name": f"wall time of mesh tools and solver, np = {ranks}", "units": "s"},
+                cf("s", f"wall time of mesh tools and solver, np = {ranks}"),
             ),
             "projection_ratio": (
                 ("level", "time_scheme"),
                 ratio,
-                {"long_name": "projection of p_s on cos(pi x/2W) / P0", "units": "1"},
+                cf("1", "projection of p_s on cos(pi x/2W) / P0"),
             ),
             "error": (
                 ("level", "time_scheme"),
                 np.abs(ratio / reference - 1.0),
-                {"long_name": f"relative difference from {levels[-1]}/backward", "units": "1"},
+                cf("1", f"relative difference from {levels[-1]}/backward"),
             ),
             "periods": (
                 ("level", "time_scheme"),
                 periods,
-                {"long_name": "periods run until periodic", "units": "1"},
+                cf("1", "periods run until periodic"),
             ),
-            "cells": ("level", cells, {"long_name": "mesh cells", "units": "1"}),
+            "cells": ("level", cells, cf("1", "mesh cells")),
         },
         coords={
-            "level": ("level", levels, {"long_name": "mesh level", "units": "1"}),
+            "level": ("level", levels, cf("1", "mesh level")),
             "time_scheme": (
                 "time_scheme",
                 schemes,
-                {"long_name": "OpenFOAM ddtScheme", "units": "1"},
+                cf("1", "OpenFOAM ddtScheme"),
             ),
         },
     )

@@ -14,7 +14,7 @@ from pipeline.errors import HeapfoamError
 from pipeline.heap.model import MODELS
 from pipeline.heap.run import BED_FIELDS, TIERS
 from pipeline.heap.schemes import SCHEMES
-from pipeline.scene import MESH_LEVELS, Scene, builtin_names, load_scene
+from pipeline.scene import GRAVITY, MESH_LEVELS, Scene, builtin_names, load_scene
 
 RUNS = Path("runs")
 
@@ -37,7 +37,7 @@ def derived(scene: Scene) -> dict[str, Any]:
         "period_s": 1.0 / f,
         "gap_to_half_width": scene.gap.height / scene.plate.half_width,
         "amplitude_to_gap": scene.forcing.amplitude / scene.gap.height,
-        "lid_parameter": scene.omega**2 * scene.tank.water_depth / 9.81,
+        "lid_parameter": scene.omega**2 * scene.tank.water_depth / GRAVITY,
         "stokes_layer_m": math.sqrt(2.0 * scene.fluid.kinematic_viscosity / scene.omega),
         "failure": {
             "fails": fail.fails,

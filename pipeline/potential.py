@@ -28,7 +28,9 @@ from numpy.typing import NDArray
 from scipy.sparse.linalg import spsolve
 
 from pipeline import archive, plate, theory
+from pipeline.archive import cf
 from pipeline.errors import OptionError
+from pipeline.pressure import extension_column, projection_ratio
 from pipeline.scene import Scene
 
 Array = NDArray[np.float64]
@@ -147,8 +149,6 @@ def gap_projection(scene: Scene) -> float:
 
 def potential_dataset(scene: Scene, *, cells_per_half_width: int = 64) -> xr.Dataset:
     """pressure-potential.nc: the layout of pressure.nc without a time axis (tier "potential")."""
-    from pipeline.pressure import extension_column, projection_ratio
-
     start = time.perf_counter()
     sol = solve(scene, cells_per_half_width=cells_per_half_width)
     wall = time.perf_counter() - start
@@ -162,49 +162,47 @@ def potential_dataset(scene: Scene, *, cells_per_half_width: int = 64) -> xr.Dat
     zeros = np.zeros_like(sol.x)
     x_plate = np.linspace(0.0, W, 101)
 
-    def attrs(long_name: str, units: str = "Pa") -> dict[str, str]:
-        return {"units": units, "long_name": long_name}
-
     ds = xr.Dataset(
         {
             "p_s": (
                 "x",
                 sol.p_s,
-                attrs("bed-surface pressure in phase with the plate (potential)"),
+                cf("Pa", "bed-surface pressure in phase with the plate (potential)"),
             ),
-            "p_c": ("x", zeros, attrs("quadrature pressure: none in linear inviscid flow")),
+            "p_c": ("x", zeros, cf("Pa", "quadrature pressure: none in linear inviscid flow")),
             "p_theory": (
                 "x",
                 theory.pressure(scene, sol.x, 0.0, quarter),
-                attrs("eq. (2.1) at y = 0, coefficient of sin: P0 cos(pi x/2W)"),
+                cf("Pa", "eq. (2.1) at y = 0, coefficient of sin: P0 cos(pi x/2W)"),
             ),
             "p_s_periodic": (
                 "x_gap",
                 p_gap,
-                attrs(
+                cf(
+                    "Pa",
                     "in-phase bed pressure under a periodic plate array, p = 0 at the plate "
-                    "edge (the setting of eq. 2.1)"
+                    "edge (the setting of eq. 2.1)",
                 ),
             ),
             "w_plate": (
                 "x_plate",
                 plate.deflection(scene, x_plate),
-                attrs("plate displacement amplitude, coefficient of sin(2 pi f t)", "m"),
+                cf("m", "plate displacement amplitude, coefficient of sin(2 pi f t)"),
             ),
             "p_theory_depth": (
                 "depth",
                 theory.pressure(scene, 0.0, -depth, quarter),
-                attrs("eq. (2.1) at x = 0: P0 exp(-pi depth/2W)"),
+                cf("Pa", "eq. (2.1) at x = 0: P0 exp(-pi depth/2W)"),
             ),
         },
         coords={
-            "x": ("x", sol.x, attrs("distance from the plate centre along the bed surface", "m")),
-            "x_plate": ("x_plate", x_plate, attrs("distance from the plate centre", "m")),
-            "x_gap": ("x_gap", x_gap, attrs("distance from the plate centre (periodic)", "m")),
+            "x": ("x", sol.x, cf("m", "distance from the plate centre along the bed surface")),
+            "x_plate": ("x_plate", x_plate, cf("m", "distance from the plate centre")),
+            "x_gap": ("x_gap", x_gap, cf("m", "distance from the plate centre (periodic)")),
             "depth": (
                 "depth",
                 depth,
-                {**attrs("depth below the bed surface, -y", "m"), "positive": "down"},
+                {**cf("m", "depth below the bed surface, -y"), "positive": "down"},
             ),
         },
     )
@@ -230,6 +228,6 @@ def potential_dataset(scene: Scene, *, cells_per_half_width: int = 64) -> xr.Dat
     ds["p_s_depth"] = (
         "depth",
         extension_column(ds, scene, 0.0),
-        attrs("harmonic extension of p_s into a bed of depth D, at x = 0"),
+        cf("Pa", "harmonic extension of p_s into a bed of depth D, at x = 0"),
     )
     return ds

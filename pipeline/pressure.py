@@ -38,6 +38,7 @@ import xarray as xr
 from numpy.typing import ArrayLike, NDArray
 
 from pipeline import archive, theory
+from pipeline.archive import cf
 from pipeline.errors import HeapfoamError, OptionError
 from pipeline.foam.sampling import SampledSet, read_set
 from pipeline.harmonic import Harmonic, first_harmonic
@@ -288,65 +289,68 @@ def extract(
             "p_bed": (
                 ("time", "x"),
                 rho * _on(surface, times),
-                _attrs(pa, "dynamic pressure at the bed surface (rho_f times OpenFOAM's p)"),
+                cf(pa, "dynamic pressure at the bed surface (rho_f times OpenFOAM's p)"),
             ),
-            "p_mean": ("x", top.mean, _attrs(pa, "mean bed-surface pressure over the fit")),
+            "p_mean": ("x", top.mean, cf(pa, "mean bed-surface pressure over the fit")),
             "p_s": (
                 "x",
                 top.p_s,
-                _attrs(pa, "bed-surface pressure in phase with the plate, coefficient of sin"),
+                cf(pa, "bed-surface pressure in phase with the plate, coefficient of sin"),
             ),
             "p_c": (
                 "x",
                 top.p_c,
-                _attrs(pa, "bed-surface pressure in quadrature with the plate, coefficient of cos"),
+                cf(pa, "bed-surface pressure in quadrature with the plate, coefficient of cos"),
             ),
             "residual": (
                 "x",
                 top.residual,
-                _attrs(pa, "rms over the fit window of what the first harmonic leaves"),
+                cf(pa, "rms over the fit window of what the first harmonic leaves"),
             ),
             "p_theory": (
                 "x",
                 theory.pressure(scene, x, 0.0, quarter),
-                _attrs(pa, "eq. (2.1) at y = 0, coefficient of sin: P0 cos(pi x/2W)"),
+                cf(pa, "eq. (2.1) at y = 0, coefficient of sin: P0 cos(pi x/2W)"),
             ),
             "p_s_depth": (
                 "depth",
                 deep.p_s,
-                _attrs(pa, "in-phase pressure down the bed column at x = x_column"),
+                cf(pa, "in-phase pressure down the bed column at x = x_column"),
             ),
             "p_theory_depth": (
                 "depth",
                 theory.pressure(scene, x_column, -depth, quarter),
-                _attrs(pa, "eq. (2.1) at x = x_column: P0 exp(-pi depth/2W) cos(pi x/2W)"),
+                cf(pa, "eq. (2.1) at x = x_column: P0 exp(-pi depth/2W) cos(pi x/2W)"),
             ),
             "p_s_bed": (
                 ("y_bed", "x_bed"),
                 p_s_bed,
-                _attrs(pa, "in-phase pressure sampled in the porous bed (surface and bed lines)"),
+                cf(pa, "in-phase pressure sampled in the porous bed (surface and bed lines)"),
             ),
         },
         coords={
-            "time": ("time", times, _attrs("s", "time since the plate started")),
-            "x": ("x", x, _attrs("m", "distance from the plate centre along the bed surface")),
+            "time": ("time", times, cf("s", "time since the plate started")),
+            "x": ("x", x, cf("m", "distance from the plate centre along the bed surface")),
             "depth": (
                 "depth",
                 depth,
-                {**_attrs("m", "depth below the bed surface, -y"), "positive": "down"},
+                {**cf("m", "depth below the bed surface, -y"), "positive": "down"},
             ),
             "y_bed": (
                 "y_bed",
                 y_bed,
-                {**_attrs("m", "height of a sampled bed row (y = 0: surface)"), "positive": "up"},
+                {
+                    **cf("m", "height of a sampled bed row (y = 0: surface)"),
+                    "positive": "up",
+                },
             ),
-            "x_bed": ("x_bed", lines[0].coord, _attrs("m", "distance from the plate centre")),
+            "x_bed": ("x_bed", lines[0].coord, cf("m", "distance from the plate centre")),
         },
     )
     ds["p_extension_depth"] = (
         "depth",
         extension_column(ds, scene, x_column),
-        _attrs(pa, "harmonic extension of p_s into a bed of depth D, at x = x_column"),
+        cf(pa, "harmonic extension of p_s into a bed of depth D, at x = x_column"),
     )
     wall = float(solver_wall_time(case_dir) if cfd_wall_s is None else cfd_wall_s)
     # The archive's wall time is the CFD's: extracting takes a fraction of a second.
@@ -381,10 +385,6 @@ def extract(
         cfd_wall_s=wall,
     )
     return ds
-
-
-def _attrs(units: str, long_name: str) -> dict[str, str]:
-    return {"units": units, "long_name": long_name}
 
 
 def extension_column(ds: xr.Dataset, scene: Scene, x_column: float) -> Array:

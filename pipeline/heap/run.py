@@ -10,6 +10,7 @@ import numpy as np
 import xarray as xr
 
 from pipeline import archive, theory
+from pipeline.archive import cf
 from pipeline.errors import OptionError, SceneError
 from pipeline.heap.field import BedField, ModalField
 from pipeline.heap.foamfield import SampledField, harmonic_extension
@@ -125,28 +126,28 @@ def heap_dataset(
             "h": (
                 ("t", "x"),
                 ev.h,
-                {"long_name": "bed height above the flat bed, h/W", "units": "1"},
+                cf("1", "bed height above the flat bed, h/W"),
             ),
             "h_2_12": (
                 ("t", "x"),
                 theory.heap_linear(ev.x[None, :], ev.t[:, None]),
-                {"long_name": "heap of eq. (2.12) (paper-linear under eq. 2.1), h/W", "units": "1"},
+                cf("1", "heap of eq. (2.12) (paper-linear under eq. 2.1), h/W"),
             ),
-            "slope_max": ("t", slopes, {"long_name": "steepest slope max|dh/dx|", "units": "1"}),
-            "time_s": ("t", ev.t * tau, {"long_name": "physical time t~ tau", "units": "s"}),
+            "slope_max": ("t", slopes, cf("1", "steepest slope max|dh/dx|")),
+            "time_s": ("t", ev.t * tau, cf("s", "physical time t~ tau")),
             "cycles": (
                 "t",
                 ev.t * tau * scene.forcing.frequency,
-                {"long_name": "plate oscillation cycles", "units": "1"},
+                cf("1", "plate oscillation cycles"),
             ),
         },
         coords={
             "t": (
                 "t",
                 ev.t,
-                {"long_name": "dimensionless time t/tau", "units": "1", "standard_name": "time"},
+                {**cf("1", "dimensionless time t/tau"), "standard_name": "time"},
             ),
-            "x": ("x", ev.x, {"long_name": "distance from the plate centre x/W", "units": "1"}),
+            "x": ("x", ev.x, cf("1", "distance from the plate centre x/W")),
         },
     )
     ds.attrs = archive.provenance(scene, wall_time_s=ev.wall_s, title=f"heap of {scene.name}")
