@@ -25,6 +25,7 @@ GRAVITY = 9.81  # [m/s^2]
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9_-]+$")
 # Cells across the plate half-width W for each CFD mesh level.
 MESH_LEVELS = {"coarse": 12, "medium": 24, "fine": 48}
+TIME_SCHEMES = ("backward", "Euler")  # OpenFOAM ddtSchemes: 2nd and 1st order implicit
 HEAP_MODELS = ("paper-linear", "paper", "exner")
 HEAP_SCHEMES = ("upwind", "muscl", "weno5", "characteristics")
 MOBILE_DEPTHS = ("half-width", "failure", "bed")
@@ -92,6 +93,7 @@ class Forcing:
 class Mesh:
     level: str = _choice(tuple(MESH_LEVELS), "CFD mesh level", "coarse")
     steps_per_period: int = _num("1", 8, 4000, "CFD time steps per plate period", 60)
+    time_scheme: str = _choice(TIME_SCHEMES, "CFD time scheme (ddtSchemes)", "backward")
     max_periods: int = _num("1", 2, 200, "most periods the CFD runs before giving up", 8)
     periodic_tolerance: float = _num(
         "1", 1e-8, 0.1, "cycle-to-cycle change of p_s that counts as periodic", 1e-3

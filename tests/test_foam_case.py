@@ -116,7 +116,6 @@ def test_graded_blocks_hold_their_smallest_cell():
     [
         ({"level": "huge"}, "mesh level 'huge'; allowed: coarse, medium, fine"),
         ({"cells_per_half_width": 1}, "cells_per_half_width = 1"),
-        ({"time_scheme": "CrankNicolson"}, "time_scheme = 'CrankNicolson'; allowed"),
         ({"n_subdomains": 0}, "n_subdomains = 0"),
     ],
 )

@@ -96,6 +96,9 @@ def test_whole_numbers_and_choices_in_optional_sections():
     data["mesh"] = {"level": "ultra"}
     with pytest.raises(SceneError, match=r"level = 'ultra'; allowed: coarse, medium, fine"):
         scene_from_dict(data)
+    data["mesh"] = {"time_scheme": "CrankNicolson"}
+    with pytest.raises(SceneError, match=r"time_scheme = 'CrankNicolson'; allowed: backward"):
+        scene_from_dict(data)
     data["mesh"] = {}
     data["heap"] = {"scheme": "spectral"}
     with pytest.raises(SceneError, match=r"scheme = 'spectral'; allowed: upwind"):

@@ -42,7 +42,7 @@ from PyFoam.Basics.DataStructures import DictProxy
 from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
 
 from pipeline.errors import OptionError
-from pipeline.scene import MESH_LEVELS, Scene
+from pipeline.scene import MESH_LEVELS, TIME_SCHEMES, Scene
 
 TEMPLATE = Path(__file__).resolve().parents[2] / "foam_templates" / "plate-bed"
 # Files that replace the template's own for a flexible plate (same relative paths).
@@ -50,7 +50,6 @@ FLEXIBLE_OVERLAY = TEMPLATE.with_name("plate-bed-flexible")
 BOUNDARY_DATA = Path("constant") / "boundaryData" / "plate"
 PARAMETERS = "parameters"
 CASE_JSON = "case.json"
-TIME_SCHEMES = ("backward", "Euler")
 
 # Mesh layout, in units of dx = W / cells_per_half_width (see the module docstring). Changing
 # any of these changes every case: regenerate tests/golden (tests/test_foam_case.py).
@@ -219,7 +218,6 @@ def case_parameters(
     level: str | None = None,
     *,
     cells_per_half_width: int | None = None,
-    time_scheme: str = "backward",
     n_subdomains: int = 2,
 ) -> dict[str, Any]:
     """Every entry of the template's `parameters` file, computed from the scene.
@@ -230,8 +228,6 @@ def case_parameters(
     """
     s, m = scene, scene.mesh
     n = resolve_cells(scene, level, cells_per_half_width)
-    if time_scheme not in TIME_SCHEMES:
-        raise OptionError(f"time_scheme = {time_scheme!r}; allowed: {', '.join(TIME_SCHEMES)}")
     if isinstance(n_subdomains, bool) or not isinstance(n_subdomains, int) or n_subdomains < 1:
         raise OptionError(f"n_subdomains = {n_subdomains!r}; allowed: a whole number >= 1")
     steps = m.steps_per_period
@@ -263,7 +259,7 @@ def case_parameters(
         "zThickness": z,
         "zMid": 0.5 * z,
         **mesh_layout(scene, n),
-        "timeScheme": time_scheme,
+        "timeScheme": m.time_scheme,
         "deltaT": 1.0 / (f * steps),
         "stepsPerPeriod": steps,
         "endTime": m.max_periods / f,
@@ -349,7 +345,6 @@ def generate(
     *,
     level: str | None = None,
     cells_per_half_width: int | None = None,
-    time_scheme: str = "backward",
     n_subdomains: int = 2,
 ) -> Path:
     """Write the case of `scene` into `case_dir` (the CLI passes runs/<scene>/case).
@@ -365,7 +360,6 @@ def generate(
         scene,
         level,
         cells_per_half_width=cells_per_half_width,
-        time_scheme=time_scheme,
         n_subdomains=n_subdomains,
     )
     cells = resolve_cells(scene, level, cells_per_half_width)
