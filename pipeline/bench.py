@@ -3,7 +3,8 @@
 Heap schemes: for every registered scheme and several cell counts, the median wall time of
 repeated runs of `paper-linear` under (2.1) to t~ = 0.2 and the largest error against (2.12).
 Models: `paper-linear`, `paper` and `exner` each to its own repose onset, and their difference
-at the onset of `paper`.
+at the onset of `paper`. Bed-pressure tiers: every setting of the fidelity ladder on every rigid
+built-in scene (pipeline.fidelity), with its Pareto front.
 """
 
 from __future__ import annotations
@@ -17,13 +18,13 @@ import matplotlib.pyplot as plt
 import numpy as np
 import xarray as xr
 
-from pipeline import archive, plots, theory
+from pipeline import archive, fidelity, plots, theory
 from pipeline.archive import cf
 from pipeline.heap.field import ModalField
 from pipeline.heap.model import MODELS, make_model
 from pipeline.heap.schemes import SCHEMES
 from pipeline.heap.solve import evolve
-from pipeline.scene import MESH_LEVELS, load_scene
+from pipeline.scene import load_scene
 
 T_BENCH = 0.2
 CELLS = (25, 50, 100, 200, 400, 800)
@@ -126,87 +127,6 @@ def models_at_repose(*, cells: int = 400) -> list[dict[str, float | str]]:
     return rows
 
 
-def cfd_levels(out: Path, *, quick: bool = False, ranks: int = 2) -> xr.Dataset:
-    """The CFD on square-15hz at every mesh level and two time schemes: wall time of the
-    solver stages (one run each; the CFD is too slow for repeats) and the projection ratio,
-    with its error against the finest level with `backward`."""
-    from pipeline import pressure
-    from pipeline.foam import case, runner
-
-    scene = load_scene("square-15hz")
-    levels = ["coarse", "medium"] if quick else list(MESH_LEVELS)
-    schemes = ["backward"] if quick else ["backward", "Euler"]
-    wall = np.full((len(levels), len(schemes)), np.nan)
-    ratio = np.full_like(wall, np.nan)
-    cells = np.zeros(len(levels), int)
-    periods = np.zeros_like(wall)
-    for i, level in enumerate(levels):
-        for j, scheme in enumerate(schemes):
-            case_dir = out / f"cfd-{level}-{scheme}" / "case"
-            case.generate(scene, case_dir, level=level, time_scheme=scheme, n_subdomains=ranks)
-            case.clean_outputs(case_dir)  # time a whole run, not a resumed one
-            result = runner.solve(scene, case_dir, np=ranks, progress=False)
-            wall[i, j] = sum(result.stage_seconds.values())
-            periods[i, j] = result.periods
-            cells[i] = result.cells
-            ratio[i, j] = pressure.extract(scene, case_dir).attrs["projection_ratio"]
-    reference = ratio[-1, 0]
-    ds = xr.Dataset(
-        {
-            "wall_s": (
-                ("level", "time_scheme"),
-                wall,
-                cf("s", f"wall time of mesh tools and solver, np = {ranks}"),
-            ),
-            "projection_ratio": (
-                ("level", "time_scheme"),
-                ratio,
-                cf("1", "projection of p_s on cos(pi x/2W) / P0"),
-            ),
-            "error": (
-                ("level", "time_scheme"),
-                np.abs(ratio / reference - 1.0),
-                cf("1", f"relative difference from {levels[-1]}/backward"),
-            ),
-            "periods": (
-                ("level", "time_scheme"),
-                periods,
-                cf("1", "periods run until periodic"),
-            ),
-            "cells": ("level", cells, cf("1", "mesh cells")),
-        },
-        coords={
-            "level": ("level", levels, cf("1", "mesh level")),
-            "time_scheme": (
-                "time_scheme",
-                schemes,
-                cf("1", "OpenFOAM ddtScheme"),
-            ),
-        },
-    )
-    ds.attrs = archive.provenance(
-        scene, wall_time_s=float(np.nansum(wall)), title="CFD mesh levels: speed against error"
-    )
-    return ds
-
-
-def cfd_table(ds: xr.Dataset) -> str:
-    lines = [
-        "| level | cells | time scheme | periods | wall [s] | projection / P0 | "
-        "difference from finest |",
-        "|---|---:|---|---:|---:|---:|---:|",
-    ]
-    for level in ds["level"].values:
-        for scheme in ds["time_scheme"].values:
-            v = ds.sel(level=level, time_scheme=scheme)
-            lines.append(
-                f"| {level} | {int(v['cells'])} | {scheme} | {int(v['periods'])} | "
-                f"{float(v['wall_s']):.1f} | {float(v['projection_ratio']):.4f} | "
-                f"{float(v['error']):.2%} |"
-            )
-    return "\n".join(lines)
-
-
 def scheme_table(ds: xr.Dataset) -> str:
     lines = ["| scheme | cells | median wall [ms] | max error vs (2.12) |", "|---|---:|---:|---:|"]
     for s in ds["scheme"].values:
@@ -253,19 +173,94 @@ def scheme_figure(ds: xr.Dataset) -> plt.Figure:
     return fig
 
 
-def run(out: Path, *, quick: bool = False) -> Path:
-    """Write runs/bench/heap-schemes.{nc,png} and bench.md; return the markdown path."""
+def pareto_table(ds: xr.Dataset, scene: str) -> str:
+    """One scene's settings by wall time; the Pareto front marked (the reference, whose
+    error is 0 by construction, is not on it)."""
+    rows = _measured(ds, scene)
+    front = set(rows[fidelity.front(ds["wall_s"].values[rows], ds["error"].values[rows])])
+    lines = [
+        "| setting | cells | periods | wall [s] | projection / P0 | error | front |",
+        "|---|---:|---:|---:|---:|---:|:-:|",
+    ]
+    every = np.nonzero(ds["scene"].values == scene)[0]
+    for i in every[np.argsort(ds["wall_s"].values[every], kind="stable")]:
+        v = ds.isel(run=i)
+        label = fidelity.setting_of(ds, i).label
+        periods = int(v["periods"])
+        shown = f"{periods}{'' if int(v['converged']) else ' (not periodic)'}" if periods else ""
+        error = "reference" if i not in rows else f"{float(v['error']):.2%}"
+        lines.append(
+            f"| {label} | {int(v['cells'])} | {shown} | {float(v['wall_s']):.4g} | "
+            f"{float(v['projection']):.4f} | {error} | {'x' if i in front else ''} |"
+        )
+    return "\n".join(lines)
+
+
+def _measured(ds: xr.Dataset, scene: str) -> np.ndarray:
+    """The scene's rows but the reference's."""
+    ref = ds.attrs["reference"]
+    return np.array(
+        [
+            i
+            for i in np.nonzero(ds["scene"].values == scene)[0]
+            if fidelity.setting_of(ds, i).label != ref
+        ],
+        int,
+    )
+
+
+def tier_agreement(ds: xr.Dataset, scene: str) -> str:
+    """The potential tier (64 cells) against the default CFD (coarse, backward, 60 steps)."""
+    rows = {fidelity.setting_of(ds, i).label: i for i in np.nonzero(ds["scene"].values == scene)[0]}
+    pot, cfd = rows.get("potential 64"), rows.get("foam coarse backward 60")
+    if pot is None or cfd is None:
+        return ""
+    pr, fr = (float(ds["projection"].values[i]) for i in (pot, cfd))
+    ratio = float(ds["wall_s"].values[cfd] / ds["wall_s"].values[pot])
+    return (
+        f"potential 64 against foam coarse backward 60: projection {pr:.4f} against {fr:.4f} "
+        f"({pr / fr - 1.0:+.2%}), {ratio:.0f} times less wall time."
+    )
+
+
+def pareto_figure(ds: xr.Dataset) -> plt.Figure:
+    scenes = list(dict.fromkeys(ds["scene"].values.tolist()))
+    fig, axes = plt.subplots(
+        1, len(scenes), figsize=(4.2 * len(scenes), 4.2), squeeze=False, constrained_layout=True
+    )
+    markers = {"theory": "s", "potential": "^", "foam": "o"}
+    for ax, scene in zip(axes[0], scenes, strict=True):
+        rows = _measured(ds, scene)
+        wall, error = ds["wall_s"].values[rows], np.maximum(ds["error"].values[rows], 1e-4)
+        for tier, marker in markers.items():
+            pick = ds["tier"].values[rows] == tier
+            ax.loglog(wall[pick], error[pick], marker, ls="none", label=tier, alpha=0.8)
+        edge = fidelity.front(wall, error)
+        ax.loglog(wall[edge], error[edge], "k-", lw=0.8, label="Pareto front")
+        for i, w, e in zip(rows, wall, error, strict=True):
+            label = fidelity.setting_of(ds, i).label.replace("foam ", "")
+            ax.annotate(label, (w, e), fontsize=5, xytext=(2, 2), textcoords="offset points")
+        ax.set(xlabel="wall time [s]", ylabel="bed-pressure error", title=scene)
+        ax.grid(alpha=0.3, which="both")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(f"bed pressure: speed against error (reference: {ds.attrs['reference']})")
+    return fig
+
+
+def run(out: Path, *, quick: bool = False, ranks: int = 2) -> Path:
+    """Write runs/bench/: heap-schemes.{nc,png}, pressure-pareto.{nc,png} and bench.md."""
     out.mkdir(parents=True, exist_ok=True)
     ds = heap_schemes(quick=quick)
     archive.write(ds, out / "heap-schemes.nc")
     plots.save(scheme_figure(ds), out / "heap-schemes.png")
     rows = models_at_repose(cells=100 if quick else 400)
-    cfd = cfd_levels(out, quick=quick)
-    archive.write(cfd, out / "cfd-levels.nc")
+    pareto = fidelity.sweep(out / "pareto-runs", quick=quick, ranks=ranks)
+    archive.write(pareto, out / fidelity.FILE)
+    plots.save(pareto_figure(pareto), out / "pressure-pareto.png")
     text = [
         "# heapfoam benchmarks",
         "",
-        f"Measured by `heapfoam bench{' --quick' if quick else ''}` on this machine "
+        f"Measured by `heapfoam bench{' --quick' if quick else ''} --np {ranks}` on this machine "
         f"(heapfoam {ds.attrs['heapfoam_version']}).",
         "",
         f"## Heap schemes: `paper-linear` under (2.1) to t~ = {T_BENCH}, "
@@ -278,11 +273,22 @@ def run(out: Path, *, quick: bool = False) -> Path:
         model_table(rows),
         f"\n(2.12)'s closed-form onset: t~ = {theory.repose_onset(17.0):.5f}.",
         "",
-        "## CFD on square-15hz: mesh levels and time schemes (one run each, 2 ranks)",
+        "## Bed pressure: every tier and setting (pressure-pareto.png)",
         "",
-        cfd_table(cfd),
-        "",
+        f"Error: {pareto['error'].attrs['long_name']}. Wall time: median of "
+        f"{int(pareto['repeats'].max())} repeats for theory and potential; one run each for foam "
+        f"(mesh tools and solver, {ranks} rank(s)).",
     ]
+    for scene in dict.fromkeys(pareto["scene"].values.tolist()):
+        text += [
+            "",
+            f"### {scene}",
+            "",
+            pareto_table(pareto, scene),
+            "",
+            tier_agreement(pareto, scene),
+        ]
+    text.append("")
     path = out / "bench.md"
     path.write_text("\n".join(text))
     return path

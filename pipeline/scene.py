@@ -30,6 +30,14 @@ HEAP_MODELS = ("paper-linear", "paper", "exner")
 HEAP_SCHEMES = ("upwind", "muscl", "weno5", "characteristics")
 MOBILE_DEPTHS = ("half-width", "failure", "bed")
 PLATE_KINDS = ("rigid", "flexible")
+# Limits of the CFD, measured on the square plate (README "Hard cases", tests/test_hard_cases.py).
+# Above A/H = 0.3 the moving mesh shears the cells beside the plate edge: non-orthogonality 50-58
+# degrees at A/H = 0.5, where the bed pressure changes by half between 6 and 12 cells across W;
+# checkMesh fails at 0.55 and pimpleFoam dies of a floating-point exception at 0.6.
+MAX_AMPLITUDE_TO_GAP = 0.3
+# The implicit time schemes stay stable with few steps, but the bed pressure does not: +11 % at
+# 12 steps and +27 % at 8 against 24 (6 cells across W); 60, the default, is within 1 % of 120.
+MIN_STEPS_PER_PERIOD = 24
 
 
 def _num(unit: str, lo: float, hi: float, doc: str, default: Any = dataclasses.MISSING) -> Any:
@@ -324,6 +332,19 @@ def _check_consistency(source: str, scene: Scene) -> None:
         fail(
             f"[forcing] amplitude = {f.amplitude:g} m must be below [gap] height = "
             f"{g.height:g} m (the plate would reach the bed)"
+        )
+    if f.amplitude > MAX_AMPLITUDE_TO_GAP * g.height:
+        fail(
+            f"[forcing] amplitude = {f.amplitude:g} m is A/H = {f.amplitude / g.height:.3g} of the "
+            f"gap; allowed: A/H <= {MAX_AMPLITUDE_TO_GAP} (beyond it the moving mesh shears the "
+            "cells at the plate edge until the bed pressure no longer converges and the solver "
+            "fails); lower the amplitude or widen the gap"
+        )
+    if scene.mesh.steps_per_period < MIN_STEPS_PER_PERIOD:
+        fail(
+            f"[mesh] steps_per_period = {scene.mesh.steps_per_period} is below "
+            f"{MIN_STEPS_PER_PERIOD}: the run stays stable but its bed pressure is off by more "
+            f"than 10 %; allowed: {MIN_STEPS_PER_PERIOD} or more (60 is the default)"
         )
     if t.half_width <= p.half_width:
         fail(

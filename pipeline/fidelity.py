@@ -1,0 +1,336 @@
+"""The fidelity ladder, measured (DESIGN section 2): wall time against the error of the bed
+pressure for every tier and setting, and the cheapest setting that meets a requested accuracy.
+
+A setting is a tier with its resolution: `theory` (eq. 2.1), `potential` with its cells across
+W, or `foam` with its mesh level, time scheme and steps per period. The error of a setting is
+
+    max over 0 <= x <= W of |p_s(x) - p_ref(x)| / max |p_ref|,
+
+p_ref the in-phase bed pressure of the finest foam setting of the same scene (REFERENCE): the
+profile under the plate is what drives the heap. The reference's own error is not known (0 by
+construction), so it is never offered as meeting an accuracy.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import statistics
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+from tqdm import tqdm
+
+from pipeline import archive, potential, pressure, theory
+from pipeline.archive import cf
+from pipeline.errors import OptionError
+from pipeline.scene import MESH_LEVELS, TIME_SCHEMES, Scene, builtin_names, load_scene
+
+TIERS = ("theory", "potential", "foam")
+# foam: steps per period at each level, each with every time scheme.
+FOAM_GRID = {"coarse": (40, 60, 120), "medium": (40, 60, 120), "fine": (60,)}
+QUICK_FOAM_GRID = {"coarse": (40, 60)}
+POTENTIAL_CELLS = (16, 32, 64, 128)
+QUICK_POTENTIAL_CELLS = (16, 32, 64)
+XW = np.linspace(0.0, 1.0, 121)  # x/W of the compared profiles
+FILE = "pressure-pareto.nc"
+# Measured by `make bench` and copied here, so `show --accuracy` works in a fresh clone.
+PACKAGED = Path(__file__).parent / "data" / FILE
+
+
+def rigid_scenes() -> list[str]:
+    return [n for n in builtin_names() if load_scene(n).plate.kind == "rigid"]
+
+
+@dataclass(frozen=True)
+class Setting:
+    tier: str
+    cells_per_half_width: int = 0  # potential: its grid; foam: the level's; theory: 0
+    level: str = ""  # foam only
+    time_scheme: str = ""  # foam only
+    steps_per_period: int = 0  # foam only
+
+    @property
+    def label(self) -> str:
+        if self.tier == "foam":
+            return f"foam {self.level} {self.time_scheme} {self.steps_per_period}"
+        if self.tier == "potential":
+            return f"potential {self.cells_per_half_width}"
+        return "theory"
+
+    def apply(self, scene: Scene) -> Scene:
+        """The scene with this setting's mesh options (foam), else unchanged."""
+        if self.tier != "foam":
+            return scene
+        return scene.replace(
+            "mesh",
+            level=self.level,
+            time_scheme=self.time_scheme,
+            steps_per_period=self.steps_per_period,
+        )
+
+
+def foam(level: str, scheme: str, steps: int) -> Setting:
+    return Setting("foam", MESH_LEVELS[level], level, scheme, steps)
+
+
+def settings(*, quick: bool = False) -> list[Setting]:
+    grid = QUICK_FOAM_GRID if quick else FOAM_GRID
+    schemes = ("backward",) if quick else TIME_SCHEMES
+    cells = QUICK_POTENTIAL_CELLS if quick else POTENTIAL_CELLS
+    out = [Setting("theory")] + [Setting("potential", n) for n in cells]
+    out += [foam(lv, s, n) for lv, steps in grid.items() for s in schemes for n in steps]
+    return out
+
+
+def reference(quick: bool = False) -> Setting:
+    """The finest foam setting: the last level of the grid, backward, the most steps."""
+    grid = QUICK_FOAM_GRID if quick else FOAM_GRID
+    level = list(grid)[-1]
+    return foam(level, "backward", max(grid[level]))
+
+
+def _median_time(fn, repeats: int) -> tuple[float, object]:
+    times, result = [], None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        result = fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times), result
+
+
+def _foam_run(scene: Scene, s: Setting, folder: Path, ranks: int) -> dict:
+    """One CFD run of `s`; its result is kept in result.json beside the case, so an
+    interrupted bench loses nothing it measured and a repeated one reruns only what changed."""
+    from pipeline.foam import case, runner
+
+    case_dir = case.generate(s.apply(scene), folder / "case", n_subdomains=ranks)
+    record = (case_dir / case.CASE_JSON).read_text()
+    kept = folder / "result.json"
+    if kept.is_file():
+        result = json.loads(kept.read_text())
+        if result["case"] == record and result["ranks"] == ranks:
+            return result
+    case.clean_outputs(case_dir)  # time a whole run, not a resumed one
+    solved = runner.solve(scene := s.apply(scene), case_dir, np=ranks, progress=False)
+    ds = pressure.extract(scene, case_dir)
+    result = {
+        "case": record,
+        "ranks": ranks,
+        "wall_s": sum(solved.stage_seconds.values()),
+        "cells": solved.cells,
+        "periods": solved.periods,
+        "converged": solved.converged,
+        "x": ds["x"].values.tolist(),
+        "p_s": ds["p_s"].values.tolist(),
+    }
+    tmp = kept.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(result))
+    tmp.replace(kept)
+    return result
+
+
+def measure(scene: Scene, s: Setting, folder: Path, *, ranks: int, repeats: int) -> dict:
+    """Wall time [s], cells, periods and p_s/P0 on x/W in [0, 1] of one setting."""
+    W, P0 = scene.plate.half_width, theory.pressure_amplitude(scene)
+    if s.tier == "theory":
+        quarter = 0.25 / scene.forcing.frequency
+        wall, p = _median_time(lambda: theory.pressure(scene, XW * W, 0.0, quarter), repeats)
+        return {
+            "wall_s": wall,
+            "cells": 0,
+            "periods": 0,
+            "converged": True,
+            "repeats": repeats,
+            "p_s": p / P0,
+        }
+    if s.tier == "potential":
+        wall, sol = _median_time(
+            lambda: potential.solve(scene, cells_per_half_width=s.cells_per_half_width), repeats
+        )
+        return {
+            "wall_s": wall,
+            "cells": int(sol.cells),
+            "periods": 0,
+            "converged": True,
+            "repeats": repeats,
+            "p_s": np.interp(XW, sol.x / W, sol.p_s) / P0,
+        }
+    r = _foam_run(scene, s, folder / scene.name / s.label.replace(" ", "-"), ranks)
+    return {
+        "wall_s": r["wall_s"],
+        "cells": r["cells"],
+        "periods": r["periods"],
+        "converged": r["converged"],
+        "repeats": 1,
+        "p_s": np.interp(XW, np.asarray(r["x"]) / W, r["p_s"]) / P0,
+    }
+
+
+def sweep(
+    out: Path,
+    *,
+    scenes: list[str] | None = None,
+    quick: bool = False,
+    ranks: int = 2,
+    repeats: int = 5,
+) -> xr.Dataset:
+    """Every setting on every scene (default: the rigid built-ins; quick: square-15hz), the
+    error of each against the reference of its scene. CFD runs are kept under `out`."""
+    names = scenes or (["square-15hz"] if quick else rigid_scenes())
+    grid = settings(quick=quick)
+    ref = reference(quick)
+    rows, profiles = [], []
+    bar = tqdm(total=len(names) * len(grid), desc="pareto", unit="setting")
+    for name in names:
+        scene = load_scene(name)
+        measured = {}
+        for s in grid:
+            bar.set_postfix_str(f"{name}: {s.label}")
+            measured[s] = measure(scene, s, out, ranks=ranks, repeats=repeats)
+            bar.update()
+        p_ref = measured[ref]["p_s"]
+        for s, m in measured.items():
+            error = float(np.max(np.abs(m["p_s"] - p_ref)) / np.max(np.abs(p_ref)))
+            projection = pressure.projection_ratio(XW, m["p_s"], 1.0, 1.0)
+            rows.append(
+                {
+                    "scene": name,
+                    **dataclasses.asdict(s),
+                    **m,
+                    "error": error,
+                    "projection": projection,
+                }
+            )
+            profiles.append(m["p_s"])
+    bar.close()
+    return _dataset(rows, np.array(profiles), ref=ref, quick=quick, ranks=ranks)
+
+
+def _dataset(rows: list[dict], profiles, *, ref: Setting, quick: bool, ranks: int) -> xr.Dataset:
+    col = {k: [r[k] for r in rows] for k in rows[0] if k != "p_s"}
+    text = {
+        "scene": "scene",
+        "tier": "bed-pressure tier",
+        "level": "foam mesh level",
+        "time_scheme": "foam ddtScheme",
+    }
+    whole = {
+        "cells_per_half_width": "cells across W (potential grid or foam level)",
+        "steps_per_period": "foam time steps per period",
+    }
+    coords = {k: ("run", np.array(col[k], str), cf("1", doc)) for k, doc in text.items()}
+    coords |= {k: ("run", np.array(col[k], int), cf("1", doc)) for k, doc in whole.items()}
+    coords["x_over_w"] = ("x_over_w", XW, cf("1", "x / W"))
+    data = {
+        "wall_s": ("run", np.array(col["wall_s"]), cf("s", "wall time (median of repeats)")),
+        "error": (
+            "run",
+            np.array(col["error"]),
+            cf("1", f"max |p_s - p_ref| / max |p_ref| on 0 <= x <= W, p_ref: {ref.label}"),
+        ),
+        "cells": ("run", np.array(col["cells"], int), cf("1", "cells of the solve")),
+        "periods": ("run", np.array(col["periods"], int), cf("1", "foam periods run")),
+        "converged": ("run", np.array(col["converged"], int), cf("1", "foam: periodic (1)")),
+        "repeats": ("run", np.array(col["repeats"], int), cf("1", "timed repeats")),
+        "projection": (
+            "run",
+            np.array(col["projection"]),
+            cf("1", "projection of p_s on cos(pi x/2W) / P0"),
+        ),
+        "p_s": (
+            ("run", "x_over_w"),
+            profiles,
+            cf("1", "in-phase bed pressure / P0 under the plate"),
+        ),
+    }
+    ds = xr.Dataset(data, coords=coords)
+    ds.attrs = archive.provenance(
+        load_scene(rows[0]["scene"]),
+        wall_time_s=float(ds["wall_s"].sum()),
+        title="bed-pressure tiers: speed against error",
+    )
+    ds.attrs.update(reference=ref.label, quick=int(quick), ranks=ranks)
+    return ds
+
+
+def setting_of(ds: xr.Dataset, i: int) -> Setting:
+    v = ds.isel(run=i)
+    return Setting(
+        str(v["tier"].values),
+        int(v["cells_per_half_width"]),
+        str(v["level"].values),
+        str(v["time_scheme"].values),
+        int(v["steps_per_period"]),
+    )
+
+
+def front(wall: np.ndarray, error: np.ndarray) -> np.ndarray:
+    """Indices of the Pareto front (no other point is both faster and more accurate), by wall."""
+    order = np.argsort(wall, kind="stable")
+    keep, best = [], np.inf
+    for i in order:
+        if error[i] < best:
+            keep.append(i)
+            best = error[i]
+    return np.array(keep, int)
+
+
+@dataclass(frozen=True)
+class Choice:
+    setting: Setting
+    error: float  # measured (worst over scenes where the scene itself was not benchmarked)
+    wall_s: float
+    basis: str  # which benchmarked scenes the numbers come from
+    source: str  # the Pareto archive
+
+
+def load() -> tuple[xr.Dataset, Path]:
+    """The full bench's archive in runs/bench if there is one, else the packaged copy."""
+    local = Path("runs") / "bench" / FILE
+    for path in (local, PACKAGED):
+        if path.is_file():
+            ds = archive.read(path)
+            if not ds.attrs.get("quick", 0) or path == PACKAGED:
+                return ds, path
+    raise OptionError(f"no Pareto data ({local} or {PACKAGED}); run `make bench`")
+
+
+def choose(scene: Scene, accuracy: float, pareto: xr.Dataset, source: str = "") -> Choice:
+    """The cheapest measured setting whose bed-pressure error is within `accuracy`: from the
+    scene's own rows if it was benchmarked, else the worst case over every benchmarked scene."""
+    if not 0.0 < accuracy < 1.0:
+        raise OptionError(
+            f"--accuracy = {accuracy:g}; allowed: a fraction between 0 and 1 (0.02 for 2 %)"
+        )
+    names = list(dict.fromkeys(pareto["scene"].values.tolist()))
+    own = scene.name in names and scene.plate.kind == "rigid"
+    basis = scene.name if own else "worst case over " + ", ".join(names)
+    rows = np.nonzero(pareto["scene"].values == (scene.name if own else names[0]))[0]
+    candidates = []
+    ref = pareto.attrs["reference"]
+    for i in rows:
+        s = setting_of(pareto, i)
+        if s.label == ref:
+            continue
+        same = [
+            j
+            for j in range(pareto.sizes["run"])
+            if setting_of(pareto, j) == s and (not own or pareto["scene"].values[j] == scene.name)
+        ]
+        error = float(pareto["error"].values[same].max())
+        wall = float(pareto["wall_s"].values[same].max())
+        candidates.append((wall, error, s))
+    meeting = [c for c in candidates if c[1] <= accuracy]
+    if not meeting:
+        best = min(candidates, key=lambda c: c[1])
+        raise OptionError(
+            f"--accuracy = {accuracy:g}: no measured setting is within it on {basis} (the most "
+            f"accurate, {best[2].label}, is off by {best[1]:.3g} against {ref}); allowed: "
+            f">= {best[1]:.3g}"
+        )
+    wall, error, s = min(meeting, key=lambda c: (c[0], c[1]))
+    return Choice(s, error, wall, basis, source)
