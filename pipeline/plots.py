@@ -14,9 +14,11 @@ PROFILES = 8  # profiles drawn in figure 2
 
 
 def _equal_intervals(t: np.ndarray, count: int) -> np.ndarray:
-    """Indices of archived times nearest to `count` equal intervals up to the last time."""
+    """Indices of archived times nearest to `count` equal intervals up to the last time; never
+    the initial flat bed (a run that stops before its first output has only t = 0 and t_stop)."""
     wanted = np.linspace(0.0, t[-1], count + 1)[1:]
-    return np.unique([int(np.argmin(np.abs(t - w))) for w in wanted])
+    picks = np.unique([int(np.argmin(np.abs(t - w))) for w in wanted])
+    return picks[t[picks] > t[0]] if t.size > 1 else picks
 
 
 def heap_profiles(ds: xr.Dataset) -> Figure:

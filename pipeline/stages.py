@@ -15,11 +15,14 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import xarray as xr
 
-from pipeline import archive, plots
+from pipeline import archive, plots, theory
 from pipeline.errors import OptionError
-from pipeline.heap.run import pressure_archive, run_heap
+from pipeline.heap.field import Array
+from pipeline.heap.peaks import heap_count, heap_peaks
+from pipeline.heap.run import PAPER_FORMS, pressure_archive, run_heap
 from pipeline.scene import Scene
 
 HEAP_TIERS = ("theory", "potential", "foam")
@@ -148,10 +151,16 @@ def compare(scene: Scene, runs: Path) -> Path:
         plots.save(
             plots.flexible_plate(pressures, heaps["foam"], scene=scene), root / "flexible.png"
         )
+    forms = {}
+    if scene.plate.kind == "flexible":  # the paper's rigid-plate forms, for the summary
+        forms = {form: heap(scene, runs, pressure=form, progress=False) for form in PAPER_FORMS}
     _record(scene, runs, "compare", {"wall_s": time.perf_counter() - start})
     summary = root / "summary.md"
     tmp = summary.with_suffix(".md.tmp")
-    tmp.write_text(summary_text(scene, pressures, heaps, recorded(scene, runs)))
+    text = summary_text(scene, pressures, heaps, recorded(scene, runs))
+    if scene.plate.kind == "flexible":
+        text += "\n" + paper_forms_table(scene, {**heaps, **forms}) + "\n"
+    tmp.write_text(text)
     tmp.replace(summary)
     return summary
 
@@ -206,6 +215,66 @@ def summary_text(
         elif isinstance(entry.get("wall_s"), float) and math.isfinite(entry["wall_s"]):
             lines.append(f"| {stage} | {entry['wall_s']:.2f} |")
     lines.append("")
+    return "\n".join(lines)
+
+
+# Heaps beneath the flexible plate in the experiments (paper section 4.2, figure 5).
+PAPER_HEAP_COUNTS = {30.0: 1, 60.0: 2, 90.0: 3}
+CLOSED_FORMS = {
+    "two-plates": ("(4.2)", theory.two_heap),
+    "three-plates": ("(4.4)", theory.three_heap),
+}
+FORM_LABELS = {
+    "theory": "(2.1), one rigid plate: heap model",
+    "two-plates": "(4.1), two rigid plates: heap model",
+    "three-plates": "(4.3), three rigid plates: heap model",
+    "potential": "potential flow, bending beam: heap model",
+    "foam": "OpenFOAM, bending beam: heap model",
+}
+
+
+def closed_form_heap(form: str, repose_slope: float, *, points: int = 2001) -> tuple[float, Array]:
+    """A closed form (4.2) or (4.4) beneath the plate, 0 <= x~ <= 1, at its repose onset: the
+    t~ at which its steepest slope reaches `repose_slope`. Returns (t~, h~ on `points` x~)."""
+    from scipy.optimize import brentq
+
+    _, shape = CLOSED_FORMS[form]
+    x = np.linspace(0.0, 1.0, points)
+
+    def excess(t: float) -> float:
+        return float(np.max(np.abs(np.gradient(shape(x, t), x)))) - repose_slope
+
+    t = brentq(excess, 1e-9, 10.0, xtol=1e-10)
+    return t, shape(x, t)
+
+
+def paper_forms_table(scene: Scene, heaps: dict[str, xr.Dataset]) -> str:
+    """Heaps beneath a flexible plate: the heap model on (2.1), on the paper's two- and
+    three-plate suctions (4.1), (4.3) and on the bending plate's potential and CFD pressures,
+    beside the closed forms (4.2), (4.4) and the counts the paper observed."""
+    lines = [
+        "| heaps driven by | heaps beneath the plate | peaks at x/W | t~ at the stop |",
+        "|---|---:|---|---:|",
+    ]
+    repose = math.tan(math.radians(scene.bed.repose_angle))
+    x = np.linspace(0.0, 1.0, 2001)
+    for tier in ("theory", "two-plates", "three-plates", "potential", "foam"):
+        if tier in heaps:
+            t = heaps[tier].attrs
+            lines.append(
+                f"| {FORM_LABELS[tier]} | {t['heap_count']} | {t['heap_peaks_x']} | "
+                f"{t['t_stop']:.4f} |"
+            )
+        if tier in CLOSED_FORMS:
+            t_on, h = closed_form_heap(tier, repose)
+            peaks = heap_peaks(x, h)
+            lines.append(
+                f"| {CLOSED_FORMS[tier][0]}, closed form at its repose onset | "
+                f"{heap_count(peaks)} | {' '.join(f'{p:.4f}' for p in peaks)} | {t_on:.4f} |"
+            )
+    observed = PAPER_HEAP_COUNTS.get(float(scene.forcing.frequency))
+    seen = "not observed" if observed is None else str(observed)
+    lines.append(f"| paper, observed at {scene.forcing.frequency:g} Hz | {seen} | | |")
     return "\n".join(lines)
 
 

@@ -13,7 +13,7 @@ from pipeline import archive, theory
 from pipeline.archive import cf
 from pipeline.errors import OptionError, SceneError
 from pipeline.heap.field import BedField, ModalField
-from pipeline.heap.foamfield import SampledField, harmonic_extension
+from pipeline.heap.foamfield import SampledField, harmonic_extension, modes_for
 from pipeline.heap.model import make_model
 from pipeline.heap.peaks import heap_count, heap_peaks
 from pipeline.heap.schemes import get_scheme
@@ -47,11 +47,49 @@ def _archived(scene: Scene, tier: str, runs: Path, bed_field: str) -> BedField:
     return harmonic_extension(ds, scene)
 
 
+# The paper's suction for a flexible plate regarded as two or three rigid plates (section 4.2).
+PAPER_FORMS: dict[str, Callable[..., np.ndarray]] = {
+    "two-plates": theory.two_heap_pressure,  # (4.1)
+    "three-plates": theory.three_heap_pressure,  # (4.3)
+}
+FORM_SAMPLES = 2001  # surface samples over the tank for the cosine series
+
+
+def paper_form_field(scene: Scene, form: str) -> ModalField:
+    """The bed field g = -p'/P0 of (4.1) or (4.3) at y = 0 beneath the plate (x <= W), zero
+    beyond it, extended harmonically into the bed as the CFD tiers' profiles are.
+
+    Both forms vanish at the plate edge, so the profile is continuous there. On 0 <= x <= W
+    both are suction everywhere (g >= 0): (4.3)'s second branch is -cos(3 pi x/2W), so the
+    pair is |cos(3 pi x/2W)|, the rectified field the CFD tiers get. The decay into the bed is
+    Laplace's, cosh(k (y~ + D~)) for each mode, not the exp(pi y/2W) that (4.1) and (4.3)
+    print, which is not harmonic with their wavenumbers pi/W and 3 pi/2W.
+
+    Resolution: the forms are kinked (at x = 0 mirrored, W/3 and W), and an analytic profile
+    carries no sampling noise, so the series goes down to four heap cells (`heap.cells` // 4
+    modes) rather than to the gap H of `modes_for`: at H the series rings and (4.3) gives six
+    heaps instead of three (measured, flexible-90hz, 200 heap cells). The counts, 2 and 3,
+    hold from 50 to 200 modes; the stop time does not converge with them, the kinks' uplift
+    growing with every mode (for (4.1): t~ = 0.0154, 0.0095, 0.0075, 0.0025 at 24, 50, 100,
+    200 modes).
+    """
+    if form not in PAPER_FORMS:
+        raise OptionError(f"unknown paper form {form!r}; allowed: {', '.join(PAPER_FORMS)}")
+    W, L, D = scene.plate.half_width, scene.tank.half_width, scene.tank.bed_depth
+    x = np.linspace(0.0, L, FORM_SAMPLES)
+    g = -PAPER_FORMS[form](scene, x, np.zeros_like(x)) / theory.pressure_amplitude(scene)
+    g = np.where(x <= W, g, 0.0)
+    modes = max(modes_for(scene), scene.heap.cells // 4)
+    return ModalField.from_profile(x / W, g, length=L / W, depth=D / W, modes=modes)
+
+
 # Each pressure tier turns a scene into a dimensionless bed field g = p_s / P0.
 TIERS: dict[str, Callable[[Scene, Path, str], BedField]] = {
     "theory": lambda scene, runs, bed_field: ModalField.theory(),
     "potential": lambda scene, runs, bed_field: _archived(scene, "potential", runs, "extension"),
     "foam": lambda scene, runs, bed_field: _archived(scene, "foam", runs, bed_field),
+    "two-plates": lambda scene, runs, bed_field: paper_form_field(scene, "two-plates"),
+    "three-plates": lambda scene, runs, bed_field: paper_form_field(scene, "three-plates"),
 }
 
 
@@ -110,7 +148,9 @@ def run_heap(
         progress=progress,
     )
     used = {"theory": "analytic", "potential": "extension"}.get(pressure, field)
-    if pressure != "theory" and scene.plate.kind == "flexible":
+    if pressure in PAPER_FORMS:
+        used = "extension"
+    elif pressure != "theory" and scene.plate.kind == "flexible":
         used = "rectified extension"
     return heap_dataset(scene, ev, pressure=pressure, bed_field=used, repose_slope=repose)
 
