@@ -13,8 +13,9 @@ $(STAMP): pyproject.toml scripts/setup.sh
 
 # Each stage is cheap to repeat: an unchanged case is not rewritten and a periodic run is not
 # rerun, so a second `make demo` runs no OpenFOAM.
+# ACCURACY=0.02: only the tier and mesh the measured Pareto data says that needs.
 demo: setup
-	$(HEAPFOAM) run $(SCENE)
+	$(HEAPFOAM) run $(SCENE) $(if $(ACCURACY),--accuracy $(ACCURACY))
 
 case: setup
 	$(HEAPFOAM) generate $(SCENE)

@@ -18,7 +18,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import xarray as xr
 
-from pipeline import archive, fidelity, plots, theory
+from pipeline import archive, fidelity, plots, potential, pressure, theory
 from pipeline.archive import cf
 from pipeline.heap.field import ModalField
 from pipeline.heap.model import MODELS, make_model
@@ -173,6 +173,83 @@ def scheme_figure(ds: xr.Dataset) -> plt.Figure:
     return fig
 
 
+GAPS = (0.05, 0.1, 0.2, 0.28, 0.4, 0.56, 0.8, 1.1, 1.5)  # H/W
+QUICK_GAPS = (0.1, 0.28, 0.56)
+
+
+def gap_study(*, quick: bool = False) -> xr.Dataset:
+    """From (2.1) to the tank, over H/W: the square plate with its gap varied (A = H/20, the
+    water above the plate kept), the projection of the potential bed pressure on (2.1)'s mode
+    in the periodic setting of (2.1) (numerical and exact, s/sinh s) and in the real tank.
+    Grids hold at least 16 (periodic) and 8 (tank) cells across the gap."""
+    base = load_scene("square-15hz")
+    above = base.tank.water_depth - base.gap.height
+    W = base.plate.half_width
+    gaps = np.array(QUICK_GAPS if quick else GAPS)
+    out = {"periodic": [], "tank": []}
+    start = time.perf_counter()
+    for r in gaps:
+        H = r * W
+        scene = (
+            base.replace("mesh", level="fine")
+            .replace("forcing", amplitude=H / 20)
+            .replace("tank", water_depth=H + above)
+            .replace("gap", height=H)
+        )
+        P0 = theory.pressure_amplitude(scene)
+        for setting, per_gap in (("periodic", 16), ("tank", 8)):
+            n = max(64, math.ceil(per_gap / r))
+            sol = potential.solve(scene, cells_per_half_width=n, setting=setting)
+            p = np.interp(fidelity.XW, sol.x / W, sol.p_s) / P0
+            out[setting].append(pressure.projection_ratio(fidelity.XW, p, 1.0, 1.0))
+    s = 0.5 * np.pi * gaps
+    ds = xr.Dataset(
+        {
+            "periodic": ("gap_to_width", out["periodic"], cf("1", "periodic array, numerical")),
+            "periodic_exact": ("gap_to_width", s / np.sinh(s), cf("1", "periodic: s / sinh s")),
+            "tank": ("gap_to_width", out["tank"], cf("1", "the real tank")),
+        },
+        coords={"gap_to_width": ("gap_to_width", gaps, cf("1", "H / W"))},
+    )
+    for name in ("periodic", "periodic_exact", "tank"):
+        ds[name].attrs["long_name"] += ": projection on cos(pi x/2W) / P0"
+    wall = time.perf_counter() - start
+    ds.attrs = archive.provenance(base, wall_time_s=wall, title="bed pressure over H/W")
+    return ds
+
+
+def gap_table(ds: xr.Dataset) -> str:
+    lines = [
+        "| H/W | (2.1) | periodic, numerical | periodic, s/sinh s | tank |",
+        "|---:|---:|---:|---:|---:|",
+    ]
+    for r in ds["gap_to_width"].values:
+        v = ds.sel(gap_to_width=r)
+        lines.append(
+            f"| {r:g} | 1 | {float(v['periodic']):.4f} | {float(v['periodic_exact']):.4f} | "
+            f"{float(v['tank']):.4f} |"
+        )
+    return "\n".join(lines)
+
+
+def gap_figure(ds: xr.Dataset) -> plt.Figure:
+    fig, ax = plt.subplots(figsize=(6, 4.2), constrained_layout=True)
+    r = ds["gap_to_width"].values
+    ax.axhline(1.0, color="k", lw=0.8, label="(2.1)")
+    ax.plot(r, ds["periodic_exact"], "-", color="C0", label="periodic array, s / sinh s")
+    ax.plot(r, ds["periodic"], "o", color="C0", label="periodic array, numerical")
+    ax.plot(r, ds["tank"], "s-", color="C1", label="real tank (potential)")
+    ax.axvline(0.56, color="0.6", ls=":", lw=0.8)
+    ax.set(
+        xlabel="H / W",
+        ylabel="projection on cos(pi x/2W) / P0",
+        title="square plate, gap varied: (2.1) is the thin-gap limit of the periodic array",
+    )
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return fig
+
+
 def pareto_table(ds: xr.Dataset, scene: str) -> str:
     """One scene's settings by wall time; the Pareto front marked (the reference, whose
     error is 0 by construction, is not on it)."""
@@ -254,6 +331,9 @@ def run(out: Path, *, quick: bool = False, ranks: int = 2) -> Path:
     archive.write(ds, out / "heap-schemes.nc")
     plots.save(scheme_figure(ds), out / "heap-schemes.png")
     rows = models_at_repose(cells=100 if quick else 400)
+    gaps = gap_study(quick=quick)
+    archive.write(gaps, out / "gap-to-width.nc")
+    plots.save(gap_figure(gaps), out / "gap-to-width.png")
     pareto = fidelity.sweep(out / "pareto-runs", quick=quick, ranks=ranks)
     archive.write(pareto, out / fidelity.FILE)
     plots.save(pareto_figure(pareto), out / "pressure-pareto.png")
@@ -272,6 +352,10 @@ def run(out: Path, *, quick: bool = False, ranks: int = 2) -> Path:
         "",
         model_table(rows),
         f"\n(2.12)'s closed-form onset: t~ = {theory.repose_onset(17.0):.5f}.",
+        "",
+        "## Bed pressure over H/W: from (2.1) to the tank (gap-to-width.png)",
+        "",
+        gap_table(gaps),
         "",
         "## Bed pressure: every tier and setting (pressure-pareto.png)",
         "",

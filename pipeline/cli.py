@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from pipeline import __version__, archive, plate, stages, theory
+from pipeline import __version__, archive, fidelity, plate, stages, theory
 from pipeline.errors import HeapfoamError
 from pipeline.heap.model import MODELS
 from pipeline.heap.run import BED_FIELDS, TIERS
@@ -17,6 +17,10 @@ from pipeline.heap.schemes import SCHEMES
 from pipeline.scene import GRAVITY, MESH_LEVELS, Scene, builtin_names, load_scene
 
 RUNS = Path("runs")
+ACCURACY_HELP = (
+    "bed-pressure error allowed (0.02 = 2 %%): the cheapest tier and mesh that meets it in the "
+    "measured Pareto data (make bench)"
+)
 
 
 def derived(scene: Scene) -> dict[str, Any]:
@@ -93,8 +97,30 @@ def cmd_scenes(args: argparse.Namespace) -> None:
         print(f"{name:18s} {load_scene(name).description}")
 
 
+def fidelity_data(choice: fidelity.Choice) -> dict[str, Any]:
+    return {
+        **{k: v for k, v in vars(choice.setting).items() if v not in ("", 0)},
+        "setting": choice.setting.label,
+        "measured_error": choice.error,
+        "measured_wall_s": choice.wall_s,
+        "basis": choice.basis,
+        "source": choice.source,
+    }
+
+
+def choose(scene: Scene, accuracy: float) -> fidelity.Choice:
+    pareto, path = fidelity.load()
+    return fidelity.choose(scene, accuracy, pareto, source=str(path))
+
+
 def cmd_show(args: argparse.Namespace) -> None:
-    data = show_data(load_scene(args.scene))
+    scene = load_scene(args.scene)
+    data = show_data(scene)
+    if args.accuracy is not None:
+        data["fidelity"] = {
+            "accuracy": args.accuracy,
+            **fidelity_data(choose(scene, args.accuracy)),
+        }
     if args.json:
         print(json.dumps(data, indent=2, sort_keys=True))
     else:
@@ -149,13 +175,22 @@ def cmd_compare(args: argparse.Namespace) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> None:
-    print(stages.run(load_scene(args.scene), RUNS, np=args.np).read_text())
+    scene = load_scene(args.scene)
+    setting = None
+    if args.accuracy is not None:
+        choice = choose(scene, args.accuracy)
+        setting = choice.setting
+        print(
+            f"--accuracy {args.accuracy:g}: {setting.label} (measured error "
+            f"{choice.error:.2%} on {choice.basis}, {choice.wall_s:.3g} s)"
+        )
+    print(stages.run(scene, RUNS, np=args.np, setting=setting).read_text())
 
 
 def cmd_bench(args: argparse.Namespace) -> None:
     from pipeline import bench  # matplotlib-heavy studies load only when asked for
 
-    path = bench.run(RUNS / "bench", quick=args.quick)
+    path = bench.run(RUNS / "bench", quick=args.quick, ranks=args.np)
     print(path.read_text())
 
 
@@ -167,6 +202,7 @@ def parser() -> argparse.ArgumentParser:
     show = sub.add_parser("show", help="resolved scene and derived numbers")
     show.add_argument("scene", help="built-in scene name or path to a scene TOML file")
     show.add_argument("--json", action="store_true", help="machine-readable output")
+    show.add_argument("--accuracy", type=float, help=ACCURACY_HELP)
     show.set_defaults(func=cmd_show)
     generate = sub.add_parser("generate", help="write the OpenFOAM case runs/<scene>/case/")
     generate.add_argument("scene")
@@ -180,6 +216,8 @@ def parser() -> argparse.ArgumentParser:
         cmd.add_argument("scene")
         cmd.add_argument("--np", type=int, default=2, help="MPI ranks (1: serial; default 2)")
         cmd.set_defaults(func=func)
+        if name == "run":
+            cmd.add_argument("--accuracy", type=float, help=ACCURACY_HELP)
     extract = sub.add_parser("extract", help="bed pressure archive runs/<scene>/pressure*.nc")
     extract.add_argument("scene")
     extract.add_argument("--tier", choices=["foam", "potential"], default="foam")
@@ -205,6 +243,7 @@ def parser() -> argparse.ArgumentParser:
     compare.set_defaults(func=cmd_compare)
     bench = sub.add_parser("bench", help="speed against error; writes runs/bench/")
     bench.add_argument("--quick", action="store_true", help="CI-sized studies")
+    bench.add_argument("--np", type=int, default=2, help="MPI ranks of the CFD runs")
     bench.set_defaults(func=cmd_bench)
     return p
 

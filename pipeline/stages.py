@@ -20,12 +20,14 @@ import xarray as xr
 
 from pipeline import archive, plots, theory
 from pipeline.errors import OptionError
+from pipeline.fidelity import Setting
 from pipeline.heap.field import Array
 from pipeline.heap.peaks import heap_count, heap_peaks
 from pipeline.heap.run import PAPER_FORMS, pressure_archive, run_heap
 from pipeline.scene import Scene
 
-HEAP_TIERS = ("theory", "potential", "foam")
+HEAP_TIERS = ("theory", "potential", "foam")  # the fidelity ladder, cheapest first
+POTENTIAL_CELLS = 64  # cells across W of the potential tier's grid
 
 
 def folder(scene: Scene, runs: Path) -> Path:
@@ -89,7 +91,9 @@ def solve(scene: Scene, runs: Path, *, np: int = 2, progress: bool = True) -> di
     return entry
 
 
-def extract(scene: Scene, runs: Path, *, tier: str = "foam") -> Path:
+def extract(
+    scene: Scene, runs: Path, *, tier: str = "foam", potential_cells: int = POTENTIAL_CELLS
+) -> Path:
     from pipeline import potential, pressure
 
     start = time.perf_counter()
@@ -99,7 +103,7 @@ def extract(scene: Scene, runs: Path, *, tier: str = "foam") -> Path:
         cfd = sum(solved.get("stage_seconds", {}).values()) or None
         pressure.extract_to(scene, case_folder(scene, runs), out, cfd_wall_s=cfd)
     elif tier == "potential":
-        archive.write(potential.potential_dataset(scene), out)
+        archive.write(potential.potential_dataset(scene, cells_per_half_width=potential_cells), out)
     else:
         raise OptionError(f"unknown extraction tier {tier!r}; allowed: foam, potential")
     _record(scene, runs, f"extract-{tier}", {"wall_s": time.perf_counter() - start})
@@ -126,31 +130,32 @@ def heap(
     return ds
 
 
-def compare(scene: Scene, runs: Path) -> Path:
-    """compare.png, centre-height.png and summary.md from the archives of the other stages."""
+def compare(scene: Scene, runs: Path, *, tiers: tuple[str, ...] = HEAP_TIERS) -> Path:
+    """compare.png, centre-height.png and summary.md from the archives of the other stages
+    (those of `tiers` that exist)."""
     start = time.perf_counter()
     root = folder(scene, runs)
     pressures = {
         tier: archive.read(path)
         for tier in ("foam", "potential")
-        if (path := pressure_archive(scene, tier, runs)).is_file()
+        if (tier == "potential" or tier in tiers)
+        and (path := pressure_archive(scene, tier, runs)).is_file()
     }
     heaps = {
         tier: archive.read(path)
-        for tier in HEAP_TIERS
+        for tier in tiers
         if (path := heap_archive(scene, runs, tier)).is_file()
     }
-    if "foam" not in pressures or not heaps:
+    if not pressures or not heaps:
         raise OptionError(
-            f"compare needs {pressure_archive(scene, 'foam', runs)} and heap archives in {root}; "
+            f"compare needs a pressure archive (pressure*.nc) and heap archives in {root}; "
             f"run `heapfoam run {scene.name}`"
         )
     plots.save(plots.comparison(pressures, heaps, scene=scene), root / "compare.png")
     plots.save(plots.centre_height(heaps), root / "centre-height.png")
     if scene.plate.kind == "flexible" and "potential" in pressures:
-        plots.save(
-            plots.flexible_plate(pressures, heaps["foam"], scene=scene), root / "flexible.png"
-        )
+        driven = heaps[list(heaps)[-1]]  # the highest tier run
+        plots.save(plots.flexible_plate(pressures, driven, scene=scene), root / "flexible.png")
     forms = {}
     if scene.plate.kind == "flexible":  # the paper's rigid-plate forms, for the summary
         forms = {form: heap(scene, runs, pressure=form, progress=False) for form in PAPER_FORMS}
@@ -171,10 +176,8 @@ def summary_text(
     heaps: dict[str, xr.Dataset],
     stages: dict[str, Any],
 ) -> str:
-    foam = pressures["foam"]
-    a = foam.attrs
     lines = [
-        f"# {scene.name}: OpenFOAM against eq. (2.1)",
+        f"# {scene.name}: bed pressure and heaps, tier by tier",
         "",
         scene.description,
         "",
@@ -190,11 +193,15 @@ def summary_text(
         )
     if "potential" in pressures:
         lines += ["", decomposition_table(pressures)]
+    lines += ["", f"P0 = {next(iter(pressures.values())).attrs['p0_pa']:.2f} Pa."]
+    if "foam" in pressures:
+        a = pressures["foam"].attrs
+        lines[-1] += (
+            f" CFD: {a['cells']} cells, periodic change {a['periodic_change']:.2e} (tolerance "
+            f"{a['periodic_tolerance']:.0e}: {a['periodic']}), fitted over "
+            f"[{a['fit_t0_s']:.4f}, {a['fit_t1_s']:.4f}] s."
+        )
     lines += [
-        "",
-        f"P0 = {a['p0_pa']:.2f} Pa. CFD: {a['cells']} cells, periodic change "
-        f"{a['periodic_change']:.2e} (tolerance {a['periodic_tolerance']:.0e}: {a['periodic']}), "
-        f"fitted over [{a['fit_t0_s']:.4f}, {a['fit_t1_s']:.4f}] s.",
         "",
         "| heap driven by | model | scheme | stop | t~ | time [s] | cycles | centre h/W | "
         "heaps beneath the plate (peaks at x/W) |",
@@ -207,6 +214,8 @@ def summary_text(
             f"{t['t_stop']:.4f} | {ds['time_s'].values[-1]:.1f} | {ds['cycles'].values[-1]:.0f} | "
             f"{ds['h'].values[-1, 0]:.4f} | {t['heap_count']} ({t['heap_peaks_x']}) |"
         )
+    if chosen := stages.get("run", {}).get("setting"):
+        lines += ["", f"Run with the setting `--accuracy` chose: {chosen}."]
     lines += ["", "| stage | wall time [s] |", "|---|---:|"]
     for stage, entry in stages.items():
         if stage == "solve":
@@ -312,12 +321,27 @@ def decomposition_table(pressures: dict[str, xr.Dataset]) -> str:
     return "\n".join(lines)
 
 
-def run(scene: Scene, runs: Path, *, np: int = 2, progress: bool = True) -> Path:
-    """Every stage, in order; returns summary.md."""
-    generate(scene, runs)
-    solve(scene, runs, np=np, progress=progress)
-    for tier in ("foam", "potential"):
-        extract(scene, runs, tier=tier)
-    for tier in HEAP_TIERS:
-        heap(scene, runs, pressure=tier, progress=progress)
-    return compare(scene, runs)
+def run(
+    scene: Scene,
+    runs: Path,
+    *,
+    np: int = 2,
+    progress: bool = True,
+    setting: Setting | None = None,
+) -> Path:
+    """Every stage, in order; returns summary.md. A fidelity setting (`run --accuracy`) climbs
+    the ladder only to its tier, with its resolution: the CFD runs only for a foam setting.
+    The potential pressure (under a second) is always extracted, for the comparison."""
+    tier = setting.tier if setting else "foam"
+    scene = setting.apply(scene) if setting else scene
+    _record(scene, runs, "run", {"setting": setting.label if setting else None})
+    cells = setting.cells_per_half_width if tier == "potential" else POTENTIAL_CELLS
+    if tier == "foam":
+        generate(scene, runs)
+        solve(scene, runs, np=np, progress=progress)
+        extract(scene, runs, tier="foam")
+    extract(scene, runs, tier="potential", potential_cells=cells)
+    tiers = HEAP_TIERS[: HEAP_TIERS.index(tier) + 1]
+    for t in tiers:
+        heap(scene, runs, pressure=t, progress=progress)
+    return compare(scene, runs, tiers=tiers)

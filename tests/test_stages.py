@@ -64,5 +64,5 @@ def test_heap_on_a_missing_pressure_archive_says_how_to_make_it(tmp_path):
         stages.heap(SQUARE, tmp_path, pressure="foam", progress=False)
     with pytest.raises(OptionError, match=r"heapfoam extract square-15hz --tier potential"):
         stages.heap(SQUARE, tmp_path, pressure="potential", progress=False)
-    with pytest.raises(OptionError, match=r"compare needs .*pressure.nc"):
+    with pytest.raises(OptionError, match=r"compare needs a pressure archive .*heapfoam run"):
         stages.compare(SQUARE, tmp_path)
