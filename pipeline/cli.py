@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline import __version__, archive, fidelity, plate, stages, theory
-from pipeline.errors import HeapfoamError
+from pipeline.errors import HeapfoamError, OptionError
 from pipeline.heap.model import MODELS
 from pipeline.heap.run import BED_FIELDS, TIERS
 from pipeline.heap.schemes import SCHEMES
@@ -177,6 +177,10 @@ def cmd_compare(args: argparse.Namespace) -> None:
 def cmd_run(args: argparse.Namespace) -> None:
     scene = load_scene(args.scene)
     setting = None
+    if args.level is not None:
+        if args.accuracy is not None:
+            raise OptionError("--level and --accuracy both given; allowed: one of them")
+        scene = scene.replace("mesh", level=args.level)
     if args.accuracy is not None:
         choice = choose(scene, args.accuracy)
         setting = choice.setting
@@ -218,6 +222,7 @@ def parser() -> argparse.ArgumentParser:
         cmd.set_defaults(func=func)
         if name == "run":
             cmd.add_argument("--accuracy", type=float, help=ACCURACY_HELP)
+            cmd.add_argument("--level", choices=list(MESH_LEVELS), help="CFD mesh level")
     extract = sub.add_parser("extract", help="bed pressure archive runs/<scene>/pressure*.nc")
     extract.add_argument("scene")
     extract.add_argument("--tier", choices=["foam", "potential"], default="foam")

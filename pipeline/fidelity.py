@@ -8,13 +8,15 @@ W, or `foam` with its mesh level, time scheme and steps per period. The error of
 
 p_ref the in-phase bed pressure of the finest foam setting of the same scene (REFERENCE): the
 profile under the plate is what drives the heap. The reference's own error is not known (0 by
-construction), so it is never offered as meeting an accuracy.
+construction), so it is never offered as meeting an accuracy, and an accuracy finer than the
+reference's own change from one period to the next is refused: it is not resolved.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import statistics
 import time
 from dataclasses import dataclass
@@ -31,7 +33,7 @@ from pipeline.scene import MESH_LEVELS, TIME_SCHEMES, Scene, builtin_names, load
 
 TIERS = ("theory", "potential", "foam")
 # foam: steps per period at each level, each with every time scheme.
-FOAM_GRID = {"coarse": (40, 60, 120), "medium": (40, 60, 120), "fine": (60,)}
+FOAM_GRID = {"coarse": (40, 60, 120), "medium": (40, 60, 120), "fine": (60, 120)}
 QUICK_FOAM_GRID = {"coarse": (40, 60)}
 POTENTIAL_CELLS = (16, 32, 64, 128)
 QUICK_POTENTIAL_CELLS = (16, 32, 64)
@@ -113,6 +115,10 @@ def _foam_run(scene: Scene, s: Setting, folder: Path, ranks: int) -> dict:
     if kept.is_file():
         result = json.loads(kept.read_text())
         if result["case"] == record and result["ranks"] == ranks:
+            if "change" not in result:  # kept before the change was: read it from the samples
+                again = runner.solve(s.apply(scene), case_dir, np=ranks, progress=False)
+                result["change"] = again.change
+                _keep(kept, result)
             return result
     case.clean_outputs(case_dir)  # time a whole run, not a resumed one
     solved = runner.solve(scene := s.apply(scene), case_dir, np=ranks, progress=False)
@@ -124,50 +130,39 @@ def _foam_run(scene: Scene, s: Setting, folder: Path, ranks: int) -> dict:
         "cells": solved.cells,
         "periods": solved.periods,
         "converged": solved.converged,
+        "change": solved.change,
         "x": ds["x"].values.tolist(),
         "p_s": ds["p_s"].values.tolist(),
     }
-    tmp = kept.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(result))
-    tmp.replace(kept)
+    _keep(kept, result)
     return result
 
 
+def _keep(path: Path, result: dict) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(result))
+    tmp.replace(path)
+
+
 def measure(scene: Scene, s: Setting, folder: Path, *, ranks: int, repeats: int) -> dict:
-    """Wall time [s], cells, periods and p_s/P0 on x/W in [0, 1] of one setting."""
+    """Wall time [s], cells, periods, the last period-to-period change and p_s/P0 on x/W in
+    [0, 1] of one setting (the last three for foam only)."""
     W, P0 = scene.plate.half_width, theory.pressure_amplitude(scene)
+    out = {"cells": 0, "periods": 0, "converged": True, "change": math.nan, "repeats": repeats}
     if s.tier == "theory":
         quarter = 0.25 / scene.forcing.frequency
         wall, p = _median_time(lambda: theory.pressure(scene, XW * W, 0.0, quarter), repeats)
-        return {
-            "wall_s": wall,
-            "cells": 0,
-            "periods": 0,
-            "converged": True,
-            "repeats": repeats,
-            "p_s": p / P0,
-        }
+        return out | {"wall_s": wall, "p_s": p / P0}
     if s.tier == "potential":
         wall, sol = _median_time(
             lambda: potential.solve(scene, cells_per_half_width=s.cells_per_half_width), repeats
         )
-        return {
-            "wall_s": wall,
-            "cells": int(sol.cells),
-            "periods": 0,
-            "converged": True,
-            "repeats": repeats,
-            "p_s": np.interp(XW, sol.x / W, sol.p_s) / P0,
-        }
+        p = np.interp(XW, sol.x / W, sol.p_s) / P0
+        return out | {"wall_s": wall, "cells": int(sol.cells), "p_s": p}
     r = _foam_run(scene, s, folder / scene.name / s.label.replace(" ", "-"), ranks)
-    return {
-        "wall_s": r["wall_s"],
-        "cells": r["cells"],
-        "periods": r["periods"],
-        "converged": r["converged"],
-        "repeats": 1,
-        "p_s": np.interp(XW, np.asarray(r["x"]) / W, r["p_s"]) / P0,
-    }
+    keys = ("wall_s", "cells", "periods", "converged", "change")
+    p = np.interp(XW, np.asarray(r["x"]) / W, r["p_s"]) / P0
+    return out | {k: r[k] for k in keys} | {"repeats": 1, "p_s": p}
 
 
 def sweep(
@@ -235,6 +230,11 @@ def _dataset(rows: list[dict], profiles, *, ref: Setting, quick: bool, ranks: in
         "cells": ("run", np.array(col["cells"], int), cf("1", "cells of the solve")),
         "periods": ("run", np.array(col["periods"], int), cf("1", "foam periods run")),
         "converged": ("run", np.array(col["converged"], int), cf("1", "foam: periodic (1)")),
+        "change": (
+            "run",
+            np.array(col["change"], float),
+            cf("1", "foam: last period-to-period change of p_s, max |dp_s| / max |p_s|"),
+        ),
         "repeats": ("run", np.array(col["repeats"], int), cf("1", "timed repeats")),
         "projection": (
             "run",
@@ -310,8 +310,21 @@ def choose(scene: Scene, accuracy: float, pareto: xr.Dataset, source: str = "") 
     own = scene.name in names and scene.plate.kind == "rigid"
     basis = scene.name if own else "worst case over " + ", ".join(names)
     rows = np.nonzero(pareto["scene"].values == (scene.name if own else names[0]))[0]
-    candidates = []
     ref = pareto.attrs["reference"]
+    refs = [
+        j
+        for j in range(pareto.sizes["run"])
+        if setting_of(pareto, j).label == ref
+        and (not own or pareto["scene"].values[j] == scene.name)
+    ]
+    floor = float(np.nanmax(pareto["change"].values[refs]))
+    if accuracy < floor:
+        raise OptionError(
+            f"--accuracy = {accuracy:g} is finer than the reference's own change from one period "
+            f"to the next on {basis} ({ref}: {floor:.3g}), so errors that small are not "
+            f"resolved; allowed: >= {floor:.3g}"
+        )
+    candidates = []
     for i in rows:
         s = setting_of(pareto, i)
         if s.label == ref:

@@ -103,3 +103,6 @@ def test_bad_options_are_refused(tmp_path):
     assert out.returncode == 2 and "cells = 3 is outside the allowed range" in out.stderr
     out = heapfoam("heap", "square-15hz", "--scheme", "spectral")
     assert out.returncode == 2 and "invalid choice: 'spectral'" in out.stderr
+    out = heapfoam("run", "square-15hz", "--level", "fine", "--accuracy", "0.05", cwd=tmp_path)
+    assert out.returncode == 2 and "--level and --accuracy both given" in out.stderr
+    assert not (tmp_path / "runs").exists()
