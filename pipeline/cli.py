@@ -56,7 +56,15 @@ def derived(scene: Scene) -> dict[str, Any]:
 
 def show_data(scene: Scene) -> dict[str, Any]:
     out: dict[str, Any] = {"scene": scene.to_dict(), "derived": derived(scene)}
-    if scene.plate.kind == "flexible":
+    if scene.plate.kind != "flexible":
+        return out
+    f = scene.forcing.frequency
+    out["drive"] = {
+        "frequency_hz": f,
+        "shape": "measured (deflection_x, deflection_w)" if scene.plate.measured else "beam",
+        "shape_nodes_m": plate.shape_nodes(scene),
+    }
+    if scene.plate.has_material:
         out["plate_modes"] = [vars(m) for m in plate.paper_modes(scene)]
         beam = plate.Beam.of(scene)
         dry, wet = beam.frequencies(3, wet=False), beam.frequencies(3, wet=True)
@@ -64,12 +72,7 @@ def show_data(scene: Scene) -> dict[str, Any]:
             {"mode": k + 1, "f_dry_hz": d, "f_wet_hz": w}
             for k, (d, w) in enumerate(zip(dry, wet, strict=True))
         ]
-        f = scene.forcing.frequency
-        out["drive"] = {
-            "frequency_hz": f,
-            "nearest_beam_mode": 1 + min(range(len(wet)), key=lambda k: abs(wet[k] - f)),
-            "shape_nodes_m": plate.shape_nodes(scene),
-        }
+        out["drive"]["nearest_beam_mode"] = 1 + min(range(len(wet)), key=lambda k: abs(wet[k] - f))
     return out
 
 

@@ -126,14 +126,18 @@ class Beam:
 
 def deflection(scene: Scene, x, *, frequency: float | None = None):
     """The plate's displacement amplitude along x [m]: rigid plates move as a whole (A), a
-    flexible one takes its forced shape at the drive frequency, scaled so that the largest
-    displacement along the plate is A (the paper's definition of the amplitude)."""
+    flexible one takes its measured shape if the scene gives one, else the beam's forced shape
+    at the drive frequency; scaled so that the largest displacement along the plate is A (the
+    paper's definition of the amplitude)."""
     import numpy as np
 
     x = np.asarray(x, float)
     A = scene.forcing.amplitude
     if scene.plate.kind == "rigid":
         return np.full_like(x, A)
+    if scene.plate.measured:  # a filmed plate: its shape at the drive frequency, as given
+        w = np.asarray(scene.plate.deflection_w)
+        return A * np.interp(np.abs(x), scene.plate.deflection_x, w) / w[np.argmax(np.abs(w))]
     f = scene.forcing.frequency if frequency is None else frequency
     beam = Beam.of(scene)
     dense = beam.forced_shape(np.linspace(0.0, beam.length, 2001), f)

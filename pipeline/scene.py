@@ -10,6 +10,7 @@ inconsistent combinations (A >= H, a mesh too coarse to hold the plate).
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import math
 import re
@@ -49,6 +50,11 @@ def _choice(choices: tuple[str, ...], doc: str, default: Any = dataclasses.MISSI
     return field(default=default, metadata={"choices": choices, "doc": doc})
 
 
+def _table(unit: str, doc: str) -> Any:
+    """An optional list of finite numbers (empty: not given)."""
+    return field(default=(), metadata={"table": True, "unit": unit, "doc": doc})
+
+
 @dataclass(frozen=True)
 class Plate:
     """The oscillated plate; the CFD slice runs along its length 2W."""
@@ -60,6 +66,20 @@ class Plate:
     youngs_modulus: float = _num("Pa", 1e6, 1e12, "Young's modulus E [Pa]", math.nan)
     poisson_ratio: float = _num("1", 0.0, 0.5, "Poisson's ratio nu [-]", math.nan)
     density: float = _num("kg/m^3", 100.0, 25000.0, "plate material density [kg/m^3]", math.nan)
+    # A measured deflection shape (a filmed plate) replaces the beam model: w at x, scaled so
+    # that the largest |w| is the forcing amplitude A.
+    deflection_x: tuple[float, ...] = _table("m", "measured shape: x from the centre, 0..W [m]")
+    deflection_w: tuple[float, ...] = _table("1", "measured shape: w at deflection_x, any unit")
+
+    @property
+    def measured(self) -> bool:
+        return bool(self.deflection_x)
+
+    @property
+    def has_material(self) -> bool:
+        return not any(
+            math.isnan(v) for v in (self.youngs_modulus, self.poisson_ratio, self.density)
+        )
 
 
 @dataclass(frozen=True)
@@ -291,6 +311,9 @@ def _load_section(source: str, key: str, cls: type, raw: dict) -> Any:
                 raise SceneError(f"{where} is missing ({spec.metadata['doc']})")
             continue
         value = raw[name]
+        if spec.metadata.get("table"):
+            values[name] = _check_table(where, value)
+            continue
         if "choices" in spec.metadata:
             choices = spec.metadata["choices"]
             if value not in choices:
@@ -300,6 +323,14 @@ def _load_section(source: str, key: str, cls: type, raw: dict) -> Any:
             continue
         values[name] = value
     return cls(**values)
+
+
+def _check_table(where: str, value: Any) -> tuple[float, ...]:
+    if not isinstance(value, list | tuple) or not all(_is_number(v) for v in value):
+        raise SceneError(f"{where} = {value!r}; allowed: a list of numbers")
+    if not all(math.isfinite(v) for v in value):
+        raise SceneError(f"{where} = {value!r} holds a value that is not finite")
+    return tuple(float(v) for v in value)
 
 
 def _check_number(where: str, value: Any, spec: dataclasses.Field) -> float | int:
@@ -319,6 +350,26 @@ def _check_number(where: str, value: Any, spec: dataclasses.Field) -> float | in
             "scene values are SI units (metres, seconds, kilograms)"
         )
     return value if spec.type == "int" else float(value)
+
+
+def _check_deflection(fail: Any, p: Plate) -> None:
+    x, w = p.deflection_x, p.deflection_w
+    if p.kind != "flexible":
+        fail("[plate] deflection_x, deflection_w: a rigid plate does not bend; use kind = flexible")
+    if len(x) != len(w) or len(x) < 2:
+        fail(
+            f"[plate] deflection_x has {len(x)} values and deflection_w {len(w)}; allowed: two "
+            "lists of one length, at least 2"
+        )
+    if any(b <= a for a, b in itertools.pairwise(x)):
+        fail(f"[plate] deflection_x = {list(x)} must be strictly ascending")
+    if x[0] > 0.0 or x[-1] < p.half_width:
+        fail(
+            f"[plate] deflection_x covers [{x[0]:g}, {x[-1]:g}] m; allowed: from 0 (the centre) "
+            f"to at least half_width = {p.half_width:g} m"
+        )
+    if max(abs(v) for v in w) == 0.0:
+        fail("[plate] deflection_w is zero everywhere; the plate would not move")
 
 
 def _check_consistency(source: str, scene: Scene) -> None:
@@ -357,10 +408,15 @@ def _check_consistency(source: str, scene: Scene) -> None:
             f"[tank] water_depth = {t.water_depth:g} m must exceed gap + plate thickness + "
             f"amplitude = {top:g} m (the plate must stay submerged)"
         )
-    if p.kind == "flexible":
+    if p.kind == "flexible" and not p.measured:
         for name in ("youngs_modulus", "poisson_ratio", "density"):
             if math.isnan(getattr(p, name)):
-                fail(f"[plate] {name} is missing; a flexible plate needs it")
+                fail(
+                    f"[plate] {name} is missing; a flexible plate needs it (or a measured "
+                    "deflection_x, deflection_w)"
+                )
+    if p.deflection_x or p.deflection_w:
+        _check_deflection(fail, p)
     dx = p.half_width / scene.mesh.cells_per_half_width
     narrowest = g.height - f.amplitude
     if narrowest < 2.0 * dx:

@@ -106,3 +106,19 @@ def test_bad_options_are_refused(tmp_path):
     out = heapfoam("run", "square-15hz", "--level", "fine", "--accuracy", "0.05", cwd=tmp_path)
     assert out.returncode == 2 and "--level and --accuracy both given" in out.stderr
     assert not (tmp_path / "runs").exists()
+
+
+def test_show_a_filmed_plate_without_its_material(tmp_path):
+    text = (resources.files("pipeline") / "scenes" / "flexible-90hz.toml").read_text()
+    head, tail = text.split("[plate]\n", 1)
+    plate, rest = tail.split("\n[", 1)
+    material = ("youngs_modulus", "poisson_ratio", "density")
+    lines = [line for line in plate.splitlines() if not line.startswith(material)]
+    table = ["deflection_x = [0.0, 0.03, 0.06, 0.075]", "deflection_w = [1.0, 0.2, -0.5, -1.5]"]
+    kept = [head + "[plate]", *table, *lines, "[" + rest]
+    (tmp_path / "filmed.toml").write_text("\n".join(kept) + "\n")
+    out = heapfoam("show", "filmed.toml", "--json", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert data["drive"]["shape"] == "measured (deflection_x, deflection_w)"
+    assert "beam_modes" not in data and len(data["drive"]["shape_nodes_m"]) == 1

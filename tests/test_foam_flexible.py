@@ -28,7 +28,7 @@ from pipeline.foam.runner import (
     solve,
 )
 from pipeline.plate import deflection
-from pipeline.scene import Scene, load_scene
+from pipeline.scene import Scene, load_scene, scene_from_dict
 from tests.conftest import require_openfoam
 
 TINY_CELLS = 6
@@ -159,12 +159,32 @@ def test_regeneration_leaves_the_table_alone_and_rigid_drops_it(tmp_path):
     stamps = [f.stat().st_mtime_ns for f in files]
     generate(scene, case, cells_per_half_width=TINY_CELLS)
     assert [f.stat().st_mtime_ns for f in files] == stamps
-    longer = scene.replace("mesh", max_periods=PERIODS + 1, steps_per_period=STEPS // 2)
+    longer = scene.replace("mesh", max_periods=PERIODS + 1, steps_per_period=2 * STEPS)
     generate(longer, case, cells_per_half_width=TINY_CELLS)
     folders = [f for f in (case / BOUNDARY_DATA).iterdir() if f.is_dir()]
-    assert len(folders) == (PERIODS + 1) * STEPS // 2 + 1  # the old table's times are gone
+    assert len(folders) == (PERIODS + 1) * 2 * STEPS + 1  # the old table's times are gone
     rigid = load_scene("square-15hz")
     generate(rigid, case, cells_per_half_width=TINY_CELLS)
     assert not (case / "constant" / "boundaryData").exists()
     template = (TEMPLATE / "0" / "pointDisplacement").read_bytes()
     assert (case / "0" / "pointDisplacement").read_bytes() == template
+
+
+@pytest.mark.foam
+def test_a_measured_shape_moves_the_plate_in_the_cfd(tmp_path):
+    """A filmed plate (a table of w at 9 points, in any unit, sign and scale) moves the patch
+    points by A w(x)/max|w| sin(omega t), interpolated linearly between the table's points."""
+    require_openfoam()
+    data = bending_scene().to_dict()
+    W = data["plate"]["half_width"]
+    data["plate"] |= {
+        "deflection_x": list(np.linspace(0.0, W, 9)),
+        "deflection_w": [-2.0, -1.8, -1.1, -0.3, 0.4, 1.0, 1.6, 2.3, 3.0],
+    }
+    scene = scene_from_dict(data, source="filmed")
+    case = generate(scene, tmp_path / "case", cells_per_half_width=TINY_CELLS)
+    solve(scene, case, np=1, progress=False)
+    errors = displacement_errors(case, scene)
+    assert len(errors) == 4 * PERIODS and max(errors.values()) < 1e-9, errors
+    tip = deflection(scene, np.array([W]))[0]
+    assert tip == pytest.approx(scene.forcing.amplitude, rel=1e-12)  # max |w| is at the tip

@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 
 from pipeline import plate
-from pipeline.scene import load_scene
+from pipeline.errors import SceneError
+from pipeline.scene import load_scene, scene_from_dict
 
 FLEX = load_scene("flexible-90hz")
 
@@ -54,3 +55,43 @@ def test_largest_displacement_is_the_amplitude():
     nodes = plate.shape_nodes(FLEX)
     assert len(nodes) == 1  # 90 Hz lies between the first (41 Hz) and second (259 Hz) modes
     assert np.interp(nodes[0], x, w) == pytest.approx(0.0, abs=1e-9)
+
+
+def measured(x, w, **plate_changes):
+    """flexible-90hz with a measured deflection table instead of its material."""
+    data = load_scene("flexible-90hz").to_dict()
+    for name in ("youngs_modulus", "poisson_ratio", "density"):
+        del data["plate"][name]
+    data["plate"] |= {"deflection_x": list(x), "deflection_w": list(w), **plate_changes}
+    return scene_from_dict(data, source="filmed")
+
+
+def test_a_measured_shape_replaces_the_beam():
+    """The beam's own shape, tabulated at 41 points in another unit, drives the plate as the
+    beam does, to the error of linear interpolation (measured 3.8e-4 of A)."""
+    beam = load_scene("flexible-90hz")
+    W, A = beam.plate.half_width, beam.forcing.amplitude
+    x = np.linspace(0.0, W, 41)
+    filmed = measured(x, -7.3 * plate.deflection(beam, x) / A)
+    fine = np.linspace(0.0, W, 1001)
+    w = plate.deflection(filmed, fine)
+    assert np.max(np.abs(w)) == pytest.approx(A, rel=1e-12)
+    assert np.max(np.abs(w - plate.deflection(beam, fine))) < 5e-4 * A
+    assert plate.deflection(filmed, x) == pytest.approx(plate.deflection(beam, x), abs=1e-15)
+    assert plate.shape_nodes(filmed) == pytest.approx(plate.shape_nodes(beam), abs=1e-5)
+
+
+@pytest.mark.parametrize(
+    ("x", "w", "changes", "message"),
+    [
+        ([0.0, 0.1], [1.0, 0.5], {"kind": "rigid"}, "a rigid plate does not bend"),
+        ([0.0, 0.04, 0.1], [1.0, 0.5], {}, "deflection_x has 3 values and deflection_w 2"),
+        ([0.0, 0.05, 0.04, 0.1], [1, 1, 1, 1], {}, "must be strictly ascending"),
+        ([0.0, 0.05], [1.0, 0.5], {}, r"covers \[0, 0.05\] m; allowed: from 0 .* half_width"),
+        ([0.0, 0.1], [0.0, 0.0], {}, "zero everywhere"),
+        ([0.0, 0.1], [1.0, "big"], {}, "allowed: a list of numbers"),
+    ],
+)
+def test_a_bad_deflection_table_is_refused(x, w, changes, message):
+    with pytest.raises(SceneError, match=message):
+        measured(x, w, **changes)
