@@ -264,7 +264,8 @@ def pareto_table(ds: xr.Dataset, scene: str) -> str:
         v = ds.isel(run=i)
         label = fidelity.setting_of(ds, i).label
         periods = int(v["periods"])
-        shown = f"{periods}{'' if int(v['converged']) else ' (not periodic)'}" if periods else ""
+        unsettled = f" (not periodic: last {int(v['fit_periods'])} fitted)"
+        shown = f"{periods}{'' if int(v['converged']) else unsettled}" if periods else ""
         error = "reference" if i not in rows else f"{float(v['error']):.2%}"
         lines.append(
             f"| {label} | {int(v['cells'])} | {shown} | {float(v['wall_s']):.4g} | "

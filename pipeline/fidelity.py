@@ -112,29 +112,28 @@ def _foam_run(scene: Scene, s: Setting, folder: Path, ranks: int) -> dict:
     case_dir = case.generate(s.apply(scene), folder / "case", n_subdomains=ranks)
     record = (case_dir / case.CASE_JSON).read_text()
     kept = folder / "result.json"
-    if kept.is_file():
-        result = json.loads(kept.read_text())
-        if result["case"] == record and result["ranks"] == ranks:
-            if "change" not in result:  # kept before the change was: read it from the samples
-                again = runner.solve(s.apply(scene), case_dir, np=ranks, progress=False)
-                result["change"] = again.change
-                _keep(kept, result)
-            return result
-    case.clean_outputs(case_dir)  # time a whole run, not a resumed one
-    solved = runner.solve(scene := s.apply(scene), case_dir, np=ranks, progress=False)
-    ds = pressure.extract(scene, case_dir)
-    result = {
-        "case": record,
-        "ranks": ranks,
-        "wall_s": sum(solved.stage_seconds.values()),
-        "cells": solved.cells,
-        "periods": solved.periods,
-        "converged": solved.converged,
-        "change": solved.change,
-        "x": ds["x"].values.tolist(),
-        "p_s": ds["p_s"].values.tolist(),
-    }
-    _keep(kept, result)
+    result = json.loads(kept.read_text()) if kept.is_file() else {}
+    if result.get("case") != record or result.get("ranks") != ranks:
+        case.clean_outputs(case_dir)  # time a whole run, not a resumed one
+        solved = runner.solve(s.apply(scene), case_dir, np=ranks, progress=False)
+        result = {
+            "case": record,
+            "ranks": ranks,
+            "wall_s": sum(solved.stage_seconds.values()),
+            "cells": solved.cells,
+            "periods": solved.periods,
+            "converged": solved.converged,
+        }
+        _keep(kept, result)
+    if "fit_periods" not in result:  # the profile, fitted as pressure.nc fits it
+        ds = pressure.extract(s.apply(scene), case_dir)
+        result |= {
+            "fit_periods": ds.attrs["fit_periods"],
+            "change": ds.attrs["periodic_change"],
+            "x": ds["x"].values.tolist(),
+            "p_s": ds["p_s"].values.tolist(),
+        }
+        _keep(kept, result)
     return result
 
 
@@ -148,7 +147,14 @@ def measure(scene: Scene, s: Setting, folder: Path, *, ranks: int, repeats: int)
     """Wall time [s], cells, periods, the last period-to-period change and p_s/P0 on x/W in
     [0, 1] of one setting (the last three for foam only)."""
     W, P0 = scene.plate.half_width, theory.pressure_amplitude(scene)
-    out = {"cells": 0, "periods": 0, "converged": True, "change": math.nan, "repeats": repeats}
+    out = {
+        "cells": 0,
+        "periods": 0,
+        "converged": True,
+        "change": math.nan,
+        "fit_periods": 0,
+        "repeats": repeats,
+    }
     if s.tier == "theory":
         quarter = 0.25 / scene.forcing.frequency
         wall, p = _median_time(lambda: theory.pressure(scene, XW * W, 0.0, quarter), repeats)
@@ -160,7 +166,7 @@ def measure(scene: Scene, s: Setting, folder: Path, *, ranks: int, repeats: int)
         p = np.interp(XW, sol.x / W, sol.p_s) / P0
         return out | {"wall_s": wall, "cells": int(sol.cells), "p_s": p}
     r = _foam_run(scene, s, folder / scene.name / s.label.replace(" ", "-"), ranks)
-    keys = ("wall_s", "cells", "periods", "converged", "change")
+    keys = ("wall_s", "cells", "periods", "converged", "change", "fit_periods")
     p = np.interp(XW, np.asarray(r["x"]) / W, r["p_s"]) / P0
     return out | {k: r[k] for k in keys} | {"repeats": 1, "p_s": p}
 
@@ -233,8 +239,13 @@ def _dataset(rows: list[dict], profiles, *, ref: Setting, quick: bool, ranks: in
         "change": (
             "run",
             np.array(col["change"], float),
-            cf("1", "foam: last period-to-period change of p_s, max |dp_s| / max |p_s|"),
+            cf(
+                "1",
+                "foam: max |dp_s| / max |p_s| between the fit window and the one before (the "
+                "last period; the last two for a run that never became periodic)",
+            ),
         ),
+        "fit_periods": ("run", np.array(col["fit_periods"], int), cf("1", "foam: periods fitted")),
         "repeats": ("run", np.array(col["repeats"], int), cf("1", "timed repeats")),
         "projection": (
             "run",
@@ -301,7 +312,11 @@ def load() -> tuple[xr.Dataset, Path]:
 
 def choose(scene: Scene, accuracy: float, pareto: xr.Dataset, source: str = "") -> Choice:
     """The cheapest measured setting whose bed-pressure error is within `accuracy`: from the
-    scene's own rows if it was benchmarked, else the worst case over every benchmarked scene."""
+    scene's own rows if it was benchmarked, else the worst case over every benchmarked scene.
+
+    A potential grid is credited with no less error than the tier's finest grid: where a coarse
+    grid lands nearer the CFD, its discretisation error cancels the tier's missing physics, and
+    nothing says it would elsewhere."""
     if not 0.0 < accuracy < 1.0:
         raise OptionError(
             f"--accuracy = {accuracy:g}; allowed: a fraction between 0 and 1 (0.02 for 2 %)"
@@ -309,34 +324,34 @@ def choose(scene: Scene, accuracy: float, pareto: xr.Dataset, source: str = "") 
     names = list(dict.fromkeys(pareto["scene"].values.tolist()))
     own = scene.name in names and scene.plate.kind == "rigid"
     basis = scene.name if own else "worst case over " + ", ".join(names)
-    rows = np.nonzero(pareto["scene"].values == (scene.name if own else names[0]))[0]
-    ref = pareto.attrs["reference"]
-    refs = [
-        j
-        for j in range(pareto.sizes["run"])
-        if setting_of(pareto, j).label == ref
-        and (not own or pareto["scene"].values[j] == scene.name)
+    runs = [
+        j for j in range(pareto.sizes["run"]) if not own or pareto["scene"].values[j] == scene.name
     ]
-    floor = float(np.nanmax(pareto["change"].values[refs]))
+    settings_of = {j: setting_of(pareto, j) for j in runs}
+
+    def worst(name: str, keep) -> float:
+        return float(np.nanmax([pareto[name].values[j] for j in runs if keep(settings_of[j])]))
+
+    ref = pareto.attrs["reference"]
+    floor = worst("change", lambda s: s.label == ref)
     if accuracy < floor:
         raise OptionError(
-            f"--accuracy = {accuracy:g} is finer than the reference's own change from one period "
-            f"to the next on {basis} ({ref}: {floor:.3g}), so errors that small are not "
+            f"--accuracy = {accuracy:g} is finer than the reference's own change from one fit "
+            f"window to the next on {basis} ({ref}: {floor:.3g}), so errors that small are not "
             f"resolved; allowed: >= {floor:.3g}"
         )
+    finest = max(s.cells_per_half_width for s in settings_of.values() if s.tier == "potential")
+    potential_floor = worst(
+        "error", lambda s: s.tier == "potential" and s.cells_per_half_width == finest
+    )
     candidates = []
-    for i in rows:
-        s = setting_of(pareto, i)
+    for s in dict.fromkeys(settings_of.values()):
         if s.label == ref:
             continue
-        same = [
-            j
-            for j in range(pareto.sizes["run"])
-            if setting_of(pareto, j) == s and (not own or pareto["scene"].values[j] == scene.name)
-        ]
-        error = float(pareto["error"].values[same].max())
-        wall = float(pareto["wall_s"].values[same].max())
-        candidates.append((wall, error, s))
+        error = worst("error", lambda other, s=s: other == s)
+        if s.tier == "potential":
+            error = max(error, potential_floor)
+        candidates.append((worst("wall_s", lambda other, s=s: other == s), error, s))
     meeting = [c for c in candidates if c[1] <= accuracy]
     if not meeting:
         best = min(candidates, key=lambda c: c[1])

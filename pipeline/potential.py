@@ -147,6 +147,12 @@ def gap_projection(scene: Scene) -> float:
     return s / math.sinh(s)
 
 
+def _from_centre(x: Array, p: Array) -> tuple[Array, Array]:
+    """Cell-centre samples extended to x = 0, where dp/dx = 0 by symmetry (so p(0) = p(x0) to
+    second order): the projection needs [0, W] however coarse the grid."""
+    return np.insert(x, 0, 0.0), np.insert(p, 0, p[0])
+
+
 def potential_dataset(scene: Scene, *, cells_per_half_width: int = 64) -> xr.Dataset:
     """pressure-potential.nc: the layout of pressure.nc without a time axis (tier "potential")."""
     start = time.perf_counter()
@@ -213,8 +219,8 @@ def potential_dataset(scene: Scene, *, cells_per_half_width: int = 64) -> xr.Dat
         tier="potential",
         setting=sol.setting,
         p0_pa=float(P0),
-        projection_ratio=projection_ratio(sol.x, sol.p_s, W, P0),
-        projection_ratio_periodic=projection_ratio(x_gap, p_gap, W, P0),
+        projection_ratio=projection_ratio(*_from_centre(sol.x, sol.p_s), W, P0),
+        projection_ratio_periodic=projection_ratio(*_from_centre(x_gap, p_gap), W, P0),
         projection_ratio_periodic_exact=gap_projection(scene),
         phase_lag_rad=0.0,
         harmonic_residual=0.0,

@@ -53,6 +53,7 @@ LINES = ("bedLine1", "bedLine2", "bedLine3", "bedLine4")
 # Where the template puts the bed lines when its `parameters` file cannot tell (template README):
 # y = -D/8, -D/4, -D/2, -3D/4, and the surface line at y = -1e-6.
 LINE_DEPTH_FRACTIONS = (0.125, 0.25, 0.5, 0.75)
+UNSETTLED_FIT_PERIODS = 2  # a run that is not periodic is fitted over this many periods
 SURFACE_OFFSET = 1e-6  # [m] sampling points sit this far inside the bed
 # Scene values a case's `parameters` must repeat; a mismatch means the case is another scene's.
 CHECKED_PARAMETERS = {
@@ -224,17 +225,29 @@ def extract(
     *,
     cfd_wall_s: float | None = None,
     cells: int | None = None,
-    periods: int = 1,
+    periods: int | None = None,
 ) -> xr.Dataset:
     """Build pressure.nc (DESIGN sections 5 and 8) from the bed sampling of a finished case.
 
-    The first harmonic is fitted over the last `periods` whole periods. Periodicity is
+    The first harmonic is fitted over the last `periods` whole periods; by default the last
+    one, or the last UNSETTLED_FIT_PERIODS if the run never became periodic, so that its
+    period-to-period scatter averages out (`periodic_change` then compares the last two
+    periods with the two before; a run too short for that keeps the one-period fit).
+    Periodicity is
     measured, not assumed: the same fit one period earlier gives `periodic_change` =
     max|p_s - p_s(previous period)| / max|p_s| on the surface, compared with the scene's
     mesh.periodic_tolerance (attribute `periodic` = "yes", "no", or "unknown" when the run
     holds too few periods). `cells` and `cfd_wall_s` default to what the case records
     (constant/polyMesh/owner, log.pimpleFoam); -1 and NaN when it records nothing.
     """
+    if periods is None:
+        last = extract(scene, case_dir, cfd_wall_s=cfd_wall_s, cells=cells, periods=1)
+        if last.attrs["periodic"] != "no":
+            return last
+        longer = extract(
+            scene, case_dir, cfd_wall_s=cfd_wall_s, cells=cells, periods=UNSETTLED_FIT_PERIODS
+        )
+        return last if longer.attrs["periodic"] == "unknown" else longer  # too short a run
     case_dir = Path(case_dir)
     parameters = read_parameters(case_dir)
     check_case_matches(scene, parameters, case_dir)
@@ -410,7 +423,7 @@ def extract_to(
     *,
     cfd_wall_s: float | None = None,
     cells: int | None = None,
-    periods: int = 1,
+    periods: int | None = None,
 ) -> Path:
     """extract() and write the archive atomically (archive.write: temporary name, rename)."""
     ds = extract(scene, case_dir, cfd_wall_s=cfd_wall_s, cells=cells, periods=periods)

@@ -178,12 +178,14 @@ class Scene:
         return 2.0 * math.pi * self.forcing.frequency
 
     def to_dict(self) -> dict[str, Any]:
-        """The resolved scene as plain data (NaN options are left out)."""
+        """The resolved scene as plain data (options not given, NaN or empty, are left out)."""
         out: dict[str, Any] = {"name": self.name, "description": self.description}
         for section in SECTIONS:
             values = dataclasses.asdict(getattr(self, section))
             out[section] = {
-                k: v for k, v in values.items() if not (isinstance(v, float) and math.isnan(v))
+                k: list(v) if isinstance(v, tuple) else v
+                for k, v in values.items()
+                if not (isinstance(v, float) and math.isnan(v)) and v != ()
             }
         out["assumptions"] = dict(self.assumptions)
         return out

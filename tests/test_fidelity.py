@@ -1,0 +1,170 @@
+"""The fidelity ladder: `heapfoam bench --quick` measures every tier on square-15hz with real
+OpenFOAM runs; the Pareto front and the choice for a requested accuracy follow from those
+numbers, and `run --accuracy` climbs the ladder only as far as the choice."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from pipeline import archive, fidelity
+from pipeline.errors import OptionError
+from pipeline.scene import load_scene
+from tests.conftest import heapfoam, require_openfoam
+
+SQUARE = load_scene("square-15hz")
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    """The quick bench, run as a user runs it."""
+    require_openfoam()
+    cwd = tmp_path_factory.mktemp("bench")
+    done = heapfoam("bench", "--quick", "--np", "1", cwd=cwd)
+    assert done.returncode == 0, done.stderr
+    return cwd / "runs" / "bench"
+
+
+def rows(ds):
+    return {fidelity.setting_of(ds, i).label: i for i in range(ds.sizes["run"])}
+
+
+@pytest.mark.foam
+def test_quick_bench_writes_its_archives_and_tables(quick):
+    names = ("heap-schemes", "gap-to-width", "pressure-pareto")
+    for name in [f"{n}.{ext}" for n in names for ext in ("nc", "png")]:
+        assert (quick / name).stat().st_size > 1000, name
+    text = (quick / "bench.md").read_text()
+    assert "### square-15hz" in text and "| potential 64 |" in text and "reference" in text
+    ds = archive.read(quick / fidelity.FILE)
+    assert set(rows(ds)) == {s.label for s in fidelity.settings(quick=True)}
+    assert ds.attrs["reference"] == "foam coarse backward 60"
+    assert ds["error"].values[rows(ds)["foam coarse backward 60"]] == 0.0
+
+
+@pytest.mark.foam
+def test_the_gap_study_follows_s_over_sinh_s_and_the_tank_stays_above(quick):
+    ds = archive.read(quick / "gap-to-width.nc")
+    assert np.allclose(ds["periodic"], ds["periodic_exact"], rtol=2e-4)
+    assert np.all(ds["tank"].values > 1.0) and np.all(ds["periodic"].values < 1.0)
+
+
+@pytest.mark.foam
+def test_the_tiers_measured_side_by_side(quick):
+    """(2.1) projects on its own mode exactly; the potential tier is within 3 % of the CFD's
+    projection at 50 times less wall time or better (the issue's bar)."""
+    ds = archive.read(quick / fidelity.FILE)
+    r = rows(ds)
+    assert abs(ds["projection"].values[r["theory"]] - 1.0) < 1e-12
+    pot, cfd = r["potential 64"], r["foam coarse backward 60"]
+    assert abs(ds["projection"].values[pot] / ds["projection"].values[cfd] - 1.0) < 0.03
+    assert ds["wall_s"].values[cfd] / ds["wall_s"].values[pot] >= 50.0
+
+
+def credited(ds, scene: str) -> dict[str, tuple[float, float]]:
+    """label -> (wall, error) of a scene's settings but the reference, a potential grid's error
+    raised to the finest potential grid's (the rule `choose` states)."""
+    here = [i for i in range(ds.sizes["run"]) if ds["scene"].values[i] == scene]
+    r = {fidelity.setting_of(ds, i).label: i for i in here}
+    finest = max(
+        (int(ds["cells_per_half_width"][i]), i) for i in here if ds["tier"].values[i] == "potential"
+    )[1]
+    out = {}
+    for label, i in r.items():
+        if label == ds.attrs["reference"]:
+            continue
+        error = float(ds["error"].values[i])
+        if ds["tier"].values[i] == "potential":
+            error = max(error, float(ds["error"].values[finest]))
+        out[label] = (float(ds["wall_s"].values[i]), error)
+    return out
+
+
+@pytest.mark.foam
+def test_the_choice_is_the_cheapest_setting_within_the_accuracy(quick):
+    ds = archive.read(quick / fidelity.FILE)
+    table = credited(ds, "square-15hz")
+    for accuracy in (0.3, 0.02, 0.015, 0.01):
+        meets = [wall for wall, error in table.values() if error <= accuracy]
+        if not meets:
+            with pytest.raises(OptionError, match=rf"--accuracy = {accuracy:g}: no measured"):
+                fidelity.choose(SQUARE, accuracy, ds)
+            continue
+        choice = fidelity.choose(SQUARE, accuracy, ds)
+        assert choice.error <= accuracy and choice.basis == "square-15hz"
+        assert choice.wall_s == min(meets)
+
+
+def reference_change(ds, scene: str) -> float:
+    i = next(
+        i
+        for i in range(ds.sizes["run"])
+        if ds["scene"].values[i] == scene
+        and fidelity.setting_of(ds, i).label == ds.attrs["reference"]
+    )
+    return float(ds["change"].values[i])
+
+
+def test_an_accuracy_finer_than_the_reference_resolves_is_refused():
+    ds, _ = fidelity.load()
+    floor = reference_change(ds, "square-15hz")
+    with pytest.raises(OptionError, match=r"finer than the reference's own change"):
+        fidelity.choose(SQUARE, 0.9 * floor, ds)
+    assert fidelity.choose(SQUARE, 0.3, ds).error <= 0.3
+
+
+def test_the_front_holds_exactly_the_undominated_points():
+    wall = np.array([1.0, 2.0, 3.0, 4.0, 0.5, 2.5])
+    error = np.array([0.5, 0.1, 0.2, 0.01, 0.9, 0.1])
+    assert fidelity.front(wall, error).tolist() == [4, 0, 1, 3]
+
+
+def test_packaged_pareto_data_is_the_full_bench():
+    ds = archive.read(fidelity.PACKAGED)
+    assert not ds.attrs["quick"]
+    assert ds.attrs["reference"] == fidelity.reference().label
+    assert set(ds["scene"].values) == set(fidelity.rigid_scenes())
+    assert len(rows(ds)) == len(fidelity.settings())
+
+
+@pytest.mark.parametrize("accuracy", [0.0, 1.5, -0.02])
+def test_an_accuracy_outside_0_1_is_refused(accuracy):
+    ds, _ = fidelity.load()
+    with pytest.raises(OptionError, match=rf"--accuracy = {accuracy:g}; allowed: a fraction"):
+        fidelity.choose(SQUARE, accuracy, ds)
+
+
+def test_a_scene_not_benchmarked_gets_the_worst_case():
+    ds, _ = fidelity.load()
+    choice = fidelity.choose(load_scene("flexible-60hz"), 0.05, ds)
+    assert choice.basis.startswith("worst case over")
+    label = choice.setting.label
+    worst = max(credited(ds, name)[label][1] for name in fidelity.rigid_scenes())
+    assert choice.error == worst <= 0.05
+
+
+def test_show_names_the_setting_for_an_accuracy(tmp_path):
+    done = heapfoam("show", "square-15hz", "--accuracy", "0.05", "--json", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    chosen = json.loads(done.stdout)["fidelity"]
+    ds, _ = fidelity.load()
+    assert chosen["setting"] == fidelity.choose(SQUARE, 0.05, ds).setting.label
+    assert chosen["measured_error"] <= 0.05 and chosen["source"].endswith(fidelity.FILE)
+
+
+def test_run_with_an_accuracy_the_potential_tier_meets_runs_no_openfoam(tmp_path):
+    ds, _ = fidelity.load()
+    table = credited(ds, "square-15hz")
+    # the potential tier meets it, and every CFD setting is slower
+    best = min(error for label, (_, error) in table.items() if label.startswith("potential"))
+    accuracy = max(best, reference_change(ds, "square-15hz")) * 1.01
+    done = heapfoam("run", "square-15hz", "--accuracy", f"{accuracy:.6f}", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert "potential" in done.stdout.splitlines()[0]
+    root = tmp_path / "runs" / "square-15hz"
+    assert not (root / "case").exists() and not (root / "pressure.nc").exists()
+    assert (root / "heap-potential.nc").is_file() and (root / "summary.md").is_file()
+    assert not (root / "heap-foam.nc").exists()
+    assert "Run with the setting `--accuracy` chose: potential" in (root / "summary.md").read_text()
