@@ -56,6 +56,12 @@ def provenance(scene: Scene, *, wall_time_s: float, title: str) -> dict[str, str
     }
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def write(ds: xr.Dataset, path: Path) -> Path:
     """Write to a temporary file beside `path`, then rename: a crash never leaves half a file."""
     path = Path(path)
@@ -64,6 +70,7 @@ def write(ds: xr.Dataset, path: Path) -> Path:
     os.close(fd)
     try:
         ds.to_netcdf(tmp, engine="netcdf4")
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp's 0600 would hide the archive from others
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

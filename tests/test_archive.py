@@ -1,3 +1,6 @@
+import os
+import stat
+
 import numpy as np
 import pytest
 import xarray as xr
@@ -60,3 +63,12 @@ def test_heap_surface_opens_as_vtk(tmp_path, heap_ds):
     assert mesh.cells_dict["quad"].shape == ((nt - 1) * (nx - 1), 4)
     np.testing.assert_array_equal(mesh.point_data["h"], heap_ds["h"].values.ravel())
     np.testing.assert_array_equal(mesh.points[:, 2], heap_ds["h"].values.ravel())
+
+
+def test_archives_are_readable_as_the_umask_allows(tmp_path, heap_ds):
+    old = os.umask(0o022)
+    try:
+        path = archive.write(heap_ds, tmp_path / "h.nc")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o644
