@@ -31,12 +31,11 @@ from pipeline.archive import cf
 from pipeline.errors import OptionError
 from pipeline.scene import MESH_LEVELS, TIME_SCHEMES, Scene, builtin_names, load_scene
 
-TIERS = ("theory", "potential", "foam")
 # foam: steps per period at each level, each with every time scheme.
 FOAM_GRID = {"coarse": (40, 60, 120), "medium": (40, 60, 120), "fine": (60, 120)}
 QUICK_FOAM_GRID = {"coarse": (40, 60)}
-POTENTIAL_CELLS = (16, 32, 64, 128)
-QUICK_POTENTIAL_CELLS = (16, 32, 64)
+POTENTIAL_GRIDS = (16, 32, 64, 128)
+QUICK_POTENTIAL_GRIDS = (16, 32, 64)
 XW = np.linspace(0.0, 1.0, 121)  # x/W of the compared profiles
 FILE = "pressure-pareto.nc"
 # Measured by `make bench` and copied here, so `show --accuracy` works in a fresh clone.
@@ -82,7 +81,7 @@ def foam(level: str, scheme: str, steps: int) -> Setting:
 def settings(*, quick: bool = False) -> list[Setting]:
     grid = QUICK_FOAM_GRID if quick else FOAM_GRID
     schemes = ("backward",) if quick else TIME_SCHEMES
-    cells = QUICK_POTENTIAL_CELLS if quick else POTENTIAL_CELLS
+    cells = QUICK_POTENTIAL_GRIDS if quick else POTENTIAL_GRIDS
     out = [Setting("theory")] + [Setting("potential", n) for n in cells]
     out += [foam(lv, s, n) for lv, steps in grid.items() for s in schemes for n in steps]
     return out

@@ -27,7 +27,6 @@ from pipeline.heap.run import PAPER_FORMS, pressure_archive, run_heap
 from pipeline.scene import Scene
 
 HEAP_TIERS = ("theory", "potential", "foam")  # the fidelity ladder, cheapest first
-POTENTIAL_CELLS = 64  # cells across W of the potential tier's grid
 
 
 def folder(scene: Scene, runs: Path) -> Path:
@@ -92,8 +91,10 @@ def solve(scene: Scene, runs: Path, *, np: int = 2, progress: bool = True) -> di
 
 
 def extract(
-    scene: Scene, runs: Path, *, tier: str = "foam", potential_cells: int = POTENTIAL_CELLS
+    scene: Scene, runs: Path, *, tier: str = "foam", potential_cells: int | None = None
 ) -> Path:
+    """pressure.nc (foam) or pressure-potential.nc (potential, on `potential_cells` across W,
+    default the tier's own)."""
     from pipeline import potential, pressure
 
     start = time.perf_counter()
@@ -335,7 +336,7 @@ def run(
     tier = setting.tier if setting else "foam"
     scene = setting.apply(scene) if setting else scene
     _record(scene, runs, "run", {"setting": setting.label if setting else None})
-    cells = setting.cells_per_half_width if tier == "potential" else POTENTIAL_CELLS
+    cells = setting.cells_per_half_width if tier == "potential" else None
     if tier == "foam":
         generate(scene, runs)
         solve(scene, runs, np=np, progress=progress)
