@@ -104,7 +104,8 @@ def extract(
         cfd = sum(solved.get("stage_seconds", {}).values()) or None
         pressure.extract_to(scene, case_folder(scene, runs), out, cfd_wall_s=cfd)
     elif tier == "potential":
-        archive.write(potential.potential_dataset(scene, cells_per_half_width=potential_cells), out)
+        grid = {} if potential_cells is None else {"cells_per_half_width": potential_cells}
+        archive.write(potential.potential_dataset(scene, **grid), out)
     else:
         raise OptionError(f"unknown extraction tier {tier!r}; allowed: foam, potential")
     _record(scene, runs, f"extract-{tier}", {"wall_s": time.perf_counter() - start})
