@@ -6,10 +6,10 @@ W, or `foam` with its mesh level, time scheme and steps per period. The error of
 
     max over 0 <= x <= W of |p_s(x) - p_ref(x)| / max |p_ref|,
 
-p_ref the in-phase bed pressure of the finest foam setting of the same scene (REFERENCE): the
-profile under the plate is what drives the heap. The reference's own error is not known (0 by
-construction), so it is never offered as meeting an accuracy, and an accuracy finer than the
-reference's own change from one period to the next is refused: it is not resolved.
+p_ref the in-phase bed pressure of the finest foam setting of the same scene (`reference()`):
+the profile under the plate is what drives the heap. The reference's own error is not known (0
+by construction), so it is never offered as meeting an accuracy, and an accuracy finer than the
+reference's own change from one fit window to the next is refused: it is not resolved.
 """
 
 from __future__ import annotations
@@ -108,13 +108,14 @@ def _foam_run(scene: Scene, s: Setting, folder: Path, ranks: int) -> dict:
     interrupted bench loses nothing it measured and a repeated one reruns only what changed."""
     from pipeline.foam import case, runner
 
-    case_dir = case.generate(s.apply(scene), folder / "case", n_subdomains=ranks)
+    scene = s.apply(scene)
+    case_dir = case.generate(scene, folder / "case", n_subdomains=ranks)
     record = (case_dir / case.CASE_JSON).read_text()
     kept = folder / "result.json"
     result = json.loads(kept.read_text()) if kept.is_file() else {}
     if result.get("case") != record or result.get("ranks") != ranks:
         case.clean_outputs(case_dir)  # time a whole run, not a resumed one
-        solved = runner.solve(s.apply(scene), case_dir, np=ranks, progress=False)
+        solved = runner.solve(scene, case_dir, np=ranks, progress=False)
         result = {
             "case": record,
             "ranks": ranks,
@@ -125,7 +126,7 @@ def _foam_run(scene: Scene, s: Setting, folder: Path, ranks: int) -> dict:
         }
         _keep(kept, result)
     if "fit_periods" not in result:  # the profile, fitted as pressure.nc fits it
-        ds = pressure.extract(s.apply(scene), case_dir)
+        ds = pressure.extract(scene, case_dir)
         result |= {
             "fit_periods": ds.attrs["fit_periods"],
             "change": ds.attrs["periodic_change"],
@@ -143,8 +144,8 @@ def _keep(path: Path, result: dict) -> None:
 
 
 def measure(scene: Scene, s: Setting, folder: Path, *, ranks: int, repeats: int) -> dict:
-    """Wall time [s], cells, periods, the last period-to-period change and p_s/P0 on x/W in
-    [0, 1] of one setting (the last three for foam only)."""
+    """Wall time [s], cells and p_s/P0 on x/W in [0, 1] of one setting; for foam also the
+    periods run, whether they became periodic, the fit window and its change."""
     W, P0 = scene.plate.half_width, theory.pressure_amplitude(scene)
     out = {
         "cells": 0,

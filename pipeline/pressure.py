@@ -231,14 +231,13 @@ def extract(
 
     The first harmonic is fitted over the last `periods` whole periods; by default the last
     one, or the last UNSETTLED_FIT_PERIODS if the run never became periodic, so that its
-    period-to-period scatter averages out (`periodic_change` then compares the last two
-    periods with the two before; a run too short for that keeps the one-period fit).
-    Periodicity is
-    measured, not assumed: the same fit one period earlier gives `periodic_change` =
-    max|p_s - p_s(previous period)| / max|p_s| on the surface, compared with the scene's
-    mesh.periodic_tolerance (attribute `periodic` = "yes", "no", or "unknown" when the run
-    holds too few periods). `cells` and `cfd_wall_s` default to what the case records
-    (constant/polyMesh/owner, log.pimpleFoam); -1 and NaN when it records nothing.
+    period-to-period scatter averages out (a run too short to compare that window with the one
+    before keeps the one-period fit). Periodicity is measured, not assumed: the same fit one
+    window earlier gives `periodic_change` = max|p_s - p_s(window before)| / max|p_s| on the
+    surface, compared with the scene's mesh.periodic_tolerance (attribute `periodic` = "yes",
+    "no", or "unknown" when the run holds too few periods). `cells` and `cfd_wall_s` default
+    to what the case records (constant/polyMesh/owner, log.pimpleFoam); -1 and NaN when it
+    records nothing.
     """
     if periods is None:
         last = extract(scene, case_dir, cfd_wall_s=cfd_wall_s, cells=cells, periods=1)
