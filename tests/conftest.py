@@ -2,6 +2,7 @@ import os
 import shutil
 import subprocess
 import sys
+from importlib import resources
 from pathlib import Path
 
 import pytest
@@ -26,3 +27,16 @@ def heapfoam(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess
         cwd=cwd,
         timeout=900,
     )
+
+
+def builtin_toml(name: str) -> str:
+    """The text of a built-in scene file, for tests that edit it as a user would."""
+    return (resources.files("pipeline") / "scenes" / f"{name}.toml").read_text()
+
+
+def scene_file(folder: Path, builtin: str, name: str, mesh: str) -> Path:
+    """`folder`/scene.toml: a built-in scene renamed `name`, with a [mesh] section of `mesh`."""
+    text = builtin_toml(builtin).replace(f'name = "{builtin}"', f'name = "{name}"')
+    path = folder / "scene.toml"
+    path.write_text(f"{text}\n[mesh]\n{mesh}\n")
+    return path

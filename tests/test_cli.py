@@ -1,16 +1,11 @@
 import json
 import re
-from importlib import resources
 
 import pytest
 
 from pipeline import archive
 from pipeline.scene import builtin_names
-from tests.conftest import heapfoam
-
-
-def square_toml() -> str:
-    return (resources.files("pipeline") / "scenes" / "square-15hz.toml").read_text()
+from tests.conftest import builtin_toml, heapfoam
 
 
 def test_scenes_lists_every_builtin():
@@ -56,7 +51,7 @@ def test_show_prints_derived_numbers():
 @pytest.mark.parametrize("command", ["show", "heap"])
 def test_bad_input_is_one_line_and_status_2(tmp_path, edit, message, command):
     path = tmp_path / "scene.toml"
-    text = edit(square_toml())
+    text = edit(builtin_toml("square-15hz"))
     if text is not None:
         path.write_text(text)
     out = heapfoam(command, str(path), cwd=tmp_path)
@@ -109,7 +104,7 @@ def test_bad_options_are_refused(tmp_path):
 
 
 def test_show_a_filmed_plate_without_its_material(tmp_path):
-    text = (resources.files("pipeline") / "scenes" / "flexible-90hz.toml").read_text()
+    text = builtin_toml("flexible-90hz")
     head, tail = text.split("[plate]\n", 1)
     plate, rest = tail.split("\n[", 1)
     material = ("youngs_modulus", "poisson_ratio", "density")

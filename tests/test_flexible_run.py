@@ -2,15 +2,13 @@
 section, real OpenFOAM on the coarse level (669 cells, 24 steps per period, 3 periods), real
 archives, the flexible-plate figure and the heap counts in the summary."""
 
-from importlib import resources
-
 import numpy as np
 import pytest
 from matplotlib.image import imread
 
 from pipeline import archive
 from pipeline.heap.peaks import heap_count, heap_peaks
-from tests.conftest import heapfoam, require_openfoam
+from tests.conftest import heapfoam, require_openfoam, scene_file
 
 HEAPS = ("theory", "potential", "foam", "two-plates", "three-plates")
 
@@ -18,10 +16,8 @@ HEAPS = ("theory", "potential", "foam", "two-plates", "three-plates")
 @pytest.mark.foam
 def test_a_bending_plate_runs_end_to_end_and_counts_its_heaps(tmp_path):
     require_openfoam()
-    text = (resources.files("pipeline") / "scenes" / "flexible-60hz.toml").read_text()
-    text = text.replace('name = "flexible-60hz"', 'name = "flexible-e2e"')
-    text += '\n[mesh]\nlevel = "coarse"\nsteps_per_period = 24\nmax_periods = 3\n'
-    (tmp_path / "scene.toml").write_text(text)
+    mesh = 'level = "coarse"\nsteps_per_period = 24\nmax_periods = 3'
+    scene_file(tmp_path, "flexible-60hz", "flexible-e2e", mesh)
     done = heapfoam("run", "scene.toml", "--np", "1", cwd=tmp_path)
     assert done.returncode == 0, done.stderr[-3000:]
     root = tmp_path / "runs" / "flexible-e2e"

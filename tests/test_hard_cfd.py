@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import copy
 import math
-from importlib import resources
 
 import numpy as np
 import pytest
@@ -21,7 +20,7 @@ from pipeline.errors import SceneError
 from pipeline.foam.case import generate
 from pipeline.foam.runner import bed_displacement, check_mesh_at_extremes, solve
 from pipeline.scene import load_scene, scene_from_dict
-from tests.conftest import heapfoam, require_openfoam
+from tests.conftest import builtin_toml, heapfoam, require_openfoam
 
 pytestmark = pytest.mark.foam
 
@@ -91,7 +90,7 @@ def test_hard_case_is_refused_with_a_reason(name):
 
 
 def test_a_refused_scene_runs_nothing(tmp_path):
-    text = (resources.files("pipeline") / "scenes" / "square-15hz.toml").read_text()
+    text = builtin_toml("square-15hz")
     path = tmp_path / "wide.toml"
     path.write_text(text.replace("amplitude = 1.15e-3", f"amplitude = {0.5 * H}"))
     done = heapfoam("run", str(path), cwd=tmp_path)

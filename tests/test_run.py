@@ -1,21 +1,17 @@
 """`heapfoam run` end to end on a coarse mesh: real OpenFOAM, real archives, real plots."""
 
-from importlib import resources
-
 import pytest
 
 from pipeline import archive
-from tests.conftest import heapfoam, require_openfoam
+from tests.conftest import heapfoam, require_openfoam, scene_file
 
 pytestmark = pytest.mark.foam
 
 
 def test_run_every_stage_then_again_without_openfoam(tmp_path):
     require_openfoam()
-    text = (resources.files("pipeline") / "scenes" / "square-15hz.toml").read_text()
-    text = text.replace('name = "square-15hz"', 'name = "square-e2e"')
-    text += '\n[mesh]\nlevel = "coarse"\nmax_periods = 4\nperiodic_tolerance = 0.01\n'
-    (tmp_path / "scene.toml").write_text(text)
+    mesh = 'level = "coarse"\nmax_periods = 4\nperiodic_tolerance = 0.01'
+    scene_file(tmp_path, "square-15hz", "square-e2e", mesh)
     first = heapfoam("run", "scene.toml", "--np", "1", cwd=tmp_path)
     assert first.returncode == 0, first.stderr[-3000:]
     root = tmp_path / "runs" / "square-e2e"

@@ -1,12 +1,12 @@
 import copy
 import math
 import tomllib
-from importlib import resources
 
 import pytest
 
 from pipeline.errors import SceneError
 from pipeline.scene import builtin_names, load_scene, scene_from_dict
+from tests.conftest import builtin_toml
 
 PAPER_SCENES = {
     "square-15hz",
@@ -20,7 +20,7 @@ PAPER_SCENES = {
 
 
 def base() -> dict:
-    text = (resources.files("pipeline") / "scenes" / "square-15hz.toml").read_text()
+    text = builtin_toml("square-15hz")
     return tomllib.loads(text)
 
 
