@@ -5,6 +5,12 @@ strong-stability-preserving Runge-Kutta stepper; the time loop lives in `solve.p
 are no-flux walls at x = 0 and x = length: ghost cells mirror the solution and the boundary
 fluxes are zero, so a conservative model (`exner`) keeps its volume to round-off. The method
 of characteristics integrates the characteristic form instead (`characteristics.py`).
+
+A model whose flux depends on the slope (`Balance.uses_slope`) gets h_x where its flux is
+evaluated: the two-point difference (h_{i+1} - h_i)/dx at each face (upwind, MUSCL), the
+fourth-order central difference at each flux node (WENO5, whose nodes are the cell centres).
+For a purely diffusive flux F = -D h_x this makes the schemes the second-order (upwind, MUSCL)
+and fourth-order (WENO5) central discretisations of D h_xx. Slope-free models get h_x = None.
 """
 
 from __future__ import annotations
@@ -65,10 +71,28 @@ def _divergence(model: Balance, x: Array, h: Array, dx: float, face_flux: Array)
     return -(flux[1:] - flux[:-1]) / dx + model.source(x, h)
 
 
-def _riemann(model: Balance, xf: Array, left: Array, right: Array) -> Array:
-    """Upwind flux at faces xf; local Lax-Friedrichs where the speed changes sign."""
-    fl, fr = model.flux(xf, left), model.flux(xf, right)
-    sl, sr = model.speed(xf, left), model.speed(xf, right)
+def _face_slope(model: Balance, h: Array, dx: float) -> Array | None:
+    """h_x at the interior faces, (h_{i+1} - h_i)/dx, for a model that asks for it."""
+    return np.diff(h) / dx if model.uses_slope else None
+
+
+def _node_slope(model: Balance, h: Array, dx: float, n: int) -> Array | None:
+    """h_x at the cell centres padded by n mirrored ghosts, fourth-order central differences."""
+    if not model.uses_slope:
+        return None
+    g = _mirror(h, n + 2)
+    return (g[:-4] - 8.0 * g[1:-3] + 8.0 * g[3:-1] - g[4:]) / (12.0 * dx)
+
+
+def _riemann(
+    model: Balance, xf: Array, left: Array, right: Array, slope: Array | None = None
+) -> Array:
+    """Upwind flux at faces xf; local Lax-Friedrichs where the speed changes sign.
+
+    `slope` (h_x at the faces, or None) is the same on both sides: the face's one slope.
+    """
+    fl, fr = model.flux(xf, left, slope), model.flux(xf, right, slope)
+    sl, sr = model.speed(xf, left, slope), model.speed(xf, right, slope)
     alpha = np.maximum(np.abs(sl), np.abs(sr))
     rusanov = 0.5 * (fl + fr) - 0.5 * alpha * (right - left)
     return np.where((sl >= 0) & (sr >= 0), fl, np.where((sl <= 0) & (sr <= 0), fr, rusanov))
@@ -77,7 +101,8 @@ def _riemann(model: Balance, xf: Array, left: Array, right: Array) -> Array:
 def upwind(model: Balance, x: Array, h: Array, dx: float) -> Array:
     """First-order Godunov-type upwind finite volumes."""
     xf = 0.5 * (x[1:] + x[:-1])
-    return _divergence(model, x, h, dx, _riemann(model, xf, h[:-1], h[1:]))
+    slope = _face_slope(model, h, dx)
+    return _divergence(model, x, h, dx, _riemann(model, xf, h[:-1], h[1:], slope))
 
 
 def muscl(model: Balance, x: Array, h: Array, dx: float) -> Array:
@@ -88,7 +113,8 @@ def muscl(model: Balance, x: Array, h: Array, dx: float) -> Array:
     left = (h + 0.5 * slope)[:-1]
     right = (h - 0.5 * slope)[1:]
     xf = 0.5 * (x[1:] + x[:-1])
-    return _divergence(model, x, h, dx, _riemann(model, xf, left, right))
+    face_slope = _face_slope(model, h, dx)
+    return _divergence(model, x, h, dx, _riemann(model, xf, left, right, face_slope))
 
 
 def _weno5_face(v: Array) -> Array:
@@ -114,8 +140,9 @@ def weno5(model: Balance, x: Array, h: Array, dx: float) -> Array:
     """Fifth-order finite-difference WENO-Z with global Lax-Friedrichs flux splitting."""
     n = 3
     xg, hg = _ghost_x(x, dx, n), _mirror(h, n)
-    f = model.flux(xg, hg)
-    alpha = np.max(np.abs(model.speed(xg, hg)))
+    slope = _node_slope(model, h, dx, n)
+    f = model.flux(xg, hg, slope)
+    alpha = np.max(np.abs(model.speed(xg, hg, slope)))
     plus, minus = 0.5 * (f + alpha * hg), 0.5 * (f - alpha * hg)
     m = h.size
     # interior faces i+1/2, i = 0..m-2, in ghosted indices j = i + n
