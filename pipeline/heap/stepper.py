@@ -1,0 +1,169 @@
+"""Steppers of the heap time loop: they advance h~(x~, t~) from a flat bed; stopping is apart
+(`stop.py`), the loop that joins them is `solve.integrate`.
+
+GridStepper          a registered grid scheme with its SSP-RK stages; the stable step is
+                     dt = cfl dx / max|a| from the characteristic speed a = dF/dh [W/tau], and
+                     dt <= cfl dx^2 / (2 max D) for a slope-dependent flux (diffusivity D).
+CharacteristicStepper the method of characteristics: any t~ is computed directly from the
+                     flat bed, so it probes every `probe` t~ for the rules that watch the
+                     profiles and recomputes the archived output times in one solve at the end.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from scipy.optimize import brentq
+
+from pipeline.errors import OptionError
+from pipeline.heap.characteristics import characteristics
+from pipeline.heap.field import Array
+from pipeline.heap.model import Balance
+from pipeline.heap.schemes import Scheme, step
+
+XTOL = 1e-14  # brentq tolerances in t~ for a crossing: round-off
+
+
+class Stepper(Protocol):
+    name: str  # the scheme's name, for messages
+    x: Array  # cell centres [W]
+    dx: float  # [W]
+    direct: bool  # computes any t~ directly (no steps, archive recomputed)
+    steps: int  # time steps taken, or ODE solves
+
+    def step_size(self, t: float, h: Array) -> float: ...
+
+    def advance(self, t: float, h: Array, dt: float) -> Array: ...
+
+    def land(
+        self, t: float, h: Array, dt: float, excess: Callable[[Array], float]
+    ) -> tuple[float, Array | None]: ...
+
+    def archive(self, times: list[float], profiles: list[Array]) -> tuple[Array, Array]: ...
+
+
+@dataclass
+class GridStepper:
+    """One SSP-RK step of a grid scheme per call; counts the steps it takes (not the trial
+    steps of `land`). `fallback` [tau] is the step when the speed vanishes everywhere."""
+
+    model: Balance
+    scheme: Scheme
+    x: Array
+    dx: float
+    cfl: float
+    fallback: float
+    direct: bool = False
+    steps: int = 0
+
+    @property
+    def name(self) -> str:
+        return self.scheme.name
+
+    def step_size(self, t: float, h: Array) -> float:
+        """dt = cfl dx / max|a|, and cfl dx^2 / (2 max D) if the flux takes the slope."""
+        slope = np.gradient(h, self.dx) if self.model.uses_slope else None
+        speed = float(np.max(np.abs(self.model.speed(self.x, h, slope))))
+        dt = self.cfl * self.dx / speed if speed > 0 else self.fallback
+        if slope is not None:
+            # explicit diffusion: the three-point Laplacian's stability bound, halved by cfl
+            spread = float(np.max(self.model.diffusivity(self.x, h, slope)))
+            if spread > 0:
+                dt = min(dt, self.cfl * self.dx**2 / (2.0 * spread))
+        return dt
+
+    def _step(self, h: Array, dt: float) -> Array:
+        return step(self.scheme, self.model, self.x, h, self.dx, dt)
+
+    def advance(self, t: float, h: Array, dt: float) -> Array:
+        self.steps += 1
+        return self._step(h, dt)
+
+    def land(
+        self, t: float, h: Array, dt: float, excess: Callable[[Array], float]
+    ) -> tuple[float, Array]:
+        """The partial step s in [0, dt] at which excess(h(s)) = 0, by brentq on s."""
+
+        def along(s: float) -> float:
+            return excess(self._step(h, s))
+
+        s = brentq(along, 0.0, dt, xtol=XTOL, rtol=XTOL) if along(0.0) < 0 else 0.0
+        return t + s, self._step(h, s)
+
+    def archive(self, times: list[float], profiles: list[Array]) -> tuple[Array, Array]:
+        return np.array(times), np.array(profiles)
+
+
+@dataclass
+class CharacteristicStepper:
+    """h~(t~) from the flat bed by the method of characteristics; counts its ODE solves.
+
+    `probe` [tau] is the spacing of the probes for watching rules; `output_interval` [tau]
+    that of the archived times, which end at the stop time.
+    """
+
+    model: Balance
+    x: Array
+    dx: float
+    probe: float
+    output_interval: float
+    name: str = "characteristics"
+    direct: bool = True
+    steps: int = 0
+
+    def __post_init__(self) -> None:
+        if self.model.uses_slope:
+            raise OptionError(
+                f"scheme {self.name!r} cannot run {type(self.model).__name__}: its flux depends "
+                "on the slope h_x and has no characteristic form; choose a grid scheme"
+            )
+
+    def profile(self, t: float) -> Array:
+        self.steps += 1
+        return characteristics(self.model, self.x, np.array([t]))[0]
+
+    def step_size(self, t: float, h: Array) -> float:
+        return self.probe
+
+    def advance(self, t: float, h: Array, dt: float) -> Array:
+        return self.profile(t + dt)
+
+    def land(
+        self, t: float, h: Array, dt: float, excess: Callable[[Array], float]
+    ) -> tuple[float, None]:
+        """The t~ in [t, t + dt] at which excess(h(t~)) = 0, by brentq on t~ itself."""
+        found = brentq(lambda s: excess(self.profile(s)), t, t + dt, xtol=XTOL, rtol=XTOL)
+        return found, None
+
+    def archive(self, times: list[float], profiles: list[Array]) -> tuple[Array, Array]:
+        """Every output time up to the stop time times[-1], and that time, in one solve."""
+        t_end = times[-1]
+        count = math.floor(t_end / self.output_interval * (1 + 1e-12))
+        out = np.arange(count + 1) * self.output_interval
+        if t_end - out[-1] > 1e-12 * t_end:
+            out = np.append(out, t_end)
+        self.steps += 1
+        return out, characteristics(self.model, self.x, out)
+
+
+def make_stepper(
+    model: Balance,
+    scheme: Scheme,
+    x: Array,
+    dx: float,
+    *,
+    cfl: float | None = None,
+    output_interval: float = 0.01,
+) -> GridStepper | CharacteristicStepper:
+    """The stepper of a registered scheme; cfl None: the scheme's default Courant number.
+
+    output_interval [tau] is the grid stepper's step where the speed vanishes and the method
+    of characteristics' probe spacing and archive spacing.
+    """
+    if scheme.operator is None:
+        return CharacteristicStepper(model, x, dx, output_interval, output_interval)
+    return GridStepper(model, scheme, x, dx, scheme.cfl if cfl is None else cfl, output_interval)

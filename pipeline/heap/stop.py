@@ -1,0 +1,194 @@
+"""Stopping rules of the heap time loop, apart from the stepping (`stepper.py`).
+
+The loop (`solve.integrate`) takes a step from (t, h) to (t + dt, h') and shows it to each rule
+as a `Trial`; a rule answers None (go on) or a `Stop`, the state at which the run ends. A rule
+names the latest time it lets the run reach (`horizon`, inf for none), whether it looks at the
+profiles (`watches`; a rule that does not lets a direct stepper jump straight to the horizon),
+and the reason it gives when the run is given up before it fires (`unmet`).
+
+  AtTime(t_end)              t~ = t_end exactly (the steps are shortened to land on it)
+  AtRepose(slope)            max|dh~/dx~| first reaches tan(repose angle); the crossing is
+                             located to round-off by the stepper (brentq on the step)
+  SteadyShape(tol, interval) max|h(t~) - h(t~ - interval)| < tol [W]: the shape has settled
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from pipeline.errors import OptionError
+from pipeline.heap.field import Array
+
+T_GIVE_UP = 50.0  # t~ past which a heap that never meets its stop rules is reported
+
+
+def steepest_slope(h: Array, dx: float) -> float:
+    """max |dh/dx| by second-order differences (dimensionless, h and x both in W)."""
+    return float(np.max(np.abs(np.gradient(h, dx, edge_order=2))))
+
+
+class Lands(Protocol):
+    """The part of a stepper a rule may ask: land on a crossing inside the step."""
+
+    dx: float
+
+    def land(
+        self, t: float, h: Array, dt: float, excess: Callable[[Array], float]
+    ) -> tuple[float, Array | None]: ...
+
+
+@dataclass(frozen=True)
+class Trial:
+    """A step just taken from (t, h) over dt to (t_new, new); `stepper` can redo part of it.
+
+    new is None when the stepper computes any time directly and no rule watches the profiles.
+    """
+
+    t: float
+    h: Array
+    dt: float
+    t_new: float
+    new: Array | None
+    stepper: Lands
+
+
+@dataclass(frozen=True)
+class Stop:
+    """Where a run ends: the rule's name, t~ and h~ (None: the stepper recomputes it)."""
+
+    rule: str
+    t: float
+    h: Array | None
+
+
+class StopRule(Protocol):
+    name: str  # the run's `stop` when this rule ends it
+
+    @property
+    def horizon(self) -> float: ...  # the latest t~ the run may reach (inf: no bound)
+
+    @property
+    def watches(self) -> bool: ...  # whether `check` looks at the profiles
+
+    def start(self, t: float, h: Array) -> None: ...
+
+    def check(self, trial: Trial) -> Stop | None: ...
+
+    def unmet(self, t: float, h: Array | None, dx: float) -> str: ...
+
+
+@dataclass(frozen=True)
+class AtTime:
+    """Stop at t~ = t_end [tau]; the loop shortens the last step to land on it exactly."""
+
+    t_end: float
+    name: str = "t_end"
+    watches: bool = False
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.t_end) and self.t_end > 0):
+            raise OptionError(f"t_end = {self.t_end!r}: must be a positive number")
+
+    @property
+    def horizon(self) -> float:
+        return self.t_end
+
+    def start(self, t: float, h: Array) -> None:
+        return None
+
+    def check(self, trial: Trial) -> Stop | None:
+        if trial.t_new >= self.t_end:
+            return Stop(self.name, trial.t_new, trial.new)
+        return None
+
+    def unmet(self, t: float, h: Array | None, dx: float) -> str:
+        return f"the run did not reach t~ = {self.t_end:g} by t~ = {t:g}"
+
+
+@dataclass(frozen=True)
+class AtRepose:
+    """Stop where the steepest slope max|dh~/dx~| first reaches `slope` = tan(repose angle).
+
+    The slope after a partial step is monotone in its length, so the stepper lands on the
+    crossing by brentq to 1e-14 in t~; the slope there equals `slope` to round-off.
+    """
+
+    slope: float
+    name: str = "repose"
+    watches: bool = True
+    horizon: float = math.inf
+
+    def start(self, t: float, h: Array) -> None:
+        return None
+
+    def check(self, trial: Trial) -> Stop | None:
+        dx = trial.stepper.dx
+        if trial.new is None or steepest_slope(trial.new, dx) < self.slope:
+            return None
+
+        def excess(h: Array) -> float:
+            return steepest_slope(h, dx) - self.slope
+
+        t, h = trial.stepper.land(trial.t, trial.h, trial.dt, excess)
+        return Stop(self.name, t, h)
+
+    def unmet(self, t: float, h: Array | None, dx: float) -> str:
+        seen = "" if h is None else f" (steepest slope {steepest_slope(h, dx):.3g})"
+        return (
+            f"the heap never reached the repose slope {self.slope:.3g} by t~ = {t:g}{seen}; "
+            "give an end time"
+        )
+
+
+@dataclass(frozen=True)
+class SteadyShape:
+    """Stop once the shape has settled: max|h~(t~) - h~(t~ - interval)| < tolerance [W].
+
+    h~(t~ - interval) is the latest profile the run accepted at or before that time, so the
+    change is judged over at least `interval` [tau]; nothing is judged before t~ = interval.
+    The rule keeps the profiles of the last `interval` of its run (`start` clears them).
+    """
+
+    tolerance: float
+    interval: float
+    name: str = "steady"
+    watches: bool = True
+    horizon: float = math.inf
+    _past: list[tuple[float, Array]] = field(default_factory=list, repr=False, compare=False)
+    _change: list[float] = field(default_factory=list, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if not (self.tolerance > 0 and self.interval > 0):
+            raise OptionError(
+                f"steady shape: tolerance = {self.tolerance!r}, interval = {self.interval!r}: "
+                "both must be positive"
+            )
+
+    def start(self, t: float, h: Array) -> None:
+        self._past[:] = [(t, h)]
+        self._change[:] = []
+
+    def check(self, trial: Trial) -> Stop | None:
+        new, t_new = trial.new, trial.t_new
+        assert new is not None  # a watching rule always sees the profile
+        back = t_new - self.interval + 1e-12 * max(1.0, t_new)  # output times to round-off
+        older = [i for i, (t, _) in enumerate(self._past) if t <= back]
+        self._past.append((t_new, new))
+        if not older:
+            return None
+        del self._past[: older[-1]]  # keep the reference and what follows it
+        change = float(np.max(np.abs(new - self._past[0][1])))
+        self._change[:] = [change]
+        return Stop(self.name, t_new, new) if change < self.tolerance else None
+
+    def unmet(self, t: float, h: Array | None, dx: float) -> str:
+        seen = f" (last change {self._change[0]:.3g})" if self._change else ""
+        return (
+            f"the heap did not settle to max|dh~| < {self.tolerance:.3g} over t~ = "
+            f"{self.interval:g} by t~ = {t:g}{seen}; give an end time"
+        )
