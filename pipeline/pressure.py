@@ -29,9 +29,10 @@ Layout of the archive (every variable and coordinate has `units` and `long_name`
 from __future__ import annotations
 
 import math
-import re
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import xarray as xr
@@ -40,21 +41,22 @@ from numpy.typing import ArrayLike, NDArray
 from pipeline import archive, theory
 from pipeline.archive import cf
 from pipeline.errors import HeapfoamError, OptionError
-from pipeline.foam.sampling import SampledSet, read_set
+from pipeline.foam.foamcase import FoamCase
+from pipeline.foam.sampling import (
+    BED_LINE_FRACTIONS,
+    COLUMN,
+    LINES,
+    SAMPLE_OFFSET,
+    SURFACE,
+    SampledSet,
+)
 from pipeline.harmonic import Harmonic, first_harmonic
 from pipeline.heap.foamfield import harmonic_extension
 from pipeline.scene import Scene
 
 Array = NDArray[np.float64]
 
-SURFACE = "bedSurface"
-COLUMN = "bedDepth"
-LINES = ("bedLine1", "bedLine2", "bedLine3", "bedLine4")
-# Where the template puts the bed lines when its `parameters` file cannot tell (template README):
-# y = -D/8, -D/4, -D/2, -3D/4, and the surface line at y = -1e-6.
-LINE_DEPTH_FRACTIONS = (0.125, 0.25, 0.5, 0.75)
 UNSETTLED_FIT_PERIODS = 2  # a run that is not periodic is fitted over this many periods
-SURFACE_OFFSET = 1e-6  # [m] sampling points sit this far inside the bed
 # Scene values a case's `parameters` must repeat; a mismatch means the case is another scene's.
 CHECKED_PARAMETERS = {
     "plateHalfWidth": lambda s: s.plate.half_width,
@@ -143,21 +145,14 @@ def fit(time: Array, p: Array, frequency: float, window: FitWindow) -> Harmonic:
     )
 
 
-def read_parameters(case_dir: Path) -> dict[str, float]:
-    """The numeric entries `name value;` of the case's `parameters` file ({} without one)."""
-    path = Path(case_dir) / "parameters"
-    if not path.is_file():
-        return {}
-    found: dict[str, float] = {}
-    pattern = re.compile(r"^\s*([A-Za-z][A-Za-z0-9_]*)\s+([-+0-9.eE]+)\s*;")
-    for line in path.read_text().splitlines():
-        m = pattern.match(line)
-        if m:
-            try:
-                found[m.group(1)] = float(m.group(2))
-            except ValueError:
-                continue
-    return found
+def numeric_parameters(parameters: Mapping[str, Any]) -> dict[str, float]:
+    """The numbers among a case's `parameters` (FoamCase.parameters), as floats; words and
+    lists are left out."""
+    return {
+        name: float(value)
+        for name, value in parameters.items()
+        if isinstance(value, int | float) and not isinstance(value, bool)
+    }
 
 
 def check_case_matches(scene: Scene, parameters: dict[str, float], case_dir: Path) -> None:
@@ -173,29 +168,20 @@ def check_case_matches(scene: Scene, parameters: dict[str, float], case_dir: Pat
             )
 
 
-def mesh_cells(case_dir: Path) -> int:
-    """nCells from the header note of constant/polyMesh/owner, or -1 when it is not there."""
-    owner = Path(case_dir) / "constant" / "polyMesh" / "owner"
-    if owner.is_file():
-        with owner.open() as fh:
-            head = fh.read(4096)
-        m = re.search(r"nCells:\s*(\d+)", head)
-        if m:
-            return int(m.group(1))
-    return -1
+# --- reading the sets ------------------------------------------------------------------------
 
 
-def solver_wall_time(case_dir: Path) -> float:
-    """The last `ClockTime = N s` of log.pimpleFoam [s] (whole seconds), NaN without one."""
-    log = Path(case_dir) / "log.pimpleFoam"
-    if not log.is_file():
-        return math.nan
-    with log.open("rb") as fh:
-        fh.seek(0, 2)
-        fh.seek(max(0, fh.tell() - 65536))
-        tail = fh.read().decode(errors="replace")
-    found = re.findall(r"ClockTime\s*=\s*([0-9.eE+-]+)\s*s", tail)
-    return float(found[-1]) if found else math.nan
+@dataclass(frozen=True)
+class BedSamples:
+    """The six bed sets at the times they all hold, as pressures rho * (kinematic p) [Pa]."""
+
+    times: Array  # [s]
+    x: Array  # points of the surface line [m]
+    depth: Array  # points of the column, depth below the surface (-y) [m]
+    x_bed: Array  # points of the bed lines [m]
+    surface: Array  # (time, x) [Pa]
+    column: Array  # (time, depth) [Pa]
+    lines: tuple[Array, ...]  # bedLine1..4, each (time, x_bed) [Pa]
 
 
 def _common_times(sets: list[SampledSet]) -> Array:
@@ -210,97 +196,111 @@ def _on(s: SampledSet, times: Array) -> Array:
     return s.p[np.isin(s.time, times)]
 
 
+def read_bed(case: FoamCase, density: float) -> BedSamples:
+    """The bed sampling of a case (pipeline.foam.sampling) in pascals, rho = `density` [kg/m^3]."""
+    surface = case.read_set(SURFACE)
+    column = case.read_set(COLUMN)
+    lines = [case.read_set(name) for name in LINES]
+    for line in lines:
+        if not np.allclose(line.coord, lines[0].coord, rtol=0, atol=1e-9):
+            raise HeapfoamError(f"{case.path}: the bed lines are not sampled at the same x")
+    times = _common_times([surface, column, *lines])
+    return BedSamples(
+        times=times,
+        x=surface.coord,
+        depth=-column.coord,
+        x_bed=lines[0].coord,
+        surface=density * _on(surface, times),
+        column=density * _on(column, times),
+        lines=tuple(density * _on(line, times) for line in lines),
+    )
+
+
+# --- choosing the window and fitting ---------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class BedFit:
+    """The first harmonic of every sampled bed point over one window, and its periodicity."""
+
+    window: FitWindow
+    surface: Harmonic
+    column: Harmonic
+    lines: tuple[Harmonic, ...]
+    change: float  # max|p_s - p_s(window before)| / max|p_s| on the surface [-]; NaN: unknown
+    periodic: str  # "yes" (change <= tolerance), "no", "unknown" (no window before)
+
+
+def periodic_change(bed: BedSamples, frequency: float, top: Harmonic, periods: int) -> float:
+    """The surface p_s of `top` against the same fit one window earlier [-]; NaN when the
+    samples hold no earlier window."""
+    try:
+        earlier = fit_window(bed.times, frequency, periods=periods, back=periods)
+        before = fit(bed.times, bed.surface, frequency, earlier)
+        return float(np.max(np.abs(top.p_s - before.p_s)) / np.max(np.abs(top.p_s)))
+    except HeapfoamError:
+        return math.nan
+
+
+def fit_bed(bed: BedSamples, frequency: float, *, periods: int, tolerance: float) -> BedFit:
+    """Every set fitted over the last `periods` whole periods; periodic if the change from
+    the window before is at most `tolerance` [-]."""
+    window = fit_window(bed.times, frequency, periods=periods)
+    top = fit(bed.times, bed.surface, frequency, window)
+    column = fit(bed.times, bed.column, frequency, window)
+    lines = tuple(fit(bed.times, line, frequency, window) for line in bed.lines)
+    change = periodic_change(bed, frequency, top, periods)
+    periodic = "unknown" if math.isnan(change) else ("yes" if change <= tolerance else "no")
+    return BedFit(window, top, column, lines, change, periodic)
+
+
+def choose_fit(
+    bed: BedSamples, frequency: float, *, tolerance: float, periods: int | None = None
+) -> BedFit:
+    """The fit over `periods` periods; by default over the last one, or over the last
+    UNSETTLED_FIT_PERIODS if that one is not periodic, unless the run is too short to compare
+    the longer window with the one before it (then the one-period fit stays)."""
+    if periods is not None:
+        return fit_bed(bed, frequency, periods=periods, tolerance=tolerance)
+    last = fit_bed(bed, frequency, periods=1, tolerance=tolerance)
+    if last.periodic != "no":
+        return last
+    longer = fit_bed(bed, frequency, periods=UNSETTLED_FIT_PERIODS, tolerance=tolerance)
+    return last if longer.periodic == "unknown" else longer
+
+
+# --- assembling pressure.nc ------------------------------------------------------------------
+
+
 def _line_heights(scene: Scene, parameters: dict[str, float]) -> list[float]:
     """y of the surface line and bedLine1..4 [m], from `parameters` where it has them."""
     D = scene.tank.bed_depth
-    ys = [parameters.get("sampleYSurface", -SURFACE_OFFSET)]
-    for i, frac in enumerate(LINE_DEPTH_FRACTIONS, start=1):
+    ys = [parameters.get("sampleYSurface", -SAMPLE_OFFSET)]
+    for i, frac in enumerate(BED_LINE_FRACTIONS, start=1):
         ys.append(parameters.get(f"bedLineY{i}", -frac * D))
     return ys
 
 
-def extract(
-    scene: Scene,
-    case_dir: Path,
-    *,
-    cfd_wall_s: float | None = None,
-    cells: int | None = None,
-    periods: int | None = None,
+def bed_dataset(
+    scene: Scene, bed: BedSamples, fitted: BedFit, *, x_column: float, heights: list[float]
 ) -> xr.Dataset:
-    """Build pressure.nc (DESIGN sections 5 and 8) from the bed sampling of a finished case.
+    """The variables and coordinates of pressure.nc (module docstring), without attributes.
 
-    The first harmonic is fitted over the last `periods` whole periods; by default the last
-    one, or the last UNSETTLED_FIT_PERIODS if the run never became periodic, so that its
-    period-to-period scatter averages out (a run too short to compare that window with the one
-    before keeps the one-period fit). Periodicity is measured, not assumed: the same fit one
-    window earlier gives `periodic_change` = max|p_s - p_s(window before)| / max|p_s| on the
-    surface, compared with the scene's mesh.periodic_tolerance (attribute `periodic` = "yes",
-    "no", or "unknown" when the run holds too few periods). `cells` and `cfd_wall_s` default
-    to what the case records (constant/polyMesh/owner, log.pimpleFoam); -1 and NaN when it
-    records nothing.
+    `heights` are y [m] of the surface line and the bed lines, `x_column` [m] the column's x.
     """
-    if periods is None:
-        last = extract(scene, case_dir, cfd_wall_s=cfd_wall_s, cells=cells, periods=1)
-        if last.attrs["periodic"] != "no":
-            return last
-        longer = extract(
-            scene, case_dir, cfd_wall_s=cfd_wall_s, cells=cells, periods=UNSETTLED_FIT_PERIODS
-        )
-        return last if longer.attrs["periodic"] == "unknown" else longer  # too short a run
-    case_dir = Path(case_dir)
-    parameters = read_parameters(case_dir)
-    check_case_matches(scene, parameters, case_dir)
-    W, L, D = scene.plate.half_width, scene.tank.half_width, scene.tank.bed_depth
-    f, rho = scene.forcing.frequency, scene.fluid.density
-    P0 = theory.pressure_amplitude(scene)
-
-    surface = read_set(case_dir, SURFACE)
-    column = read_set(case_dir, COLUMN)
-    lines = [read_set(case_dir, name) for name in LINES]
-    for line in lines:
-        if not np.allclose(line.coord, lines[0].coord, rtol=0, atol=1e-9):
-            raise HeapfoamError(f"{case_dir}: the bed lines are not sampled at the same x")
-    times = _common_times([surface, column, *lines])
-    window = fit_window(times, f, periods=periods)
-
-    def harmonic(s: SampledSet) -> Harmonic:
-        return fit(times, rho * _on(s, times), f, window)
-
-    top = harmonic(surface)
-    deep = harmonic(column)
-    rows = [harmonic(line) for line in lines]
-    try:
-        earlier = fit_window(times, f, periods=periods, back=periods)
-        before = fit(times, rho * _on(surface, times), f, earlier)
-        change = float(np.max(np.abs(top.p_s - before.p_s)) / np.max(np.abs(top.p_s)))
-    except HeapfoamError:
-        change = math.nan
-    tolerance = scene.mesh.periodic_tolerance
-    periodic = "unknown" if math.isnan(change) else ("yes" if change <= tolerance else "no")
-
-    x = surface.coord
+    f = scene.forcing.frequency
+    top, x, depth = fitted.surface, bed.x, bed.depth
     quarter = 0.25 / f  # sin(2 pi f t) = 1, cos = 0: (2.1) gives its in-phase amplitude
-    depth = -column.coord
-    x_column = float(parameters.get("sampleXStart", x[0]))
-    ys = _line_heights(scene, parameters)
     # Surface and lines share x in the template; the surface row is moved onto the line points
     # (a no-op there) so that p_s_bed is one rectangular grid.
-    bed_rows = [np.interp(lines[0].coord, x, top.p_s)] + [r.p_s for r in rows]
-    order = np.argsort(ys)
-    y_bed = np.asarray(ys)[order]
-    p_s_bed = np.asarray(bed_rows)[order]
-
-    proj_s = projection_ratio(x, top.p_s, W, P0)
-    proj_c = projection_ratio(x, top.p_c, W, P0)
-    amplitude = np.hypot(top.p_s, top.p_c)
-    rel_residual = float(np.sqrt(np.sum(top.residual**2) / np.sum(0.5 * amplitude**2)))
-
+    bed_rows = [np.interp(bed.x_bed, x, top.p_s)] + [r.p_s for r in fitted.lines]
+    order = np.argsort(heights)
     pa = "Pa"
     ds = xr.Dataset(
         {
             "p_bed": (
                 ("time", "x"),
-                rho * _on(surface, times),
+                bed.surface,
                 cf(pa, "dynamic pressure at the bed surface (rho_f times OpenFOAM's p)"),
             ),
             "p_mean": ("x", top.mean, cf(pa, "mean bed-surface pressure over the fit")),
@@ -326,7 +326,7 @@ def extract(
             ),
             "p_s_depth": (
                 "depth",
-                deep.p_s,
+                fitted.column.p_s,
                 cf(pa, "in-phase pressure down the bed column at x = x_column"),
             ),
             "p_theory_depth": (
@@ -336,12 +336,12 @@ def extract(
             ),
             "p_s_bed": (
                 ("y_bed", "x_bed"),
-                p_s_bed,
+                np.asarray(bed_rows)[order],
                 cf(pa, "in-phase pressure sampled in the porous bed (surface and bed lines)"),
             ),
         },
         coords={
-            "time": ("time", times, cf("s", "time since the plate started")),
+            "time": ("time", bed.times, cf("s", "time since the plate started")),
             "x": ("x", x, cf("m", "distance from the plate centre along the bed surface")),
             "depth": (
                 "depth",
@@ -350,13 +350,13 @@ def extract(
             ),
             "y_bed": (
                 "y_bed",
-                y_bed,
+                np.asarray(heights)[order],
                 {
                     **cf("m", "height of a sampled bed row (y = 0: surface)"),
                     "positive": "up",
                 },
             ),
-            "x_bed": ("x_bed", lines[0].coord, cf("m", "distance from the plate centre")),
+            "x_bed": ("x_bed", bed.x_bed, cf("m", "distance from the plate centre")),
         },
     )
     ds["p_extension_depth"] = (
@@ -364,36 +364,88 @@ def extract(
         extension_column(ds, scene, x_column),
         cf(pa, "harmonic extension of p_s into a bed of depth D, at x = x_column"),
     )
-    wall = float(solver_wall_time(case_dir) if cfd_wall_s is None else cfd_wall_s)
+    return ds
+
+
+def fit_attributes(
+    scene: Scene, bed: BedSamples, fitted: BedFit, *, x_column: float
+) -> dict[str, object]:
+    """The global attributes of pressure.nc that describe the fit (DESIGN section 8)."""
+    W, L, D = scene.plate.half_width, scene.tank.half_width, scene.tank.bed_depth
+    f = scene.forcing.frequency
+    P0 = theory.pressure_amplitude(scene)
+    top, x, times = fitted.surface, bed.x, bed.times
+    proj_s = projection_ratio(x, top.p_s, W, P0)
+    proj_c = projection_ratio(x, top.p_c, W, P0)
+    amplitude = np.hypot(top.p_s, top.p_c)
+    rel_residual = float(np.sqrt(np.sum(top.residual**2) / np.sum(0.5 * amplitude**2)))
+    return {
+        "p0_pa": float(P0),
+        "projection_ratio": proj_s,
+        "projection_ratio_c": proj_c,
+        "phase_lag_rad": float(math.atan2(-proj_c, proj_s)),
+        "phase_lag_centre_rad": float(math.atan2(-top.p_c[0], top.p_s[0])),
+        "phase_lag_convention": (
+            "p = R sin(2 pi f t - lag); phase_lag_rad from the projections of p_s and p_c on "
+            "cos(pi x/2W) over [0, W], phase_lag_centre_rad at x = x[0]; > 0: pressure lags"
+        ),
+        "harmonic_residual": rel_residual,
+        "fit_t0_s": fitted.window.start,
+        "fit_t1_s": fitted.window.end,
+        "fit_periods": int(fitted.window.periods),
+        "sampled_periods": float((times[-1] - times[0] + np.median(np.diff(times))) * f),
+        "periodic_change": fitted.change,
+        "periodic_tolerance": float(scene.mesh.periodic_tolerance),
+        "periodic": fitted.periodic,
+        "x_column_m": x_column,
+        "tank_half_width_m": float(L),
+        "bed_depth_m": float(D),
+        "plate_half_width_m": float(W),
+    }
+
+
+def extract(
+    scene: Scene,
+    case_dir: Path,
+    *,
+    cfd_wall_s: float | None = None,
+    cells: int | None = None,
+    periods: int | None = None,
+) -> xr.Dataset:
+    """Build pressure.nc (DESIGN sections 5 and 8) from the bed sampling of a finished case.
+
+    The first harmonic is fitted over the last `periods` whole periods; by default the last
+    one, or the last UNSETTLED_FIT_PERIODS if the run never became periodic, so that its
+    period-to-period scatter averages out (a run too short to compare that window with the one
+    before keeps the one-period fit; `choose_fit`). Periodicity is measured, not assumed: the
+    same fit one window earlier gives `periodic_change` = max|p_s - p_s(window before)| /
+    max|p_s| on the surface, compared with the scene's mesh.periodic_tolerance (attribute
+    `periodic` = "yes", "no", or "unknown" when the run holds too few periods). `cells` and
+    `cfd_wall_s` default to what the case records (constant/polyMesh/owner, log.pimpleFoam);
+    -1 and NaN when it records nothing.
+    """
+    case = FoamCase(case_dir)
+    parameters = numeric_parameters(case.parameters)
+    check_case_matches(scene, parameters, case.path)
+    bed = read_bed(case, scene.fluid.density)
+    fitted = choose_fit(
+        bed, scene.forcing.frequency, tolerance=scene.mesh.periodic_tolerance, periods=periods
+    )
+    x_column = float(parameters.get("sampleXStart", bed.x[0]))
+    ds = bed_dataset(
+        scene, bed, fitted, x_column=x_column, heights=_line_heights(scene, parameters)
+    )
+    wall = float(case.clock_time() if cfd_wall_s is None else cfd_wall_s)
+    recorded_cells = case.cells if cells is None else cells
     # The archive's wall time is the CFD's: extracting takes a fraction of a second.
     ds.attrs = archive.provenance(
         scene, wall_time_s=wall, title=f"bed pressure of {scene.name} (OpenFOAM)"
     )
     ds.attrs.update(
         tier="foam",
-        case=str(case_dir),
-        p0_pa=float(P0),
-        projection_ratio=proj_s,
-        projection_ratio_c=proj_c,
-        phase_lag_rad=float(math.atan2(-proj_c, proj_s)),
-        phase_lag_centre_rad=float(math.atan2(-top.p_c[0], top.p_s[0])),
-        phase_lag_convention=(
-            "p = R sin(2 pi f t - lag); phase_lag_rad from the projections of p_s and p_c on "
-            "cos(pi x/2W) over [0, W], phase_lag_centre_rad at x = x[0]; > 0: pressure lags"
-        ),
-        harmonic_residual=rel_residual,
-        fit_t0_s=window.start,
-        fit_t1_s=window.end,
-        fit_periods=int(periods),
-        sampled_periods=float((times[-1] - times[0] + np.median(np.diff(times))) * f),
-        periodic_change=change,
-        periodic_tolerance=float(tolerance),
-        periodic=periodic,
-        x_column_m=x_column,
-        tank_half_width_m=float(L),
-        bed_depth_m=float(D),
-        plate_half_width_m=float(W),
-        cells=int(mesh_cells(case_dir) if cells is None else cells),
+        case=str(case.path),
+        **fit_attributes(scene, bed, fitted, x_column=x_column),
+        cells=int(-1 if recorded_cells is None else recorded_cells),
         cfd_wall_s=wall,
     )
     return ds

@@ -30,7 +30,7 @@ from pipeline.foam.case import (
     graded_cells,
     smallest_cell,
 )
-from pipeline.foam.runner import foam_env
+from pipeline.foam.tools import foam_env
 from pipeline.scene import MESH_LEVELS, Scene, scene_from_dict
 from tests.conftest import require_openfoam
 

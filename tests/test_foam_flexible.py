@@ -21,12 +21,9 @@ from pipeline.foam.case import (
     plate_motion_times,
     read_record,
 )
-from pipeline.foam.runner import (
-    bed_displacement,
-    check_mesh_at_extremes,
-    read_points,
-    solve,
-)
+from pipeline.foam.foamcase import read_points
+from pipeline.foam.meshcheck import bed_displacement, check_mesh_at_extremes
+from pipeline.foam.runner import solve
 from pipeline.plate import deflection
 from pipeline.scene import Scene, load_scene, scene_from_dict
 from tests.conftest import require_openfoam
@@ -78,7 +75,7 @@ def serial_case(tmp_path_factory: pytest.TempPathFactory) -> Path:
     case = generate(
         scene, tmp_path_factory.mktemp("flexible") / "case", cells_per_half_width=TINY_CELLS
     )
-    solve(scene, case, np=1, progress=False)
+    solve(scene, case, ranks=1, progress=False)
     return case
 
 
@@ -118,7 +115,7 @@ def test_a_parallel_run_moves_the_plate_alike(tmp_path):
     require_openfoam()
     scene = bending_scene()
     case = generate(scene, tmp_path / "case", cells_per_half_width=TINY_CELLS, n_subdomains=2)
-    solve(scene, case, np=2, progress=False)
+    solve(scene, case, ranks=2, progress=False)
     errors = displacement_errors(case, scene)
     assert len(errors) == 4 * PERIODS
     assert max(errors.values()) < 1e-9, errors
@@ -183,7 +180,7 @@ def test_a_measured_shape_moves_the_plate_in_the_cfd(tmp_path):
     }
     scene = scene_from_dict(data, source="filmed")
     case = generate(scene, tmp_path / "case", cells_per_half_width=TINY_CELLS)
-    solve(scene, case, np=1, progress=False)
+    solve(scene, case, ranks=1, progress=False)
     errors = displacement_errors(case, scene)
     assert len(errors) == 4 * PERIODS and max(errors.values()) < 1e-9, errors
     tip = deflection(scene, np.array([W]))[0]

@@ -23,14 +23,10 @@ import pytest
 
 from pipeline.errors import OptionError, SolverError
 from pipeline.foam.case import cell_count, generate, read_record
-from pipeline.foam.runner import (
-    TIME_LINE,
-    bed_displacement,
-    check_mesh_at_extremes,
-    period_fit,
-    solve,
-)
-from pipeline.foam.sampling import read_set
+from pipeline.foam.foamcase import FoamCase
+from pipeline.foam.logs import TIME_LINE
+from pipeline.foam.meshcheck import bed_displacement, check_mesh_at_extremes
+from pipeline.foam.runner import period_fit, solve
 from pipeline.harmonic import first_harmonic
 from pipeline.scene import Scene, load_scene
 from pipeline.theory import pressure_amplitude
@@ -67,14 +63,14 @@ def rel(a: np.ndarray, b: np.ndarray) -> float:
 def serial(tmp_path_factory):
     require_openfoam()
     case = tiny_case(tmp_path_factory.mktemp("serial") / "case")
-    return case, solve(tiny_scene(), case, np=1, progress=False)
+    return case, solve(tiny_scene(), case, ranks=1, progress=False)
 
 
 @pytest.fixture(scope="module")
 def parallel(tmp_path_factory):
     require_openfoam()
     case = tiny_case(tmp_path_factory.mktemp("parallel") / "case")
-    return case, solve(tiny_scene(), case, np=2, progress=False)
+    return case, solve(tiny_scene(), case, ranks=2, progress=False)
 
 
 def test_serial_run_reports_what_it_did(serial):
@@ -108,7 +104,7 @@ def test_the_bed_does_not_move_and_the_mesh_holds(serial, parallel):
 def test_a_finished_case_is_not_run_again(serial):
     require_openfoam()
     case, first = serial
-    again = solve(tiny_scene(), case, np=1, progress=False)
+    again = solve(tiny_scene(), case, ranks=1, progress=False)
     assert again.stage_seconds == {}  # no mesh tool, no solver
     assert again.periods == first.periods and again.changes == first.changes
 
@@ -125,7 +121,7 @@ def test_an_interrupted_run_resumes_exactly(serial, tmp_path, target, sig):
         "from pipeline.foam.runner import solve; "
         f"s = load_scene('square-15hz').replace('mesh', steps_per_period=24, "
         f"max_periods={PERIODS}, periodic_tolerance=1e-8); "
-        "solve(s, Path(sys.argv[1]), np=1, progress=False)"
+        "solve(s, Path(sys.argv[1]), ranks=1, progress=False)"
     )
     proc = subprocess.Popen(
         [sys.executable, "-c", code, str(case)], cwd=REPO, stderr=subprocess.DEVNULL
@@ -148,7 +144,7 @@ def test_an_interrupted_run_resumes_exactly(serial, tmp_path, target, sig):
     assert not list(case.glob("0.2*")), "stopped before the end"
     assert not any("pimpleFoam" in _command(p) for p in _processes_in(case)), "left running"
 
-    resumed = solve(tiny_scene(), case, np=1, progress=False)
+    resumed = solve(tiny_scene(), case, ranks=1, progress=False)
     assert "blockMesh" not in resumed.stage_seconds  # the mesh is not rebuilt
     assert resumed.periods == PERIODS
     assert rel(last_p_s(case), last_p_s(serial[0])) < 1e-6
@@ -178,7 +174,7 @@ def test_a_case_from_another_scene_is_refused(tmp_path):
     case = tiny_case(tmp_path / "case")
     other = tiny_scene().replace("forcing", frequency=20.0)
     with pytest.raises(OptionError, match="generated from another scene"):
-        solve(other, case, np=1, progress=False)
+        solve(other, case, ranks=1, progress=False)
     assert not (case / "log.blockMesh").exists()  # refused before anything ran
 
 
@@ -196,7 +192,7 @@ def test_a_failing_tool_raises_with_its_log(tmp_path, file, old, new, tool, says
     path.write_text(path.read_text().replace(old, new, 1))
     outside = sorted(p.name for p in tmp_path.iterdir())
     with pytest.raises(SolverError, match=rf"^{tool} failed") as caught:
-        solve(tiny_scene(), case, np=1, progress=False)
+        solve(tiny_scene(), case, ranks=1, progress=False)
     message = str(caught.value)
     assert f"log.{tool}" in message and says in message
     assert 5 <= len(message.splitlines()) <= 25  # the tail of the log, not all of it
@@ -207,7 +203,7 @@ def test_a_failing_tool_raises_with_its_log(tmp_path, file, old, new, tool, says
 def projection(case: Path, scene: Scene, *, periods: int) -> float:
     """(2/W) int_0^W p_s cos(pi x/2W) dx / P0 over the last `periods` periods [-]."""
     f, W = scene.forcing.frequency, scene.plate.half_width
-    s = read_set(case, "bedSurface")
+    s = FoamCase(case).read_set("bedSurface")
     p_s = scene.fluid.density * first_harmonic(s.time, s.p, f, periods=periods).p_s
     under = s.coord <= W
     x = s.coord[under]
@@ -231,7 +227,7 @@ def test_bed_pressure_converges_over_the_mesh_levels(tmp_path):
     found = {}
     for level in ("coarse", "medium", "fine"):
         case = generate(scene, tmp_path / level, level=level)
-        solve(scene, case, np=2, progress=False)
+        solve(scene, case, ranks=2, progress=False)
         found[level] = projection(case, scene, periods=2)
     print(json.dumps(found))
     fine = found["fine"]

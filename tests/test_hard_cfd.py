@@ -18,7 +18,8 @@ import pytest
 from pipeline import potential, pressure
 from pipeline.errors import SceneError
 from pipeline.foam.case import generate
-from pipeline.foam.runner import bed_displacement, check_mesh_at_extremes, solve
+from pipeline.foam.meshcheck import bed_displacement, check_mesh_at_extremes
+from pipeline.foam.runner import solve
 from pipeline.scene import load_scene, scene_from_dict
 from tests.conftest import builtin_toml, heapfoam, require_openfoam
 
@@ -56,7 +57,7 @@ def test_hard_case_runs_stably(name, tmp_path):
     changes, cells = RUNS[name]
     s = scene(changes)
     case = generate(s, tmp_path / "case", cells_per_half_width=cells)
-    solve(s, case, np=1, progress=False)
+    solve(s, case, ranks=1, progress=False)
     ds = pressure.extract(s, case)
     assert np.all(np.isfinite(ds["p_bed"].values))
     assert bed_displacement(case) < 1e-9  # [m]

@@ -42,14 +42,21 @@ from PyFoam.Basics.DataStructures import DictProxy
 from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
 
 from pipeline.errors import OptionError
+from pipeline.foam.foamcase import (
+    CASE_JSON,
+    CHUNK_CONTROL,
+    PARAMETERS,
+    FoamCase,
+    is_written_time,
+    time_name,
+)
+from pipeline.foam.sampling import BED_LINE_FRACTIONS, SAMPLE_OFFSET, SAMPLES_PER_HALF_WIDTH
 from pipeline.scene import MESH_LEVELS, TIME_SCHEMES, Scene
 
 TEMPLATE = Path(__file__).resolve().parents[2] / "foam_templates" / "plate-bed"
 # Files that replace the template's own for a flexible plate (same relative paths).
 FLEXIBLE_OVERLAY = TEMPLATE.with_name("plate-bed-flexible")
 BOUNDARY_DATA = Path("constant") / "boundaryData" / "plate"
-PARAMETERS = "parameters"
-CASE_JSON = "case.json"
 
 # Mesh layout, in units of dx = W / cells_per_half_width (see the module docstring). Changing
 # any of these changes every case: regenerate tests/golden (tests/test_foam_case.py).
@@ -60,10 +67,6 @@ ABOVE_EXPANSION = 6.0  # cell at the lid / cell on the plate top
 OUTER_LAST = 4.0  # cell at the side wall / dx (the outer block grows from the edge cell)
 EDGE_EXPANSION = 10.0  # cell at x = 0 / cell at the plate edge x = W (the edge flow needs it)
 Z_FRACTION = 0.05  # one-cell thickness in z / W (any value: the z direction is empty)
-
-SAMPLE_OFFSET = 1e-6  # [m] sampling points sit this far inside the boundaries
-SAMPLES_PER_HALF_WIDTH = 75  # bed-line sampling density, points per W
-BED_LINE_FRACTIONS = (0.125, 0.25, 0.5, 0.75)  # depths of bedLine1..4 / D
 
 # Normalised (dimensionless) linear-solver residuals; OpenFOAM scales each residual by the
 # field's own magnitude, so these do not depend on the scene.
@@ -332,11 +335,9 @@ def case_record(scene: Scene, params: dict[str, Any], *, level: str | None, cell
 
 
 def read_record(case_dir: Path) -> dict[str, Any]:
-    """The case's `case.json` (raises OptionError if the folder is not a generated case)."""
-    path = Path(case_dir) / CASE_JSON
-    if not path.is_file():
-        raise OptionError(f"{case_dir}: no {CASE_JSON}; generate the case first")
-    return json.loads(path.read_text())
+    """The case's `case.json` (raises OptionError if the folder is not a generated case);
+    `FoamCase(case_dir).record`."""
+    return FoamCase(case_dir).record
 
 
 def generate(
@@ -397,7 +398,7 @@ def clean_outputs(case_dir: Path) -> None:
         if (
             path.name in {"postProcessing", "dynamicCode"}
             or path.name.startswith(("processor", "log."))
-            or _is_time_name(path.name)
+            or is_written_time(path.name)
         ):
             if path.is_dir() and not path.is_symlink():
                 shutil.rmtree(path)
@@ -406,15 +407,7 @@ def clean_outputs(case_dir: Path) -> None:
     mesh = case_dir / "constant" / "polyMesh"
     if mesh.is_dir():
         shutil.rmtree(mesh)
-    (case_dir / "system" / "chunkControl").unlink(missing_ok=True)
-
-
-def _is_time_name(name: str) -> bool:
-    """A time folder written by a run (the initial `0` belongs to the template)."""
-    try:
-        return float(name) > 0.0
-    except ValueError:
-        return False
+    (case_dir / CHUNK_CONTROL).unlink(missing_ok=True)
 
 
 def _copy_tree(source: Path, target: Path, *, overlay: Path | None = None) -> None:
@@ -498,7 +491,7 @@ def write_plate_motion(scene: Scene, params: dict[str, Any], case_dir: Path) -> 
     omega = params["omega"]
     names = set()
     for t in plate_motion_times(params):
-        name = "0" if t == 0.0 else repr(t)
+        name = time_name(t)
         names.add(name)
         folder = root / name
         folder.mkdir(exist_ok=True)

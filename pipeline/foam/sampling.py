@@ -1,22 +1,37 @@
-"""Read the sets the case samples every time step (postProcessing/bedSampling/<time>/*_p.xy).
+"""The bed sampling layout, shared by the case writer (`case`) and the extraction (`pressure`).
 
-Each set is a line of points; OpenFOAM writes one raw file per set and time, two columns
-(coordinate along the set, kinematic p). Multiply by rho for pascals.
+The template's `bedSampling` function object samples six `uniform` sets every time step into
+`postProcessing/bedSampling/<time>/<set>_p.xy`: two columns, the coordinate along the set [m]
+and OpenFOAM's kinematic p [m^2/s^2] (multiply by rho for pascals). The sets:
+
+* `bedSurface`, y = -SAMPLE_OFFSET, from x = SAMPLE_OFFSET to L - SAMPLE_OFFSET;
+* `bedDepth`, the column x = SAMPLE_OFFSET from y = -SAMPLE_OFFSET down to -D + SAMPLE_OFFSET;
+* `bedLine1..4`, horizontal lines at y = -D times BED_LINE_FRACTIONS, along the surface's x.
+
+Points sit SAMPLE_OFFSET inside the boundaries, so that each is found in a cell of the bed.
+Reading the files of a case is `FoamCase.read_set` (pipeline.foam.foamcase).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from pipeline.errors import HeapfoamError
-
 Array = NDArray[np.float64]
 SAMPLE_DIR = Path("postProcessing") / "bedSampling"
-SETS = ("bedSurface", "bedDepth", "bedLine1", "bedLine2", "bedLine3", "bedLine4")
+SURFACE = "bedSurface"
+COLUMN = "bedDepth"
+LINES = ("bedLine1", "bedLine2", "bedLine3", "bedLine4")
+SETS = (SURFACE, COLUMN, *LINES)
+
+SAMPLE_OFFSET = 1e-6  # [m] sampling points sit this far inside the boundaries
+SAMPLES_PER_HALF_WIDTH = 75  # bed-line sampling density, points per W
+BED_LINE_FRACTIONS = (0.125, 0.25, 0.5, 0.75)  # depths of bedLine1..4 / D
 
 
 @dataclass(frozen=True)
@@ -27,36 +42,13 @@ class SampledSet:
     p: Array  # kinematic pressure [m^2/s^2], shape (time, coord)
 
 
-def sample_times(case: Path) -> list[tuple[float, Path]]:
-    """Sampled time folders in time order."""
-    root = Path(case) / SAMPLE_DIR
-    if not root.is_dir():
-        return []
-    found = []
-    for d in root.iterdir():
-        try:
-            found.append((float(d.name), d))
-        except ValueError:
-            continue
-    return sorted(found)
+def set_file(name: str) -> str:
+    """The file name of set `name` in a sampled time folder."""
+    return f"{name}_p.xy"
 
 
-def read_set(case: Path, name: str, *, since: float = -np.inf) -> SampledSet:
-    """One set at every sampled time (from `since` on)."""
-    times, rows, coord = [], [], None
-    for t, folder in sample_times(case):
-        if t < since:
-            continue
-        path = folder / f"{name}_p.xy"
-        if not path.is_file():
-            continue  # a time step cut short by an interruption
-        data = np.loadtxt(path, ndmin=2)
-        if coord is None:
-            coord = data[:, 0]
-        if data.shape[0] != coord.size:
-            continue
-        times.append(t)
-        rows.append(data[:, 1])
-    if coord is None:
-        raise HeapfoamError(f"{case}: no sampled set {name!r} under {SAMPLE_DIR}; has it run?")
-    return SampledSet(name, coord, np.array(times), np.array(rows))
+def set_points(parameters: Mapping[str, Any]) -> dict[str, int]:
+    """Points of every set, from the case's parameters (nSampleX, nSampleDepth)."""
+    points = {name: parameters["nSampleX"] for name in SETS}
+    points[COLUMN] = parameters["nSampleDepth"]
+    return points

@@ -1,0 +1,320 @@
+"""An OpenFOAM case on disk as one object, in the manner of foamlib's `FoamCase`.
+
+Everything heapfoam reads from a case is read here: its written time folders (and whether
+each is complete), its `processor*` folders, the `parameters` file and the `case.json` record
+of the generator (pipeline.foam.case), the cell count, the logs, the sampled sets and the moved
+points. Dictionaries are read with PyFoam's parser; logs with pipeline.foam.logs.
+
+    case = FoamCase("runs/square-15hz/case")
+    case.parameters["deltaT"]          # as the generator wrote it
+    [t.time for t in case.times()]     # written times > 0, in order
+    case.read_set("bedSurface")        # SampledSet over every sampled time
+
+Nothing is cached: the case changes while a run writes it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+from PyFoam.Basics.DataStructures import DictProxy
+from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
+
+from pipeline.errors import HeapfoamError, OptionError, SolverError
+from pipeline.foam import logs
+from pipeline.foam.sampling import SAMPLE_DIR, SampledSet, set_file
+
+Array = NDArray[np.float64]
+PARAMETERS = "parameters"
+CASE_JSON = "case.json"
+CHUNK_CONTROL = Path("system") / "chunkControl"
+POLY_MESH = Path("constant") / "polyMesh"
+MESH_FILES = ("points", "faces", "owner", "neighbour", "boundary")
+BED_POINTS = "bedPoints"  # the pointZone topoSet makes; frozenPointsZone names it
+# Files a written time folder must hold, complete, to be restarted from.
+RESTART_FILES = ("U", "p", "phi", "pointDisplacement", "cellDisplacement", "polyMesh/points")
+END_MARK = b"// ****"  # OpenFOAM closes every ascii file it writes with this banner
+HEADER_BYTES = 65536  # a FoamFile header ends within this many bytes of the file's start
+
+
+def parse_time(name: str) -> float | None:
+    """The time [s] a folder name states, None if the name is not a number."""
+    try:
+        return float(name)
+    except ValueError:
+        return None
+
+
+def is_written_time(name: str) -> bool:
+    """A folder name of a time a run wrote (t > 0: the initial `0` belongs to the template)."""
+    t = parse_time(name)
+    return t is not None and t > 0.0
+
+
+def time_name(t: float) -> str:
+    """The folder name of time t [s] in the tables heapfoam writes: `0`, else repr (round trip)."""
+    return "0" if t == 0.0 else repr(t)
+
+
+class TimeFolder(NamedTuple):
+    """A time folder: its time [s] and path."""
+
+    time: float
+    path: Path
+
+    def complete(self) -> bool:
+        """A written time to restart from: the restart files there, every file closed.
+
+        A process killed while writing leaves a file cut short (U_0, meshPhi, ...); OpenFOAM
+        closes every ascii file it writes with the END_MARK banner, so a missing banner shows
+        it.
+        """
+        folder = self.path
+        if not all((folder / name).is_file() for name in (*RESTART_FILES, "uniform/time")):
+            return False
+        for path in folder.rglob("*"):
+            if not path.is_file():
+                continue
+            try:
+                size = path.stat().st_size
+                with open(path, "rb") as fh:
+                    fh.seek(max(0, size - 200))
+                    if END_MARK not in fh.read():
+                        return False
+            except OSError:
+                return False
+        return True
+
+    def remove(self) -> None:
+        shutil.rmtree(self.path, ignore_errors=True)
+
+
+def time_folders(root: Path, *, positive: bool = True) -> list[TimeFolder]:
+    """Folders under `root` named by a time (> 0 with `positive`: `0` is the initial state),
+    in time order."""
+    found = []
+    if Path(root).is_dir():
+        for d in Path(root).iterdir():
+            t = parse_time(d.name)
+            if t is not None and (t > 0.0 or not positive) and d.is_dir():
+                found.append(TimeFolder(t, d))
+    return sorted(found)
+
+
+def read_dictionary(path: Path) -> dict[str, Any]:
+    """A headerless `name value;` dictionary (such as `parameters`) as PyFoam reads it.
+
+    Short lists stay lists (no PyFoam vectors), so values equal what PyFoam was given to write.
+    """
+    try:
+        parsed = ParsedParameterFile(str(path), noHeader=True, noVectorOrTensor=True)
+    except Exception as exc:  # PyFoam raises its own error types, or plain ones on bad input
+        raise HeapfoamError(f"{path}: not an OpenFOAM dictionary ({exc})") from exc
+    return {k: _plain(v) for k, v in parsed.getValueDict().items()}
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, DictProxy | dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_plain(v) for v in value]
+    return value
+
+
+def read_header(path: Path) -> dict[str, Any]:
+    """The FoamFile header of an OpenFOAM file, read by PyFoam from the file's first bytes only
+    (mesh files can be large)."""
+    with open(path, "rb") as fh:
+        head = fh.read(HEADER_BYTES).decode(errors="replace")
+    start = head.find("FoamFile")
+    end = head.find("}", start)
+    if start < 0 or end < 0:
+        raise HeapfoamError(f"{path}: no FoamFile header in its first {HEADER_BYTES} bytes")
+    parser = ParsedParameterFile(str(path), noBody=True, dontRead=True)
+    parser.parse(head[: end + 1])
+    return dict(parser.header)
+
+
+def header_note(header: dict[str, Any]) -> dict[str, str]:
+    """The `key:value` words of a header's note, e.g. nCells of a polyMesh file."""
+    words = str(header.get("note", "")).strip('"').split()
+    return dict(word.split(":", 1) for word in words if ":" in word)
+
+
+def read_points(path: Path) -> Array:
+    """An ascii OpenFOAM pointField file (or a headerless vector list) as an (n, 3) array [m]."""
+    text = Path(path).read_text()
+    if "FoamFile" in text:
+        text = text[text.index("}", text.index("FoamFile")) + 1 :]
+    body = "\n".join(ln for ln in text.splitlines() if not ln.lstrip().startswith("//"))
+    count, _, rest = body.strip().partition("(")
+    if not count.strip().isdigit() or ")" not in rest:
+        raise SolverError(f"{path}: not an ascii pointField")
+    n = int(count)
+    values = np.array(rest[: rest.rindex(")")].replace("(", " ").replace(")", " ").split(), float)
+    if values.size != 3 * n:
+        raise SolverError(f"{path}: {values.size // 3} points read, {n} announced")
+    return values.reshape(n, 3)
+
+
+class FoamCase:
+    """The OpenFOAM case in folder `path` (a generated heapfoam case, or a processor* folder)."""
+
+    def __init__(self, path: Path | str) -> None:
+        self.path = Path(path)
+
+    def __repr__(self) -> str:
+        return f"FoamCase({str(self.path)!r})"
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, FoamCase) and other.path == self.path
+
+    def __hash__(self) -> int:
+        return hash(self.path)
+
+    # --- what the generator wrote -------------------------------------------------------
+
+    @property
+    def parameters(self) -> dict[str, Any]:
+        """The entries of `parameters` as written ({} without the file): numbers, words, lists."""
+        path = self.path / PARAMETERS
+        return read_dictionary(path) if path.is_file() else {}
+
+    @property
+    def record(self) -> dict[str, Any]:
+        """`case.json` (raises OptionError if the folder is not a generated case)."""
+        path = self.path / CASE_JSON
+        if not path.is_file():
+            raise OptionError(f"{self.path}: no {CASE_JSON}; generate the case first")
+        return json.loads(path.read_text())
+
+    # --- the mesh -----------------------------------------------------------------------
+
+    @property
+    def cells(self) -> int | None:
+        """nCells of the header note of constant/polyMesh/owner, None without one."""
+        owner = self.path / POLY_MESH / "owner"
+        if not owner.is_file():
+            return None
+        n = header_note(read_header(owner)).get("nCells", "")
+        return int(n) if n.isdigit() else None
+
+    @property
+    def mesh_ready(self) -> bool:
+        """blockMesh, topoSet (pointZone bedPoints) and checkMesh have all completed."""
+        mesh = self.path / POLY_MESH
+        log = self.log("checkMesh")
+        return (
+            all((mesh / n).is_file() for n in MESH_FILES)
+            and self.has_bed_points
+            and log.is_file()
+            and logs.mesh_ok(log.read_text(errors="replace"))
+        )
+
+    @property
+    def has_bed_points(self) -> bool:
+        """topoSet made the pointZone the bed's frozenPointsZone names."""
+        zones = self.path / POLY_MESH / "pointZones"
+        return zones.is_file() and BED_POINTS.encode() in zones.read_bytes()
+
+    def points(self, folder: TimeFolder | None = None) -> Array:
+        """Mesh points [m], (n, 3): at rest (constant/polyMesh), or as moved at `folder`."""
+        root = self.path / "constant" if folder is None else folder.path
+        return read_points(root / "polyMesh" / "points")
+
+    def moved_points(self) -> list[tuple[TimeFolder, Array]]:
+        """The moved points of every written time that holds them."""
+        return [
+            (folder, self.points(folder))
+            for folder in self.times()
+            if (folder.path / "polyMesh" / "points").is_file()
+        ]
+
+    # --- time folders -------------------------------------------------------------------
+
+    def times(self) -> list[TimeFolder]:
+        """Written time folders, t > 0 (`0` is the initial state), in time order."""
+        return time_folders(self.path)
+
+    def time_near(self, target: float, tolerance: float) -> TimeFolder:
+        """The written time within `tolerance` [s] of `target` [s]."""
+        for folder in self.times():
+            if abs(folder.time - target) <= tolerance:
+                return folder
+        raise SolverError(f"{self.path}: no written time near t = {target:g} s; has it run?")
+
+    def drop_broken_times(self) -> float:
+        """Remove the time folders cut short after the last complete one; that time [s]
+        (0 without one)."""
+        for folder in reversed(self.times()):
+            if folder.complete():
+                return folder.time
+            folder.remove()  # cut short by an interruption: restart from the one before
+        return 0.0
+
+    def processors(self) -> list[FoamCase]:
+        """The processor* folders of a decomposed case, in rank order."""
+        procs = (p for p in self.path.glob("processor[0-9]*") if p.is_dir())
+        return [FoamCase(p) for p in sorted(procs)]
+
+    # --- logs ---------------------------------------------------------------------------
+
+    def log(self, tool: str) -> Path:
+        """`log.<tool>` (a run appends every chunk of one tool to one log)."""
+        return self.path / f"log.{tool}"
+
+    def log_tail(self, tool: str, *, lines: int = logs.TAIL_LINES) -> str:
+        return logs.log_tail(self.log(tool), lines=lines)
+
+    def clock_time(self, tool: str = "pimpleFoam") -> float:
+        """The solver's last ClockTime [s] (whole seconds), NaN without one."""
+        return logs.clock_time(self.log(tool))
+
+    # --- sampled sets -------------------------------------------------------------------
+
+    def sample_times(self) -> list[TimeFolder]:
+        """Sampled time folders (postProcessing/bedSampling/<time>), in time order."""
+        return time_folders(self.path / SAMPLE_DIR, positive=False)
+
+    def read_set(self, name: str, *, since: float = -math.inf) -> SampledSet:
+        """One set at every sampled time (from `since` [s] on); a time whose file is missing or
+        cut short (an interruption) is left out."""
+        times, rows, coord = [], [], None
+        for t, folder in self.sample_times():
+            if t < since:
+                continue
+            path = folder / set_file(name)
+            if not path.is_file():
+                continue
+            data = np.loadtxt(path, ndmin=2)
+            if coord is None:
+                coord = data[:, 0]
+            if data.shape[0] != coord.size:
+                continue
+            times.append(t)
+            rows.append(data[:, 1])
+        if coord is None:
+            raise HeapfoamError(
+                f"{self.path}: no sampled set {name!r} under {SAMPLE_DIR}; has it run?"
+            )
+        return SampledSet(name, coord, np.array(times), np.array(rows))
+
+    def sampled_at(self, t: float, points: dict[str, int]) -> bool:
+        """Every set of `points` (name: number of points) was written, whole, at time t [s]."""
+        for when, folder in self.sample_times():
+            if abs(when - t) <= 1e-9 * t:
+                for name, n in points.items():
+                    path = folder / set_file(name)
+                    if not path.is_file():
+                        return False
+                    data = path.read_bytes()
+                    if not data.endswith(b"\n") or data.count(b"\n") != n:
+                        return False
+                return True
+        return False

@@ -1,0 +1,160 @@
+"""Running an OpenFOAM tool in a case: its environment, its log, stopping it cleanly.
+
+Every tool runs in its own process group with its output in `<case>/log.<tool>` (or another
+log name); an interruption of Python (KeyboardInterrupt, or SIGTERM turned into one by
+`sigterm_as_interrupt`) stops exactly that group, mpirun and its ranks included. A failing tool
+raises `SolverError` with the tail of its log.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from pipeline.errors import SolverError
+from pipeline.foam.logs import log_tail
+
+FOAM_DIR = "/usr/share/openfoam"
+POLL_SECONDS = 0.2  # how often a running tool's log is read for `on_output`
+
+
+def foam_env() -> dict[str, str]:
+    """The environment every OpenFOAM tool needs (Debian package; mpirun as root)."""
+    env = dict(os.environ)
+    env.setdefault("WM_PROJECT_DIR", FOAM_DIR)
+    if hasattr(os, "geteuid") and os.geteuid() == 0:
+        env.setdefault("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        env.setdefault("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+    return env
+
+
+def tool_command(args: list[str], *, ranks: int = 1, case_dir: Path | None = None) -> list[str]:
+    """The command line of a tool: with `-case <case_dir>` when run from elsewhere, and under
+    `mpirun -np ranks ... -parallel` for ranks > 1."""
+    cmd = list(args)
+    if case_dir is not None:
+        cmd += ["-case", str(Path(case_dir).resolve())]
+    if ranks > 1:
+        cmd = ["mpirun", "-np", str(ranks), *cmd, "-parallel"]
+    return cmd
+
+
+def run_tool(
+    case_dir: Path,
+    args: list[str],
+    *,
+    log: str,
+    ranks: int = 1,
+    append: bool = False,
+    on_output: Callable[[bytes], None] | None = None,
+    cwd: Path | None = None,
+) -> float:
+    """Run an OpenFOAM tool in the case with its output in `<case>/<log>`; wall seconds.
+
+    `cwd` (a folder inside the case) runs the tool there with `-case <case>` instead (see
+    pipeline.foam.mappedplate.tool_cwd). `on_output` receives every new chunk of the log while
+    the tool runs (progress bars).
+    """
+    case_dir = Path(case_dir)
+    cmd = tool_command(args, ranks=ranks, case_dir=None if cwd is None else case_dir)
+    path = case_dir / log
+    started = time.perf_counter()
+    with open(path, "ab" if append else "wb") as out:
+        start = out.tell()
+        out.write(f"// heapfoam: {' '.join(cmd)}\n".encode())
+        out.flush()
+        proc = _start(cmd, out, case_dir if cwd is None else Path(cwd), tool=args[0])
+        try:
+            _follow(proc, path, start, on_output)
+        except BaseException:
+            stop_process_group(proc)
+            raise
+    if proc.returncode != 0:
+        how = (
+            f"was killed by signal {-proc.returncode}"
+            if proc.returncode < 0
+            else f"failed with exit status {proc.returncode}"
+        )
+        raise SolverError(
+            f"{args[0]} {how} in {case_dir}; last lines of {path}:\n" + log_tail(path, start=start)
+        )
+    return time.perf_counter() - started
+
+
+def _start(cmd: list[str], out: Any, where: Path, *, tool: str) -> subprocess.Popen:
+    """Start `cmd` in `where`, output to `out`, in a process group of its own."""
+    env = foam_env()
+    env["PWD"] = str(where.resolve())  # else OpenFOAM warns "PWD is not the cwd()"
+    try:
+        return subprocess.Popen(
+            cmd,
+            cwd=where,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            env=env,
+            start_new_session=True,
+        )
+    except FileNotFoundError:
+        raise SolverError(f"{tool}: not found; is OpenFOAM installed (PATH)?") from None
+
+
+def _follow(
+    proc: subprocess.Popen, path: Path, start: int, on_output: Callable[[bytes], None] | None
+) -> None:
+    """Wait for the process, feeding new log bytes to `on_output` every POLL_SECONDS."""
+    offset = start
+    while True:
+        done = proc.poll() is not None
+        if on_output is not None:
+            with open(path, "rb") as fh:
+                fh.seek(offset)
+                new = fh.read()
+            if new:
+                offset += len(new)
+                on_output(new)
+        if done:
+            return
+        try:
+            proc.wait(timeout=POLL_SECONDS)
+        except subprocess.TimeoutExpired:
+            pass
+
+
+def stop_process_group(proc: subprocess.Popen) -> None:
+    """Stop a tool we started (its whole process group), politely first."""
+    for sig, wait in ((signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
+        if proc.poll() is not None:
+            return
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            return
+        try:
+            proc.wait(timeout=wait)
+        except subprocess.TimeoutExpired:
+            continue
+
+
+@contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """Turn SIGTERM into KeyboardInterrupt meanwhile, so a running tool is stopped cleanly."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
