@@ -18,13 +18,14 @@ import matplotlib.pyplot as plt
 import numpy as np
 import xarray as xr
 
-from pipeline import archive, fidelity, plots, potential, pressure, theory
+from pipeline import archive, fidelity, plots, theory, tiers
 from pipeline.archive import cf
-from pipeline.heap.field import ModalField
+from pipeline.bed import ModalField, projection_ratio
 from pipeline.heap.model import MODELS, make_model
 from pipeline.heap.schemes import SCHEMES
 from pipeline.heap.solve import evolve
 from pipeline.scene import load_scene
+from pipeline.tiers import potential
 
 T_BENCH = 0.2
 CELLS = (25, 50, 100, 200, 400, 800)
@@ -201,7 +202,7 @@ def gap_study(*, quick: bool = False) -> xr.Dataset:
             n = max(64, math.ceil(per_gap / r))
             sol = potential.solve(scene, cells_per_half_width=n, setting=setting)
             p = np.interp(fidelity.XW, sol.x / W, sol.p_s) / P0
-            out[setting].append(pressure.projection_ratio(fidelity.XW, p, 1.0, 1.0))
+            out[setting].append(projection_ratio(fidelity.XW, p, 1.0, 1.0))
     s = 0.5 * np.pi * gaps
     ds = xr.Dataset(
         {
@@ -288,15 +289,18 @@ def _measured(ds: xr.Dataset, scene: str) -> np.ndarray:
 
 
 def tier_agreement(ds: xr.Dataset, scene: str) -> str:
-    """The potential tier (64 cells) against the default CFD (coarse, backward, 60 steps)."""
+    """The default setting of the ladder's second-highest rung against its top's (the
+    potential tier on 64 cells against the CFD on its coarse level, backward, 60 steps)."""
     rows = {fidelity.setting_of(ds, i).label: i for i in np.nonzero(ds["scene"].values == scene)[0]}
-    pot, cfd = rows.get("potential 64"), rows.get("foam coarse backward 60")
-    if pot is None or cfd is None:
+    scene_ = load_scene(scene)
+    lower, top = (t.default(scene_).label for t in tiers.ladder()[-2:])
+    low, high = rows.get(lower), rows.get(top)
+    if low is None or high is None:
         return ""
-    pr, fr = (float(ds["projection"].values[i]) for i in (pot, cfd))
-    ratio = float(ds["wall_s"].values[cfd] / ds["wall_s"].values[pot])
+    pr, fr = (float(ds["projection"].values[i]) for i in (low, high))
+    ratio = float(ds["wall_s"].values[high] / ds["wall_s"].values[low])
     return (
-        f"potential 64 against foam coarse backward 60: projection {pr:.4f} against {fr:.4f} "
+        f"{lower} against {top}: projection {pr:.4f} against {fr:.4f} "
         f"({pr / fr - 1.0:+.2%}), {ratio:.0f} times less wall time."
     )
 
@@ -306,17 +310,17 @@ def pareto_figure(ds: xr.Dataset) -> plt.Figure:
     fig, axes = plt.subplots(
         1, len(scenes), figsize=(4.2 * len(scenes), 4.2), squeeze=False, constrained_layout=True
     )
-    markers = {"theory": "s", "potential": "^", "foam": "o"}
+    top = tiers.ladder()[-1].name  # its labels are shown without it: the marker tells
     for ax, scene in zip(axes[0], scenes, strict=True):
         rows = _measured(ds, scene)
         wall, error = ds["wall_s"].values[rows], np.maximum(ds["error"].values[rows], 1e-4)
-        for tier, marker in markers.items():
-            pick = ds["tier"].values[rows] == tier
-            ax.loglog(wall[pick], error[pick], marker, ls="none", label=tier, alpha=0.8)
+        for tier in tiers.ladder():
+            pick = ds["tier"].values[rows] == tier.name
+            ax.loglog(wall[pick], error[pick], tier.marker, ls="none", label=tier.name, alpha=0.8)
         edge = fidelity.front(wall, error)
         ax.loglog(wall[edge], error[edge], "k-", lw=0.8, label="Pareto front")
         for i, w, e in zip(rows, wall, error, strict=True):
-            label = fidelity.setting_of(ds, i).label.replace("foam ", "")
+            label = fidelity.setting_of(ds, i).label.removeprefix(f"{top} ")
             ax.annotate(label, (w, e), fontsize=5, xytext=(2, 2), textcoords="offset points")
         ax.set(xlabel="wall time [s]", ylabel="bed-pressure error", title=scene)
         ax.grid(alpha=0.3, which="both")
@@ -361,8 +365,8 @@ def run(out: Path, *, quick: bool = False, ranks: int = 2) -> Path:
         "## Bed pressure: every tier and setting (pressure-pareto.png)",
         "",
         f"Error: {pareto['error'].attrs['long_name']}. Wall time: median of "
-        f"{int(pareto['repeats'].max())} repeats for theory and potential; one run each for foam "
-        f"(mesh tools and solver, {ranks} rank(s)).",
+        f"{int(pareto['repeats'].max())} repeats for the tiers that solve in-process; one run "
+        f"each for the CFD (mesh tools and solver, {ranks} rank(s)).",
     ]
     for scene in dict.fromkeys(pareto["scene"].values.tolist()):
         text += [

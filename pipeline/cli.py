@@ -9,14 +9,15 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from pipeline import __version__, archive, fidelity, plate, stages, theory
+from pipeline import __version__, archive, fidelity, plate, stages, theory, tiers
 from pipeline.errors import HeapfoamError, OptionError
 from pipeline.heap.model import MODELS
-from pipeline.heap.run import BED_FIELDS, TIERS
+from pipeline.heap.run import BED_FIELDS
 from pipeline.heap.schemes import SCHEMES
+from pipeline.runfolder import DEFAULT_RUNS, RunFolder, bench_folder
 from pipeline.scene import GRAVITY, MESH_LEVELS, Scene, builtin_names, load_scene
+from pipeline.tiers import foam
 
-RUNS = Path("runs")
 ACCURACY_HELP = (
     "bed-pressure error allowed (0.02 = 2 %%): the cheapest tier and mesh that meets it in the "
     "measured Pareto data (make bench)"
@@ -111,9 +112,13 @@ def fidelity_data(choice: fidelity.Choice) -> dict[str, Any]:
     }
 
 
-def choose(scene: Scene, accuracy: float) -> fidelity.Choice:
-    pareto, path = fidelity.load()
+def choose(scene: Scene, accuracy: float, runs: Path) -> fidelity.Choice:
+    pareto, path = fidelity.load(bench_folder(runs))
     return fidelity.choose(scene, accuracy, pareto, source=str(path))
+
+
+def folder_of(scene: Scene, args: argparse.Namespace) -> RunFolder:
+    return RunFolder.of(scene, Path(args.runs))
 
 
 def cmd_show(args: argparse.Namespace) -> None:
@@ -122,7 +127,7 @@ def cmd_show(args: argparse.Namespace) -> None:
     if args.accuracy is not None:
         data["fidelity"] = {
             "accuracy": args.accuracy,
-            **fidelity_data(choose(scene, args.accuracy)),
+            **fidelity_data(choose(scene, args.accuracy, Path(args.runs))),
         }
     if args.json:
         print(json.dumps(data, indent=2, sort_keys=True))
@@ -145,7 +150,9 @@ def cmd_heap(args: argparse.Namespace) -> None:
     }
     if changes:
         scene = scene.replace("heap", **changes)
-    ds = stages.heap(scene, RUNS, pressure=args.pressure, field=args.field, out=args.out)
+    ds = stages.heap(
+        scene, folder_of(scene, args), pressure=args.pressure, field=args.field, out=args.out
+    )
     print(
         f"{ds.attrs['model']} on {args.pressure} pressure ({ds.attrs['bed_field']}), "
         f"{ds.attrs['scheme']}: stopped at {ds.attrs['stop']} t~ = {ds.attrs['t_stop']:.5f} "
@@ -155,11 +162,13 @@ def cmd_heap(args: argparse.Namespace) -> None:
 
 
 def cmd_generate(args: argparse.Namespace) -> None:
-    print(stages.generate(load_scene(args.scene), RUNS, level=args.level))
+    scene = load_scene(args.scene)
+    print(foam.generate(scene, folder_of(scene, args), level=args.level))
 
 
 def cmd_solve(args: argparse.Namespace) -> None:
-    entry = stages.solve(load_scene(args.scene), RUNS, np=args.np)
+    scene = load_scene(args.scene)
+    entry = foam.solve(scene, folder_of(scene, args), ranks=args.np)
     state = "periodic" if entry["converged"] else "NOT periodic"
     print(
         f"{entry['periods']} periods, {state} (change {entry['change']:.2e}), "
@@ -168,13 +177,15 @@ def cmd_solve(args: argparse.Namespace) -> None:
 
 
 def cmd_extract(args: argparse.Namespace) -> None:
-    path = stages.extract(load_scene(args.scene), RUNS, tier=args.tier)
+    scene = load_scene(args.scene)
+    path = stages.extract(scene, folder_of(scene, args), tier=args.tier)
     ds = archive.read(path)
     print(f"{path}: projection on (2.1)'s mode / P0 = {ds.attrs['projection_ratio']:.4f}")
 
 
 def cmd_compare(args: argparse.Namespace) -> None:
-    print(stages.compare(load_scene(args.scene), RUNS).read_text())
+    scene = load_scene(args.scene)
+    print(stages.compare(scene, folder_of(scene, args)).read_text())
 
 
 def cmd_run(args: argparse.Namespace) -> None:
@@ -185,33 +196,45 @@ def cmd_run(args: argparse.Namespace) -> None:
             raise OptionError("--level and --accuracy both given; allowed: one of them")
         scene = scene.replace("mesh", level=args.level)
     if args.accuracy is not None:
-        choice = choose(scene, args.accuracy)
+        choice = choose(scene, args.accuracy, Path(args.runs))
         setting = choice.setting
         print(
             f"--accuracy {args.accuracy:g}: {setting.label} (measured error "
             f"{choice.error:.2%} on {choice.basis}, {choice.wall_s:.3g} s)"
         )
-    print(stages.run(scene, RUNS, np=args.np, setting=setting).read_text())
+    summary = stages.run(scene, folder_of(scene, args), ranks=args.np, setting=setting)
+    print(summary.read_text())
 
 
 def cmd_bench(args: argparse.Namespace) -> None:
     from pipeline import bench  # matplotlib-heavy studies load only when asked for
 
-    path = bench.run(RUNS / "bench", quick=args.quick, ranks=args.np)
+    path = bench.run(bench_folder(Path(args.runs)), quick=args.quick, ranks=args.np)
     print(path.read_text())
 
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="heapfoam", description=__doc__)
     p.add_argument("--version", action="version", version=f"heapfoam {__version__}")
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument(
+        "--runs",
+        default=str(DEFAULT_RUNS),
+        metavar="DIR",
+        help=f"the runs folder, runs/<scene> inside it (default: {DEFAULT_RUNS})",
+    )
     sub = p.add_subparsers(dest="command", required=True)
-    sub.add_parser("scenes", help="list the built-in scenes").set_defaults(func=cmd_scenes)
-    show = sub.add_parser("show", help="resolved scene and derived numbers")
+
+    def add(name: str, **kwargs: Any) -> argparse.ArgumentParser:
+        return sub.add_parser(name, parents=[common], **kwargs)
+
+    add("scenes", help="list the built-in scenes").set_defaults(func=cmd_scenes)
+    show = add("show", help="resolved scene and derived numbers")
     show.add_argument("scene", help="built-in scene name or path to a scene TOML file")
     show.add_argument("--json", action="store_true", help="machine-readable output")
     show.add_argument("--accuracy", type=float, help=ACCURACY_HELP)
     show.set_defaults(func=cmd_show)
-    generate = sub.add_parser("generate", help="write the OpenFOAM case runs/<scene>/case/")
+    generate = add("generate", help="write the OpenFOAM case runs/<scene>/case/")
     generate.add_argument("scene")
     generate.add_argument("--level", choices=list(MESH_LEVELS), help="mesh level (default: scene)")
     generate.set_defaults(func=cmd_generate)
@@ -219,37 +242,41 @@ def parser() -> argparse.ArgumentParser:
         ("solve", cmd_solve, "run OpenFOAM until the flow is periodic (resumable)"),
         ("run", cmd_run, "every stage, from the scene to the comparison"),
     ):
-        cmd = sub.add_parser(name, help=text)
+        cmd = add(name, help=text)
         cmd.add_argument("scene")
         cmd.add_argument("--np", type=int, default=2, help="MPI ranks (1: serial; default 2)")
         cmd.set_defaults(func=func)
         if name == "run":
             cmd.add_argument("--accuracy", type=float, help=ACCURACY_HELP)
             cmd.add_argument("--level", choices=list(MESH_LEVELS), help="CFD mesh level")
-    extract = sub.add_parser("extract", help="bed pressure archive runs/<scene>/pressure*.nc")
+    extract = add("extract", help="bed pressure archive runs/<scene>/pressure*.nc")
     extract.add_argument("scene")
-    extract.add_argument("--tier", choices=["foam", "potential"], default="foam")
+    archived = [t.name for t in tiers.archived()]
+    extract.add_argument("--tier", choices=archived, default=archived[-1])
     extract.set_defaults(func=cmd_extract)
-    heap = sub.add_parser("heap", help="grow the heap on a bed pressure and archive it")
+    heap = add("heap", help="grow the heap on a bed pressure and archive it")
     heap.add_argument("scene")
-    heap.add_argument("--pressure", choices=list(TIERS), default="theory")
+    heap.add_argument("--pressure", choices=list(tiers.TIERS), default=tiers.ladder()[0].name)
     heap.add_argument(
         "--field",
         choices=list(BED_FIELDS),
         default="sampled",
-        help="foam: the sampled porous zone or the harmonic extension",
+        help="a tier that samples the bed: its sampled field or the harmonic extension",
     )
     heap.add_argument("--model", choices=list(MODELS))
     heap.add_argument("--scheme", choices=list(SCHEMES))
     heap.add_argument("--cells", type=int)
     heap.add_argument("--t-end", type=float, help="end time t~ (default: stop at the repose slope)")
     heap.add_argument("--cfl", type=float, help="Courant number (default: the scheme's)")
-    heap.add_argument("--out", help="archive path (default runs/<scene>/heap-<pressure>.nc)")
+    heap.add_argument(
+        "--out",
+        help="archive path (default runs/<scene>/heap-<pressure>.nc); nothing goes under runs/",
+    )
     heap.set_defaults(func=cmd_heap)
-    compare = sub.add_parser("compare", help="compare.png and summary.md from the archives")
+    compare = add("compare", help="compare.png and summary.md from the archives")
     compare.add_argument("scene")
     compare.set_defaults(func=cmd_compare)
-    bench = sub.add_parser("bench", help="speed against error; writes runs/bench/")
+    bench = add("bench", help="speed against error; writes runs/bench/")
     bench.add_argument("--quick", action="store_true", help="CI-sized studies")
     bench.add_argument("--np", type=int, default=2, help="MPI ranks of the CFD runs")
     bench.set_defaults(func=cmd_bench)

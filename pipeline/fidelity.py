@@ -1,12 +1,13 @@
 """The fidelity ladder, measured (DESIGN section 2): wall time against the error of the bed
 pressure for every tier and setting, and the cheapest setting that meets a requested accuracy.
 
-A setting is a tier with its resolution: `theory` (eq. 2.1), `potential` with its cells across
-W, or `foam` with its mesh level, time scheme and steps per period. The error of a setting is
+A setting is a tier with its resolution (`pipeline.tiers.Setting`): each rung of the ladder
+names the resolutions it offers. The error of a setting is
 
     max over 0 <= x <= W of |p_s(x) - p_ref(x)| / max |p_ref|,
 
-p_ref the in-phase bed pressure of the finest foam setting of the same scene (`reference()`):
+p_ref the in-phase bed pressure of the top rung's finest setting on the same scene
+(`reference()`):
 the profile under the plate is what drives the heap. The reference's own error is not known (0
 by construction), so it is never offered as meeting an accuracy, and an accuracy finer than the
 reference's own change from one fit window to the next is refused: it is not resolved.
@@ -15,10 +16,6 @@ reference's own change from one fit window to the next is refused: it is not res
 from __future__ import annotations
 
 import dataclasses
-import json
-import math
-import statistics
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,16 +23,14 @@ import numpy as np
 import xarray as xr
 from tqdm import tqdm
 
-from pipeline import archive, potential, pressure, theory
+from pipeline import archive, theory, tiers
 from pipeline.archive import cf
+from pipeline.bed import projection_ratio
 from pipeline.errors import OptionError
-from pipeline.scene import MESH_LEVELS, TIME_SCHEMES, Scene, builtin_names, load_scene
+from pipeline.runfolder import bench_folder
+from pipeline.scene import Scene, builtin_names, load_scene
+from pipeline.tiers import Setting
 
-# foam: steps per period at each level, each with every time scheme.
-FOAM_GRID = {"coarse": (40, 60, 120), "medium": (40, 60, 120), "fine": (60, 120)}
-QUICK_FOAM_GRID = {"coarse": (40, 60)}
-POTENTIAL_GRIDS = (16, 32, 64, 128)
-QUICK_POTENTIAL_GRIDS = (16, 32, 64)
 XW = np.linspace(0.0, 1.0, 121)  # x/W of the compared profiles
 FILE = "pressure-pareto.nc"
 # Measured by `make bench` and copied here, so `show --accuracy` works in a fresh clone.
@@ -46,129 +41,32 @@ def rigid_scenes() -> list[str]:
     return [n for n in builtin_names() if load_scene(n).plate.kind == "rigid"]
 
 
-@dataclass(frozen=True)
-class Setting:
-    tier: str
-    cells_per_half_width: int = 0  # potential: its grid; foam: the level's; theory: 0
-    level: str = ""  # foam only
-    time_scheme: str = ""  # foam only
-    steps_per_period: int = 0  # foam only
-
-    @property
-    def label(self) -> str:
-        if self.tier == "foam":
-            return f"foam {self.level} {self.time_scheme} {self.steps_per_period}"
-        if self.tier == "potential":
-            return f"potential {self.cells_per_half_width}"
-        return "theory"
-
-    def apply(self, scene: Scene) -> Scene:
-        """The scene with this setting's mesh options (foam), else unchanged."""
-        if self.tier != "foam":
-            return scene
-        return scene.replace(
-            "mesh",
-            level=self.level,
-            time_scheme=self.time_scheme,
-            steps_per_period=self.steps_per_period,
-        )
-
-
-def foam(level: str, scheme: str, steps: int) -> Setting:
-    return Setting("foam", MESH_LEVELS[level], level, scheme, steps)
-
-
 def settings(*, quick: bool = False) -> list[Setting]:
-    grid = QUICK_FOAM_GRID if quick else FOAM_GRID
-    schemes = ("backward",) if quick else TIME_SCHEMES
-    cells = QUICK_POTENTIAL_GRIDS if quick else POTENTIAL_GRIDS
-    out = [Setting("theory")] + [Setting("potential", n) for n in cells]
-    out += [foam(lv, s, n) for lv, steps in grid.items() for s in schemes for n in steps]
-    return out
+    """Every rung's settings, the cheapest rung first."""
+    return [s for tier in tiers.ladder() for s in tier.settings(quick=quick)]
 
 
 def reference(quick: bool = False) -> Setting:
-    """The finest foam setting: the last level of the grid, backward, the most steps."""
-    grid = QUICK_FOAM_GRID if quick else FOAM_GRID
-    level = list(grid)[-1]
-    return foam(level, "backward", max(grid[level]))
-
-
-def _median_time(fn, repeats: int) -> tuple[float, object]:
-    times, result = [], None
-    for _ in range(repeats):
-        start = time.perf_counter()
-        result = fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times), result
-
-
-def _foam_run(scene: Scene, s: Setting, folder: Path, ranks: int) -> dict:
-    """One CFD run of `s`; its result is kept in result.json beside the case, so an
-    interrupted bench loses nothing it measured and a repeated one reruns only what changed."""
-    from pipeline.foam import case, runner
-
-    scene = s.apply(scene)
-    case_dir = case.generate(scene, folder / "case", n_subdomains=ranks)
-    record = (case_dir / case.CASE_JSON).read_text()
-    kept = folder / "result.json"
-    result = json.loads(kept.read_text()) if kept.is_file() else {}
-    if result.get("case") != record or result.get("ranks") != ranks:
-        case.clean_outputs(case_dir)  # time a whole run, not a resumed one
-        solved = runner.solve(scene, case_dir, np=ranks, progress=False)
-        result = {
-            "case": record,
-            "ranks": ranks,
-            "wall_s": sum(solved.stage_seconds.values()),
-            "cells": solved.cells,
-            "periods": solved.periods,
-            "converged": solved.converged,
-        }
-        _keep(kept, result)
-    if "fit_periods" not in result:  # the profile, fitted as pressure.nc fits it
-        ds = pressure.extract(scene, case_dir)
-        result |= {
-            "fit_periods": ds.attrs["fit_periods"],
-            "change": ds.attrs["periodic_change"],
-            "x": ds["x"].values.tolist(),
-            "p_s": ds["p_s"].values.tolist(),
-        }
-        _keep(kept, result)
-    return result
-
-
-def _keep(path: Path, result: dict) -> None:
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(result))
-    tmp.replace(path)
+    """The finest setting of the top rung."""
+    return tiers.ladder()[-1].reference(quick=quick)
 
 
 def measure(scene: Scene, s: Setting, folder: Path, *, ranks: int, repeats: int) -> dict:
-    """Wall time [s], cells and p_s/P0 on x/W in [0, 1] of one setting; for foam also the
+    """Wall time [s], cells and p_s/P0 on x/W in [0, 1] of one setting; for the CFD also the
     periods run, whether they became periodic, the fit window and its change."""
     W, P0 = scene.plate.half_width, theory.pressure_amplitude(scene)
-    out = {
-        "cells": 0,
-        "periods": 0,
-        "converged": True,
-        "change": math.nan,
-        "fit_periods": 0,
-        "repeats": repeats,
+    m = tiers.get(s.tier).measure(scene, s, folder, x=XW * W, ranks=ranks, repeats=repeats)
+    p = np.interp(XW, np.asarray(m.x) / W, m.p_s) / P0
+    return {
+        "wall_s": m.wall_s,
+        "cells": m.cells,
+        "periods": m.periods,
+        "converged": m.converged,
+        "change": m.change,
+        "fit_periods": m.fit_periods,
+        "repeats": m.repeats,
+        "p_s": p,
     }
-    if s.tier == "theory":
-        quarter = 0.25 / scene.forcing.frequency
-        wall, p = _median_time(lambda: theory.pressure(scene, XW * W, 0.0, quarter), repeats)
-        return out | {"wall_s": wall, "p_s": p / P0}
-    if s.tier == "potential":
-        wall, sol = _median_time(
-            lambda: potential.solve(scene, cells_per_half_width=s.cells_per_half_width), repeats
-        )
-        p = np.interp(XW, sol.x / W, sol.p_s) / P0
-        return out | {"wall_s": wall, "cells": int(sol.cells), "p_s": p}
-    r = _foam_run(scene, s, folder / scene.name / s.label.replace(" ", "-"), ranks)
-    keys = ("wall_s", "cells", "periods", "converged", "change", "fit_periods")
-    p = np.interp(XW, np.asarray(r["x"]) / W, r["p_s"]) / P0
-    return out | {k: r[k] for k in keys} | {"repeats": 1, "p_s": p}
 
 
 def sweep(
@@ -196,7 +94,7 @@ def sweep(
         p_ref = measured[ref]["p_s"]
         for s, m in measured.items():
             error = float(np.max(np.abs(m["p_s"] - p_ref)) / np.max(np.abs(p_ref)))
-            projection = pressure.projection_ratio(XW, m["p_s"], 1.0, 1.0)
+            projection = projection_ratio(XW, m["p_s"], 1.0, 1.0)
             rows.append(
                 {
                     "scene": name,
@@ -216,12 +114,12 @@ def _dataset(rows: list[dict], profiles, *, ref: Setting, quick: bool, ranks: in
     text = {
         "scene": "scene",
         "tier": "bed-pressure tier",
-        "level": "foam mesh level",
-        "time_scheme": "foam ddtScheme",
+        "level": "CFD mesh level",
+        "time_scheme": "CFD ddtScheme",
     }
     whole = {
-        "cells_per_half_width": "cells across W (potential grid or foam level)",
-        "steps_per_period": "foam time steps per period",
+        "cells_per_half_width": "cells across W (a grid, or the CFD mesh level)",
+        "steps_per_period": "CFD time steps per period",
     }
     coords = {k: ("run", np.array(col[k], str), cf("1", doc)) for k, doc in text.items()}
     coords |= {k: ("run", np.array(col[k], int), cf("1", doc)) for k, doc in whole.items()}
@@ -234,18 +132,18 @@ def _dataset(rows: list[dict], profiles, *, ref: Setting, quick: bool, ranks: in
             cf("1", f"max |p_s - p_ref| / max |p_ref| on 0 <= x <= W, p_ref: {ref.label}"),
         ),
         "cells": ("run", np.array(col["cells"], int), cf("1", "cells of the solve")),
-        "periods": ("run", np.array(col["periods"], int), cf("1", "foam periods run")),
-        "converged": ("run", np.array(col["converged"], int), cf("1", "foam: periodic (1)")),
+        "periods": ("run", np.array(col["periods"], int), cf("1", "CFD periods run")),
+        "converged": ("run", np.array(col["converged"], int), cf("1", "CFD: periodic (1)")),
         "change": (
             "run",
             np.array(col["change"], float),
             cf(
                 "1",
-                "foam: max |dp_s| / max |p_s| between the fit window and the one before (the "
+                "CFD: max |dp_s| / max |p_s| between the fit window and the one before (the "
                 "last period; the last two for a run that never became periodic)",
             ),
         ),
-        "fit_periods": ("run", np.array(col["fit_periods"], int), cf("1", "foam: periods fitted")),
+        "fit_periods": ("run", np.array(col["fit_periods"], int), cf("1", "CFD: periods fitted")),
         "repeats": ("run", np.array(col["repeats"], int), cf("1", "timed repeats")),
         "projection": (
             "run",
@@ -299,9 +197,10 @@ class Choice:
     source: str  # the Pareto archive
 
 
-def load() -> tuple[xr.Dataset, Path]:
-    """The full bench's archive in runs/bench if there is one, else the packaged copy."""
-    local = Path("runs") / "bench" / FILE
+def load(bench: Path | None = None) -> tuple[xr.Dataset, Path]:
+    """The full bench's archive in `bench` (default runs/bench) if there is one, else the
+    packaged copy."""
+    local = (bench_folder() if bench is None else Path(bench)) / FILE
     for path in (local, PACKAGED):
         if path.is_file():
             ds = archive.read(path)
@@ -314,9 +213,10 @@ def choose(scene: Scene, accuracy: float, pareto: xr.Dataset, source: str = "") 
     """The cheapest measured setting whose bed-pressure error is within `accuracy`: from the
     scene's own rows if it was benchmarked, else the worst case over every benchmarked scene.
 
-    A potential grid is credited with no less error than the tier's finest grid: where a coarse
-    grid lands nearer the CFD, its discretisation error cancels the tier's missing physics, and
-    nothing says it would elsewhere."""
+    A grid of a tier whose missing physics does not shrink with its grid (`floor_at_finest`:
+    the potential tier) is credited with no less error than the tier's finest grid: where a
+    coarse grid lands nearer the CFD, its discretisation error cancels the tier's missing
+    physics, and nothing says it would elsewhere."""
     if not 0.0 < accuracy < 1.0:
         raise OptionError(
             f"--accuracy = {accuracy:g}; allowed: a fraction between 0 and 1 (0.02 for 2 %)"
@@ -340,17 +240,18 @@ def choose(scene: Scene, accuracy: float, pareto: xr.Dataset, source: str = "") 
             f"window to the next on {basis} ({ref}: {floor:.3g}), so errors that small are not "
             f"resolved; allowed: >= {floor:.3g}"
         )
-    finest = max(s.cells_per_half_width for s in settings_of.values() if s.tier == "potential")
-    potential_floor = worst(
-        "error", lambda s: s.tier == "potential" and s.cells_per_half_width == finest
-    )
+    floors = {}
+    for tier in tiers.ladder():
+        grids = [s.cells_per_half_width for s in settings_of.values() if s.tier == tier.name]
+        if tier.floor_at_finest and grids:
+            finest = Setting(tier.name, max(grids))
+            floors[tier.name] = worst("error", lambda s, finest=finest: s == finest)
     candidates = []
     for s in dict.fromkeys(settings_of.values()):
         if s.label == ref:
             continue
         error = worst("error", lambda other, s=s: other == s)
-        if s.tier == "potential":
-            error = max(error, potential_floor)
+        error = max(error, floors.get(s.tier, 0.0))
         candidates.append((worst("wall_s", lambda other, s=s: other == s), error, s))
     meeting = [c for c in candidates if c[1] <= accuracy]
     if not meeting:

@@ -10,6 +10,9 @@ import numpy as np
 import xarray as xr
 from matplotlib.figure import Figure
 
+from pipeline import tiers
+from pipeline.bed import BedPressure
+
 PROFILES = 8  # profiles drawn in figure 2
 
 
@@ -56,63 +59,61 @@ def save(fig: Figure, path) -> None:
     plt.close(fig)
 
 
-TIER_STYLE = {"theory": ("k", "--"), "potential": ("tab:blue", "-."), "foam": ("tab:red", "-")}
-
-
 def _style(tier: str) -> dict[str, str]:
-    colour, ls = TIER_STYLE.get(tier, ("tab:green", ":"))
+    """A tier's colour and line style, from the registry (a name it does not know: dotted)."""
+    known = tiers.TIERS.get(tier)
+    colour, ls = known.style if known is not None else ("tab:green", ":")
     return {"color": colour, "ls": ls}
 
 
-def _pressure_panel(ax, pressures: dict[str, xr.Dataset], half_width: float, p0: float) -> None:
-    """p_s / P0 against x / W for each tier's pressure archive, and (2.1)."""
-    first = next(iter(pressures.values()))
-    ax.plot(
-        first["x"].values / half_width,
-        first["p_theory"].values / p0,
-        label="theory (2.1), projection 1",
-        **_style("theory"),
-    )
-    for tier, ds in pressures.items():
-        ax.plot(
-            ds["x"].values / half_width,
-            ds["p_s"].values / p0,
-            label=f"{tier}, projection {ds.attrs['projection_ratio']:.4f}",
-            **_style(tier),
-        )
-    if "potential" in pressures:
-        gap = pressures["potential"]
-        ax.plot(
-            gap["x_gap"].values / half_width,
-            gap["p_s_periodic"].values / p0,
-            color="tab:cyan",
-            ls=":",
-            label="potential, periodic array (p = 0 at x = W)",
-        )
-    if "foam" in pressures:
-        foam = pressures["foam"]
-        ax.plot(
-            foam["x"].values / half_width,
-            foam["p_c"].values / p0,
-            color="tab:red",
-            ls=":",
-            lw=0.9,
-            label="foam, quadrature p_c",
-        )
+def _pressure_panel(
+    ax, reference: BedPressure, pressures: dict[str, BedPressure], half_width: float, p0: float
+) -> None:
+    """p_s / P0 against x / W for (2.1) and each tier's bed pressure along its centreline;
+    the quadrature part where a tier has one, the periodic array where a tier solved it."""
+    for tier, bed in {reference.tier: reference, **pressures}.items():
+        line = bed.centreline()
+        label = f"{tier}, projection {bed.attrs['projection_ratio']:.4f}"
+        if bed is reference:
+            label = f"{tier} (2.1), projection 1"
+        ax.plot(line.x / half_width, line.p_s / p0, label=label, **_style(tier))
+        if "p_s_periodic" in bed.extra:
+            ax.plot(
+                bed.extra["x_gap"].values / half_width,
+                bed.extra["p_s_periodic"].values / p0,
+                color="tab:cyan",
+                ls=":",
+                label=f"{tier}, periodic array (p = 0 at x = W)",
+            )
+        if line.p_c is not None and np.any(line.p_c != 0.0):
+            ax.plot(
+                line.x / half_width,
+                line.p_c / p0,
+                color=_style(tier)["color"],
+                ls=":",
+                lw=0.9,
+                label=f"{tier}, quadrature p_c",
+            )
     ax.axvline(1.0, color="0.6", lw=0.6)
     ax.axhline(0.0, color="0.6", lw=0.6)
     ax.set(xlabel="x / W", ylabel="p_s / P0", title="(a) in-phase bed-surface pressure")
 
 
-def _decay_panel(ax, pressures: dict[str, xr.Dataset], half_width: float) -> None:
-    """The decay of p_s into the bed below the plate centre."""
-    for tier, ds in pressures.items():
-        depth = ds["depth"].values / half_width
-        p = ds["p_s_depth"].values
-        label = "foam, sampled" if tier == "foam" else f"{tier}, harmonic extension"
+def _decay_panel(
+    ax, reference: BedPressure, pressures: dict[str, BedPressure], half_width: float
+) -> None:
+    """The decay of p_s into the bed below the plate centre: each tier's column (sampled, or
+    the harmonic extension of its surface), and (2.1)'s exp(pi y / 2W)."""
+    depth = None
+    for tier, bed in pressures.items():
+        if "p_s_depth" not in bed.extra:
+            continue
+        depth = bed.extra["depth"].values / half_width
+        p = bed.extra["p_s_depth"].values
+        label = f"{tier}, {'sampled' if bed.interior is not None else 'harmonic extension'}"
         ax.plot(p / p[0], -depth, label=label, **_style(tier))
-        if "p_extension_depth" in ds:
-            e = ds["p_extension_depth"].values
+        if "p_extension_depth" in bed.extra:
+            e = bed.extra["p_extension_depth"].values
             ax.plot(
                 e / p[0],
                 -depth,
@@ -120,8 +121,10 @@ def _decay_panel(ax, pressures: dict[str, xr.Dataset], half_width: float) -> Non
                 ls="-.",
                 label=f"{tier}, harmonic extension of its surface",
             )
-        theory = ds["p_theory_depth"].values
-    ax.plot(theory / theory[0], -depth, label="(2.1): exp(pi y / 2W)", **_style("theory"))
+    if depth is not None:
+        decay = reference.field(np.zeros_like(depth), -depth)
+        label = f"{reference.tier} (2.1): exp(pi y / 2W)"
+        ax.plot(decay / decay[0], -depth, label=label, **_style(reference.tier))
     ax.set(xlabel="p_s(y) / p_s(0) at x = 0", ylabel="y / W", title="(b) decay into the bed")
 
 
@@ -140,13 +143,19 @@ def _heap_panel(ax, heaps: dict[str, xr.Dataset]) -> None:
     ax.set(xlabel="x / W", ylabel="h / W", title="(c) heap profiles at the same t~")
 
 
-def comparison(pressures: dict[str, xr.Dataset], heaps: dict[str, xr.Dataset], *, scene) -> Figure:
-    """compare.png: bed pressure, its decay, heap profiles, centre height, tier by tier."""
+def comparison(
+    reference: BedPressure,
+    pressures: dict[str, BedPressure],
+    heaps: dict[str, xr.Dataset],
+    *,
+    scene,
+) -> Figure:
+    """compare.png: bed pressure, its decay, heap profiles, centre height, tier by tier, with
+    (2.1) (`reference`) drawn in every panel that has it."""
     fig, axes = plt.subplots(2, 2, figsize=(12, 8.5), constrained_layout=True)
     W = scene.plate.half_width
-    p0 = next(iter(pressures.values())).attrs["p0_pa"]
-    _pressure_panel(axes[0, 0], pressures, W, p0)
-    _decay_panel(axes[0, 1], pressures, W)
+    _pressure_panel(axes[0, 0], reference, pressures, W, reference.p0)
+    _decay_panel(axes[0, 1], reference, pressures, W)
     _heap_panel(axes[1, 0], heaps)
     ax = axes[1, 1]
     for tier, ds in heaps.items():
@@ -174,21 +183,23 @@ def centre_height(heaps: dict[str, xr.Dataset]) -> Figure:
     return fig
 
 
-def flexible_plate(pressures: dict[str, xr.Dataset], heap: xr.Dataset, *, scene) -> Figure:
-    """In the manner of the paper's figures 5, 6 and 8: the plate's deflection, the bed
-    pressure along the whole plate, and the heap profiles in time (mirrored about x = 0)."""
+def flexible_plate(pressures: dict[str, BedPressure], heap: xr.Dataset, *, scene) -> Figure:
+    """In the manner of the paper's figures 5, 6 and 8: the plate's deflection (from the first
+    bed pressure that records it), the bed pressure along the whole plate, and the heap
+    profiles in time (mirrored about x = 0)."""
     fig, (ax_w, ax_p, ax_h) = plt.subplots(3, 1, figsize=(7, 9), constrained_layout=True)
     W = scene.plate.half_width
-    pot = pressures["potential"]
-    x = pot["x_plate"].values / W
-    w = pot["w_plate"].values / scene.forcing.amplitude
+    shaped = next(bed for bed in pressures.values() if "w_plate" in bed.extra)
+    x = shaped.extra["x_plate"].values / W
+    w = shaped.extra["w_plate"].values / scene.forcing.amplitude
     ax_w.plot(np.concatenate([-x[::-1], x]), np.concatenate([w[::-1], w]), "k")
     ax_w.set(ylabel="w / A", title=f"(a) plate deflection at {scene.forcing.frequency:g} Hz")
-    p0 = pot.attrs["p0_pa"]
-    for tier, ds in pressures.items():
-        xs = ds["x"].values / W
+    p0 = shaped.p0
+    for tier, bed in pressures.items():
+        line = bed.centreline()
+        xs = line.x / W
         keep = xs <= 1.5
-        ps = ds["p_s"].values[keep] / p0
+        ps = line.p_s[keep] / p0
         ax_p.plot(
             np.concatenate([-xs[keep][::-1], xs[keep]]),
             np.concatenate([ps[::-1], ps]),

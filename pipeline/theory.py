@@ -35,6 +35,12 @@ def pressure(scene: Scene, x: ArrayLike, y: ArrayLike, t: ArrayLike) -> Array:
     return pressure_amplitude(scene) * shape * np.sin(scene.omega * t)
 
 
+def in_phase(scene: Scene, x: ArrayLike, y: ArrayLike = 0.0) -> Array:
+    """(2.1)'s coefficient of sin(2 pi f t), P0 exp(pi y / 2W) cos(pi x / 2W) [Pa]: its value
+    a quarter period in, where the sine is 1 (the in-phase amplitude every tier reports)."""
+    return pressure(scene, x, y, 0.25 / scene.forcing.frequency)
+
+
 def suction_pressure(scene: Scene, x: ArrayLike, y: ArrayLike) -> Array:
     """Eq. (2.2): the largest negative value of (2.1), -P0 exp(pi y/2W) cos(pi x/2W) [Pa]."""
     return pressure(scene, x, y, 0.75 / scene.forcing.frequency)

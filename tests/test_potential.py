@@ -3,7 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from pipeline import potential, theory
+from pipeline import theory
+from pipeline.tiers import potential
 from pipeline.errors import OptionError
 from pipeline.scene import load_scene
 

@@ -1,14 +1,10 @@
-"""Bed fields for the heap model from a pressure.nc archive (DESIGN section 6, `foam` tier).
+"""The CFD's own field inside the bed as the heap model reads it (DESIGN section 6).
 
-Both fields are dimensionless as `field.py` requires: x~ = x/W, y~ = y/W, g = p_s / P0, on the
-heap domain 0 <= x~ <= L/W (L the tank half-width) with no flux at both ends, over a bed of
-depth D~ = D/W on an impermeable floor.
-
-- `harmonic_extension`: the cosine series of the bed-surface profile p_s(x, 0), each mode
-  continued into the bed as cosh(k (y~ + D~)) / cosh(k D~) (a Darcy field: Laplace's equation,
-  no flux through the floor). Uses the surface only.
-- `SampledField`: the CFD's own field in the porous zone, p_s_bed(y_bed, x_bed) on the surface
-  and the four bed lines, as a tensor-product spline. Uses every sampled row.
+Dimensionless as `field.py` requires: x~ = x/W, y~ = y/W, g = p_s / P0, on the heap domain
+0 <= x~ <= L/W (L the tank half-width) with no flux at both ends, over a bed of depth D~ = D/W
+on an impermeable floor. `SampledField` is the bed pressure's `Interior` (p_s on the surface
+and the four bed lines) as a tensor-product spline; the other field a tier's profile gives,
+the harmonic extension of the surface profile (`BedPressure.extension`), uses the surface only.
 
 On the committed square-15hz sample (tests/test_foamfield) the heap-model coefficients of the
 two agree within ~1 % where they integrate the field over the column (advection) and ~3-4 %
@@ -17,63 +13,23 @@ agree within 2 % in stop time and 2.5 % in centre height. Interpolating rows sam
 harmonic field loses only 0.2-0.4 %: the rest is the CFD's own near-surface field, whose first
 bed cell is less steep than the harmonic continuation of the surface profile.
 
-Resolution. The bed sees the plate through the gap H: a wave of wavenumber k along the bed is
-damped by ~cosh(k H) across it, so waves shorter than H (k > 2 pi / H, damped > 270 times)
-carry nothing but sampling noise (cell-point interpolation puts kinks at every cell face). Both
-fields resolve down to that scale and no further: `modes_for` = ceil(2 L / H) cosine modes,
-and spline knots every L / modes_for along x.
+Resolution: as the harmonic extension's (`pipeline.bed.modes_for`), spline knots every
+L / modes_for along x; shorter waves carry nothing but sampling noise.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
-import xarray as xr
 from numpy.typing import ArrayLike
 from scipy.interpolate import BSpline, make_interp_spline
 
-from pipeline import theory
+from pipeline.bed import Array, BedPressure
 from pipeline.errors import OptionError
-from pipeline.heap.field import Array, ModalField
-from pipeline.scene import Scene
 
 X_DEGREE = 5  # quintic along x: above y = 0 the models take d^2/dx^2 of g_xx and g_xxy
 Y_DEGREE = 3  # cubic in y: its two end conditions are Laplace's at the surface and mirror
-MIN_MODES = 4
-
-
-def modes_for(scene: Scene) -> int:
-    """ceil(2 L / H): cosine modes on [0, L] down to the wavelength H (module docstring)."""
-    return max(MIN_MODES, math.ceil(2.0 * scene.tank.half_width / scene.gap.height))
-
-
-def _scales(ds: xr.Dataset, scene: Scene) -> tuple[float, float, float, float]:
-    """W [m], L/W, D/W and P0 [Pa]; refuses an archive written for other dimensions."""
-    W, L, D = scene.plate.half_width, scene.tank.half_width, scene.tank.bed_depth
-    for key, want in (("plate_half_width_m", W), ("tank_half_width_m", L), ("bed_depth_m", D)):
-        got = ds.attrs.get(key)
-        if got is not None and not math.isclose(float(got), want, rel_tol=1e-9):
-            raise OptionError(
-                f"pressure archive has {key} = {float(got):.6g}, scene {scene.name!r} "
-                f"has {want:.6g}: the archive belongs to another scene"
-            )
-    return W, L / W, D / W, theory.pressure_amplitude(scene)
-
-
-def harmonic_extension(ds: xr.Dataset, scene: Scene, *, modes: int | None = None) -> ModalField:
-    """The harmonic extension of the surface profile g = p_s / P0 into a bed of depth D~.
-
-    g = sum_n c_n cos(n pi x~ / L~) cosh(k_n (y~ + D~)) / cosh(k_n D~), c_n by least squares on
-    the bed-surface samples (ModalField.from_profile; the mean drives no flow and is left out).
-    `modes` defaults to `modes_for(scene)`.
-    """
-    W, length, depth, P0 = _scales(ds, scene)
-    modes = modes_for(scene) if modes is None else int(modes)
-    return ModalField.from_profile(
-        ds["x"].values / W, ds["p_s"].values / P0, length=length, depth=depth, modes=modes
-    )
 
 
 def _periodic_bases(knots: Array, degree: int) -> tuple[BSpline, ...]:
@@ -126,18 +82,17 @@ class SampledField:
     integral_2: BSpline = field(repr=False)  # second antiderivative in y~
 
     @classmethod
-    def from_dataset(
-        cls, ds: xr.Dataset, scene: Scene, *, intervals: int | None = None
-    ) -> SampledField:
-        """Build from pressure.nc's p_s_bed(y_bed, x_bed); knots every L~ / intervals along x~.
-
-        `intervals` defaults to `modes_for(scene)`, the resolution of `harmonic_extension`.
-        """
-        W, length, depth, P0 = _scales(ds, scene)
-        intervals = modes_for(scene) if intervals is None else int(intervals)
-        x = ds["x_bed"].values / W
-        y = ds["y_bed"].values / W
-        g = ds["p_s_bed"].transpose("y_bed", "x_bed").values / P0
+    def from_bed(cls, bed: BedPressure, *, intervals: int) -> SampledField:
+        """Build from the bed pressure's interior p_s(y, x); knots every L~ / intervals along
+        x~ (`modes_for(scene)`, the resolution of the harmonic extension)."""
+        if bed.interior is None:
+            raise OptionError(f"the {bed.tier} bed pressure holds no field inside the bed")
+        W, P0 = bed.half_width, bed.p0
+        length, depth = bed.length / W, bed.bed_depth / W
+        intervals = int(intervals)
+        x = bed.interior.x / W
+        y = bed.interior.y / W
+        g = bed.interior.p_s / P0
         if y.size < 2 or np.any(np.diff(y) <= 0):
             raise OptionError(f"y_bed must hold two or more ascending rows; got {y * W}")
         if np.any(y > 0) or np.any(y <= -depth):
@@ -234,3 +189,18 @@ class SampledField:
             )
         basis = _periodic_design(x, self.bases, 2.0 * self.length, dx)
         return np.einsum("ij,ij->i", basis, coef)
+
+
+def harmonic_extension(ds, scene, *, modes=None):  # TEMPORARY: pressure.py, until it moves
+    from pipeline import theory
+    from pipeline.bed import ModalField, modes_for
+
+    W, L, D = scene.plate.half_width, scene.tank.half_width, scene.tank.bed_depth
+    P0 = theory.pressure_amplitude(scene)
+    return ModalField.from_profile(
+        ds["x"].values / W,
+        ds["p_s"].values / P0,
+        length=L / W,
+        depth=D / W,
+        modes=modes_for(scene) if modes is None else modes,
+    )

@@ -1,106 +1,64 @@
-"""From a scene and a pressure tier to a heap archive (DESIGN section 8, heap*.nc)."""
+"""From a scene and a bed pressure to a heap archive (DESIGN section 8, heap*.nc)."""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
-from pipeline import archive, theory
+from pipeline import archive, theory, tiers
 from pipeline.archive import cf
+from pipeline.bed import BedPressure, modes_for
 from pipeline.errors import OptionError, SceneError
-from pipeline.heap.field import BedField, ModalField
-from pipeline.heap.foamfield import SampledField, harmonic_extension, modes_for
+from pipeline.heap.field import BedField
+from pipeline.heap.foamfield import SampledField
 from pipeline.heap.model import make_model
 from pipeline.heap.peaks import heap_count, heap_peaks
 from pipeline.heap.schemes import get_scheme
 from pipeline.heap.solve import Evolution, evolve, steepest_slope
+from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene
 
 BED_FIELDS = ("sampled", "extension")
 
 
-def pressure_archive(scene: Scene, tier: str, runs: Path) -> Path:
-    """Where a tier's bed-pressure archive lives."""
-    name = {"foam": "pressure.nc", "potential": "pressure-potential.nc"}[tier]
-    return runs / scene.name / name
-
-
-def _archived(scene: Scene, tier: str, runs: Path, bed_field: str) -> BedField:
-    path = pressure_archive(scene, tier, runs)
+def bed_pressure(scene: Scene, pressure: str, folder: RunFolder) -> BedPressure:
+    """The bed pressure of tier `pressure`: read from its archive in the run folder, or
+    computed at its default resolution by a tier that keeps none (eq. 2.1, the paper's forms)."""
+    tier = tiers.get(pressure)
+    tier.check(scene)
+    if tier.archive is None:
+        return tier.compute(scene, tier.default(scene), folder)
+    path = folder.pressure(tier.archive)
     if not path.is_file():
-        flag = " --tier potential" if tier == "potential" else ""
         raise OptionError(
-            f"--pressure {tier} needs {path}; make it with `heapfoam extract {scene.name}{flag}`"
+            f"--pressure {pressure} needs {path}; make it with "
+            f"`heapfoam extract {scene.name} --tier {pressure}`"
         )
-    ds = archive.read(path)
+    bed = BedPressure.from_dataset(archive.read(path))
+    bed.check(scene)
+    return bed
+
+
+def bed_field(scene: Scene, bed: BedPressure, field: str = "sampled") -> tuple[BedField, str]:
+    """The dimensionless field the heap model reads, and what it is: the tier's exact field
+    if it has one; for a bending plate the harmonic extension of |p_s|; else the sampled
+    interior where asked for and sampled, or the harmonic extension of the profile."""
+    if field not in BED_FIELDS:
+        raise OptionError(f"unknown bed field {field!r}; allowed: {', '.join(BED_FIELDS)}")
+    if bed.field is not None:
+        return bed.field, bed.field_name
+    modes = modes_for(scene)
     if scene.plate.kind == "flexible":
         # Where a bending plate makes p_s change sign, that part of the bed is sucked in the
         # other half of the cycle: each part fails under its own suction, so the mobile-phase
         # field is |p_s| (the construction behind (4.1) and (4.3)), extended harmonically.
-        return harmonic_extension(ds.assign(p_s=abs(ds["p_s"])), scene)
-    if bed_field == "sampled" and "p_s_bed" in ds:
-        return SampledField.from_dataset(ds, scene)
-    return harmonic_extension(ds, scene)
-
-
-# The paper's suction for a flexible plate regarded as two or three rigid plates (section 4.2).
-PAPER_FORMS: dict[str, Callable[..., np.ndarray]] = {
-    "two-plates": theory.two_heap_pressure,  # (4.1)
-    "three-plates": theory.three_heap_pressure,  # (4.3)
-}
-FORM_SAMPLES = 2001  # surface samples over the tank for the cosine series
-
-
-def paper_form_field(scene: Scene, form: str) -> ModalField:
-    """The bed field g = -p'/P0 of (4.1) or (4.3) at y = 0 beneath the plate (x <= W), zero
-    beyond it, extended harmonically into the bed as the CFD tiers' profiles are.
-
-    Both forms vanish at the plate edge, so the profile is continuous there. On 0 <= x <= W
-    both are suction everywhere (g >= 0): (4.3)'s second branch is -cos(3 pi x/2W), so the
-    pair is |cos(3 pi x/2W)|, the rectified field the CFD tiers get. The decay into the bed is
-    Laplace's, cosh(k (y~ + D~)) for each mode, not the exp(pi y/2W) that (4.1) and (4.3)
-    print, which is not harmonic with their wavenumbers pi/W and 3 pi/2W.
-
-    Resolution: the forms are kinked (at x = 0 mirrored, W/3 and W), and an analytic profile
-    carries no sampling noise, so the series goes down to four heap cells (`heap.cells` // 4
-    modes) rather than to the gap H of `modes_for`: at H the series rings and (4.3) gives six
-    heaps instead of three (measured, flexible-90hz, 200 heap cells). The counts, 2 and 3,
-    hold from 50 to 200 modes; the stop time does not converge with them, the kinks' uplift
-    growing with every mode (for (4.1): t~ = 0.0154, 0.0095, 0.0075, 0.0025 at 24, 50, 100,
-    200 modes).
-    """
-    if form not in PAPER_FORMS:
-        raise OptionError(f"unknown paper form {form!r}; allowed: {', '.join(PAPER_FORMS)}")
-    W, L, D = scene.plate.half_width, scene.tank.half_width, scene.tank.bed_depth
-    x = np.linspace(0.0, L, FORM_SAMPLES)
-    g = -PAPER_FORMS[form](scene, x, np.zeros_like(x)) / theory.pressure_amplitude(scene)
-    g = np.where(x <= W, g, 0.0)
-    modes = max(modes_for(scene), scene.heap.cells // 4)
-    return ModalField.from_profile(x / W, g, length=L / W, depth=D / W, modes=modes)
-
-
-# Each pressure tier turns a scene into a dimensionless bed field g = p_s / P0.
-TIERS: dict[str, Callable[[Scene, Path, str], BedField]] = {
-    "theory": lambda scene, runs, bed_field: ModalField.theory(),
-    "potential": lambda scene, runs, bed_field: _archived(scene, "potential", runs, "extension"),
-    "foam": lambda scene, runs, bed_field: _archived(scene, "foam", runs, bed_field),
-    "two-plates": lambda scene, runs, bed_field: paper_form_field(scene, "two-plates"),
-    "three-plates": lambda scene, runs, bed_field: paper_form_field(scene, "three-plates"),
-}
-
-
-def bed_field(scene: Scene, pressure: str, runs: Path, field: str = "sampled") -> BedField:
-    """The bed field of a tier; `field` picks the CFD's sampled porous zone or the harmonic
-    extension of its surface profile (the potential tier has only the latter)."""
-    if pressure not in TIERS:
-        raise OptionError(f"unknown pressure tier {pressure!r}; allowed: {', '.join(TIERS)}")
-    if field not in BED_FIELDS:
-        raise OptionError(f"unknown bed field {field!r}; allowed: {', '.join(BED_FIELDS)}")
-    return TIERS[pressure](scene, runs, field)
+        rectified = np.abs(bed.centreline().p_s)
+        return bed.extension(modes=modes, p_s=rectified), "rectified extension"
+    if field == "sampled" and bed.interior is not None:
+        return SampledField.from_bed(bed, intervals=modes), "sampled"
+    return bed.extension(modes=modes), "extension"
 
 
 def mobile_depth(scene: Scene) -> float:
@@ -122,23 +80,22 @@ def mobile_depth(scene: Scene) -> float:
 
 def run_heap(
     scene: Scene,
+    bed: BedPressure,
     *,
-    pressure: str = "theory",
     field: str = "sampled",
-    runs: Path = Path("runs"),
     progress: bool = False,
 ) -> xr.Dataset:
-    """Grow the heap of `scene` on the bed field of a pressure tier; return its archive."""
+    """Grow the heap of `scene` on a bed pressure; return its archive."""
     h = scene.heap
-    bed = bed_field(scene, pressure, runs, field)
-    model = make_model(h.model, bed, mobile_depth=mobile_depth(scene))
+    g, used = bed_field(scene, bed, field)
+    model = make_model(h.model, g, mobile_depth=mobile_depth(scene))
     scheme = get_scheme(h.scheme)
     repose = math.tan(math.radians(scene.bed.repose_angle))
     W = scene.plate.half_width
     ev = evolve(
         model,
         scheme,
-        length=bed.length,
+        length=g.length,
         cells=h.cells,
         repose_slope=repose,
         t_end=None if math.isnan(h.t_end) else h.t_end,
@@ -147,12 +104,7 @@ def run_heap(
         cfl=None if math.isnan(h.cfl) else h.cfl,
         progress=progress,
     )
-    used = {"theory": "analytic", "potential": "extension"}.get(pressure, field)
-    if pressure in PAPER_FORMS:
-        used = "extension"
-    elif pressure != "theory" and scene.plate.kind == "flexible":
-        used = "rectified extension"
-    return heap_dataset(scene, ev, pressure=pressure, bed_field=used, repose_slope=repose)
+    return heap_dataset(scene, ev, pressure=bed.tier, bed_field=used, repose_slope=repose)
 
 
 def heap_dataset(

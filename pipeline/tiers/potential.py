@@ -1,4 +1,4 @@
-"""The potential tier: linear inviscid flow in the scene's real geometry (DESIGN section 2).
+"""Tier `potential`: linear inviscid flow in the scene's real geometry (DESIGN section 2).
 
 Laplace's equation for the velocity potential of a unit upward plate velocity, phi_1 (for a
 flexible plate: its bending shape w(x)/A from `plate.deflection`), on the
@@ -19,7 +19,8 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -29,12 +30,17 @@ from scipy.sparse.linalg import spsolve
 
 from pipeline import archive, plate, theory
 from pipeline.archive import cf
+from pipeline.bed import BedPressure, modes_for, projection_ratio
 from pipeline.errors import OptionError
-from pipeline.pressure import extension_column, projection_ratio
+from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene
+from pipeline.tiers import Measurement, Setting, Tier, median_time, register
 
 Array = NDArray[np.float64]
 SETTINGS = ("tank", "periodic")
+DEFAULT_CELLS = 64  # cells across W of a run
+GRIDS = (16, 32, 64, 128)  # the grids the fidelity ladder measures
+QUICK_GRIDS = (16, 32, 64)
 
 
 @dataclass(frozen=True)
@@ -57,7 +63,7 @@ def _segments(edges: list[float], spacing: float) -> Array:
 
 
 def solve(
-    scene: Scene, *, cells_per_half_width: int = 64, setting: str = "tank"
+    scene: Scene, *, cells_per_half_width: int = DEFAULT_CELLS, setting: str = "tank"
 ) -> PotentialSolution:
     """phi_1 on the scene's geometry and the bed pressure it implies."""
     if setting not in SETTINGS:
@@ -153,8 +159,9 @@ def _from_centre(x: Array, p: Array) -> tuple[Array, Array]:
     return np.insert(x, 0, 0.0), np.insert(p, 0, p[0])
 
 
-def potential_dataset(scene: Scene, *, cells_per_half_width: int = 64) -> xr.Dataset:
-    """pressure-potential.nc: the layout of pressure.nc without a time axis (tier "potential")."""
+def bed_pressure(scene: Scene, *, cells_per_half_width: int = DEFAULT_CELLS) -> BedPressure:
+    """pressure-potential.nc: the tank's p_s, and beside it the periodic array's, the plate's
+    shape, (2.1) and the harmonic extension down the column at x = 0."""
     start = time.perf_counter()
     sol = solve(scene, cells_per_half_width=cells_per_half_width)
     wall = time.perf_counter() - start
@@ -163,22 +170,13 @@ def potential_dataset(scene: Scene, *, cells_per_half_width: int = 64) -> xr.Dat
     p_gap = np.append(gap.p_s, 0.0)
     W, D = scene.plate.half_width, scene.tank.bed_depth
     P0 = theory.pressure_amplitude(scene)
-    quarter = 0.25 / scene.forcing.frequency  # sin(2 pi f t) = 1: (2.1)'s in-phase amplitude
     depth = np.linspace(0.0, D, 101)
-    zeros = np.zeros_like(sol.x)
     x_plate = np.linspace(0.0, W, 101)
-
-    ds = xr.Dataset(
+    extra = xr.Dataset(
         {
-            "p_s": (
-                "x",
-                sol.p_s,
-                cf("Pa", "bed-surface pressure in phase with the plate (potential)"),
-            ),
-            "p_c": ("x", zeros, cf("Pa", "quadrature pressure: none in linear inviscid flow")),
             "p_theory": (
                 "x",
-                theory.pressure(scene, sol.x, 0.0, quarter),
+                theory.in_phase(scene, sol.x),
                 cf("Pa", "eq. (2.1) at y = 0, coefficient of sin: P0 cos(pi x/2W)"),
             ),
             "p_s_periodic": (
@@ -197,12 +195,11 @@ def potential_dataset(scene: Scene, *, cells_per_half_width: int = 64) -> xr.Dat
             ),
             "p_theory_depth": (
                 "depth",
-                theory.pressure(scene, 0.0, -depth, quarter),
+                theory.in_phase(scene, 0.0, -depth),
                 cf("Pa", "eq. (2.1) at x = 0: P0 exp(-pi depth/2W)"),
             ),
         },
         coords={
-            "x": ("x", sol.x, cf("m", "distance from the plate centre along the bed surface")),
             "x_plate": ("x_plate", x_plate, cf("m", "distance from the plate centre")),
             "x_gap": ("x_gap", x_gap, cf("m", "distance from the plate centre (periodic)")),
             "depth": (
@@ -212,11 +209,10 @@ def potential_dataset(scene: Scene, *, cells_per_half_width: int = 64) -> xr.Dat
             ),
         },
     )
-    ds.attrs = archive.provenance(
+    attrs = archive.provenance(
         scene, wall_time_s=wall, title=f"bed pressure of {scene.name} (potential flow)"
     )
-    ds.attrs.update(
-        tier="potential",
+    attrs.update(
         setting=sol.setting,
         p0_pa=float(P0),
         projection_ratio=projection_ratio(*_from_centre(sol.x, sol.p_s), W, P0),
@@ -230,10 +226,75 @@ def potential_dataset(scene: Scene, *, cells_per_half_width: int = 64) -> xr.Dat
         bed_depth_m=float(D),
         plate_half_width_m=float(W),
     )
-    # The potential tier stops at the bed surface; into the bed it is the harmonic extension.
-    ds["p_s_depth"] = (
-        "depth",
-        extension_column(ds, scene, 0.0),
-        cf("Pa", "harmonic extension of p_s into a bed of depth D, at x = 0"),
+    bed = BedPressure(
+        tier=Potential.name,
+        x=sol.x,
+        p_s=sol.p_s,
+        p_c=np.zeros_like(sol.x),
+        p0=P0,
+        half_width=W,
+        length=scene.tank.half_width,
+        bed_depth=D,
+        attrs=attrs,
+        extra=extra,
+        variable_attrs={
+            "p_s": cf("Pa", "bed-surface pressure in phase with the plate (potential)"),
+            "p_c": cf("Pa", "quadrature pressure: none in linear inviscid flow"),
+        },
     )
-    return ds
+    # The potential tier stops at the bed surface; into the bed it is the harmonic extension.
+    column = bed.extension_column(0.0, depth, modes=modes_for(scene))
+    doc = cf("Pa", "harmonic extension of p_s into a bed of depth D, at x = 0")
+    return replace(bed, extra=extra.assign(p_s_depth=("depth", column, doc)))
+
+
+class Potential(Tier):
+    name = "potential"
+    rung = 1
+    archive = "pressure-potential.nc"
+    cheap = True
+    style = ("tab:blue", "-.")
+    marker = "^"
+    floor_at_finest = True
+    heap_label = "potential flow, bending beam: heap model"
+
+    def settings(self, *, quick: bool = False) -> list[Setting]:
+        return [Setting(self.name, n) for n in (QUICK_GRIDS if quick else GRIDS)]
+
+    def default(self, scene: Scene) -> Setting:
+        return Setting(self.name, DEFAULT_CELLS)
+
+    def label(self, setting: Setting) -> str:
+        return f"{self.name} {setting.cells_per_half_width}"
+
+    def compute(self, scene: Scene, setting: Setting, folder: RunFolder) -> BedPressure:
+        return bed_pressure(scene, cells_per_half_width=setting.cells_per_half_width)
+
+    def measure(
+        self, scene: Scene, setting: Setting, workdir: Any, *, x: Any, ranks: int, repeats: int
+    ) -> Measurement:
+        n = setting.cells_per_half_width
+        wall, sol = median_time(lambda: solve(scene, cells_per_half_width=n), repeats)
+        return Measurement(wall, sol.x, sol.p_s, cells=int(sol.cells), repeats=repeats)
+
+    def decomposition(self, bed: BedPressure) -> list[tuple[str, float]]:
+        a = bed.attrs
+        return [
+            (
+                "potential flow, periodic array (p = 0 at the plate edges): finite H/W",
+                a["projection_ratio_periodic"],
+            ),
+            (
+                "potential flow in the real tank: plate edge free, walls, thickness, lid",
+                a["projection_ratio"],
+            ),
+        ]
+
+    def decomposition_notes(self, bed: BedPressure) -> list[str]:
+        return [
+            "Periodic array, exactly: s / sinh(s) with s = pi H / 2W: "
+            f"{bed.attrs['projection_ratio_periodic_exact']:.4f}."
+        ]
+
+
+register(Potential())

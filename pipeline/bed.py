@@ -1,0 +1,328 @@
+"""The bed pressure every tier produces and every consumer reads (DESIGN sections 5, 6 and 9).
+
+A `BedPressure` is the in-phase amplitude p_s of the pressure the bed feels, coefficient of
+sin(2 pi f t) with the plate displacement A sin(2 pi f t) (the largest suction is -p_s, at the
+plate's lowest point), on the bed surface y = 0:
+
+    p_s(x)      [Pa] for a 2D slice along the plate, x [m] from the plate centre;
+    p_s(z, x)   [Pa] in three dimensions, z [m] across the plate (z = 0: the centreline).
+
+Beside it: the quadrature part p_c, the field sampled inside the bed where a tier samples it,
+an exact bed field where a tier knows one (eq. 2.1, the paper's closed forms), the scalar
+attributes of its archive, and the tier's own further variables (time series, columns, the
+periodic-array solution), carried into the archive unchanged.
+
+What every tier's profile implies lives here, not in one tier's module:
+- the projection on the mode of (2.1), Pi = (2/W) int_0^W p_s cos(pi x/2W) dx / P0;
+- the centreline of a 3D field;
+- the harmonic extension into the bed, the dimensionless field g = p_s/P0 continued by
+  Laplace's equation down to an impermeable floor (`ModalField`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from dataclasses import field as member
+from typing import Any
+
+import numpy as np
+import xarray as xr
+from numpy.typing import ArrayLike, NDArray
+
+from pipeline.errors import OptionError
+from pipeline.scene import Scene
+
+Array = NDArray[np.float64]
+MIN_MODES = 4
+
+
+def projection_ratio(x: ArrayLike, p_s: ArrayLike, W: float, P0: float) -> float:
+    """Pi = (2/W) int_0^W p_s(x) cos(pi x / 2W) dx / P0 [-]: p_s projected on the mode of (2.1).
+
+    x [m] ascending, p_s [Pa] at x, W the plate half-width [m], P0 the amplitude of (2.1) [Pa];
+    any consistent length and pressure units do. Trapezoidal rule on the samples in [0, W], with
+    p_s interpolated linearly at x = W and held constant from the first sample back to x = 0
+    (sampled profiles start 1e-6 m off the symmetry plane, where dp_s/dx = 0). The trapezoidal
+    rule is the exact integral of the linear interpolant, which is what cell-point sampling
+    delivers, and for (2.1) itself it is exact to round-off when 0 and W are nodes (every odd
+    derivative of cos^2(pi x/2W) vanishes at both ends).
+    """
+    x = np.asarray(x, float)
+    p = np.asarray(p_s, float)
+    if x.ndim != 1 or x.shape != p.shape:
+        raise OptionError(f"x and p_s must be 1-D of one length; got {x.shape} and {p.shape}")
+    if not (W > 0 and math.isfinite(W) and P0 != 0 and math.isfinite(P0)):
+        raise OptionError(f"W = {W!r}, P0 = {P0!r}: need a finite W > 0 and a finite P0 != 0")
+    if np.any(np.diff(x) <= 0):
+        raise OptionError("x must be strictly ascending")
+    if x[0] > 0.01 * W or x[-1] < W * (1.0 - 1e-9):
+        raise OptionError(
+            f"samples cover [{x[0]:.6g}, {x[-1]:.6g}]; the projection needs [0, W = {W:.6g}]"
+        )
+    inside = (x > 0.0) & (x < W)
+    xs = np.concatenate([[0.0], x[inside], [W]])
+    ps = np.concatenate([[p[0]], p[inside], [np.interp(W, x, p)]])
+    return float(2.0 / W * np.trapezoid(ps * np.cos(0.5 * np.pi * xs / W), xs) / P0)
+
+
+def modes_for(scene: Scene) -> int:
+    """ceil(2 L / H) cosine modes on [0, L]: down to the wavelength H and no further.
+
+    The bed sees the plate through the gap H: a wave of wavenumber k along the bed is damped
+    by ~cosh(k H) across it, so waves shorter than H (k > 2 pi / H, damped > 270 times) carry
+    nothing but sampling noise (cell-point interpolation puts kinks at every cell face).
+    """
+    return max(MIN_MODES, math.ceil(2.0 * scene.tank.half_width / scene.gap.height))
+
+
+@dataclass(frozen=True)
+class ModalField:
+    """A harmonic bed field: g = sum_n c_n cos(k_n x~) Y_n(y~), k_n = n pi / length.
+
+    Dimensionless as the heap model reads it: x~ = x/W, y~ = y/W <= 0 into the bed, g = p_s/P0.
+    Y_n = cosh(k_n (y~ + D~)) / cosh(k_n D~) for a bed of depth D~ on an impermeable floor
+    (no flux at y~ = -D~), and Y_n = exp(k_n y~) for an unbounded bed (D~ = inf), the
+    decay of (2.1). Each mode solves Laplace's equation, as Darcy flow in the bed requires.
+    `field(x, y, dx=m, dy=n)`: the m-th x-derivative of n = 1: dg/dy, 0: g, -1: the column
+    integral from the floor, -2: a second y-antiderivative (up to a function of x).
+    """
+
+    length: float
+    wavenumbers: Array
+    coefficients: Array
+    depth: float = math.inf
+
+    @classmethod
+    def theory(cls) -> ModalField:
+        """Eq. (2.1) under a periodic plate array: one mode cos(pi x~/2) e^{pi y~/2} on [0, 2]."""
+        return cls(2.0, np.array([0.5 * np.pi]), np.array([1.0]))
+
+    @classmethod
+    def from_profile(
+        cls, x: ArrayLike, g: ArrayLike, *, length: float, depth: float, modes: int
+    ) -> ModalField:
+        """The harmonic extension of a surface profile g(x~, 0): a least-squares cosine series.
+
+        The mean (n = 0) drives no flow in a bed closed below and is left out.
+        """
+        x, g = np.asarray(x, float), np.asarray(g, float)
+        if modes < 1 or modes > x.size // 2:
+            raise OptionError(
+                f"modes = {modes}: need 1 <= modes <= {x.size // 2} for {x.size} points"
+            )
+        k = np.arange(0, modes + 1) * np.pi / length
+        basis = np.cos(np.outer(x, k))
+        coef, *_ = np.linalg.lstsq(basis, g, rcond=None)
+        return cls(length, k[1:], coef[1:], depth)
+
+    def __call__(self, x: ArrayLike, y: ArrayLike, *, dx: int = 0, dy: int = 0) -> Array:
+        x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+        k = self.wavenumbers
+        kx = np.multiply.outer(x, k)
+        along = (np.cos, lambda a: -np.sin(a), lambda a: -np.cos(a))[dx](kx) * k**dx
+        return (along * self._vertical(y, dy)) @ self.coefficients
+
+    def _vertical(self, y: Array, dy: int) -> Array:
+        k = self.wavenumbers
+        ky = np.multiply.outer(y, k)
+        rising = np.exp(ky)
+        if math.isinf(self.depth):
+            falling = np.zeros_like(rising)
+            norm = np.ones_like(k)
+        else:  # cosh(k(y+D))/cosh(kD) written without overflow
+            falling = np.exp(-ky - 2.0 * k * self.depth)
+            norm = 1.0 + np.exp(-2.0 * k * self.depth)
+        if dy == 1:
+            return k * (rising - falling) / norm
+        if dy == 0:
+            return (rising + falling) / norm
+        if dy == -1:
+            return (rising - falling) / (k * norm)
+        if dy == -2:
+            return (rising + falling) / (k**2 * norm)
+        raise OptionError(f"dy = {dy}: allowed 1, 0, -1, -2")
+
+
+@dataclass(frozen=True)
+class Interior:
+    """The in-phase pressure sampled inside the bed: p_s(y, x) [Pa] on rows y [m] (ascending,
+    -D < y <= 0, the last the surface row) at points x [m]."""
+
+    y: Array
+    x: Array
+    p_s: Array
+
+
+# Archive names of the schema's own variables; everything else a tier writes is `extra`.
+SURFACE = ("p_s", "p_c")
+INTERIOR = ("p_s_bed", "y_bed", "x_bed")
+GEOMETRY = {  # BedPressure field -> archive attribute
+    "half_width": "plate_half_width_m",
+    "length": "tank_half_width_m",
+    "bed_depth": "bed_depth_m",
+    "p0": "p0_pa",
+}
+
+
+@dataclass(frozen=True)
+class BedPressure:
+    """One tier's bed pressure (module docstring). Lengths [m], pressures [Pa].
+
+    `length` is the half-width of the domain the heap grows on (no flux at x = 0 and x =
+    length): the tank's L, or 2W for the periodic plate array of (2.1). `field` is an exact
+    dimensionless bed field g(x~, y~) when the tier knows one (then `field_name` says what it
+    is); otherwise the heap model builds one from the profile or the interior.
+    """
+
+    tier: str
+    x: Array
+    p_s: Array  # (x,) or (z, x)
+    p0: float
+    half_width: float
+    length: float
+    bed_depth: float
+    z: Array | None = None
+    p_c: Array | None = None
+    interior: Interior | None = None
+    field: ModalField | None = member(default=None, repr=False)
+    field_name: str = ""
+    attrs: dict[str, Any] = member(default_factory=dict, repr=False)
+    extra: xr.Dataset = member(default_factory=xr.Dataset, repr=False)
+    # units and long_name of the schema's variables, where the tier states its own
+    variable_attrs: dict[str, dict[str, Any]] = member(default_factory=dict, repr=False)
+
+    @property
+    def dims(self) -> int:
+        return 2 if self.z is None else 3
+
+    # --- what a profile implies ---------------------------------------------------------
+
+    def centreline(self) -> BedPressure:
+        """The 2D slice z = 0 of a 3D field (a 2D field is its own centreline)."""
+        if self.z is None:
+            return self
+        at = int(np.argmin(np.abs(self.z)))
+        p_c = None if self.p_c is None else self.p_c[at]
+        return replace(self, z=None, p_s=self.p_s[at], p_c=p_c)
+
+    def projection(self, p: ArrayLike | None = None) -> float:
+        """Pi of the centreline's p_s (or of `p` on the same x) [-]."""
+        line = self.centreline()
+        return projection_ratio(line.x, line.p_s if p is None else p, self.half_width, self.p0)
+
+    def extension(self, *, modes: int, p_s: ArrayLike | None = None) -> ModalField:
+        """The harmonic extension of the centreline's g = p_s/P0 (or of `p_s` [Pa] on the same
+        x) into the bed: g = sum_n c_n cos(n pi x~/L~) cosh(k_n (y~ + D~)) / cosh(k_n D~), c_n
+        by least squares on the surface samples (the mean drives no flow and is left out)."""
+        line = self.centreline()
+        W = self.half_width
+        g = (line.p_s if p_s is None else np.asarray(p_s, float)) / self.p0
+        return ModalField.from_profile(
+            line.x / W, g, length=self.length / W, depth=self.bed_depth / W, modes=modes
+        )
+
+    def extension_column(self, x_column: float, depth: ArrayLike, *, modes: int) -> Array:
+        """p_s continued into the bed as a harmonic (Darcy) field at x = x_column [m], down
+        `depth` [m] below the surface [Pa].
+
+        The cosine series leaves out the mean (it drives no flow); it is added back here so
+        the column compares with a sampled one directly. For a least-squares fit the residual
+        is orthogonal to the constant, so the mean coefficient is the mean misfit.
+        """
+        W, line = self.half_width, self.centreline()
+        g = self.extension(modes=modes)
+        xs = line.x / W
+        mean = float(np.mean(line.p_s / self.p0 - g(xs, np.zeros_like(xs))))
+        d = np.asarray(depth, float) / W
+        return self.p0 * (g(np.full_like(d, x_column / W), -d) + mean)
+
+    def check(self, scene: Scene) -> None:
+        """Refuse a bed pressure computed for other dimensions than `scene`'s."""
+        want = {
+            "half_width": scene.plate.half_width,
+            "length": scene.tank.half_width,
+            "bed_depth": scene.tank.bed_depth,
+        }
+        for name, value in want.items():
+            if name == "length" and self.field is not None:
+                continue  # an exact field has its own domain (2W for the plate array of 2.1)
+            got = getattr(self, name)
+            if not math.isclose(got, value, rel_tol=1e-9):
+                raise OptionError(
+                    f"pressure archive has {GEOMETRY[name]} = {got:.6g}, scene {scene.name!r} "
+                    f"has {value:.6g}: the archive belongs to another scene"
+                )
+
+    # --- archives -----------------------------------------------------------------------
+
+    def to_dataset(self) -> xr.Dataset:
+        """The archive (pressure*.nc): the schema's variables, the tier's extra ones, attrs."""
+        ds = self.extra.copy()
+        along = ("x",) if self.z is None else ("z", "x")
+        ds["p_s"] = (along, self.p_s, self._attrs_of("p_s"))
+        if self.p_c is not None:
+            ds["p_c"] = (along, self.p_c, self._attrs_of("p_c"))
+        if self.interior is not None:
+            i = self.interior
+            ds["p_s_bed"] = (("y_bed", "x_bed"), i.p_s, self._attrs_of("p_s_bed"))
+            ds = ds.assign_coords(
+                y_bed=("y_bed", i.y, self._attrs_of("y_bed")),
+                x_bed=("x_bed", i.x, self._attrs_of("x_bed")),
+            )
+        coords = {"x": ("x", self.x, self._attrs_of("x"))}
+        if self.z is not None:
+            coords["z"] = ("z", self.z, self._attrs_of("z"))
+        ds = ds.assign_coords(coords)
+        ds.attrs = {**self.attrs, "tier": self.tier}
+        return ds
+
+    def _attrs_of(self, name: str) -> dict[str, Any]:
+        return dict(self.variable_attrs.get(name, VARIABLE_ATTRS[name]))
+
+    @classmethod
+    def from_dataset(cls, ds: xr.Dataset) -> BedPressure:
+        """Read an archive written by `to_dataset` (or any pressure*.nc of the same layout)."""
+        for key in ("tier", *GEOMETRY.values()):
+            if key not in ds.attrs:
+                raise OptionError(f"pressure archive lacks the attribute {key!r}")
+        interior = None
+        if "p_s_bed" in ds:
+            interior = Interior(
+                ds["y_bed"].values,
+                ds["x_bed"].values,
+                ds["p_s_bed"].transpose("y_bed", "x_bed").values,
+            )
+        own = [*SURFACE, *(INTERIOR if interior is not None else ())]
+        kept = {n: dict(ds[n].attrs) for n in (*own, "x", "z") if n in ds.variables}
+        attrs = {k: v for k, v in ds.attrs.items() if k != "tier"}
+        extra = ds.drop_vars([n for n in (*own, "x", "z") if n in ds.variables])
+        extra.attrs = {}
+        along = ("x",) if "z" not in ds.dims else ("z", "x")
+        return cls(
+            tier=str(ds.attrs["tier"]),
+            x=ds["x"].values,
+            z=ds["z"].values if "z" in ds.dims else None,
+            p_s=ds["p_s"].transpose(*along).values,
+            p_c=ds["p_c"].transpose(*along).values if "p_c" in ds else None,
+            p0=float(ds.attrs["p0_pa"]),
+            half_width=float(ds.attrs["plate_half_width_m"]),
+            length=float(ds.attrs["tank_half_width_m"]),
+            bed_depth=float(ds.attrs["bed_depth_m"]),
+            interior=interior,
+            attrs=attrs,
+            extra=extra,
+            variable_attrs=kept,
+        )
+
+
+# Default attributes of the schema's variables (a tier's archive may state its own).
+VARIABLE_ATTRS: dict[str, dict[str, str]] = {
+    "p_s": {"units": "Pa", "long_name": "bed-surface pressure in phase with the plate"},
+    "p_c": {"units": "Pa", "long_name": "bed-surface pressure in quadrature with the plate"},
+    "p_s_bed": {"units": "Pa", "long_name": "in-phase pressure sampled in the porous bed"},
+    "y_bed": {"units": "m", "long_name": "height of a sampled bed row (y = 0: surface)"},
+    "x_bed": {"units": "m", "long_name": "distance from the plate centre"},
+    "x": {"units": "m", "long_name": "distance from the plate centre along the bed surface"},
+    "z": {"units": "m", "long_name": "distance from the centreline across the plate"},
+}

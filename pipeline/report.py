@@ -1,0 +1,128 @@
+"""summary.md: the bed pressure and the heaps of a scene, tier by tier, as markdown tables.
+
+Every table is rendered from archives (bed pressures and heap datasets) and the run folder's
+stage record; nothing here computes physics but the closed forms' repose onsets.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import xarray as xr
+
+from pipeline import tiers
+from pipeline.bed import BedPressure
+from pipeline.heap.peaks import heap_count, heap_peaks
+from pipeline.scene import Scene
+
+# Heaps beneath the flexible plate in the experiments (paper section 4.2, figure 5).
+PAPER_HEAP_COUNTS = {30.0: 1, 60.0: 2, 90.0: 3}
+
+
+def summary(
+    scene: Scene,
+    reference: BedPressure,
+    pressures: dict[str, BedPressure],
+    heaps: dict[str, xr.Dataset],
+    stages: dict[str, Any],
+) -> str:
+    """The whole summary but a flexible plate's table of the paper's forms."""
+    lines = [
+        f"# {scene.name}: bed pressure and heaps, tier by tier",
+        "",
+        scene.description,
+        "",
+        "| bed pressure | projection on cos(pi x/2W), / P0 | phase lag [rad] | harmonic residual |",
+        "|---|---:|---:|---:|",
+        f"| {reference.tier} (2.1) | 1 | 0 | 0 |",
+    ]
+    for tier, bed in pressures.items():
+        t = bed.attrs
+        lines.append(
+            f"| {tier} | {t['projection_ratio']:.4f} | {t.get('phase_lag_rad', 0.0):.4f} | "
+            f"{t.get('harmonic_residual', 0.0):.4f} |"
+        )
+    if len(pressures) > 0:
+        lines += ["", decomposition_table(reference, pressures)]
+    notes = [n for tier, bed in pressures.items() for n in tiers.get(tier).notes(bed)]
+    lines += ["", " ".join([f"P0 = {reference.p0:.2f} Pa.", *notes])]
+    lines += ["", *heap_table(heaps)]
+    if chosen := stages.get("run", {}).get("setting"):
+        lines += ["", f"Run with the setting `--accuracy` chose: {chosen}."]
+    lines += ["", *stage_table(stages), ""]
+    return "\n".join(lines)
+
+
+def decomposition_table(reference: BedPressure, pressures: dict[str, BedPressure]) -> str:
+    """From (2.1) to the highest tier one step at a time, each step with what it adds."""
+    steps = tiers.get(reference.tier).decomposition(reference)
+    notes = []
+    for tier, bed in pressures.items():
+        steps += tiers.get(tier).decomposition(bed)
+        notes += tiers.get(tier).decomposition_notes(bed)
+    lines = ["| step | projection / P0 | factor over the step before |", "|---|---:|---:|"]
+    previous = None
+    for label, value in steps:
+        factor = "" if previous is None else f"{value / previous:.4f}"
+        lines.append(f"| {label} | {value:.4f} | {factor} |")
+        previous = value
+    return "\n".join(lines) + ("\n\n" + " ".join(notes) if notes else "")
+
+
+def heap_table(heaps: dict[str, xr.Dataset]) -> list[str]:
+    lines = [
+        "| heap driven by | model | scheme | stop | t~ | time [s] | cycles | centre h/W | "
+        "heaps beneath the plate (peaks at x/W) |",
+        "|---|---|---|---|---:|---:|---:|---:|---|",
+    ]
+    for tier, ds in heaps.items():
+        t = ds.attrs
+        lines.append(
+            f"| {tier} ({t['bed_field']}) | {t['model']} | {t['scheme']} | {t['stop']} | "
+            f"{t['t_stop']:.4f} | {ds['time_s'].values[-1]:.1f} | {ds['cycles'].values[-1]:.0f} | "
+            f"{ds['h'].values[-1, 0]:.4f} | {t['heap_count']} ({t['heap_peaks_x']}) |"
+        )
+    return lines
+
+
+def stage_table(stages: dict[str, Any]) -> list[str]:
+    lines = ["| stage | wall time [s] |", "|---|---:|"]
+    for stage, entry in stages.items():
+        if stage == "solve":
+            for tool, seconds in entry.get("stage_seconds", {}).items():
+                lines.append(f"| solve: {tool} | {seconds:.2f} |")
+        elif isinstance(entry.get("wall_s"), float) and math.isfinite(entry["wall_s"]):
+            lines.append(f"| {stage} | {entry['wall_s']:.2f} |")
+    return lines
+
+
+def paper_forms_table(scene: Scene, heaps: dict[str, xr.Dataset]) -> str:
+    """Heaps beneath a flexible plate: the heap model on every tier's bed pressure (the
+    paper's forms (4.1), (4.3) among them), each form beside its closed form (4.2), (4.4),
+    and the counts the paper observed."""
+    lines = [
+        "| heaps driven by | heaps beneath the plate | peaks at x/W | t~ at the stop |",
+        "|---|---:|---|---:|",
+    ]
+    repose = math.tan(math.radians(scene.bed.repose_angle))
+    forms = tiers.paper_forms()
+    order = [tiers.ladder()[0], *forms, *tiers.ladder()[1:]]
+    for tier in order:
+        if tier.name in heaps:
+            t = heaps[tier.name].attrs
+            lines.append(
+                f"| {tier.heap_label} | {t['heap_count']} | {t['heap_peaks_x']} | "
+                f"{t['t_stop']:.4f} |"
+            )
+        if tier in forms:
+            t_on, x, h = tier.onset(repose)
+            peaks = heap_peaks(x, h)
+            lines.append(
+                f"| {tier.solution}, closed form at its repose onset | "
+                f"{heap_count(peaks)} | {' '.join(f'{p:.4f}' for p in peaks)} | {t_on:.4f} |"
+            )
+    observed = PAPER_HEAP_COUNTS.get(float(scene.forcing.frequency))
+    seen = "not observed" if observed is None else str(observed)
+    lines.append(f"| paper, observed at {scene.forcing.frequency:g} Hz | {seen} | | |")
+    return "\n".join(lines)
