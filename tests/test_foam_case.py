@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.errors import OptionError
+from pipeline.errors import HeapfoamError, OptionError, SolverError
 from pipeline.foam.case import (
     CASE_JSON,
     PARAMETERS,
@@ -30,8 +30,19 @@ from pipeline.foam.case import (
     graded_cells,
     smallest_cell,
 )
+from pipeline.foam.foamcase import (
+    END_MARK,
+    RESTART_FILES,
+    FoamCase,
+    is_written_time,
+    parse_time,
+    read_points,
+    time_name,
+)
+from pipeline.foam.logs import check_mesh_summary, last_time
+from pipeline.foam.sampling import SAMPLE_DIR
 from pipeline.foam.tools import foam_env
-from pipeline.scene import MESH_LEVELS, Scene, scene_from_dict
+from pipeline.scene import MESH_LEVELS, Scene, load_scene, scene_from_dict
 from tests.conftest import require_openfoam
 
 GOLDEN = Path(__file__).parent / "golden"
@@ -206,3 +217,163 @@ def test_blockmesh_builds_the_counted_cells(tmp_path):
     owner = (case / "constant" / "polyMesh" / "owner").read_text()[:2000]
     p = json.loads((case / CASE_JSON).read_text())["parameters"]
     assert f"nCells:{cell_count(p)} " in owner
+    assert FoamCase(case).cells == cell_count(p)
+
+
+# --- FoamCase: the case on disk read back ------------------------------------------------------
+
+SAMPLE = Path(__file__).parent / "data" / "square-15hz-c1"
+CLOSED = f"FoamFile\n{{\n    object x;\n}}\n(0 0 0)\n{END_MARK.decode()} * * * //\n"
+
+
+@pytest.mark.parametrize(
+    ("name", "options"),
+    [
+        ("golden", {"level": "coarse"}),
+        ("square-15hz", {"level": "medium", "n_subdomains": 4}),
+        ("flexible-90hz", {"cells_per_half_width": 6}),
+    ],
+)
+def test_parameters_read_back_equal_what_was_written(tmp_path, name, options):
+    s = scene() if name == "golden" else load_scene(name)
+    case = generate(s, tmp_path / "case", **options)
+    written = case_parameters(s, options.get("level"), **_without(options, "level"))
+    back = FoamCase(case).parameters
+    assert back == written == FoamCase(case).record["parameters"]
+    # floats round-trip exactly, counts stay whole numbers, words stay words
+    assert back["deltaT"] == written["deltaT"] and isinstance(back["nxPlate"], int)
+    assert {k: type(v) for k, v in back.items()} == {k: type(v) for k, v in written.items()}
+    assert back["timeScheme"] == s.mesh.time_scheme
+
+
+def _without(options: dict, key: str) -> dict:
+    return {k: v for k, v in options.items() if k != key}
+
+
+def test_a_case_without_parameters_or_record(tmp_path):
+    case = FoamCase(tmp_path)
+    assert case.parameters == {}
+    assert case.cells is None
+    with pytest.raises(OptionError, match=r"no case\.json; generate the case first"):
+        _ = case.record
+    (tmp_path / PARAMETERS).write_text("a 1;\nb { c 2;\n")
+    with pytest.raises(HeapfoamError, match="parameters: not an OpenFOAM dictionary"):
+        _ = case.parameters
+
+
+def test_the_committed_sample_read_as_a_case():
+    case = FoamCase(SAMPLE)
+    p = case.parameters
+    assert (p["nSampleX"], p["deltaT"], p["frequency"]) == (301, 0.00111111111111111, 15)
+    assert p["gradeYGap"] == [[0.5, 0.5, 4], [0.5, 0.5, 0.25]]  # a list, not a string
+    assert case.cells == 2440  # nCells of the owner header's note
+    assert case.clock_time() == 8.0  # the last ClockTime of log.pimpleFoam
+    assert case.log_tail("pimpleFoam", lines=1) == "7.90 s wall"
+    times = [t for t, _ in case.sample_times()]
+    assert len(times) == 30 and times == sorted(times)
+    assert times[0] == pytest.approx(1 / 15 + 4 / 900, rel=1e-7) and times[-1] == 0.2
+    surface = case.read_set("bedSurface")
+    assert surface.p.shape == (30, 61) and surface.time.tolist() == times
+    assert surface.coord[0] == 1e-6
+    assert case.times() == [] and not case.mesh_ready  # sampled sets only, no fields
+
+
+def test_only_the_header_of_the_owner_file_is_read(tmp_path):
+    owner = tmp_path / "constant" / "polyMesh" / "owner"
+    owner.parent.mkdir(parents=True)
+    header = (SAMPLE / "constant" / "polyMesh" / "owner").read_bytes()
+    owner.write_bytes(header + b"9881\n(\n" + b"\xff{(;" * 100_000)  # no parser would take this
+    assert FoamCase(tmp_path).cells == 2440
+    owner.write_bytes(header.replace(b"nCells:2440", b"nZones:1"))
+    assert FoamCase(tmp_path).cells is None
+
+
+def _write_time(root: Path, name: str, *, cut: str | None = None) -> Path:
+    """A written time folder: every restart file closed by OpenFOAM's banner, or `cut` not."""
+    folder = root / name
+    for rel in (*RESTART_FILES, "uniform/time"):
+        path = folder / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(CLOSED if rel != cut else CLOSED[:20])
+    return folder
+
+
+def test_time_folders_in_order_and_the_broken_ones_dropped(tmp_path):
+    for name in ("0.5", "0.25", "1e-3", "2", "0.75"):
+        _write_time(tmp_path, name)
+    _write_time(tmp_path, "1.5", cut="U")  # cut short by an interruption
+    _write_time(tmp_path, "0.6", cut="phi")  # earlier than a complete one: kept
+    for other in ("0", "constant", "system", "notes"):
+        (tmp_path / other).mkdir()
+    (tmp_path / "3").write_text("a file, not a folder")
+    (tmp_path / "2" / "U").unlink()  # missing a restart file
+    case = FoamCase(tmp_path)
+    assert [t.time for t in case.times()] == [1e-3, 0.25, 0.5, 0.6, 0.75, 1.5, 2.0]
+    assert [t.path.name for t in case.times()][:2] == ["1e-3", "0.25"]
+    assert [t.complete() for t in case.times()] == [True] * 3 + [False, True, False, False]
+    assert case.drop_broken_times() == 0.75
+    assert [t.time for t in case.times()] == [1e-3, 0.25, 0.5, 0.6, 0.75]
+    assert case.time_near(0.26, 0.02).path.name == "0.25"
+    with pytest.raises(SolverError, match=r"no written time near t = 0\.4 s"):
+        case.time_near(0.4, 0.02)
+
+
+def test_processor_folders_are_cases_of_their_own(tmp_path):
+    for rank in (1, 0):
+        _write_time(tmp_path / f"processor{rank}", "0.5")
+    (tmp_path / "processorX").mkdir()
+    procs = FoamCase(tmp_path).processors()
+    assert [p.path.name for p in procs] == ["processor0", "processor1"]
+    assert all(p.times()[0].time == 0.5 and p.times()[0].complete() for p in procs)
+
+
+def test_time_names_round_trip():
+    for t in (0.0, 1 / 900, 0.2, 1e-9, 3.0):
+        assert parse_time(time_name(t)) == t
+    assert time_name(0.0) == "0" and parse_time("constant") is None
+    assert [is_written_time(n) for n in ("0", "0.1", "1e-3", "system")] == [0, 1, 1, 0]
+
+
+def test_a_set_is_sampled_when_every_file_is_whole(tmp_path):
+    folder = tmp_path / SAMPLE_DIR / "0.1"
+    folder.mkdir(parents=True)
+    points = {"bedSurface": 3, "bedDepth": 2}
+    (folder / "bedSurface_p.xy").write_text("0 1\n1 2\n2 3\n")
+    (folder / "bedDepth_p.xy").write_text("0 1\n1 2")  # the last line cut short
+    case = FoamCase(tmp_path)
+    assert not case.sampled_at(0.1, points)
+    (folder / "bedDepth_p.xy").write_text("0 1\n1 2\n")
+    assert case.sampled_at(0.1, points) and not case.sampled_at(0.2, points)
+
+
+def test_points_files_are_read_with_and_without_a_header(tmp_path):
+    points = [(0.0, 1.0, 2.0), (3.5, -4.0, 5e-7), (6.0, 7.0, 8.0)]
+    body = "3\n(\n" + "\n".join(f"({x} {y} {z})" for x, y, z in points) + "\n)\n"
+    banner = "// * * * * * //\n"
+    header = 'FoamFile\n{\n    class vectorField;\n    note "n:3";\n    object points;\n}\n'
+    (tmp_path / "points").write_text(f"/* C++ */\n{header}{banner}\n{body}\n{banner}")
+    (tmp_path / "table").write_text(body)
+    for name in ("points", "table"):
+        assert read_points(tmp_path / name).tolist() == [list(p) for p in points]
+    (tmp_path / "short").write_text(body.replace("(6.0 7.0 8.0)", ""))
+    with pytest.raises(SolverError, match="2 points read, 3 announced"):
+        read_points(tmp_path / "short")
+    (tmp_path / "binary").write_text(header + "3\x00\x01")
+    with pytest.raises(SolverError, match="not an ascii pointField"):
+        read_points(tmp_path / "binary")
+
+
+def test_log_lines():
+    assert last_time(b"Courant\nTime = 0.5\n\nsmooth\nTime = 0.75\nExecutionTime\n") == 0.75
+    assert last_time(b"no time here\n") is None
+    text = (
+        "    Mesh non-orthogonality Max: 41.5 average: 9.1\n"
+        " ***Max skewness = 4.25, 2 highly skew faces\n\nMesh OK.\n"
+    )
+    assert check_mesh_summary(text) == {
+        "ok": True,
+        "max_non_orthogonality": 41.5,
+        "max_skewness": 4.25,
+    }
+    bad = check_mesh_summary("Failed 1 mesh checks.\n")
+    assert not bad["ok"] and math.isnan(bad["max_skewness"])

@@ -21,7 +21,7 @@ from pipeline.foam.case import (
     plate_motion_times,
     read_record,
 )
-from pipeline.foam.foamcase import read_points
+from pipeline.foam.foamcase import FoamCase, read_points, time_folders
 from pipeline.foam.meshcheck import bed_displacement, check_mesh_at_extremes
 from pipeline.foam.runner import solve
 from pipeline.plate import deflection
@@ -56,14 +56,11 @@ def displacement_errors(case: Path, scene: Scene) -> dict[float, float]:
     idx = plate_points(case)
     w = deflection(scene, rest[idx, 0])
     out = {}
-    for folder in sorted(case.iterdir(), key=lambda f: f.name):
-        points = folder / "polyMesh" / "points"
-        if folder.name == "constant" or not points.is_file():
-            continue
-        t = round(float(folder.name) / p["deltaT"]) * p["deltaT"]
+    for folder, moved in FoamCase(case).moved_points():
+        t = round(folder.time / p["deltaT"]) * p["deltaT"]
         want = np.zeros((idx.size, 3))
         want[:, 1] = w * math.sin(p["omega"] * t)
-        got = read_points(points)[idx] - rest[idx]
+        got = moved[idx] - rest[idx]
         out[t] = float(np.max(np.abs(got - want)))
     return out
 
@@ -135,10 +132,8 @@ def test_the_table_covers_every_time_step_to_the_end(tmp_path):
     scene = bending_scene()
     case = generate(scene, tmp_path / "case", cells_per_half_width=TINY_CELLS)
     p = read_record(case)["parameters"]
-    folders = sorted(
-        (f for f in (case / BOUNDARY_DATA).iterdir() if f.is_dir()), key=lambda f: float(f.name)
-    )
-    times = [float(f.name) for f in folders]
+    table = time_folders(case / BOUNDARY_DATA, positive=False)
+    folders, times = [f.path for f in table], [f.time for f in table]
     assert times == plate_motion_times(p)
     assert len(times) == PERIODS * STEPS + 1 and times[-1] == pytest.approx(p["endTime"], 1e-15)
     points = read_points_raw(case / BOUNDARY_DATA / "points")

@@ -24,6 +24,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 from PyFoam.Basics.DataStructures import DictProxy
+from PyFoam.Error import PyFoamException
 from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
 
 from pipeline.errors import HeapfoamError, OptionError, SolverError
@@ -114,7 +115,7 @@ def read_dictionary(path: Path) -> dict[str, Any]:
     """
     try:
         parsed = ParsedParameterFile(str(path), noHeader=True, noVectorOrTensor=True)
-    except Exception as exc:  # PyFoam raises its own error types, or plain ones on bad input
+    except PyFoamException as exc:
         raise HeapfoamError(f"{path}: not an OpenFOAM dictionary ({exc})") from exc
     return {k: _plain(v) for k, v in parsed.getValueDict().items()}
 

@@ -15,6 +15,9 @@ import shutil
 import sys
 from pathlib import Path
 
+from pipeline.foam.foamcase import FoamCase
+from pipeline.foam.sampling import SAMPLE_DIR
+
 STEPS_PER_PERIOD = 60
 KEEP_PERIODS = 2
 EVERY_STEP = 4
@@ -22,15 +25,14 @@ EVERY_POINT = 5
 
 
 def main(source: Path, target: Path) -> None:
-    root = source / "postProcessing" / "bedSampling"
-    folders = sorted(root.iterdir(), key=lambda d: float(d.name))
+    folders = [folder.path for folder in FoamCase(source).sample_times()]
     # Time folders are steps 1..N (no folder at t = 0); keep whole periods counted from the end.
     last = folders[-KEEP_PERIODS * STEPS_PER_PERIOD :]
     kept = [d for i, d in enumerate(last, start=1) if i % EVERY_STEP == 0]
     if target.exists():
         shutil.rmtree(target)
     for d in kept:
-        out = target / "postProcessing" / "bedSampling" / d.name
+        out = target / SAMPLE_DIR / d.name
         out.mkdir(parents=True)
         for f in sorted(d.glob("*_p.xy")):
             lines = f.read_text().splitlines(keepends=True)
