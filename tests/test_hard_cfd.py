@@ -15,12 +15,13 @@ import math
 import numpy as np
 import pytest
 
-from pipeline import potential, pressure
+from pipeline import pressure
 from pipeline.errors import SceneError
 from pipeline.foam.case import generate
 from pipeline.foam.meshcheck import bed_displacement, check_mesh_at_extremes
 from pipeline.foam.runner import solve
 from pipeline.scene import load_scene, scene_from_dict
+from pipeline.tiers import potential
 from tests.conftest import builtin_toml, heapfoam, require_openfoam
 
 pytestmark = pytest.mark.foam
@@ -63,7 +64,7 @@ def test_hard_case_runs_stably(name, tmp_path):
     assert bed_displacement(case) < 1e-9  # [m]
     assert all(c["ok"] for c in check_mesh_at_extremes(case).values())
     foam = ds.attrs["projection_ratio"]
-    linear = potential.potential_dataset(s).attrs["projection_ratio"]
+    linear = potential.bed_pressure(s).attrs["projection_ratio"]
     assert math.isfinite(foam) and abs(foam / linear - 1.0) < 0.10, (foam, linear)
 
 
