@@ -14,9 +14,10 @@ import pytest
 import xarray as xr
 
 from pipeline import pressure, theory
+from pipeline.bed import BedPressure, ModalField, modes_for
 from pipeline.errors import OptionError
-from pipeline.heap import foamfield
-from pipeline.heap.field import BedField, ModalField
+from pipeline.heap.field import BedField
+from pipeline.heap.foamfield import SampledField
 from pipeline.heap.model import MODELS, make_model
 from pipeline.heap.schemes import SCHEMES
 from pipeline.heap.solve import cell_centres, evolve
@@ -35,6 +36,20 @@ X, _ = cell_centres(LENGTH, 100)
 HEAP = theory.heap_linear(X, theory.repose_onset(17.0))
 
 
+def extension(ds: xr.Dataset, scene=SQUARE) -> ModalField:
+    """The harmonic extension of an archive's surface profile, as the heap model builds it."""
+    bed = BedPressure.from_dataset(ds)
+    bed.check(scene)
+    return bed.extension(modes=modes_for(scene))
+
+
+def sampled(ds: xr.Dataset, scene=SQUARE) -> SampledField:
+    """The archive's sampled bed, as the heap model builds it."""
+    bed = BedPressure.from_dataset(ds)
+    bed.check(scene)
+    return SampledField.from_bed(bed, intervals=modes_for(scene))
+
+
 @pytest.fixture(scope="module")
 def sample() -> xr.Dataset:
     return pressure.extract(SQUARE, SAMPLE)
@@ -43,8 +58,8 @@ def sample() -> xr.Dataset:
 @pytest.fixture(scope="module")
 def fields(sample) -> dict[str, BedField]:
     return {
-        "extension": foamfield.harmonic_extension(sample, SQUARE),
-        "sampled": foamfield.SampledField.from_dataset(sample, SQUARE),
+        "extension": extension(sample, SQUARE),
+        "sampled": sampled(sample, SQUARE),
     }
 
 
@@ -174,7 +189,7 @@ def test_sampled_field_is_nearly_harmonic(fields, sample):
     floor = -np.ones_like(x)
     for field, bound in (
         (fields["sampled"], 0.05),
-        (foamfield.SampledField.from_dataset(harmonic_rows, SQUARE), 0.006),
+        (sampled(harmonic_rows, SQUARE), 0.006),
     ):
         _, b = make_model("exner", field).rates(x, h)
         laplacian = (
@@ -205,11 +220,11 @@ def test_the_mode_of_2_1_in_the_finite_bed_is_reproduced(sample):
     gx, gy = grid(sample)
     xs = sample["x"].values / W
     data = with_bed(sample, mode(gx, gy), mode(xs, np.zeros_like(xs)))
-    extension = relative_differences(foamfield.harmonic_extension(data, SQUARE), mode)
-    assert max(extension.values()) < 1e-12
-    sampled = relative_differences(foamfield.SampledField.from_dataset(data, SQUARE), mode)
-    assert max(v for (m, _), v in sampled.items() if m == "paper-linear") < 1e-3
-    assert max(sampled.values()) < 8e-3
+    by_extension = relative_differences(extension(data, SQUARE), mode)
+    assert max(by_extension.values()) < 1e-12
+    by_spline = relative_differences(sampled(data, SQUARE), mode)
+    assert max(v for (m, _), v in by_spline.items() if m == "paper-linear") < 1e-3
+    assert max(by_spline.values()) < 8e-3
 
 
 def test_printed_2_1_gives_the_coefficients_of_2_10(sample):
@@ -226,8 +241,8 @@ def test_printed_2_1_gives_the_coefficients_of_2_10(sample):
     deep = SQUARE.replace("tank", bed_depth=20 * W)
     surface = with_bed(sample, np.zeros((5, xs.size)), np.cos(0.5 * np.pi * xs))
     surface.attrs["bed_depth_m"] = 20 * W
-    extension = foamfield.harmonic_extension(surface, deep)
-    a, b = make_model("paper-linear", extension).rates(X, HEAP)
+    continued = extension(surface, deep)
+    a, b = make_model("paper-linear", continued).rates(X, HEAP)
     np.testing.assert_allclose(a, -2 / np.pi * np.sin(0.5 * np.pi * X), atol=1e-12)
     np.testing.assert_allclose(b, np.cos(0.5 * np.pi * X), atol=1e-12)
 
@@ -235,12 +250,12 @@ def test_printed_2_1_gives_the_coefficients_of_2_10(sample):
     printed = with_bed(
         sample, np.cos(0.5 * np.pi * gx) * np.exp(0.5 * np.pi * gy), np.cos(0.5 * np.pi * xs)
     )
-    sampled = foamfield.SampledField.from_dataset(printed, SQUARE)
-    a, b = make_model("paper-linear", sampled).rates(X, HEAP)
+    spline = sampled(printed, SQUARE)
+    a, b = make_model("paper-linear", spline).rates(X, HEAP)
     np.testing.assert_allclose(b, np.cos(0.5 * np.pi * X), atol=1e-3)
     floor = 1.0 - math.exp(-0.5 * np.pi * DEPTH)
     np.testing.assert_allclose(a, -2 / np.pi * floor * np.sin(0.5 * np.pi * X), atol=6e-3)
-    speed = make_model("exner", sampled).speed(X, HEAP)
+    speed = make_model("exner", spline).speed(X, HEAP)
     grow = np.exp(0.5 * np.pi * HEAP)
     np.testing.assert_allclose(speed, -grow * np.sin(0.5 * np.pi * X), atol=1e-3)
 
@@ -256,7 +271,7 @@ def test_sampled_rows_of_the_extension_give_the_extension_back(sample, fields):
     gx, gy = grid(sample)
     extension = fields["extension"]
     rows = with_bed(sample, extension(gx, gy), sample["p_s"].values / P0)
-    again = foamfield.SampledField.from_dataset(rows, SQUARE)
+    again = sampled(rows, SQUARE)
     differences = relative_differences(again, extension)
     assert max(v for (m, _), v in differences.items() if m == "paper-linear") < 3e-3
     assert max(differences.values()) < 5e-3
@@ -328,9 +343,9 @@ def test_heap_runs_on_the_two_fields_agree(fields, name):
 def test_an_archive_of_other_dimensions_is_refused(sample):
     other = SQUARE.replace("tank", bed_depth=0.08)
     with pytest.raises(OptionError, match=r"bed_depth_m = 0\.05, scene 'square-15hz' has 0\.08"):
-        foamfield.SampledField.from_dataset(sample, other)
+        sampled(sample, other)
     with pytest.raises(OptionError, match="belongs to another scene"):
-        foamfield.harmonic_extension(sample, other)
+        extension(sample, other)
 
 
 def test_bad_derivative_orders_are_refused(fields):
@@ -343,8 +358,8 @@ def test_bad_derivative_orders_are_refused(fields):
 def test_too_coarse_a_sampling_is_refused(sample):
     coarse = sample.isel(x_bed=slice(None, None, 4))
     with pytest.raises(OptionError, match="at least 30 points for 15 knot intervals"):
-        foamfield.SampledField.from_dataset(coarse, SQUARE)
+        sampled(coarse, SQUARE)
 
 
 def test_resolution_follows_the_gap():
-    assert foamfield.modes_for(SQUARE) == math.ceil(2 * 0.15 / 0.021) == 15
+    assert modes_for(SQUARE) == math.ceil(2 * 0.15 / 0.021) == 15

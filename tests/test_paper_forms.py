@@ -8,21 +8,27 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline import stages, theory
+from pipeline import report, theory, tiers
 from pipeline.errors import OptionError
 from pipeline.heap.peaks import heap_count, heap_peaks
-from pipeline.heap.run import paper_form_field, run_heap
+from pipeline.heap.run import bed_pressure, run_heap
+from pipeline.runfolder import RunFolder
 from pipeline.scene import load_scene
 
 SCENE = load_scene("flexible-60hz")
-NOWHERE = Path("/nonexistent-runs")  # the paper forms read no archive
+NOWHERE = RunFolder.of(SCENE, Path("/nonexistent-runs"))  # the paper forms read no archive
 DX = SCENE.tank.half_width / SCENE.plate.half_width / SCENE.heap.cells  # heap cell, in W
+
+
+def form_field(name: str):
+    form = tiers.get(name)
+    return form.compute(SCENE, form.default(SCENE), NOWHERE).field
 
 
 @pytest.fixture(scope="module")
 def heaps():
     return {
-        tier: run_heap(SCENE, pressure=tier, runs=NOWHERE)
+        tier: run_heap(SCENE, bed_pressure(SCENE, tier, NOWHERE))
         for tier in ("theory", "two-plates", "three-plates")
     }
 
@@ -39,7 +45,7 @@ def test_the_form_fields_follow_the_printed_suction_beneath_the_plate():
     ):
         mean = np.trapezoid(-pressure(SCENE, under * W, 0.0 * under) / P0, under) / length
         want = -pressure(SCENE, x * W, np.zeros_like(x)) / P0 - mean
-        g = paper_form_field(SCENE, form)(x, np.zeros_like(x))
+        g = form_field(form)(x, np.zeros_like(x))
         keep = np.abs(x - 1.0 / 3.0) > 0.1 if form == "three-plates" else slice(None)
         assert np.max(np.abs(g - want)[keep]) < 0.02, form  # measured 0.0080 and 0.0123
 
@@ -63,29 +69,32 @@ def test_the_closed_forms_reach_the_repose_slope_at_the_printed_onset():
     onset = math.asinh(slope / math.pi)
     x = np.linspace(0.0, 1.0, 2001)
     for form, count, where in (("two-plates", 2, [0.5]), ("three-plates", 3, [0.0, 2.0 / 3.0])):
-        t, h = stages.closed_form_heap(form, slope)
+        t, x_on, h = tiers.get(form).onset(slope)
         assert t == pytest.approx(onset, rel=1e-4), form
+        assert np.array_equal(x_on, x)
         peaks = heap_peaks(x, h)
         assert heap_count(peaks) == count
         assert peaks == pytest.approx(where, abs=x[1])
 
 
 def test_the_summary_table_sets_each_count_beside_the_papers(heaps):
-    table = stages.paper_forms_table(SCENE, heaps)
+    table = report.paper_forms_table(SCENE, heaps)
     for tier, ds in heaps.items():
         a = ds.attrs
-        row = f"| {stages.FORM_LABELS[tier]} | {a['heap_count']} | {a['heap_peaks_x']} |"
+        row = f"| {tiers.get(tier).heap_label} | {a['heap_count']} | {a['heap_peaks_x']} |"
         assert row in table, tier
     assert "| (4.2), closed form at its repose onset | 2 | 0.5000 | 0.0972 |" in table
     assert "| (4.4), closed form at its repose onset | 3 | 0.0000 0.6665 | 0.0972 |" in table
     assert table.splitlines()[-1] == "| paper, observed at 60 Hz | 2 | | |"
     assert "potential flow" not in table  # no archive, no row
     other = SCENE.replace("forcing", frequency=45.0)
-    assert stages.paper_forms_table(other, {}).endswith(
+    assert report.paper_forms_table(other, {}).endswith(
         "| paper, observed at 45 Hz | not observed | | |"
     )
 
 
-def test_an_unknown_paper_form_names_the_allowed_ones():
-    with pytest.raises(OptionError, match=r"unknown paper form 'four-plates'; allowed: two-plates"):
-        paper_form_field(SCENE, "four-plates")
+def test_an_unknown_tier_names_the_allowed_ones():
+    with pytest.raises(
+        OptionError, match=r"unknown pressure tier 'four-plates'; allowed: .*two-pl"
+    ):
+        tiers.get("four-plates")

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from pipeline import theory
-from pipeline.tiers import potential
 from pipeline.errors import OptionError
 from pipeline.scene import load_scene
+from pipeline.tiers import potential
 
 SQUARE = load_scene("square-15hz")
 
