@@ -1,1 +1,11 @@
-"""The OpenFOAM tier: case generation, execution and reading what the case sampled."""
+"""The OpenFOAM tier: case generation, execution and reading what the case sampled.
+
+case        the case of a scene from the template: `parameters`, case.json, the plate table
+foamcase    FoamCase, the case on disk: time folders, parameters, record, cells, logs, sets
+sampling    the bed sampling layout (set names, offsets, bed-line depths), shared by both
+runner      the solve loop: mesh, restart, one period per chunk until periodic
+tools       running one OpenFOAM tool: environment, log, process group, SIGTERM
+logs        the lines read from OpenFOAM's logs
+meshcheck   checkMesh at the extreme plate positions, the bed's displacement
+mappedplate v1912 work-arounds of the bending plate's timeVaryingMappedFixedValue
+"""
