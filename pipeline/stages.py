@@ -49,7 +49,7 @@ def heap(
     scene: Scene,
     folder: RunFolder,
     *,
-    pressure: str = "theory",
+    pressure: str,
     field: str = "sampled",
     out: Path | None = None,
     progress: bool = True,
