@@ -281,9 +281,10 @@ class BedPressure:
         return dict(self.variable_attrs.get(name, VARIABLE_ATTRS[name]))
 
     @classmethod
-    def from_dataset(cls, ds: xr.Dataset) -> BedPressure:
-        """Read an archive written by `to_dataset` (or any pressure*.nc of the same layout)."""
-        for key in ("tier", *GEOMETRY.values()):
+    def from_dataset(cls, ds: xr.Dataset, *, tier: str | None = None) -> BedPressure:
+        """Read an archive written by `to_dataset` (or any dataset of its layout; `tier` names
+        the tier of one that does not say)."""
+        for key in (*(("tier",) if tier is None else ()), *GEOMETRY.values()):
             if key not in ds.attrs:
                 raise OptionError(f"pressure archive lacks the attribute {key!r}")
         interior = None
@@ -300,7 +301,7 @@ class BedPressure:
         extra.attrs = {}
         along = ("x",) if "z" not in ds.dims else ("z", "x")
         return cls(
-            tier=str(ds.attrs["tier"]),
+            tier=str(ds.attrs["tier"] if tier is None else tier),
             x=ds["x"].values,
             z=ds["z"].values if "z" in ds.dims else None,
             p_s=ds["p_s"].transpose(*along).values,

@@ -20,7 +20,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "pipeline"
 LAYERS: list[tuple[str, ...]] = [
     ("errors", "scene", "archive", "harmonic", "theory", "plate", "runfolder", "bed"),
     ("foam",),
-    ("pressure", "tiers"),
+    ("tiers",),
     ("heap",),
     ("plots", "report", "stages", "fidelity", "bench"),
     ("cli", "__main__", "__init__"),
@@ -122,7 +122,7 @@ def test_tier_names_appear_only_in_the_registry_and_their_own_modules():
         }
         for tier in tiers.TIERS:
             home = tiers.TIERS[tier].__class__.__module__.removeprefix("pipeline.")
-            if name in (home, "tiers", "pressure"):
+            if name in (home, "tiers"):
                 continue
             hits = [s for s in literals if re.fullmatch(rf"{re.escape(tier)}", s)]
             assert not hits, f"pipeline.{name} names tier {tier!r}; use the registry"

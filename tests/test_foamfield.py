@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from pipeline import pressure, theory
+from pipeline import theory
 from pipeline.bed import BedPressure, ModalField, modes_for
 from pipeline.errors import OptionError
+from pipeline.foam import bedfit
 from pipeline.heap.field import BedField
 from pipeline.heap.foamfield import SampledField
 from pipeline.heap.model import MODELS, make_model
@@ -38,21 +39,21 @@ HEAP = theory.heap_linear(X, theory.repose_onset(17.0))
 
 def extension(ds: xr.Dataset, scene=SQUARE) -> ModalField:
     """The harmonic extension of an archive's surface profile, as the heap model builds it."""
-    bed = BedPressure.from_dataset(ds)
+    bed = BedPressure.from_dataset(ds, tier="foam")
     bed.check(scene)
     return bed.extension(modes=modes_for(scene))
 
 
 def sampled(ds: xr.Dataset, scene=SQUARE) -> SampledField:
     """The archive's sampled bed, as the heap model builds it."""
-    bed = BedPressure.from_dataset(ds)
+    bed = BedPressure.from_dataset(ds, tier="foam")
     bed.check(scene)
     return SampledField.from_bed(bed, intervals=modes_for(scene))
 
 
 @pytest.fixture(scope="module")
 def sample() -> xr.Dataset:
-    return pressure.extract(SQUARE, SAMPLE)
+    return bedfit.extract(SQUARE, SAMPLE)
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from pipeline import theory
-from pipeline.heap.field import ModalField
+from pipeline.bed import ModalField
 from pipeline.heap.model import make_model
 from pipeline.heap.schemes import SCHEMES
 from pipeline.heap.solve import evolve

@@ -15,8 +15,8 @@ import math
 import numpy as np
 import pytest
 
-from pipeline import pressure
 from pipeline.errors import SceneError
+from pipeline.foam import bedfit
 from pipeline.foam.case import generate
 from pipeline.foam.meshcheck import bed_displacement, check_mesh_at_extremes
 from pipeline.foam.runner import solve
@@ -59,7 +59,7 @@ def test_hard_case_runs_stably(name, tmp_path):
     s = scene(changes)
     case = generate(s, tmp_path / "case", cells_per_half_width=cells)
     solve(s, case, ranks=1, progress=False)
-    ds = pressure.extract(s, case)
+    ds = bedfit.extract(s, case)
     assert np.all(np.isfinite(ds["p_bed"].values))
     assert bed_displacement(case) < 1e-9  # [m]
     assert all(c["ok"] for c in check_mesh_at_extremes(case).values())

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from pipeline import theory
+from pipeline.bed import ModalField
 from pipeline.errors import OptionError, StabilityError
-from pipeline.heap.field import ModalField
 from pipeline.heap.model import MODELS, Exner, make_model
 from pipeline.heap.schemes import SCHEMES
 from pipeline.heap.solve import cell_centres, evolve

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from pipeline import theory
+from pipeline.bed import Array, ModalField
 from pipeline.errors import OptionError, StabilityError
-from pipeline.heap.field import Array, ModalField
 from pipeline.heap.model import MODELS, Balance, make_model
 from pipeline.heap.schemes import SCHEMES
 from pipeline.heap.solve import cell_centres, evolve, integrate, steepest_slope

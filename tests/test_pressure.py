@@ -13,9 +13,12 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from pipeline import archive, pressure, theory
+from pipeline import archive, stages, theory
+from pipeline.bed import projection_ratio
 from pipeline.errors import HeapfoamError, OptionError
+from pipeline.foam import bedfit
 from pipeline.foam.sampling import SETS
+from pipeline.runfolder import RunFolder
 from pipeline.scene import load_scene
 
 SQUARE = load_scene("square-15hz")
@@ -33,7 +36,7 @@ PROTOTYPE_PROJECTION = 2.1306
 
 @pytest.fixture(scope="module")
 def sample() -> xr.Dataset:
-    return pressure.extract(SQUARE, SAMPLE)
+    return bedfit.extract(SQUARE, SAMPLE)
 
 
 # --- synthetic cases -------------------------------------------------------------------------
@@ -134,7 +137,6 @@ def test_every_variable_and_coordinate_has_units_and_long_name(sample):
 def test_global_attributes(sample):
     a = sample.attrs
     assert a["Conventions"] == "CF-1.10"
-    assert a["tier"] == "foam"
     assert json.loads(a["scene"]) == SQUARE.to_dict()
     for key in ("heapfoam_version", "openfoam_version", "wall_time_s", "history"):
         assert key in a, key
@@ -144,7 +146,7 @@ def test_global_attributes(sample):
     assert a["cfd_wall_s"] == 8.0 == a["wall_time_s"]
     for key in ("projection_ratio", "phase_lag_rad", "harmonic_residual", "periodic_change"):
         assert math.isfinite(a[key]), key
-    given = pressure.extract(SQUARE, SAMPLE, cfd_wall_s=12.5, cells=99)
+    given = bedfit.extract(SQUARE, SAMPLE, cfd_wall_s=12.5, cells=99)
     assert (given.attrs["cells"], given.attrs["cfd_wall_s"]) == (99, 12.5)
 
 
@@ -153,9 +155,11 @@ def test_round_trip(tmp_path, sample):
     xr.testing.assert_identical(archive.read(path), sample)
 
 
-def test_extract_to_writes_the_archive(tmp_path, sample):
-    path = pressure.extract_to(SQUARE, SAMPLE, tmp_path / "runs" / "pressure.nc")
-    back = archive.read(path)
+def test_the_extract_stage_writes_the_archive(tmp_path, sample):
+    folder = RunFolder.of(SQUARE, tmp_path / "runs")
+    shutil.copytree(SAMPLE, folder.case)
+    back = archive.read(stages.extract(SQUARE, folder, tier="foam"))
+    assert back.attrs["tier"] == "foam"
     xr.testing.assert_allclose(back, sample)
     assert back.attrs["projection_ratio"] == sample.attrs["projection_ratio"]
 
@@ -167,10 +171,12 @@ def test_failed_write_leaves_the_earlier_archive(tmp_path, sample):
     with pytest.raises(Exception):  # noqa: B017 - whatever netCDF raises, the old file stays
         archive.write(broken, path)
     # A case that cannot be extracted fails before anything is written.
+    folder = RunFolder(tmp_path.parent, tmp_path.name)
+    folder.case.mkdir()
     with pytest.raises(HeapfoamError, match="no sampled set 'bedSurface'"):
-        pressure.extract_to(SQUARE, tmp_path / "no-case", path)
+        stages.extract(SQUARE, folder, tier="foam")
     assert path.read_bytes() == before
-    assert [p.name for p in tmp_path.iterdir()] == ["pressure.nc"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["case", "pressure.nc"]
 
 
 # --- the harmonic fit ------------------------------------------------------------------------
@@ -180,7 +186,7 @@ def test_harmonic_fit_recovers_a_synthetic_signal_to_round_off(tmp_path):
     """mean + p_s sin + p_c cos over 2.5 periods at 24 steps, times from 8-digit names."""
     mean, s, c = 0.3, -0.7, 0.2
     case = write_case(tmp_path, first_harmonic_signal(mean, s, c), periods=2.5)
-    ds = pressure.extract(SQUARE, case)
+    ds = bedfit.extract(SQUARE, case)
     shape = surface_shape(ds["x"].values)
     scale = RHO * np.max(np.abs(shape))
     for name, value in (("p_mean", mean), ("p_s", s), ("p_c", c)):
@@ -201,7 +207,7 @@ def test_residual_is_the_rms_of_a_second_harmonic(tmp_path):
     def signal(x: np.ndarray, t: float) -> np.ndarray:
         return (np.sin(w * t) + a2 * np.sin(2 * w * t)) * np.cos(0.5 * np.pi * x / W)
 
-    ds = pressure.extract(SQUARE, write_case(tmp_path, signal, periods=2))
+    ds = bedfit.extract(SQUARE, write_case(tmp_path, signal, periods=2))
     shape = surface_shape(ds["x"].values)
     # 8-digit time names make the samples uneven by ~1e-9 s: the fit is exact to ~1e-7.
     np.testing.assert_allclose(ds["p_s"], RHO * shape, atol=1e-6 * RHO)
@@ -216,7 +222,7 @@ def test_phase_lag_is_positive_when_the_pressure_peaks_late(tmp_path):
     def signal(x: np.ndarray, t: float) -> np.ndarray:
         return np.sin(w * t - lag) * np.cos(0.5 * np.pi * x / W)
 
-    ds = pressure.extract(SQUARE, write_case(tmp_path, signal, periods=2))
+    ds = bedfit.extract(SQUARE, write_case(tmp_path, signal, periods=2))
     assert ds.attrs["phase_lag_rad"] == pytest.approx(lag, abs=1e-7)
     assert ds.attrs["phase_lag_centre_rad"] == pytest.approx(lag, abs=1e-7)
 
@@ -228,10 +234,10 @@ def test_periodicity_is_measured_period_to_period(tmp_path):
     def signal(x: np.ndarray, t: float) -> np.ndarray:
         return (1.0 + 0.01 * F * t) * np.sin(w * t) * np.cos(0.5 * np.pi * x / W)
 
-    ds = pressure.extract(SQUARE, write_case(tmp_path / "grow", signal, periods=3))
+    ds = bedfit.extract(SQUARE, write_case(tmp_path / "grow", signal, periods=3))
     assert ds.attrs["periodic"] == "no"
     assert ds.attrs["periodic_change"] == pytest.approx(0.01 / 1.025, rel=0.05)
-    one = pressure.extract(SQUARE, write_case(tmp_path / "one", signal, periods=1))
+    one = bedfit.extract(SQUARE, write_case(tmp_path / "one", signal, periods=1))
     assert one.attrs["periodic"] == "unknown"
     assert math.isnan(one.attrs["periodic_change"])
 
@@ -239,9 +245,9 @@ def test_periodicity_is_measured_period_to_period(tmp_path):
 def test_too_short_a_run_is_refused(tmp_path):
     case = write_case(tmp_path, first_harmonic_signal(0, 1, 0), periods=0.75)
     with pytest.raises(HeapfoamError, match=r"span 0\.75 periods .* run the case longer"):
-        pressure.extract(SQUARE, case)
+        bedfit.extract(SQUARE, case)
     with pytest.raises(OptionError, match="periods = 0: need 1 or more"):
-        pressure.extract(SQUARE, SAMPLE, periods=0)
+        bedfit.extract(SQUARE, SAMPLE, periods=0)
 
 
 def test_a_case_of_another_scene_is_refused(tmp_path):
@@ -250,12 +256,12 @@ def test_a_case_of_another_scene_is_refused(tmp_path):
     text = (case / "parameters").read_text()
     (case / "parameters").write_text(re.sub(r"(?m)^bedDepth\s+0\.05;", "bedDepth 0.08;", text))
     with pytest.raises(HeapfoamError, match=r"bedDepth = 0\.08, but scene 'square-15hz' needs"):
-        pressure.extract(SQUARE, case)
+        bedfit.extract(SQUARE, case)
 
 
 def test_without_parameters_the_bed_lines_sit_where_the_template_puts_them(tmp_path, sample):
     case = write_case(tmp_path, first_harmonic_signal(0, 1, 0), periods=1, parameters=False)
-    ds = pressure.extract(SQUARE, case)
+    ds = bedfit.extract(SQUARE, case)
     np.testing.assert_allclose(ds["y_bed"], sample["y_bed"], rtol=1e-12)
     assert ds.attrs["cells"] == -1
     assert math.isnan(ds.attrs["cfd_wall_s"])
@@ -266,14 +272,12 @@ def test_without_parameters_the_bed_lines_sit_where_the_template_puts_them(tmp_p
 
 def test_projection_of_exact_2_1_is_one(sample):
     nodes = np.linspace(0.0, L, 161)  # 0 and W are nodes: the trapezoidal rule is exact here
-    assert pressure.projection_ratio(nodes, P0 * np.cos(0.5 * np.pi * nodes / W), W, P0) == (
+    assert projection_ratio(nodes, P0 * np.cos(0.5 * np.pi * nodes / W), W, P0) == (
         pytest.approx(1.0, abs=1e-14)
     )
     # On the sampled points (offset 1e-6 m, W interpolated) and from the archive's p_theory.
     x = sample["x"].values
-    assert pressure.projection_ratio(x, sample["p_theory"].values, W, P0) == pytest.approx(
-        1.0, abs=1e-8
-    )
+    assert projection_ratio(x, sample["p_theory"].values, W, P0) == pytest.approx(1.0, abs=1e-8)
     np.testing.assert_allclose(sample["p_theory"], P0 * np.cos(0.5 * np.pi * x / W), rtol=1e-14)
 
 
@@ -281,19 +285,19 @@ def test_projection_ratio_is_linear_and_ignores_the_profile_beyond_w():
     x = np.linspace(0.0, 2 * W, 81)
     p = np.where(x <= W, 1.0, 1e6)
     # (2/W) int_0^W cos(pi x/2W) dx = 4/pi, to the trapezoidal error of 40 intervals.
-    assert pressure.projection_ratio(x, 3 * p, W, 1.0) == pytest.approx(12 / np.pi, rel=2e-4)
+    assert projection_ratio(x, 3 * p, W, 1.0) == pytest.approx(12 / np.pi, rel=2e-4)
 
 
 def test_projection_ratio_refuses_bad_input():
     x = np.linspace(0, 2 * W, 11)
     with pytest.raises(OptionError, match="1-D of one length"):
-        pressure.projection_ratio(x, x[:-1], W, P0)
+        projection_ratio(x, x[:-1], W, P0)
     with pytest.raises(OptionError, match="strictly ascending"):
-        pressure.projection_ratio(x[::-1], x, W, P0)
+        projection_ratio(x[::-1], x, W, P0)
     with pytest.raises(OptionError, match=r"the projection needs \[0, W"):
-        pressure.projection_ratio(x[x < 0.5 * W], x[x < 0.5 * W], W, P0)
+        projection_ratio(x[x < 0.5 * W], x[x < 0.5 * W], W, P0)
     with pytest.raises(OptionError, match="need a finite W > 0 and a finite P0 != 0"):
-        pressure.projection_ratio(x, x, W, 0.0)
+        projection_ratio(x, x, W, 0.0)
 
 
 def test_committed_sample_gives_the_prototypes_projection(sample):
@@ -306,13 +310,13 @@ def test_committed_sample_gives_the_prototypes_projection(sample):
     """
     proto = np.loadtxt(SAMPLE / "harmonic_bedSurface.txt")
     x, p_s = proto[:, 0], proto[:, 2]
-    from_first_point = pressure.projection_ratio(x, p_s, W, P0) - 2 / W * x[0] * p_s[0] / P0
+    from_first_point = projection_ratio(x, p_s, W, P0) - 2 / W * x[0] * p_s[0] / P0
     assert from_first_point == pytest.approx(PROTOTYPE_PROJECTION, abs=5e-5)
 
     ours = sample.attrs["projection_ratio"]
     t = sample["time"].values
-    earlier = pressure.fit(t, sample["p_bed"].values, F, pressure.fit_window(t, F, back=1))
-    scatter = abs(ours - pressure.projection_ratio(sample["x"].values, earlier.p_s, W, P0))
+    earlier = bedfit.fit(t, sample["p_bed"].values, F, bedfit.fit_window(t, F, back=1))
+    scatter = abs(ours - projection_ratio(sample["x"].values, earlier.p_s, W, P0))
     assert 1e-4 < scatter < 0.01  # a measured spread, not a degenerate one
     assert abs(ours - PROTOTYPE_PROJECTION) < scatter
     # Pointwise: thinning the steps can move a coefficient by at most sqrt(2) times the rms of

@@ -19,9 +19,7 @@ from typing import Protocol
 
 from numpy.typing import ArrayLike
 
-from pipeline.bed import Array, ModalField
-
-__all__ = ["Array", "BedField", "ModalField"]
+from pipeline.bed import Array
 
 
 class BedField(Protocol):

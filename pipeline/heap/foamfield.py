@@ -189,18 +189,3 @@ class SampledField:
             )
         basis = _periodic_design(x, self.bases, 2.0 * self.length, dx)
         return np.einsum("ij,ij->i", basis, coef)
-
-
-def harmonic_extension(ds, scene, *, modes=None):  # TEMPORARY: pressure.py, until it moves
-    from pipeline import theory
-    from pipeline.bed import ModalField, modes_for
-
-    W, L, D = scene.plate.half_width, scene.tank.half_width, scene.tank.bed_depth
-    P0 = theory.pressure_amplitude(scene)
-    return ModalField.from_profile(
-        ds["x"].values / W,
-        ds["p_s"].values / P0,
-        length=L / W,
-        depth=D / W,
-        modes=modes_for(scene) if modes is None else modes,
-    )

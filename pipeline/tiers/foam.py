@@ -1,6 +1,6 @@
 """Tier `foam`: OpenFOAM's pimpleFoam in the 2D slice, laminar, dynamic mesh, Darcy porous
 bed (DESIGN sections 2 and 4), run until the bed pressure is periodic, then fitted
-(`pipeline.pressure`). `prepare` generates the case and runs it; `compute` extracts.
+(`pipeline.foam.bedfit`). `prepare` generates the case and runs it; `compute` extracts.
 """
 
 from __future__ import annotations
@@ -101,11 +101,12 @@ class Foam(Tier):
 
     def compute(self, scene: Scene, setting: Setting, folder: RunFolder) -> BedPressure:
         """The bed pressure of the solved case in runs/<scene>/case (wall time: the CFD's)."""
-        from pipeline import pressure
+        from pipeline.foam import bedfit
 
         solved = folder.recorded().get("solve", {})
         cfd = sum(solved.get("stage_seconds", {}).values()) or None
-        return BedPressure.from_dataset(pressure.extract(scene, folder.case, cfd_wall_s=cfd))
+        ds = bedfit.extract(scene, folder.case, cfd_wall_s=cfd)
+        return BedPressure.from_dataset(ds, tier=self.name)
 
     def measure(
         self, scene: Scene, setting: Setting, workdir: Any, *, x: Any, ranks: int, repeats: int
@@ -113,8 +114,7 @@ class Foam(Tier):
         """One whole CFD run (mesh tools and solver); its result is kept in result.json
         beside the case, so an interrupted bench loses nothing it measured and a repeated one
         reruns only what changed."""
-        from pipeline import pressure
-        from pipeline.foam import case, runner
+        from pipeline.foam import bedfit, case, runner
 
         folder = Path(workdir) / scene.name / self.label(setting).replace(" ", "-")
         scene = self.apply(scene, setting)
@@ -135,7 +135,7 @@ class Foam(Tier):
             }
             _keep(kept, result)
         if "fit_periods" not in result:  # the profile, fitted as pressure.nc fits it
-            ds = pressure.extract(scene, case_dir)
+            ds = bedfit.extract(scene, case_dir)
             result |= {
                 "fit_periods": ds.attrs["fit_periods"],
                 "change": ds.attrs["periodic_change"],

@@ -1,4 +1,5 @@
-"""Bed pressure of a finished OpenFOAM run: `pressure.nc` (DESIGN sections 5 and 8).
+"""Bed pressure of a finished OpenFOAM run, the archive pressure.nc of the CFD tier (DESIGN
+sections 5 and 8; the tier, `pipeline.tiers.foam`, names it and writes it).
 
 The case samples the kinematic pressure on six lines in the bed at every time step
 (`pipeline.foam.sampling`). Over the last whole period(s) each sampled point is fitted as
@@ -13,7 +14,7 @@ The headline number is the projection of p_s on the mode of (2.1),
 
     Pi = (2/W) int_0^W p_s(x) cos(pi x / 2W) dx / P0        [-],
 
-which is 1 for (2.1) itself (`projection_ratio`).
+which is 1 for (2.1) itself (`pipeline.bed.projection_ratio`).
 
 Layout of the archive (every variable and coordinate has `units` and `long_name`):
   coords   time [s], x [m] (bed-surface points), depth [m] (down the column at x = x[0]),
@@ -36,10 +37,11 @@ from typing import Any
 
 import numpy as np
 import xarray as xr
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from pipeline import archive, theory
 from pipeline.archive import cf
+from pipeline.bed import BedPressure, modes_for, projection_ratio
 from pipeline.errors import HeapfoamError, OptionError
 from pipeline.foam.foamcase import FoamCase
 from pipeline.foam.sampling import (
@@ -51,7 +53,6 @@ from pipeline.foam.sampling import (
     SampledSet,
 )
 from pipeline.harmonic import Harmonic, first_harmonic
-from pipeline.heap.foamfield import harmonic_extension
 from pipeline.scene import Scene
 
 Array = NDArray[np.float64]
@@ -66,35 +67,6 @@ CHECKED_PARAMETERS = {
     "amplitude": lambda s: s.forcing.amplitude,
     "frequency": lambda s: s.forcing.frequency,
 }
-
-
-def projection_ratio(x: ArrayLike, p_s: ArrayLike, W: float, P0: float) -> float:
-    """Pi = (2/W) int_0^W p_s(x) cos(pi x / 2W) dx / P0 [-]: p_s projected on the mode of (2.1).
-
-    x [m] ascending, p_s [Pa] at x, W the plate half-width [m], P0 the amplitude of (2.1) [Pa];
-    any consistent length and pressure units do. Trapezoidal rule on the samples in [0, W], with
-    p_s interpolated linearly at x = W and held constant from the first sample back to x = 0
-    (sampled profiles start 1e-6 m off the symmetry plane, where dp_s/dx = 0). The trapezoidal
-    rule is the exact integral of the linear interpolant, which is what cell-point sampling
-    delivers, and for (2.1) itself it is exact to round-off when 0 and W are nodes (every odd
-    derivative of cos^2(pi x/2W) vanishes at both ends).
-    """
-    x = np.asarray(x, float)
-    p = np.asarray(p_s, float)
-    if x.ndim != 1 or x.shape != p.shape:
-        raise OptionError(f"x and p_s must be 1-D of one length; got {x.shape} and {p.shape}")
-    if not (W > 0 and math.isfinite(W) and P0 != 0 and math.isfinite(P0)):
-        raise OptionError(f"W = {W!r}, P0 = {P0!r}: need a finite W > 0 and a finite P0 != 0")
-    if np.any(np.diff(x) <= 0):
-        raise OptionError("x must be strictly ascending")
-    if x[0] > 0.01 * W or x[-1] < W * (1.0 - 1e-9):
-        raise OptionError(
-            f"samples cover [{x[0]:.6g}, {x[-1]:.6g}]; the projection needs [0, W = {W:.6g}]"
-        )
-    inside = (x > 0.0) & (x < W)
-    xs = np.concatenate([[0.0], x[inside], [W]])
-    ps = np.concatenate([[p[0]], p[inside], [np.interp(W, x, p)]])
-    return float(2.0 / W * np.trapezoid(ps * np.cos(0.5 * np.pi * xs / W), xs) / P0)
 
 
 @dataclass(frozen=True)
@@ -359,9 +331,18 @@ def bed_dataset(
             "x_bed": ("x_bed", bed.x_bed, cf("m", "distance from the plate centre")),
         },
     )
+    surface = BedPressure(
+        tier="",
+        x=x,
+        p_s=top.p_s,
+        p0=theory.pressure_amplitude(scene),
+        half_width=scene.plate.half_width,
+        length=scene.tank.half_width,
+        bed_depth=scene.tank.bed_depth,
+    )
     ds["p_extension_depth"] = (
         "depth",
-        extension_column(ds, scene, x_column),
+        surface.extension_column(x_column, depth, modes=modes_for(scene)),
         cf(pa, "harmonic extension of p_s into a bed of depth D, at x = x_column"),
     )
     return ds
@@ -442,40 +423,9 @@ def extract(
         scene, wall_time_s=wall, title=f"bed pressure of {scene.name} (OpenFOAM)"
     )
     ds.attrs.update(
-        tier="foam",
         case=str(case.path),
         **fit_attributes(scene, bed, fitted, x_column=x_column),
         cells=int(-1 if recorded_cells is None else recorded_cells),
         cfd_wall_s=wall,
     )
     return ds
-
-
-def extension_column(ds: xr.Dataset, scene: Scene, x_column: float) -> Array:
-    """p_s continued into the bed as a harmonic (Darcy) field, down the sampled column [Pa].
-
-    The cosine series of `foamfield.harmonic_extension` leaves out the mean (it drives no flow);
-    it is added back here so the column compares with p_s_depth directly. For a least-squares
-    fit the residual is orthogonal to the constant, so the mean coefficient is the mean misfit.
-    """
-    W = scene.plate.half_width
-    P0 = theory.pressure_amplitude(scene)
-    field = harmonic_extension(ds, scene)
-    xs = ds["x"].values / W
-    mean = float(np.mean(ds["p_s"].values / P0 - field(xs, np.zeros_like(xs))))
-    depth = ds["depth"].values / W
-    return P0 * (field(np.full_like(depth, x_column / W), -depth) + mean)
-
-
-def extract_to(
-    scene: Scene,
-    case_dir: Path,
-    out_path: Path,
-    *,
-    cfd_wall_s: float | None = None,
-    cells: int | None = None,
-    periods: int | None = None,
-) -> Path:
-    """extract() and write the archive atomically (archive.write: temporary name, rename)."""
-    ds = extract(scene, case_dir, cfd_wall_s=cfd_wall_s, cells=cells, periods=periods)
-    return archive.write(ds, Path(out_path))
