@@ -274,7 +274,8 @@ class BedPressure:
         if self.z is not None:
             coords["z"] = ("z", self.z, self._attrs_of("z"))
         ds = ds.assign_coords(coords)
-        ds.attrs = {**self.attrs, "tier": self.tier}
+        geometry = {key: float(getattr(self, name)) for name, key in GEOMETRY.items()}
+        ds.attrs = {**self.attrs, **geometry, "tier": self.tier}
         return ds
 
     def _attrs_of(self, name: str) -> dict[str, Any]:

@@ -80,7 +80,9 @@ def heap_schemes(*, quick: bool = False) -> xr.Dataset:
         wall_time_s=float(np.nansum(wall)),
         title="heap schemes: speed against error",
     )
-    ds.attrs.update(model="paper-linear", pressure=tiers.ladder()[0].name, t_end=T_BENCH, repeats=repeats)
+    ds.attrs.update(
+        model="paper-linear", pressure=tiers.ladder()[0].name, t_end=T_BENCH, repeats=repeats
+    )
     return ds
 
 

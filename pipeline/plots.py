@@ -1,4 +1,5 @@
-"""Figures. Each takes archives (xarray Datasets) and returns a Figure; none recomputes physics."""
+"""Figures. Each takes archives (heap Datasets, the bed pressures read from pressure*.nc) and
+returns a Figure; none recomputes physics. Tier styles come from the registry."""
 
 from __future__ import annotations
 

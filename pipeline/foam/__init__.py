@@ -1,4 +1,4 @@
-"""The OpenFOAM tier: case generation, execution and reading what the case sampled.
+"""The OpenFOAM case on disk: generating it, running it, reading what it sampled.
 
 case        the case of a scene from the template: `parameters`, case.json, the plate table
 foamcase    FoamCase, the case on disk: time folders, parameters, record, cells, logs, sets
@@ -8,4 +8,5 @@ tools       running one OpenFOAM tool: environment, log, process group, SIGTERM
 logs        the lines read from OpenFOAM's logs
 meshcheck   checkMesh at the extreme plate positions, the bed's displacement
 mappedplate v1912 work-arounds of the bending plate's timeVaryingMappedFixedValue
+bedfit      the bed pressure of a finished run: the first-harmonic fit, pressure.nc's layout
 """

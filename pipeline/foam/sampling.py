@@ -1,4 +1,4 @@
-"""The bed sampling layout, shared by the case writer (`case`) and the extraction (`pressure`).
+"""The bed sampling layout, shared by the case writer (`case`) and the fit (`bedfit`).
 
 The template's `bedSampling` function object samples six `uniform` sets every time step into
 `postProcessing/bedSampling/<time>/<set>_p.xy`: two columns, the coordinate along the set [m]

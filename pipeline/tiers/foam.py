@@ -52,7 +52,7 @@ def solve(
         "change": result.change,
         "changes": list(result.changes),
         "cells": result.cells,
-        "np": ranks,
+        "ranks": ranks,
     }
     if result.stage_seconds:  # a finished case returns at once: keep the times of the real run
         entry["stage_seconds"] = result.stage_seconds
