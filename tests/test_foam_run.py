@@ -116,8 +116,11 @@ def test_a_finished_case_is_not_run_again(serial):
 def test_an_interrupted_run_resumes_exactly(serial, tmp_path, target, sig):
     require_openfoam()
     case = tiny_case(tmp_path / "case")
+    # A process started in the background inherits SIGINT ignored, and Python then keeps it
+    # ignored: give the run Ctrl-C back as a terminal would, however the tests were started.
     code = (
-        "import sys; from pathlib import Path; from pipeline.scene import load_scene; "
+        "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+        "from pathlib import Path; from pipeline.scene import load_scene; "
         "from pipeline.foam.runner import solve; "
         f"s = load_scene('square-15hz').replace('mesh', steps_per_period=24, "
         f"max_periods={PERIODS}, periodic_tolerance=1e-8); "

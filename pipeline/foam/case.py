@@ -32,6 +32,7 @@ OpenFOAM dictionary can run code (`#codeStream`), so nothing a user types is cop
 from __future__ import annotations
 
 import filecmp
+import importlib.util
 import json
 import math
 import shutil
@@ -53,7 +54,17 @@ from pipeline.foam.foamcase import (
 from pipeline.foam.sampling import BED_LINE_FRACTIONS, SAMPLE_OFFSET, SAMPLES_PER_HALF_WIDTH
 from pipeline.scene import MESH_LEVELS, TIME_SCHEMES, Scene
 
-TEMPLATE = Path(__file__).resolve().parents[2] / "foam_templates" / "plate-bed"
+
+def _templates() -> Path:
+    """foam_templates/: beside the package in a checkout, installed beside it from a wheel
+    (pyproject ships it as a data-only package)."""
+    spec = importlib.util.find_spec("foam_templates")
+    if spec is None or not spec.submodule_search_locations:
+        raise ImportError("foam_templates is not installed beside the pipeline package")
+    return Path(next(iter(spec.submodule_search_locations)))
+
+
+TEMPLATE = _templates() / "plate-bed"
 # Files that replace the template's own for a flexible plate (same relative paths).
 FLEXIBLE_OVERLAY = TEMPLATE.with_name("plate-bed-flexible")
 BOUNDARY_DATA = Path("constant") / "boundaryData" / "plate"
