@@ -86,11 +86,13 @@ def test_heap_unchanged(runs, name, run):
 
 @pytest.mark.parametrize("name", builtin_names())
 def test_generated_case_files_unchanged(tmp_path, name):
+    """Every file OpenFOAM reads, byte for byte; case.json (the resolved scene, which grows
+    with the scene's keys) is left out: its parameters are `parameters`, compared here."""
     folder = case.generate(load_scene(name), tmp_path / "case")
     files = {
         str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
         for p in sorted(folder.rglob("*"))
-        if p.is_file()
+        if p.is_file() and p.name != case.CASE_JSON
     }
     digest = "".join(f"{k} {v}\n" for k, v in sorted(files.items()))
     want = GOLDEN[name]["case"]
