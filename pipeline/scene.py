@@ -89,9 +89,16 @@ class Gap:
 
 @dataclass(frozen=True)
 class Tank:
-    half_width: float = _num("m", 5e-3, 5.0, "L, tank centre to side wall [m]")
+    """The tank, a quarter of it by symmetry: x along the plate to the end wall at L, z across
+    it to the side wall at half_span (a 2D slice has no side walls and ignores half_span)."""
+
+    half_width: float = _num("m", 5e-3, 5.0, "L, tank centre to end wall, along the plate [m]")
     water_depth: float = _num("m", 2e-3, 5.0, "H_water, bed surface to free surface [m]")
     bed_depth: float = _num("m", 1e-3, 5.0, "D, bed surface to tank floor [m]")
+    # Optional: absent (NaN) it is resolved to half_width by the loader (a square tank).
+    half_span: float = _num(
+        "m", 5e-3, 5.0, "tank centreline to side wall, across the plate [m]", math.nan
+    )
 
 
 @dataclass(frozen=True)
@@ -262,6 +269,7 @@ def scene_from_dict(data: dict[str, Any], *, source: str = "scene") -> Scene:
         known = SECTIONS.get(section)
         if known is None or name_ not in {f.name for f in dataclasses.fields(known)}:
             raise SceneError(f"{source}: assumptions names {key!r}, which is not a scene key")
+    sections["tank"] = _square_by_default(sections["tank"])
     scene = Scene(
         name=name,
         description=str(data["description"]),
@@ -270,6 +278,13 @@ def scene_from_dict(data: dict[str, Any], *, source: str = "scene") -> Scene:
     )
     _check_consistency(source, scene)
     return scene
+
+
+def _square_by_default(tank: Tank) -> Tank:
+    """A tank whose half_span is not given is square: half_span = half_width."""
+    if math.isnan(tank.half_span):
+        return dataclasses.replace(tank, half_span=tank.half_width)
+    return tank
 
 
 def _refuse_unknown(source: str, where: str, data: dict, allowed: set[str]) -> None:
@@ -403,6 +418,11 @@ def _check_consistency(source: str, scene: Scene) -> None:
         fail(
             f"[tank] half_width = {t.half_width:g} m must exceed [plate] half_width = "
             f"{p.half_width:g} m (the plate must fit in the tank)"
+        )
+    if t.half_span <= 0.5 * p.span:
+        fail(
+            f"[tank] half_span = {t.half_span:g} m must exceed half the [plate] span = "
+            f"{0.5 * p.span:g} m (the plate must fit in the tank across it too)"
         )
     top = g.height + p.thickness + f.amplitude
     if t.water_depth <= top:

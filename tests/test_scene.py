@@ -69,6 +69,13 @@ def bad(path: str, value) -> dict:
         ("plate.kind", "bendy", r"kind = 'bendy'; allowed: rigid, flexible"),
         ("forcing.amplitude", 0.021, r"amplitude = 0.021 m must be below \[gap\] height"),
         ("tank.half_width", 0.03, r"must exceed \[plate\] half_width"),
+        (
+            "tank.half_span",
+            0.03,
+            r"half_span = 0.03 m must exceed half the \[plate\] span = 0.0375",
+        ),
+        ("tank.half_span", math.inf, r"\[tank\] half_span = inf is not finite"),
+        ("tank.half_span", 15.0, r"half_span = 15.0 m is outside the allowed range \[0.005, 5\]"),
         ("tank.water_depth", 0.024, r"water_depth = 0.024 m must exceed gap \+ plate thickness"),
         ("name", "a/b", r"name = 'a/b' may hold only letters, digits"),
         ("name", "a#b", r"name = 'a#b' may hold only letters, digits"),
@@ -181,3 +188,20 @@ def test_failure_depth_needs_a_failing_bed():
     calm = scene.replace("forcing", amplitude=1e-4)
     with pytest.raises(SceneError, match=r"mobile_depth = 'failure', but the bed .* does not fail"):
         mobile_depth(calm)
+
+
+def test_tank_half_span_defaults_to_a_square_tank():
+    data = base()
+    del data["tank"]["half_span"]
+    del data["assumptions"]["tank.half_span"]
+    scene = scene_from_dict(data)
+    assert scene.tank.half_span == scene.tank.half_width
+    assert scene.to_dict()["tank"]["half_span"] == scene.tank.half_width
+
+
+@pytest.mark.parametrize("name", sorted(PAPER_SCENES))
+def test_builtin_scenes_state_the_tank_half_span(name):
+    scene = load_scene(name)
+    assert "tank.half_span" in scene.assumptions
+    assert "half_span" in tomllib.loads(builtin_toml(name))["tank"]
+    assert scene.tank.half_span > 0.5 * scene.plate.span
