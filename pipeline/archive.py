@@ -85,10 +85,12 @@ def read(path: Path) -> xr.Dataset:
 
 
 def write_heap_surface(ds: xr.Dataset, path: Path) -> Path:
-    """The heap h~(t~, x~) as a surface ParaView opens (VTK unstructured grid, via meshio).
-
-    Points are (x~, t~, h~); quads join neighbouring profiles; point data h carries h~.
-    """
+    """The heap as ParaView opens it (via meshio): for h~(t~, x~) one surface (VTK
+    unstructured grid, `path`) with points (x~, t~, h~), quads joining neighbouring profiles;
+    for a plan view h~(t~, x~, z~) a time series of the bed surface (XDMF, `path` with the
+    suffix .xdmf), points (x~, z~, h~) at every archived t~. Point data h carries h~."""
+    if "z" in ds["h"].dims:
+        return _write_plan_series(ds, Path(path).with_suffix(".xdmf"))
     import meshio
     import numpy as np
 
@@ -103,5 +105,27 @@ def write_heap_surface(ds: xr.Dataset, path: Path) -> Path:
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp")
     meshio.write(tmp, mesh, file_format="vtu")
+    os.replace(tmp, path)
+    return path
+
+
+def _write_plan_series(ds: xr.Dataset, path: Path) -> Path:
+    """h~(t~, x~, z~) as an XDMF time series of quads on the (x~, z~) grid, data inline."""
+    import meshio
+    import numpy as np
+
+    x, z = ds["x"].values, ds["z"].values
+    h = ds["h"].transpose("t", "x", "z").values
+    X, Z = np.meshgrid(x, z, indexing="ij")
+    nz = z.size
+    i, j = np.meshgrid(np.arange(x.size - 1), np.arange(nz - 1), indexing="ij")
+    corner = (i * nz + j).ravel()
+    quads = np.column_stack([corner, corner + nz, corner + nz + 1, corner + 1])
+    tmp = path.with_name(f".{path.name}.tmp")
+    with meshio.xdmf.TimeSeriesWriter(tmp, data_format="XML") as writer:
+        flat = np.column_stack([X.ravel(), Z.ravel(), np.zeros(X.size)])
+        writer.write_points_cells(flat, [("quad", quads)])
+        for t, row in zip(ds["t"].values, h, strict=True):
+            writer.write_data(float(t), point_data={"h": row.ravel()})
     os.replace(tmp, path)
     return path

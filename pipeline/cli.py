@@ -157,7 +157,7 @@ def cmd_heap(args: argparse.Namespace) -> None:
         f"{ds.attrs['model']} on {args.pressure} pressure ({ds.attrs['bed_field']}), "
         f"{ds.attrs['scheme']}: stopped at {ds.attrs['stop']} t~ = {ds.attrs['t_stop']:.5f} "
         f"({ds['time_s'].values[-1]:.1f} s, {ds['cycles'].values[-1]:.0f} cycles), "
-        f"centre h/W = {ds['h'].values[-1, 0]:.5f}"
+        f"centre h/W = {float(ds['h'].values[-1].flat[0]):.5f}"
     )
 
 

@@ -129,6 +129,12 @@ def _decay_panel(
     ax.set(xlabel="p_s(y) / p_s(0) at x = 0", ylabel="y / W", title="(b) decay into the bed")
 
 
+def along_x(ds: xr.Dataset) -> np.ndarray:
+    """h~(t~, x~) of a heap archive: a plan view's centreline z = 0, a 1D heap as it is."""
+    h = ds["h"]
+    return (h.isel(z=0) if "z" in h.dims else h).transpose("t", "x").values
+
+
 def _heap_panel(ax, heaps: dict[str, xr.Dataset]) -> None:
     """Heap profiles driven by each pressure tier at the same t~ (the earliest stop time)."""
     t_common = min(float(ds["t"].values[-1]) for ds in heaps.values())
@@ -136,7 +142,7 @@ def _heap_panel(ax, heaps: dict[str, xr.Dataset]) -> None:
         i = int(np.argmin(np.abs(ds["t"].values - t_common)))
         ax.plot(
             ds["x"].values,
-            ds["h"].values[i],
+            along_x(ds)[i],
             label=f"{tier} pressure, t~ = {float(ds['t'][i]):.4f}",
             **_style(tier),
         )
@@ -160,7 +166,7 @@ def comparison(
     _heap_panel(axes[1, 0], heaps)
     ax = axes[1, 1]
     for tier, ds in heaps.items():
-        ax.plot(ds["t"].values, ds["h"].values[:, 0], label=tier, **_style(tier))
+        ax.plot(ds["t"].values, along_x(ds)[:, 0], label=tier, **_style(tier))
     ax.set(xlabel="t~ = t / tau", ylabel="h(0) / W", title="(d) centre height")
     for ax in axes.flat:
         ax.grid(alpha=0.3)
@@ -173,7 +179,7 @@ def centre_height(heaps: dict[str, xr.Dataset]) -> Figure:
     """Centre height against t~, physical time and plate cycles."""
     fig, axes = plt.subplots(1, 3, figsize=(13, 4), constrained_layout=True)
     for tier, ds in heaps.items():
-        h0 = ds["h"].values[:, 0]
+        h0 = along_x(ds)[:, 0]
         for ax, key in zip(axes, ("t", "time_s", "cycles"), strict=True):
             ax.plot(ds[key].values, h0, label=tier, **_style(tier))
     for ax, label in zip(axes, ("t~ = t / tau", "time [s]", "plate cycles"), strict=True):
@@ -214,7 +220,7 @@ def flexible_plate(pressures: dict[str, BedPressure], heap: xr.Dataset, *, scene
     picks = _equal_intervals(t, PROFILES)
     colours = plt.cm.viridis(np.linspace(0.0, 0.9, picks.size))
     for colour, i in zip(colours, picks, strict=True):
-        h = heap["h"].values[i][keep]
+        h = along_x(heap)[i][keep]
         ax_h.plot(
             np.concatenate([-xh[keep][::-1], xh[keep]]),
             np.concatenate([h[::-1], h]),
@@ -234,4 +240,38 @@ def flexible_plate(pressures: dict[str, BedPressure], heap: xr.Dataset, *, scene
         ax.grid(alpha=0.3)
     ax_p.legend(fontsize=8)
     ax_h.legend(fontsize=7, ncol=2)
+    return fig
+
+
+def plan_view(ds: xr.Dataset) -> Figure:
+    """A heap in plan view, h~(t~, x~, z~) on the quarter domain: (a) contours of the last
+    profile with the plate's outline; (b) profiles along x~ at z~ = 0 and (c) along z~ at
+    x~ = 0, at equal t~ intervals."""
+    fig, (ax_c, ax_x, ax_z) = plt.subplots(1, 3, figsize=(15, 4.4), constrained_layout=True)
+    x, z, t = ds["x"].values, ds["z"].values, ds["t"].values
+    h = ds["h"].transpose("t", "x", "z").values
+    filled = ax_c.contourf(x, z, h[-1].T, levels=16, cmap="viridis")
+    fig.colorbar(filled, ax=ax_c, label="h / W")
+    half_span = float(ds.attrs["plate_half_span_w"])
+    ax_c.plot([0.0, 1.0, 1.0], [half_span, half_span, 0.0], "w--", lw=1.2, label="plate")
+    ax_c.set(xlabel="x / W", ylabel="z / W", aspect="equal", title=f"(a) h at t~ = {t[-1]:.4f}")
+    ax_c.legend(fontsize=7, loc="upper right")
+    picks = _equal_intervals(t, PROFILES)
+    colours = plt.cm.viridis(np.linspace(0.0, 0.9, picks.size))
+    for colour, i in zip(colours, picks, strict=True):
+        ax_x.plot(x, h[i, :, 0], color=colour, label=f"t~ = {t[i]:.3f}")
+        ax_z.plot(z, h[i, 0, :], color=colour)
+    ax_x.set(xlabel="x / W", ylabel="h / W", title="(b) along the plate, z = 0")
+    ax_z.set(xlabel="z / W", ylabel="h / W", title="(c) across the plate, x = 0")
+    for ax, edge in ((ax_x, 1.0), (ax_z, half_span)):
+        ax.axvline(edge, color="0.6", lw=0.6)
+        ax.axhline(0.0, color="0.6", lw=0.6)
+        ax.grid(alpha=0.3)
+    ax_x.legend(fontsize=7, ncol=2)
+    a = ds.attrs
+    fig.suptitle(
+        f"{a['scene_name']}: model {a['model']}, pressure {a['pressure']}, scheme {a['scheme']}, "
+        f"stop at {a['stop']} (t~ = {a['t_stop']:.4f}), plan view",
+        fontsize=9,
+    )
     return fig

@@ -48,6 +48,8 @@ def summary(
     notes = [n for tier, bed in pressures.items() for n in tiers.get(tier).notes(bed)]
     lines += ["", " ".join([f"P0 = {reference.p0:.2f} Pa.", *notes])]
     lines += ["", *heap_table(heaps)]
+    if sliced := slice_table(pressures, heaps):
+        lines += ["", "The 2D slice against the plate as it is (3D):", "", sliced]
     if chosen := stages.get("run", {}).get("setting"):
         lines += ["", f"Run with the setting `--accuracy` chose: {chosen}."]
     lines += ["", *stage_table(stages), ""]
@@ -81,7 +83,7 @@ def heap_table(heaps: dict[str, xr.Dataset]) -> list[str]:
         lines.append(
             f"| {tier} ({t['bed_field']}) | {t['model']} | {t['scheme']} | {t['stop']} | "
             f"{t['t_stop']:.4f} | {ds['time_s'].values[-1]:.1f} | {ds['cycles'].values[-1]:.0f} | "
-            f"{ds['h'].values[-1, 0]:.4f} | {t['heap_count']} ({t['heap_peaks_x']}) |"
+            f"{_heap_values(ds)['h']:.4f} | {t['heap_count']} ({t['heap_peaks_x']}) |"
         )
     return lines
 
@@ -126,3 +128,57 @@ def paper_forms_table(scene: Scene, heaps: dict[str, xr.Dataset]) -> str:
     seen = "not observed" if observed is None else str(observed)
     lines.append(f"| paper, observed at {scene.forcing.frequency:g} Hz | {seen} | | |")
     return "\n".join(lines)
+
+
+def _heap_values(ds: xr.Dataset) -> dict[str, float]:
+    """A heap archive's values at its stop, on the centreline for a plan view."""
+    h = ds["h"].values[-1]
+    centre = float(h.flat[0])  # x = 0 (and z = 0): the first cell of each axis
+    return {
+        "t": float(ds.attrs["t_stop"]),
+        "s": float(ds["time_s"].values[-1]),
+        "cycles": float(ds["cycles"].values[-1]),
+        "h": centre,
+        "count": int(ds.attrs["heap_count"]),
+    }
+
+
+def slice_table(pressures: dict[str, BedPressure], heaps: dict[str, xr.Dataset]) -> str:
+    """The error of the 2D slice: every 2D tier beside every 3D one (its centreline z = 0),
+    the bed pressure and the heap it grows to its stop ("" without a 3D tier)."""
+    solid = [t for t in pressures if tiers.get(t).dims == 3]
+    if not solid:
+        return ""
+    lines = [
+        "| tier | dims | projection / P0 | centre p_s / P0 | stop t~ | stop [s] | cycles | "
+        "centre h/W | heaps |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    values: dict[str, dict[str, float]] = {}
+    for tier, bed in pressures.items():
+        line = bed.centreline()
+        v = {"projection": bed.projection(), "centre": float(line.p_s[0] / bed.p0)}
+        if tier in heaps:
+            v |= _heap_values(heaps[tier])
+        values[tier] = v
+        heap = (
+            f"{v['t']:.4f} | {v['s']:.1f} | {v['cycles']:.0f} | {v['h']:.4f} | {v['count']}"
+            if tier in heaps
+            else "| | | |"
+        )
+        lines.append(
+            f"| {tier} | {tiers.get(tier).dims} | {v['projection']:.4f} | {v['centre']:.4f} | "
+            f"{heap} |"
+        )
+    notes = []
+    for reference in solid:
+        ref = values[reference]
+        for tier, v in values.items():
+            if tiers.get(tier).dims == 3:
+                continue
+            shared = [k for k in ("projection", "centre", "s", "h") if k in v and k in ref]
+            names = {"projection": "projection", "centre": "centre pressure", "s": "stop time"}
+            names["h"] = "centre height"
+            diffs = ", ".join(f"{names[k]} {v[k] / ref[k] - 1.0:+.1%}" for k in shared)
+            notes.append(f"{tier} (2D slice) against {reference}: {diffs}.")
+    return "\n".join(lines) + "\n\n" + " ".join(notes)

@@ -62,7 +62,8 @@ def heap(
     ds = run_heap(scene, bed_pressure(scene, pressure, folder), field=field, progress=progress)
     path = heap_path(folder, pressure, field) if out is None else Path(out)
     archive.write(ds, path)
-    plots.save(plots.heap_profiles(ds), path.with_suffix(".png"))
+    plan = "z" in ds["h"].dims
+    plots.save((plots.plan_view if plan else plots.heap_profiles)(ds), path.with_suffix(".png"))
     archive.write_heap_surface(ds, path.with_suffix(".vtu"))
     if out is None:
         folder.record(f"heap-{pressure}", {"wall_s": ds.attrs["wall_time_s"], "path": str(path)})

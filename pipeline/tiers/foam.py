@@ -64,7 +64,7 @@ def solve(
 
 class Foam(Tier):
     name = "foam"
-    rung = 2
+    rung = 3
     archive = "pressure.nc"
     style = ("tab:red", "-")
     marker = "o"
