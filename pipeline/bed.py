@@ -16,7 +16,8 @@ What every tier's profile implies lives here, not in one tier's module:
 - the projection on the mode of (2.1), Pi = (2/W) int_0^W p_s cos(pi x/2W) dx / P0;
 - the centreline of a 3D field;
 - the harmonic extension into the bed, the dimensionless field g = p_s/P0 continued by
-  Laplace's equation down to an impermeable floor (`ModalField`).
+  Laplace's equation down to an impermeable floor (`ModalField` along a slice, `PlanField`
+  under the plan view of a 3D field).
 """
 
 from __future__ import annotations
@@ -76,6 +77,51 @@ def modes_for(scene: Scene) -> int:
     return max(MIN_MODES, math.ceil(2.0 * scene.tank.half_width / scene.gap.height))
 
 
+def modes_across(scene: Scene, breadth: float | None = None) -> int:
+    """ceil(2 B / H) cosine modes on [0, B] across the plate, B the tank's half-span [m].
+
+    The argument of `modes_for` across: waves shorter than the gap H carry only sampling
+    noise. `breadth` [m] stands in for the scene's `tank.half_span` (given, or a scene
+    without that key).
+    """
+    span = getattr(scene.tank, "half_span", None) if breadth is None else breadth
+    if span is None:
+        raise OptionError(
+            f"scene {scene.name!r} has no tank.half_span; give the breadth across [m]"
+        )
+    return max(MIN_MODES, math.ceil(2.0 * span / scene.gap.height))
+
+
+def _vertical(y: Array, k: Array, depth: float, dy: int) -> Array:
+    """Y_k(y~) = cosh(k (y~ + D~)) / cosh(k D~) (e^{k y~} for D~ = inf) and its y-derivative
+    (dy = 1) or antiderivatives from the floor (dy = -1, -2), at every y (rows) and k (columns)."""
+    ky = np.multiply.outer(y, k)
+    rising = np.exp(ky)
+    if math.isinf(depth):
+        falling = np.zeros_like(rising)
+        norm = np.ones_like(k)
+    else:  # cosh(k(y+D))/cosh(kD) written without overflow
+        falling = np.exp(-ky - 2.0 * k * depth)
+        norm = 1.0 + np.exp(-2.0 * k * depth)
+    if dy == 1:
+        return k * (rising - falling) / norm
+    if dy == 0:
+        return (rising + falling) / norm
+    if dy == -1:
+        return (rising - falling) / (k * norm)
+    if dy == -2:
+        return (rising + falling) / (k**2 * norm)
+    raise OptionError(f"dy = {dy}: allowed 1, 0, -1, -2")
+
+
+def _cosine_derivative(arg: Array, k: Array, order: int) -> Array:
+    """d^order/dx^order cos(k x) at arg = k x, for order 0..3."""
+    if order not in (0, 1, 2, 3):
+        raise OptionError(f"derivative order {order}: allowed 0, 1, 2, 3")
+    turn = (np.cos, lambda a: -np.sin(a), lambda a: -np.cos(a), np.sin)[order]
+    return turn(arg) * k**order
+
+
 @dataclass(frozen=True)
 class ModalField:
     """A harmonic bed field: g = sum_n c_n cos(k_n x~) Y_n(y~), k_n = n pi / length.
@@ -124,24 +170,109 @@ class ModalField:
         return (along * self._vertical(y, dy)) @ self.coefficients
 
     def _vertical(self, y: Array, dy: int) -> Array:
-        k = self.wavenumbers
-        ky = np.multiply.outer(y, k)
-        rising = np.exp(ky)
-        if math.isinf(self.depth):
-            falling = np.zeros_like(rising)
-            norm = np.ones_like(k)
-        else:  # cosh(k(y+D))/cosh(kD) written without overflow
-            falling = np.exp(-ky - 2.0 * k * self.depth)
-            norm = 1.0 + np.exp(-2.0 * k * self.depth)
-        if dy == 1:
-            return k * (rising - falling) / norm
-        if dy == 0:
-            return (rising + falling) / norm
-        if dy == -1:
-            return (rising - falling) / (k * norm)
-        if dy == -2:
-            return (rising + falling) / (k**2 * norm)
-        raise OptionError(f"dy = {dy}: allowed 1, 0, -1, -2")
+        return _vertical(y, self.wavenumbers, self.depth, dy)
+
+
+# Points x modes per block of a PlanField evaluation: bounds the memory of the mode tables.
+BLOCK = 1 << 21
+
+
+@dataclass(frozen=True)
+class PlanField:
+    """A harmonic bed field under the plan view: on 0 <= x~ <= Lx~, 0 <= z~ <= Lz~, y~ <= 0,
+
+        g = sum_q c_q cos(kx_q x~) cos(kz_q z~) Y_q(y~),  k_q = sqrt(kx_q^2 + kz_q^2),
+        kx = m pi / Lx~, kz = n pi / Lz~,
+
+    with Y_q = cosh(k_q (y~ + D~)) / cosh(k_q D~) over an impermeable floor at y~ = -D~
+    (e^{k_q y~} for D~ = inf). Each mode solves Laplace's equation g_xx + g_zz + g_yy = 0, as
+    Darcy flow in the bed requires; the (0, 0) mode is a constant, drives no flow and is not
+    kept. Dimensionless as `ModalField`: lengths in W, g = p_s/P0. The modes are listed flat:
+    `kx`, `kz`, `coefficients` of one length (a mode with kz = 0 is a 1D mode along x).
+
+    `field(x, z, y, dx=i, dz=j, dy=n)`: the i-th x- and j-th z-derivative (0..3) of n = 1:
+    dg/dy, 0: g, -1: the column integral from the floor, -2: a second y-antiderivative (up to
+    a function of x and z), the meaning of `ModalField`'s dy.
+    """
+
+    length: float
+    breadth: float
+    kx: Array
+    kz: Array
+    coefficients: Array
+    depth: float = math.inf
+
+    @property
+    def wavenumbers(self) -> Array:
+        return np.hypot(self.kx, self.kz)
+
+    @classmethod
+    def from_profile(
+        cls,
+        x: ArrayLike,
+        z: ArrayLike,
+        g: ArrayLike,
+        *,
+        length: float,
+        breadth: float,
+        depth: float,
+        modes: int,
+        modes_z: int,
+    ) -> PlanField:
+        """The harmonic extension of a surface field g(z~, x~) sampled on the tensor grid z x x:
+        the least-squares fit of the modes m <= modes, n <= modes_z (the constant included,
+        then dropped: it drives no flow in a bed closed below).
+
+        The basis is a tensor product, so the least-squares solution is too (the
+        pseudo-inverse of a Kronecker product is the product of the pseudo-inverses):
+        C = pinv(Bx) (pinv(Bz) G)^T, two small fits instead of one dense system of
+        (modes + 1)(modes_z + 1) columns.
+        """
+        x, z, g = np.asarray(x, float), np.asarray(z, float), np.asarray(g, float)
+        if g.shape != (z.size, x.size):
+            raise OptionError(f"g has shape {g.shape}; need (z, x) = {(z.size, x.size)}")
+        for name, count, points in (("modes", modes, x.size), ("modes_z", modes_z, z.size)):
+            if count < 1 or count > points // 2:
+                raise OptionError(
+                    f"{name} = {count}: need 1 <= {name} <= {points // 2} for {points} points"
+                )
+        kx = np.arange(0, modes + 1) * np.pi / length
+        kz = np.arange(0, modes_z + 1) * np.pi / breadth
+        across, *_ = np.linalg.lstsq(np.cos(np.outer(z, kz)), g, rcond=None)  # (n, x)
+        coef, *_ = np.linalg.lstsq(np.cos(np.outer(x, kx)), across.T, rcond=None)  # (m, n)
+        m, n = np.meshgrid(np.arange(modes + 1), np.arange(modes_z + 1), indexing="ij")
+        keep = (m + n > 0).ravel()
+        return cls(
+            length,
+            breadth,
+            np.broadcast_to(kx[:, None], m.shape).ravel()[keep],
+            np.broadcast_to(kz[None, :], m.shape).ravel()[keep],
+            coef.ravel()[keep],
+            depth,
+        )
+
+    def __call__(
+        self,
+        x: ArrayLike,
+        z: ArrayLike,
+        y: ArrayLike,
+        *,
+        dx: int = 0,
+        dz: int = 0,
+        dy: int = 0,
+    ) -> Array:
+        x, z, y = np.broadcast_arrays(*(np.asarray(v, float) for v in (x, z, y)))
+        flat = [v.ravel() for v in (x, z, y)]
+        out = np.empty(x.size)
+        step = max(1, BLOCK // max(1, self.kx.size))
+        for start in range(0, x.size, step):
+            part = slice(start, start + step)
+            xs, zs, ys = (v[part] for v in flat)
+            along = _cosine_derivative(np.multiply.outer(xs, self.kx), self.kx, dx)
+            across = _cosine_derivative(np.multiply.outer(zs, self.kz), self.kz, dz)
+            down = _vertical(ys, self.wavenumbers, self.depth, dy)
+            out[part] = (along * across * down) @ self.coefficients
+        return out.reshape(x.shape)
 
 
 @dataclass(frozen=True)
@@ -163,6 +294,7 @@ GEOMETRY = {  # BedPressure field -> archive attribute
     "bed_depth": "bed_depth_m",
     "p0": "p0_pa",
 }
+BREADTH = "tank_half_span_m"  # archived for a 3D field only (2D archives stay as they were)
 
 
 @dataclass(frozen=True)
@@ -173,6 +305,9 @@ class BedPressure:
     length): the tank's L, or 2W for the periodic plate array of (2.1). `field` is an exact
     dimensionless bed field g(x~, y~) when the tier knows one (then `field_name` says what it
     is); otherwise the heap model builds one from the profile or the interior.
+
+    `breadth` is the half-size of a 3D field's domain across the plate (no flux at z = 0 and
+    z = breadth): the tank's half-span; None for a 2D slice.
     """
 
     tier: str
@@ -191,6 +326,7 @@ class BedPressure:
     extra: xr.Dataset = member(default_factory=xr.Dataset, repr=False)
     # units and long_name of the schema's variables, where the tier states its own
     variable_attrs: dict[str, dict[str, Any]] = member(default_factory=dict, repr=False)
+    breadth: float | None = None
 
     @property
     def dims(self) -> int:
@@ -211,10 +347,22 @@ class BedPressure:
         line = self.centreline()
         return projection_ratio(line.x, line.p_s if p is None else p, self.half_width, self.p0)
 
-    def extension(self, *, modes: int, p_s: ArrayLike | None = None) -> ModalField:
-        """The harmonic extension of the centreline's g = p_s/P0 (or of `p_s` [Pa] on the same
-        x) into the bed: g = sum_n c_n cos(n pi x~/L~) cosh(k_n (y~ + D~)) / cosh(k_n D~), c_n
-        by least squares on the surface samples (the mean drives no flow and is left out)."""
+    def extension(
+        self, *, modes: int, modes_z: int | None = None, p_s: ArrayLike | None = None
+    ) -> ModalField | PlanField:
+        """The harmonic extension of g = p_s/P0 (or of `p_s` [Pa] on the same points) into the
+        bed, c by least squares on the surface samples (the mean drives no flow, left out):
+
+          2D (no `modes_z`, or a 2D field): the centreline's
+              g = sum_n c_n cos(n pi x~/L~) cosh(k_n (y~ + D~)) / cosh(k_n D~), a `ModalField`;
+          3D (a 3D field and `modes_z`): the whole surface p_s(z, x),
+              g = sum_mn c_mn cos(m pi x~/L~) cos(n pi z~/B~) cosh(k_mn (y~ + D~)) / cosh(k_mn D~),
+              k_mn = sqrt((m pi/L~)^2 + (n pi/B~)^2), B = `breadth`, a `PlanField`.
+        """
+        if modes_z is not None and self.z is not None:
+            return self._plan_extension(modes, modes_z, p_s)
+        if modes_z is not None:
+            raise OptionError(f"modes_z = {modes_z}: a 2D bed pressure has no modes across")
         line = self.centreline()
         W = self.half_width
         g = (line.p_s if p_s is None else np.asarray(p_s, float)) / self.p0
@@ -222,19 +370,53 @@ class BedPressure:
             line.x / W, g, length=self.length / W, depth=self.bed_depth / W, modes=modes
         )
 
-    def extension_column(self, x_column: float, depth: ArrayLike, *, modes: int) -> Array:
-        """p_s continued into the bed as a harmonic (Darcy) field at x = x_column [m], down
-        `depth` [m] below the surface [Pa].
+    def _plan_extension(self, modes: int, modes_z: int, p_s: ArrayLike | None) -> PlanField:
+        assert self.z is not None
+        if self.breadth is None:
+            raise OptionError(
+                f"tier {self.tier!r}: a 3D extension needs the breadth across (tank half-span) "
+                "[m]; this bed pressure has none"
+            )
+        W = self.half_width
+        g = (self.p_s if p_s is None else np.asarray(p_s, float)) / self.p0
+        return PlanField.from_profile(
+            self.x / W,
+            self.z / W,
+            g,
+            length=self.length / W,
+            breadth=self.breadth / W,
+            depth=self.bed_depth / W,
+            modes=modes,
+            modes_z=modes_z,
+        )
+
+    def extension_column(
+        self,
+        x_column: float,
+        depth: ArrayLike,
+        *,
+        modes: int,
+        modes_z: int | None = None,
+        z_column: float = 0.0,
+    ) -> Array:
+        """p_s continued into the bed as a harmonic (Darcy) field at x = x_column [m] (and
+        z = z_column [m] in 3D, with `modes_z`), down `depth` [m] below the surface [Pa].
 
         The cosine series leaves out the mean (it drives no flow); it is added back here so
         the column compares with a sampled one directly. For a least-squares fit the residual
         is orthogonal to the constant, so the mean coefficient is the mean misfit.
         """
-        W, line = self.half_width, self.centreline()
-        g = self.extension(modes=modes)
+        W = self.half_width
+        d = np.asarray(depth, float) / W
+        g = self.extension(modes=modes, modes_z=modes_z)
+        if isinstance(g, PlanField):
+            xs, zs = np.meshgrid(self.x / W, np.asarray(self.z) / W)
+            mean = float(np.mean(self.p_s / self.p0 - g(xs, zs, np.zeros_like(xs))))
+            at_x, at_z = np.full_like(d, x_column / W), np.full_like(d, z_column / W)
+            return self.p0 * (g(at_x, at_z, -d) + mean)
+        line = self.centreline()
         xs = line.x / W
         mean = float(np.mean(line.p_s / self.p0 - g(xs, np.zeros_like(xs))))
-        d = np.asarray(depth, float) / W
         return self.p0 * (g(np.full_like(d, x_column / W), -d) + mean)
 
     def check(self, scene: Scene) -> None:
@@ -244,13 +426,17 @@ class BedPressure:
             "length": scene.tank.half_width,
             "bed_depth": scene.tank.bed_depth,
         }
+        span = getattr(scene.tank, "half_span", None)  # a scene key not every scene has yet
+        if span is not None and self.breadth is not None:
+            want["breadth"] = span
+        names = {**GEOMETRY, "breadth": BREADTH}
         for name, value in want.items():
             if name == "length" and self.field is not None:
                 continue  # an exact field has its own domain (2W for the plate array of 2.1)
             got = getattr(self, name)
             if not math.isclose(got, value, rel_tol=1e-9):
                 raise OptionError(
-                    f"pressure archive has {GEOMETRY[name]} = {got:.6g}, scene {scene.name!r} "
+                    f"pressure archive has {names[name]} = {got:.6g}, scene {scene.name!r} "
                     f"has {value:.6g}: the archive belongs to another scene"
                 )
 
@@ -275,6 +461,8 @@ class BedPressure:
             coords["z"] = ("z", self.z, self._attrs_of("z"))
         ds = ds.assign_coords(coords)
         geometry = {key: float(getattr(self, name)) for name, key in GEOMETRY.items()}
+        if self.breadth is not None:
+            geometry[BREADTH] = float(self.breadth)
         ds.attrs = {**self.attrs, **geometry, "tier": self.tier}
         return ds
 
@@ -297,7 +485,7 @@ class BedPressure:
             )
         own = [*SURFACE, *(INTERIOR if interior is not None else ())]
         kept = {n: dict(ds[n].attrs) for n in (*own, "x", "z") if n in ds.variables}
-        attrs = {k: v for k, v in ds.attrs.items() if k != "tier"}
+        attrs = {k: v for k, v in ds.attrs.items() if k not in ("tier", BREADTH)}
         extra = ds.drop_vars([n for n in (*own, "x", "z") if n in ds.variables])
         extra.attrs = {}
         along = ("x",) if "z" not in ds.dims else ("z", "x")
@@ -311,6 +499,7 @@ class BedPressure:
             half_width=float(ds.attrs["plate_half_width_m"]),
             length=float(ds.attrs["tank_half_width_m"]),
             bed_depth=float(ds.attrs["bed_depth_m"]),
+            breadth=float(ds.attrs[BREADTH]) if BREADTH in ds.attrs else None,
             interior=interior,
             attrs=attrs,
             extra=extra,

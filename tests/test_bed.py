@@ -4,6 +4,7 @@ profile implies (its projection on (2.1)'s mode, its harmonic extension) is comp
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +12,7 @@ import pytest
 import xarray as xr
 
 from pipeline import archive, theory
-from pipeline.bed import BedPressure, ModalField, modes_for
+from pipeline.bed import BedPressure, ModalField, PlanField, modes_across, modes_for
 from pipeline.errors import OptionError
 from pipeline.foam import bedfit
 from pipeline.scene import load_scene
@@ -90,3 +91,127 @@ def test_an_archive_without_its_geometry_is_refused():
     del ds.attrs["p0_pa"]
     with pytest.raises(OptionError, match="lacks the attribute 'p0_pa'"):
         BedPressure.from_dataset(ds)
+
+
+# --- the 3D harmonic extension (PlanField) ---------------------------------------------------
+
+B = 0.12  # half-span [m] of the test fields (not L, so that x and z are told apart)
+
+
+def plan(p_s, x: np.ndarray, z: np.ndarray) -> BedPressure:
+    return BedPressure("test", x, p_s, P0, W, L, D, z=z, breadth=B)
+
+
+def test_the_3d_extension_of_a_single_mode_is_that_mode_with_its_decay():
+    """cos(2 pi x/L) cos(pi z/B) is the mode (2, 1): the fit holds it alone, decaying as
+    cosh(k (y + D))/cosh(k D) with k = sqrt((2 pi/L)^2 + (pi/B)^2) (lengths in W)."""
+    x, z = np.linspace(0.0, L, 121), np.linspace(0.0, B, 61)
+    mode = np.cos(np.pi * z[:, None] / B) * np.cos(2 * np.pi * x[None, :] / L)
+    field = plan(P0 * mode, x, z).extension(modes=modes_for(SQUARE), modes_z=8)
+    assert isinstance(field, PlanField)
+    big = np.abs(field.coefficients) > 1e-12
+    assert big.sum() == 1
+    assert field.kx[big][0] == pytest.approx(2 * np.pi * W / L, rel=1e-14)
+    assert field.kz[big][0] == pytest.approx(np.pi * W / B, rel=1e-14)
+    assert field.coefficients[big][0] == pytest.approx(1.0, abs=1e-12)
+    k = math.hypot(2 * np.pi * W / L, np.pi * W / B)
+    y = -np.linspace(0.0, D / W, 7)
+    xs, zs = 0.3, 0.7
+    want = math.cos(2 * np.pi * W / L * xs) * math.cos(np.pi * W / B * zs)
+    want = want * np.cosh(k * (y + D / W)) / math.cosh(k * D / W)
+    np.testing.assert_allclose(field(xs, zs, y), want, atol=1e-12)
+    column = plan(P0 * mode, x, z).extension_column(0.0, -y * W, modes=modes_for(SQUARE), modes_z=8)
+    np.testing.assert_allclose(column, P0 * np.cosh(k * (y + D / W)) / math.cosh(k * D / W))
+
+
+def test_a_z_independent_surface_extends_as_the_1d_profile():
+    """p_s(z, x) = p_s(x): the 3D field and its column equal the 2D extension's to round-off,
+    every derivative along x and y, and nothing varies across."""
+    x, z = np.linspace(0.0, L, 161), np.linspace(0.0, B, 41)
+    profile = P0 * (np.cos(0.5 * np.pi * x / W) + 0.3 * np.cos(3 * np.pi * x / L) ** 3)
+    bed = plan(np.tile(profile, (z.size, 1)), x, z)
+    modes = modes_for(SQUARE)
+    flat = bed.extension(modes=modes)  # no modes across: the centreline's 2D field, as before
+    field = bed.extension(modes=modes, modes_z=6)
+    assert isinstance(flat, ModalField) and isinstance(field, PlanField)
+    xs = np.linspace(0.0, L / W, 23)[None, :]
+    ys = -np.linspace(0.0, D / W, 9)[:, None]
+    zs = np.full_like(xs * ys, 0.83)
+    for dx in (0, 1, 2):
+        for dy in (1, 0, -1, -2):
+            got = field(xs, zs, ys, dx=dx, dy=dy)
+            np.testing.assert_allclose(got, flat(xs, ys, dx=dx, dy=dy), rtol=0, atol=1e-12)
+            np.testing.assert_allclose(field(xs, zs, ys, dx=dx, dz=1, dy=dy), 0.0, atol=1e-12)
+    column = bed.extension_column(0.0, -ys[:, 0] * W, modes=modes, modes_z=6)
+    np.testing.assert_allclose(column, bed.extension_column(0.0, -ys[:, 0] * W, modes=modes))
+
+
+def test_a_random_plan_field_solves_laplace():
+    """g_xx + g_zz + g_yy = 0 by fourth-order finite differences (step 2e-3: truncation and
+    round-off both ~1e-10 of g_xx), and the derivatives the field reports agree with
+    differences of its values."""
+    rng = np.random.default_rng(7)
+    m, n = np.meshgrid(np.arange(5), np.arange(4), indexing="ij")
+    keep = (m + n > 0).ravel()
+    Lx, Lz, Dd = 4.0, 3.0, 1.3
+    field = PlanField(
+        Lx,
+        Lz,
+        (m.ravel() * np.pi / Lx)[keep],
+        (n.ravel() * np.pi / Lz)[keep],
+        rng.normal(size=keep.sum()),
+        Dd,
+    )
+    x, z, y = rng.uniform(0, Lx, 20), rng.uniform(0, Lz, 20), rng.uniform(-Dd, 0, 20)
+    s = 2e-3
+
+    def second(shift: tuple[float, float, float]) -> np.ndarray:
+        def at(a: float) -> np.ndarray:
+            return field(x + a * shift[0], z + a * shift[1], y + a * shift[2])
+
+        return (-at(2 * s) + 16 * at(s) - 30 * at(0) + 16 * at(-s) - at(-2 * s)) / (12 * s**2)
+
+    laplacian = second((1, 0, 0)) + second((0, 1, 0)) + second((0, 0, 1))
+    scale = np.max(np.abs(second((1, 0, 0))))
+    assert np.max(np.abs(laplacian)) < 1e-8 * scale
+    np.testing.assert_allclose(second((1, 0, 0)), field(x, z, y, dx=2), atol=1e-8 * scale)
+    np.testing.assert_allclose(second((0, 1, 0)), field(x, z, y, dz=2), atol=1e-8 * scale)
+    # the horizontal Laplacian the field reports is minus g_yy, and the column integral
+    # differentiates back to g and vanishes at the floor, where no fluid crosses (g_y = 0)
+    horizontal = field(x, z, y, dx=2) + field(x, z, y, dz=2)
+    np.testing.assert_allclose(horizontal, -second((0, 0, 1)), atol=1e-8 * scale)
+    integral = (field(x, z, y + s, dy=-1) - field(x, z, y - s, dy=-1)) / (2 * s)
+    g = field(x, z, y)
+    np.testing.assert_allclose(integral, g, rtol=0, atol=1e-5 * np.max(np.abs(g)))
+    np.testing.assert_allclose(field(x, z, np.full_like(y, -Dd), dy=-1), 0.0, atol=1e-14)
+    np.testing.assert_allclose(field(x, z, np.full_like(y, -Dd), dy=1), 0.0, atol=1e-13)
+
+
+def test_a_3d_archive_carries_its_breadth_and_the_scene_checks_it(tmp_path):
+    x, z = np.linspace(0.0, L, 41), np.linspace(0.0, B, 11)
+    bed = plan(P0 * np.ones((z.size, x.size)), x, z)
+    ds = bed.to_dataset()
+    assert ds.attrs["tank_half_span_m"] == B
+    back = BedPressure.from_dataset(archive.read(archive.write(ds, tmp_path / "p.nc")))
+    assert back.breadth == B
+    xr.testing.assert_identical(back.to_dataset(), ds)
+    assert "tank_half_span_m" not in cosine().to_dataset().attrs  # 2D archives unchanged
+    if hasattr(SQUARE.tank, "half_span"):
+        other = SQUARE.replace("tank", half_span=2 * B)
+        with pytest.raises(OptionError, match=r"tank_half_span_m = 0\.12"):
+            bed.check(other)
+
+
+def test_a_3d_extension_refuses_what_it_cannot_do():
+    x, z = np.linspace(0.0, L, 41), np.linspace(0.0, B, 11)
+    bed = plan(P0 * np.ones((z.size, x.size)), x, z)
+    with pytest.raises(OptionError, match=r"modes_z = 6: need 1 <= modes_z <= 5 for 11 points"):
+        bed.extension(modes=4, modes_z=6)
+    with pytest.raises(OptionError, match="needs the breadth across"):
+        replace(bed, breadth=None).extension(modes=4, modes_z=2)
+    with pytest.raises(OptionError, match="modes_z = 2: a 2D bed pressure has no modes across"):
+        cosine().extension(modes=4, modes_z=2)
+    if not hasattr(SQUARE.tank, "half_span"):  # until the scene key lands
+        with pytest.raises(OptionError, match=r"no tank\.half_span; give the breadth"):
+            modes_across(SQUARE)
+    assert modes_across(SQUARE, breadth=0.15) == math.ceil(2 * 0.15 / SQUARE.gap.height)
