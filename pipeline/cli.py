@@ -108,13 +108,16 @@ def fidelity_data(choice: fidelity.Choice) -> dict[str, Any]:
         "measured_error": choice.error,
         "measured_wall_s": choice.wall_s,
         "basis": choice.basis,
+        "slice_error": choice.slice_error,
         "source": choice.source,
     }
 
 
 def choose(scene: Scene, accuracy: float, runs: Path) -> fidelity.Choice:
+    """The cheapest setting within `accuracy`, the 2D slice's error on `scene` counted."""
     pareto, path = fidelity.load(bench_folder(runs))
-    return fidelity.choose(scene, accuracy, pareto, source=str(path))
+    slices = fidelity.slice_errors(scene)
+    return fidelity.choose(scene, accuracy, pareto, source=str(path), slices=slices)
 
 
 def folder_of(scene: Scene, args: argparse.Namespace) -> RunFolder:

@@ -16,6 +16,7 @@ reference's own change from one fit window to the next is refused: it is not res
 from __future__ import annotations
 
 import dataclasses
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,7 +28,7 @@ from pipeline import archive, theory, tiers
 from pipeline.archive import cf
 from pipeline.bed import projection_ratio
 from pipeline.errors import OptionError
-from pipeline.runfolder import bench_folder
+from pipeline.runfolder import RunFolder, bench_folder
 from pipeline.scene import Scene, builtin_names, load_scene
 from pipeline.tiers import Setting
 
@@ -41,14 +42,52 @@ def rigid_scenes() -> list[str]:
     return [n for n in builtin_names() if load_scene(n).plate.kind == "rigid"]
 
 
+def flat_ladder() -> list[tiers.Tier]:
+    """The rungs that solve the 2D slice: measured against the finest of them. A 3D tier is
+    measured against its 2D twin instead (`slice_errors`): that difference is the slice's."""
+    return [t for t in tiers.ladder() if t.dims == 2]
+
+
 def settings(*, quick: bool = False) -> list[Setting]:
-    """Every rung's settings, the cheapest rung first."""
-    return [s for tier in tiers.ladder() for s in tier.settings(quick=quick)]
+    """Every 2D rung's settings, the cheapest rung first."""
+    return [s for tier in flat_ladder() for s in tier.settings(quick=quick)]
 
 
 def reference(quick: bool = False) -> Setting:
-    """The finest setting of the top rung."""
-    return tiers.ladder()[-1].reference(quick=quick)
+    """The finest setting of the top 2D rung."""
+    return flat_ladder()[-1].reference(quick=quick)
+
+
+@dataclass(frozen=True)
+class SliceError:
+    """The error of the 2D slice on one scene: a 2D tier's profile under the plate against
+    the centreline of its 3D twin (the same physics, `Tier.family`), both at their defaults:
+    max over 0 <= x <= W of |p_2D - p_3D| / max |p_3D|."""
+
+    flat: str  # the 2D tier
+    solid: Setting  # the 3D tier at its default
+    error: float
+    wall_s: float  # the 3D tier's wall time [s]
+
+
+def slice_errors(scene: Scene) -> list[SliceError]:
+    """Every 3D tier against its 2D twin on `scene` (each computed once: seconds)."""
+    W = scene.plate.half_width
+    folder = RunFolder.of(scene)  # nothing is read or written: the twins keep no case
+    out = []
+    for solid in (t for t in tiers.ladder() if t.dims == 3):
+        twins = [t for t in flat_ladder() if t.family and t.family == solid.family]
+        if not twins:
+            continue
+        start = time.perf_counter()
+        p3 = solid.compute(scene, solid.default(scene), folder).centreline()
+        wall = time.perf_counter() - start
+        p2 = twins[0].compute(scene, twins[0].default(scene), folder)
+        on3 = np.interp(XW, p3.x / W, p3.p_s)
+        on2 = np.interp(XW, p2.x / W, p2.p_s)
+        error = float(np.max(np.abs(on2 - on3)) / np.max(np.abs(on3)))
+        out.append(SliceError(twins[0].name, solid.default(scene), error, wall))
+    return out
 
 
 def measure(scene: Scene, s: Setting, folder: Path, *, ranks: int, repeats: int) -> dict:
@@ -195,6 +234,7 @@ class Choice:
     wall_s: float
     basis: str  # which benchmarked scenes the numbers come from
     source: str  # the Pareto archive
+    slice_error: float = 0.0  # the 2D slice's own error, counted on every 2D setting
 
 
 def load(bench: Path | None = None) -> tuple[xr.Dataset, Path]:
@@ -209,9 +249,22 @@ def load(bench: Path | None = None) -> tuple[xr.Dataset, Path]:
     raise OptionError(f"no Pareto data ({local} or {PACKAGED}); run `make bench`")
 
 
-def choose(scene: Scene, accuracy: float, pareto: xr.Dataset, source: str = "") -> Choice:
+def choose(
+    scene: Scene,
+    accuracy: float,
+    pareto: xr.Dataset,
+    source: str = "",
+    slices: tuple[SliceError, ...] | list[SliceError] = (),
+) -> Choice:
     """The cheapest measured setting whose bed-pressure error is within `accuracy`: from the
     scene's own rows if it was benchmarked, else the worst case over every benchmarked scene.
+
+    The slice counts (`slices`, measured on this scene): a 2D setting is credited with its
+    error against the 2D reference plus the slice's own error, |p - p_true| <= |p - p_ref2D|
+    + |p_ref2D - p_true|, the 2D reference's distance from the plate as it is estimated by
+    the 2D twin's from its 3D tier. A 3D tier is then a candidate too, credited with its twin's
+    error (the physics both leave out) and its own wall time; where no 2D setting is within
+    the accuracy once the slice counts, the choice climbs to it.
 
     A grid of a tier whose missing physics does not shrink with its grid (`floor_at_finest`:
     the potential tier) is credited with no less error than the tier's finest grid: where a
@@ -246,13 +299,23 @@ def choose(scene: Scene, accuracy: float, pareto: xr.Dataset, source: str = "") 
         if tier.floor_at_finest and grids:
             finest = Setting(tier.name, max(grids))
             floors[tier.name] = worst("error", lambda s, finest=finest: s == finest)
+    cut = max((sl.error for sl in slices), default=0.0)
     candidates = []
     for s in dict.fromkeys(settings_of.values()):
         if s.label == ref:
             continue
         error = worst("error", lambda other, s=s: other == s)
-        error = max(error, floors.get(s.tier, 0.0))
+        error = max(error, floors.get(s.tier, 0.0)) + cut
         candidates.append((worst("wall_s", lambda other, s=s: other == s), error, s))
+    for sl in slices:
+        twin = floors.get(sl.flat, worst("error", lambda s, t=sl.flat: s.tier == t))
+        candidates.append((sl.wall_s, twin, sl.solid))
+    if slices:
+        basis += (
+            f"; the 2D slice's own error {cut:.3g} counted on every 2D setting ("
+            + ", ".join(f"{sl.flat} against {sl.solid.tier}: {sl.error:.3g}" for sl in slices)
+            + ")"
+        )
     meeting = [c for c in candidates if c[1] <= accuracy]
     if not meeting:
         best = min(candidates, key=lambda c: c[1])
@@ -262,4 +325,4 @@ def choose(scene: Scene, accuracy: float, pareto: xr.Dataset, source: str = "") 
             f">= {best[1]:.3g}"
         )
     wall, error, s = min(meeting, key=lambda c: (c[0], c[1]))
-    return Choice(s, error, wall, basis, source)
+    return Choice(s, error, wall, basis, source, cut)

@@ -72,6 +72,7 @@ class Tier:
     name: ClassVar[str]
     rung: ClassVar[int]  # place on the fidelity ladder, cheapest first
     dims: ClassVar[int] = 2  # 2: a slice along the plate; 3: the plate as it is
+    family: ClassVar[str] = ""  # the physics: a 2D and a 3D tier of one family are twins
     ladder: ClassVar[bool] = True  # False: a paper form beside the ladder, not a rung
     archive: ClassVar[str | None] = None  # file under runs/<scene>; None: computed when asked
     cheap: ClassVar[bool] = False  # computed on every run for the comparison

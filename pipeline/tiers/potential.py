@@ -251,6 +251,7 @@ def bed_pressure(scene: Scene, *, cells_per_half_width: int = DEFAULT_CELLS) -> 
 class Potential(Tier):
     name = "potential"
     rung = 1
+    family = "linear inviscid flow"
     archive = "pressure-potential.nc"
     cheap = True
     style = ("tab:blue", "-.")
