@@ -168,3 +168,31 @@ def test_run_with_an_accuracy_the_potential_tier_meets_runs_no_openfoam(tmp_path
     assert (root / "heap-potential.nc").is_file() and (root / "summary.md").is_file()
     assert not (root / "heap-foam.nc").exists()
     assert "Run with the setting `--accuracy` chose: potential" in (root / "summary.md").read_text()
+
+
+def test_the_slice_error_counts_and_the_choice_climbs_to_3d_where_it_must():
+    """A 2D setting is credited with its error plus the slice's; with a slice error larger
+    than the accuracy asked no 2D setting qualifies and the 3D tier, credited with its twin's
+    error (the physics both leave out), is chosen. A negligible slice changes nothing."""
+    from pipeline.tiers import Setting
+
+    pareto, _ = fidelity.load()
+    scene = load_scene("rigid-long-40hz")
+    before = fidelity.choose(scene, 0.02, pareto)
+    assert before.setting.tier == "potential" and before.slice_error == 0.0
+    solid = Setting("potential", 8)  # stands in for a 3D tier's setting: only its label shows
+    tiny = fidelity.SliceError("potential", solid, 1e-6, 1.0)
+    same = fidelity.choose(scene, 0.02, pareto, slices=[tiny])
+    assert same.setting == before.setting
+    assert same.error == pytest.approx(before.error + 1e-6, abs=1e-15)
+    large = fidelity.SliceError("potential", solid, 0.05, 1.5)
+    climbed = fidelity.choose(scene, 0.02, pareto, slices=[large])
+    assert climbed.setting == solid and climbed.wall_s == 1.5
+    finest = [
+        float(pareto["error"].values[i])
+        for i in range(pareto.sizes["run"])
+        if pareto["scene"].values[i] == scene.name
+        and fidelity.setting_of(pareto, i) == Setting("potential", 128)
+    ]
+    assert climbed.error == finest[0]  # the twin's error: the 2D tier's finest grid
+    assert "slice's own error 0.05 counted" in climbed.basis
