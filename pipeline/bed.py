@@ -173,8 +173,9 @@ class ModalField:
         return _vertical(y, self.wavenumbers, self.depth, dy)
 
 
-# Points x modes per block of a PlanField evaluation: bounds the memory of the mode tables.
-BLOCK = 1 << 21
+# Points x modes per block of a PlanField evaluation: blocks that stay in cache (measured:
+# 2^16 is twice as fast as 2^21 on a 100 x 100 grid of 255 modes).
+BLOCK = 1 << 16
 
 
 @dataclass(frozen=True)
@@ -261,7 +262,10 @@ class PlanField:
         dz: int = 0,
         dy: int = 0,
     ) -> Array:
-        x, z, y = np.broadcast_arrays(*(np.asarray(v, float) for v in (x, z, y)))
+        x, z, y = (np.asarray(v, float) for v in (x, z, y))
+        if _outer(x, z) and y.ndim <= 2:
+            return self._on_grid(x, z, y, dx, dz, dy)
+        x, z, y = np.broadcast_arrays(x, z, y)
         flat = [v.ravel() for v in (x, z, y)]
         out = np.empty(x.size)
         step = max(1, BLOCK // max(1, self.kx.size))
@@ -273,6 +277,65 @@ class PlanField:
             down = _vertical(ys, self.wavenumbers, self.depth, dy)
             out[part] = (along * across * down) @ self.coefficients
         return out.reshape(x.shape)
+
+    def _on_grid(self, x: Array, z: Array, y: Array, dx: int, dz: int, dy: int) -> Array:
+        """The field on a tensor grid: x varying along one axis of a 2D result, z along the
+        other, y on the grid or constant. The horizontal tables are (points, modes) per axis;
+        only the vertical factor needs every point and mode (and none for a constant y, the
+        floor or the surface: a matrix product then)."""
+        along = _cosine_derivative(np.multiply.outer(x.ravel(), self.kx), self.kx, dx)
+        across = _cosine_derivative(np.multiply.outer(z.ravel(), self.kz), self.kz, dz)
+        rows, cols = (along, across) if x.shape[1] == 1 else (across, along)
+        shape = np.broadcast_shapes(x.shape, z.shape, y.shape)
+        k, c = self.wavenumbers, self.coefficients
+        if y.size == 0 or np.all(y == y.flat[0]):
+            level = y.flat[0] if y.size else 0.0
+            weight = c * _vertical(np.asarray(level), k, self.depth, dy)
+            return np.broadcast_to((rows * weight) @ cols.T, shape).copy()
+        y = np.broadcast_to(y, shape)
+        out = np.empty(shape)
+        rows = np.broadcast_to(rows, (shape[0], k.size)) * (c * _vertical_scale(k, self.depth, dy))
+        block = max(1, BLOCK // max(1, shape[1] * k.size))
+        for start in range(0, shape[0], block):
+            part = slice(start, start + block)
+            down = _vertical_shape(y[part], k, self.depth, dy)
+            down *= cols
+            out[part] = np.einsum("abq,aq->ab", down, rows[part])
+        return out
+
+
+def _vertical_scale(k: Array, depth: float, dy: int) -> Array:
+    """The per-mode factor of `_vertical`: k^dy / (1 + e^{-2 k D})."""
+    norm = np.ones_like(k) if math.isinf(depth) else 1.0 + np.exp(-2.0 * k * depth)
+    if dy not in (1, 0, -1, -2):
+        raise OptionError(f"dy = {dy}: allowed 1, 0, -1, -2")
+    return k**dy / norm
+
+
+def _vertical_shape(y: Array, k: Array, depth: float, dy: int) -> Array:
+    """`_vertical` without its per-mode factor: e^{k y} -+ e^{-k (y + 2D)}, computed in place
+    (the (points, modes) arrays are the cost of a field read at y = h)."""
+    rising = np.multiply.outer(y, k)
+    if math.isinf(depth):
+        return np.exp(rising, out=rising)
+    if np.min(rising) > -600.0:  # e^{k y} far from underflow: e^{-k(y+2D)} = e^{-2kD} / e^{k y}
+        np.exp(rising, out=rising)
+        falling = np.divide(np.exp(-2.0 * k * depth), rising)
+    else:
+        falling = np.add(rising, 2.0 * k * depth)
+        np.negative(falling, out=falling)
+        np.exp(falling, out=falling)
+        np.exp(rising, out=rising)
+    if dy in (1, -1):
+        return np.subtract(rising, falling, out=rising)
+    return np.add(rising, falling, out=rising)
+
+
+def _outer(x: Array, z: Array) -> bool:
+    """Whether x and z are a tensor grid: 2D, x varying along one axis only, z the other."""
+    if x.ndim != 2 or z.ndim != 2:
+        return False
+    return (x.shape[0] == 1 and z.shape[1] == 1) or (x.shape[1] == 1 and z.shape[0] == 1)
 
 
 @dataclass(frozen=True)

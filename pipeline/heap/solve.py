@@ -115,16 +115,18 @@ def integrate(
     h_max: float = math.inf,
     give_up: float = T_GIVE_UP,
     bar: tqdm | None = None,
+    flat: tuple[int, ...] | None = None,
 ) -> Evolution:
     """Grow h~ from a flat bed with `stepper` until one of `rules` stops it.
 
     Profiles are archived every output_interval [tau] and at the stop. h_max [W] is the height
     at which the heap would touch the plate: a grid step reaching it (or a direct stepper's
-    last profile) raises StabilityError, as do non-finite heights.
+    last profile) raises StabilityError, as do non-finite heights. `flat` is the shape of the
+    bed's heights (the plan view's (z, x)); None: one height per stepper.x.
     """
     start = time.perf_counter()
     plan = _Plan.of(rules, give_up)
-    t, h = 0.0, np.zeros_like(stepper.x)
+    t, h = 0.0, np.zeros_like(stepper.x) if flat is None else np.zeros(flat)
     for rule in rules:
         rule.start(t, h)
     times, profiles = [t], [h]

@@ -8,7 +8,9 @@ and the reason it gives when the run is given up before it fires (`unmet`).
 
   AtTime(t_end)              t~ = t_end exactly (the steps are shortened to land on it)
   AtRepose(slope)            max|dh~/dx~| first reaches tan(repose angle); the crossing is
-                             located to round-off by the stepper (brentq on the step)
+                             located to round-off by the stepper (brentq on the step); a
+                             `steepness` function measures another slope (the plan view's
+                             max|grad h~|)
   SteadyShape(tol, interval) max|h(t~) - h(t~ - interval)| < tol [W]: the shape has settled
 """
 
@@ -116,29 +118,34 @@ class AtRepose:
 
     The slope after a partial step is monotone in its length, so the stepper lands on the
     crossing by brentq to 1e-14 in t~; the slope there equals `slope` to round-off.
+    `steepness` (h -> the steepest slope [-]) replaces max|dh/dx| where given.
     """
 
     slope: float
     name: str = "repose"
     watches: bool = True
     horizon: float = math.inf
+    steepness: Callable[[Array], float] | None = None
+
+    def _steepest(self, h: Array, dx: float) -> float:
+        return steepest_slope(h, dx) if self.steepness is None else self.steepness(h)
 
     def start(self, t: float, h: Array) -> None:
         return None
 
     def check(self, trial: Trial) -> Stop | None:
         dx = trial.stepper.dx
-        if trial.new is None or steepest_slope(trial.new, dx) < self.slope:
+        if trial.new is None or self._steepest(trial.new, dx) < self.slope:
             return None
 
         def excess(h: Array) -> float:
-            return steepest_slope(h, dx) - self.slope
+            return self._steepest(h, dx) - self.slope
 
         t, h = trial.stepper.land(trial.t, trial.h, trial.dt, excess)
         return Stop(self.name, t, h)
 
     def unmet(self, t: float, h: Array | None, dx: float) -> str:
-        seen = "" if h is None else f" (steepest slope {steepest_slope(h, dx):.3g})"
+        seen = "" if h is None else f" (steepest slope {self._steepest(h, dx):.3g})"
         return (
             f"the heap never reached the repose slope {self.slope:.3g} by t~ = {t:g}{seen}; "
             "give an end time"
