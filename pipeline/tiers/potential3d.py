@@ -1,0 +1,483 @@
+"""Tier `potential3d`: the `potential` tier in the scene's real three-dimensional tank.
+
+Laplace's equation for the velocity potential phi_1 [m] of a unit upward plate velocity,
+
+    d2 phi/dx2 + d2 phi/dy2 + d2 phi/dz2 = 0,
+
+on the quarter domain 0 <= x <= L (tank.half_width), 0 <= z <= B (tank.half_span),
+0 <= y <= H_water (tank.water_depth), with the plate, the box 0 <= x <= W, 0 <= z <= b =
+span/2, H <= y <= H + t_p, cut out (DESIGN section 9). Boundary conditions: d(phi)/dn = n_y v(x)
+on the plate's faces (v = 1 for a rigid plate; for a flexible one its bending shape
+w(x)/A from `plate.deflection`, extruded across the span), phi = 0 on the pressure-release
+lid, no flux through the end wall x = L, the side wall z = B, the (low-permeability) bed y = 0
+and the symmetry planes x = 0 and z = 0. As in the 2D tier the plate velocity is
+A omega cos(omega t), so p = -rho d(phi)/dt = rho A omega^2 phi_1 sin(omega t) and the in-phase
+bed pressure is
+
+    p_s(x, z) = rho A omega^2 phi_1(x, 0, z)   [Pa].
+
+Finite volumes, cell-centred, on a rectilinear grid graded away from the plate's edges (cell
+size h(d) = h_f (1 + d / W) at a distance d from the nearest plate edge, capped at 8 h_f), so
+the grid is one smooth mapping refined by a single number: the cells across W (and as many
+across b). The seven-point scheme is second order for a smooth solution; the plate's edges are
+re-entrant 270 degree wedges where phi ~ r^(2/3), and their pollution limits a value on the bed
+to O(h^(4/3)) (measured: `convergence`). The symmetric positive definite system is solved by
+conjugate gradients preconditioned with smoothed-aggregation algebraic multigrid (pyamg) to a
+relative residual of `TOLERANCE`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pyamg
+import scipy.sparse as sp
+import xarray as xr
+from numpy.typing import NDArray
+from scipy.optimize import brentq
+
+from pipeline import archive, plate, theory
+from pipeline.archive import cf
+from pipeline.bed import BedPressure, projection_ratio
+from pipeline.errors import OptionError
+from pipeline.runfolder import RunFolder
+from pipeline.scene import Scene
+from pipeline.tiers import Measurement, Setting, Tier, median_time, register
+
+Array = NDArray[np.float64]
+MIN_CELLS = 4  # cells across W: below it the plate's edge region has no interior cell
+BASE_CELLS = 6  # the coarsest graded grid that finer ones bisect (`base_cells`)
+DEFAULT_CELLS = 16
+GRIDS = (8, 12, 16, 24, 32)  # the grids the fidelity ladder measures
+QUICK_GRIDS = (8, 12, 16)
+GROWTH = 8.0  # cell size grows by GROWTH h_f per W of distance from a plate edge
+CAP = 16.0  # ... up to CAP h_f (toward the walls and the lid; `_graded`)
+TOLERANCE = 1e-6  # relative residual |b - A phi| / |b|: moves Pi by < 1e-8 (measured)
+DESIGN_ORDER = 2.0  # the seven-point finite-volume scheme on a smooth solution
+EDGE_ORDER = 4.0 / 3.0  # 2 lambda, lambda = pi / (3 pi / 2): the plate edge's wedge
+
+
+@dataclass(frozen=True)
+class Grid:
+    """Face coordinates along x, y, z [m] and the fluid mask of the cells (x, y, z)."""
+
+    xf: Array
+    yf: Array
+    zf: Array
+    fluid: NDArray[np.bool_]
+
+    @staticmethod
+    def centres(faces: Array) -> Array:
+        return 0.5 * (faces[1:] + faces[:-1])
+
+
+@dataclass(frozen=True)
+class Potential3DSolution:
+    x: Array  # 0, then the cell centres along the bed [m]
+    z: Array  # 0, then the cell centres across the bed [m]
+    phi_bed: Array  # phi_1(x, 0, z) [m], shape (z, x)
+    p_s: Array  # in-phase bed pressure amplitude [Pa], shape (z, x)
+    cells: int
+    iterations: int
+    residual: float  # the solve's relative residual
+    times: dict[str, float]  # wall time of each step [s]
+
+    @property
+    def centreline(self) -> Array:
+        return self.p_s[0]
+
+
+@dataclass(frozen=True)
+class Sizing:
+    """Cell size h(d) = min(h_fine (1 + GROWTH d / scale), h_cap) [m] at a distance d [m]
+    from the nearest plate edge."""
+
+    h_fine: float
+    scale: float
+    h_cap: float
+
+    def __call__(self, d: Array) -> Array:
+        return np.minimum(self.h_fine * (1.0 + GROWTH * d / self.scale), self.h_cap)
+
+
+def _fine_size(edge: float, cells: int) -> float:
+    """h_f that puts `cells` across [0, edge] graded from the edge:
+    int_0^edge ds / h = (edge / (GROWTH h_f)) ln(1 + GROWTH) = cells (h_cap not reached)."""
+    return edge * math.log1p(GROWTH) / (GROWTH * cells)
+
+
+def _faces(a: float, b: float, fine: tuple[float, ...], size: Sizing, *, least: int = 2) -> Array:
+    """Faces of [a, b] with cell sizes size(d), d the distance to the nearest point of
+    `fine`: faces at equal steps of int ds / h, rounded to whole cells (at least `least`)."""
+    s = np.linspace(a, b, 4001)
+    h = size(np.min(np.abs(s[:, None] - np.asarray(fine)[None, :]), axis=1))
+    count = np.concatenate([[0.0], np.cumsum(np.diff(s) * 0.5 * (1 / h[1:] + 1 / h[:-1]))])
+    m = max(least, round(count[-1]))
+    return np.interp(np.linspace(0.0, count[-1], m + 1), count, s)
+
+
+def _axis(edge: float, wall: float, size: Sizing) -> Array:
+    """Faces along x (or z): graded from the plate edge toward the centre and the wall."""
+    inner = _faces(0.0, edge, (edge,), size)
+    return np.concatenate([inner, _faces(edge, wall, (edge,), size)[1:]])
+
+
+def _bisect(faces: Array, times: int) -> Array:
+    """Every cell halved `times` times."""
+    for _ in range(times):
+        faces = np.sort(np.concatenate([faces, 0.5 * (faces[1:] + faces[:-1])]))
+    return faces
+
+
+def base_cells(cells_per_half_width: int) -> tuple[int, int]:
+    """(n0, k) with n = n0 2^k, n0 >= BASE_CELLS: the grid of n is the graded grid of n0 with
+    each cell halved k times, so the grids of 8, 16, 32 (or 6, 12, 24) are nested and their
+    differences are discretisation error alone, not the rounding of cell counts."""
+    n, k = cells_per_half_width, 0
+    while n % 2 == 0 and n // 2 >= BASE_CELLS:
+        n, k = n // 2, k + 1
+    return n, k
+
+
+def grid(scene: Scene, cells_per_half_width: int) -> Grid:
+    """The graded grid of the quarter tank with the plate cut out (module docstring)."""
+    if not (isinstance(cells_per_half_width, int) and cells_per_half_width >= MIN_CELLS):
+        raise OptionError(
+            f"potential3d cells_per_half_width = {cells_per_half_width!r}: need a whole number "
+            f">= {MIN_CELLS} (cells across the plate's half-width W)"
+        )
+    n0, k = base_cells(cells_per_half_width)
+    xf, yf, zf = (_bisect(f, k) for f in _graded(scene, n0))
+    return Grid(xf, yf, zf, _plate_hole(scene, xf, yf, zf))
+
+
+def _graded(scene: Scene, cells_per_half_width: int) -> tuple[Array, Array, Array]:
+    """Faces along x, y, z graded away from the plate's edges (module docstring)."""
+    p, t = scene.plate, scene.tank
+    W, b, H, tp = p.half_width, 0.5 * p.span, scene.gap.height, p.thickness
+    hx, hz = _fine_size(W, cells_per_half_width), _fine_size(b, cells_per_half_width)
+    # Far from the plate one cap for every direction: CAP times the coarser plate-edge size
+    # (a narrow plate's fine cells across would otherwise fill the tank beside it).
+    cap = CAP * max(hx, hz)
+    xf = _axis(W, t.half_width, Sizing(hx, W, cap))
+    zf = _axis(b, t.half_span, Sizing(hz, b, cap))
+    # Vertically: the finer of the two edge sizes, graded from the plate's faces.
+    up = Sizing(min(hx, hz), min(W, b), cap)
+    yf = np.concatenate(
+        [
+            _faces(0.0, H, (H,), up),
+            # one cell may hold the plate (it is a hole, not a field): tp / h_f cells, so
+            # doubling the cells across W doubles them through the plate too
+            _faces(H, H + tp, (H, H + tp), up, least=1)[1:],
+            _faces(H + tp, t.water_depth, (H + tp,), up)[1:],
+        ]
+    )
+    return xf, yf, zf
+
+
+def _plate_hole(scene: Scene, xf: Array, yf: Array, zf: Array) -> NDArray[np.bool_]:
+    """The fluid mask (x, y, z): every cell but those whose centre lies in the plate."""
+    p, H = scene.plate, scene.gap.height
+    xc, yc, zc = Grid.centres(xf), Grid.centres(yf), Grid.centres(zf)
+    under = (xc < p.half_width)[:, None, None] & (zc < 0.5 * p.span)[None, None, :]
+    return ~(under & ((yc > H) & (yc < H + p.thickness))[None, :, None])
+
+
+def assemble(scene: Scene, g: Grid) -> tuple[sp.csr_matrix, Array, NDArray[np.int64]]:
+    """The finite-volume system A phi = rhs and the index of each cell (-1: plate).
+
+    Row i: sum over its faces of T (phi_i - phi_nb) = sum over its plate faces of
+    (d phi / dn out of the cell) x face area, T = face area / centre distance [m]; a lid face
+    (phi = 0 half a cell above the centre) adds area / (dy / 2) to the diagonal.
+    """
+    fluid = g.fluid
+    index = -np.ones(fluid.shape, np.int64)
+    n = int(fluid.sum())
+    index[fluid] = np.arange(n)
+    widths = [np.diff(f) for f in (g.xf, g.yf, g.zf)]
+    rows, cols, vals = [], [], []
+    diag = np.zeros(n)
+    rhs = np.zeros(n)
+    for axis in range(3):
+        a, b, area, spacing = _neighbours(index, widths, axis)
+        trans = area / spacing
+        both = (a >= 0) & (b >= 0)
+        ia, ib, tab = a[both], b[both], trans[both]
+        rows += [ia, ib]
+        cols += [ib, ia]
+        vals += [-tab, -tab]
+        diag += np.bincount(ia, tab, n) + np.bincount(ib, tab, n)
+        if axis == 1:  # the plate's underside and top: the fluid's normal velocity is +-v
+            v = np.broadcast_to(_plate_velocity(scene, g)[:, None, None], trans.shape)
+            area = np.broadcast_to(area, trans.shape)
+            below, above = (a >= 0) & (b < 0), (a < 0) & (b >= 0)
+            rhs += np.bincount(a[below], (area * v)[below], n)
+            rhs -= np.bincount(b[above], (area * v)[above], n)
+    lid = index[:, -1, :]
+    lid_area = np.outer(widths[0], widths[2])
+    diag += np.bincount(lid.ravel(), (lid_area / (0.5 * widths[1][-1])).ravel(), n)
+    rows.append(np.arange(n))
+    cols.append(np.arange(n))
+    vals.append(diag)
+    matrix = sp.csr_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
+    )
+    return matrix, rhs, index
+
+
+def _neighbours(
+    index: NDArray[np.int64], widths: list[Array], axis: int
+) -> tuple[NDArray[np.int64], NDArray[np.int64], Array, Array]:
+    """Cells on either side of each interior face normal to `axis`, the face's area [m^2] and
+    the distance between the two centres [m], broadcastable to the faces' shape."""
+    lo, hi = [slice(None)] * 3, [slice(None)] * 3
+    lo[axis], hi[axis] = slice(None, -1), slice(1, None)
+    shape = [1, 1, 1]
+    shape[axis] = -1
+    spacing = (0.5 * (widths[axis][:-1] + widths[axis][1:])).reshape(shape)
+    others = [w for k, w in enumerate(widths) if k != axis]
+    area = np.expand_dims(np.multiply.outer(others[0], others[1]), axis)
+    return index[tuple(lo)], index[tuple(hi)], area, spacing
+
+
+def _plate_velocity(scene: Scene, g: Grid) -> Array:
+    """v(x) at the cell centres along x: 1 for a rigid plate, w(x)/A for a flexible one (its
+    bending shape, the same at every z across the span); the largest is 1."""
+    return plate.deflection(scene, Grid.centres(g.xf)) / scene.forcing.amplitude
+
+
+def _bed_value(phi: Array, index: NDArray[np.int64], yc: Array) -> Array:
+    """phi at y = 0, (x, z), from the two lowest rows with d(phi)/dy = 0 there:
+    phi = c0 + c2 y^2 (second order, as in the 2D tier)."""
+    p1, p2 = phi[index[:, 0, :]], phi[index[:, 1, :]]
+    c2 = (p2 - p1) / (yc[1] ** 2 - yc[0] ** 2)
+    return p1 - c2 * yc[0] ** 2
+
+
+def _to_symmetry_plane(c: Array, f: Array, axis: int) -> tuple[Array, Array]:
+    """A sample at c = 0 prepended to f along `axis`, from its first two with df/dc = 0 there
+    (a symmetry plane): f = c0 + c2 c^2. The centreline is then the plate's own, not half a
+    cell beside it, and the projection's integral starts at x = 0 on every grid."""
+    f = np.moveaxis(f, axis, 0)
+    c2 = (f[1] - f[0]) / (c[1] ** 2 - c[0] ** 2)
+    out = np.concatenate([(f[0] - c2 * c[0] ** 2)[None], f])
+    return np.insert(c, 0, 0.0), np.moveaxis(out, 0, axis)
+
+
+def solve(
+    scene: Scene, *, cells_per_half_width: int = DEFAULT_CELLS, tolerance: float = TOLERANCE
+) -> Potential3DSolution:
+    """phi_1 in the quarter tank and the bed pressure p_s(x, z) [Pa] it implies."""
+    times: dict[str, float] = {}
+    clock = time.perf_counter()
+
+    def lap(step: str) -> None:
+        nonlocal clock
+        now = time.perf_counter()
+        times[step] = now - clock
+        clock = now
+
+    g = grid(scene, cells_per_half_width)
+    matrix, rhs, index = assemble(scene, g)
+    lap("assemble")
+    ml = pyamg.ruge_stuben_solver(matrix, max_coarse=500, coarse_solver="splu")
+    lap("setup")
+    residuals: list[float] = []
+    phi = ml.solve(rhs, tol=tolerance, maxiter=200, accel="cg", residuals=residuals)
+    lap("solve")
+    residual = float(np.linalg.norm(rhs - matrix @ phi) / np.linalg.norm(rhs))
+    if not residual <= 10.0 * tolerance:  # CG's own estimate can differ a little
+        raise RuntimeError(  # pragma: no cover - a solver failure, not a bad input
+            f"potential3d: multigrid-CG stopped at relative residual {residual:.3g} "
+            f"> {tolerance:g} after {len(residuals)} iterations"
+        )
+    x, y, z = (Grid.centres(f) for f in (g.xf, g.yf, g.zf))
+    x0, phi_bed = _to_symmetry_plane(x, _bed_value(phi, index, y), 0)
+    z0, phi_bed = _to_symmetry_plane(z, phi_bed, 1)
+    f = scene.forcing
+    p_s = scene.fluid.density * f.amplitude * (2.0 * math.pi * f.frequency) ** 2 * phi_bed.T
+    return Potential3DSolution(
+        x0, z0, phi_bed.T, p_s, n_cells(g), len(residuals) - 1, residual, times
+    )
+
+
+def n_cells(g: Grid) -> int:
+    return int(g.fluid.sum())
+
+
+def _extra(scene: Scene, x: Array) -> xr.Dataset:
+    """Beside p_s: (2.1) on the same x, and the plate's displacement amplitude."""
+    x_plate = np.linspace(0.0, scene.plate.half_width, 101)
+    return xr.Dataset(
+        {
+            "p_theory": (
+                "x",
+                theory.in_phase(scene, x),
+                cf("Pa", "eq. (2.1) at y = 0, coefficient of sin: P0 cos(pi x/2W)"),
+            ),
+            "w_plate": (
+                "x_plate",
+                plate.deflection(scene, x_plate),
+                cf("m", "plate displacement amplitude (the same across the span)"),
+            ),
+        },
+        coords={"x_plate": ("x_plate", x_plate, cf("m", "distance from the plate centre"))},
+    )
+
+
+def bed_pressure(scene: Scene, *, cells_per_half_width: int = DEFAULT_CELLS) -> BedPressure:
+    """pressure-potential3d.nc: p_s(z, x) on the bed surface, (2.1) and the plate's shape."""
+    start = time.perf_counter()
+    sol = solve(scene, cells_per_half_width=cells_per_half_width)
+    wall = time.perf_counter() - start
+    W, D = scene.plate.half_width, scene.tank.bed_depth
+    P0 = theory.pressure_amplitude(scene)
+    attrs = archive.provenance(
+        scene, wall_time_s=wall, title=f"bed pressure of {scene.name} (3D potential flow)"
+    )
+    attrs.update(
+        p0_pa=float(P0),
+        phase_lag_rad=0.0,
+        harmonic_residual=0.0,
+        cells=int(sol.cells),
+        cells_per_half_width=int(cells_per_half_width),
+        plate_half_width_m=float(W),
+        plate_half_span_m=float(0.5 * scene.plate.span),
+        tank_half_width_m=float(scene.tank.half_width),
+        tank_half_span_m=float(scene.tank.half_span),
+        bed_depth_m=float(D),
+        solver_relative_residual=sol.residual,
+        solver_iterations=int(sol.iterations),
+    )
+    bed = BedPressure(
+        tier=Potential3D.name,
+        x=sol.x,
+        z=sol.z,
+        p_s=sol.p_s,
+        p_c=np.zeros_like(sol.p_s),
+        p0=P0,
+        half_width=W,
+        length=scene.tank.half_width,
+        bed_depth=D,
+        attrs=attrs,
+        extra=_extra(scene, sol.x),
+        variable_attrs={
+            "p_s": cf("Pa", "bed-surface pressure in phase with the plate (3D potential)"),
+            "p_c": cf("Pa", "quadrature pressure: none in linear inviscid flow"),
+        },
+    )
+    bed.attrs["projection_ratio"] = bed.projection()
+    return bed
+
+
+def observed_order(h: Array, f: Array) -> float:
+    """The order p of f(h) = f_0 + C h^p through the last three (h, f), h descending [-]:
+    (f1 - f2) / (f2 - f3) = (h1^p - h2^p) / (h2^p - h3^p), solved for p in (0.1, 10)."""
+    (h1, h2, h3), (f1, f2, f3) = h[-3:], f[-3:]
+    ratio = (f1 - f2) / (f2 - f3)
+    if not ratio > 1.0:
+        return math.nan  # not monotone: outside the asymptotic range
+    return float(brentq(lambda p: (h1**p - h2**p) / (h2**p - h3**p) - ratio, 0.1, 10.0, xtol=1e-12))
+
+
+def centreline_projection(scene: Scene, sol: Potential3DSolution) -> float:
+    """Pi of the centreline z = 0 (`bed.projection_ratio`) [-]."""
+    P0 = theory.pressure_amplitude(scene)
+    return projection_ratio(sol.x, sol.centreline, scene.plate.half_width, P0)
+
+
+def convergence(scene: Scene, grids: tuple[int, ...] = GRIDS, *, repeats: int = 3) -> xr.Dataset:
+    """The grid-convergence study of the centreline projection Pi.
+
+    Per grid (cells across W, ascending, at least three): Pi, cells, CG iterations, the median
+    wall time of `repeats` solves and its split (assemble, multigrid setup, solve) [s]; then
+    the observed order p of the three finest (`observed_order`, h = W / cells), the
+    Richardson extrapolation Pi_inf = Pi_3 + (Pi_3 - Pi_2) / ((h_2/h_3)^p - 1), and each
+    grid's relative error (Pi - Pi_inf) / Pi_inf.
+    """
+    if len(grids) < 3 or list(grids) != sorted(set(grids)):
+        raise OptionError(f"grids = {grids!r}: need at least three, strictly ascending")
+    runs = []
+    for n in grids:
+        wall, sol = median_time(lambda n=n: solve(scene, cells_per_half_width=n), repeats)
+        runs.append((wall, sol))
+    pi = np.array([centreline_projection(scene, sol) for _, sol in runs])
+    h = scene.plate.half_width / np.asarray(grids, float)
+    order = observed_order(h, pi)
+    extrapolated = pi[-1] + (pi[-1] - pi[-2]) / ((h[-2] / h[-1]) ** order - 1.0)
+    dim = "cells_per_half_width"
+
+    def per_grid(values: Any, unit: str, name: str) -> tuple[str, Any, dict[str, str]]:
+        return (dim, np.asarray(values), cf(unit, name))
+
+    steps = {
+        f"{step}_s": per_grid([sol.times[step] for _, sol in runs], "s", f"{step} time (last)")
+        for step in runs[0][1].times
+    }
+    return xr.Dataset(
+        {
+            "projection_ratio": per_grid(pi, "1", "centreline projection on the mode of (2.1)"),
+            "cells": per_grid([sol.cells for _, sol in runs], "1", "fluid cells, quarter tank"),
+            "iterations": per_grid([sol.iterations for _, sol in runs], "1", "CG iterations"),
+            "wall_s": per_grid([w for w, _ in runs], "s", f"median wall time of {repeats}"),
+            **steps,
+            "error": per_grid(
+                (pi - extrapolated) / extrapolated, "1", "relative error against Pi_inf"
+            ),
+        },
+        coords={dim: (dim, np.asarray(grids), cf("1", "cells across the plate half-width W"))},
+        attrs={
+            "scene_name": scene.name,
+            "observed_order": order,
+            "design_order": DESIGN_ORDER,
+            "edge_limited_order": EDGE_ORDER,
+            "extrapolated_projection_ratio": float(extrapolated),
+            "solver_tolerance": TOLERANCE,
+        },
+    )
+
+
+class Potential3D(Tier):
+    name = "potential3d"
+    rung = 2
+    dims = 3
+    archive = "pressure-potential3d.nc"
+    cheap = True
+    style = ("tab:purple", "--")
+    marker = "D"
+    floor_at_finest = True
+    heap_label = "3D potential flow, bending beam across the span: heap model"
+
+    def settings(self, *, quick: bool = False) -> list[Setting]:
+        return [Setting(self.name, n) for n in (QUICK_GRIDS if quick else GRIDS)]
+
+    def default(self, scene: Scene) -> Setting:
+        return Setting(self.name, DEFAULT_CELLS)
+
+    def label(self, setting: Setting) -> str:
+        return f"{self.name} {setting.cells_per_half_width}"
+
+    def compute(self, scene: Scene, setting: Setting, folder: RunFolder) -> BedPressure:
+        return bed_pressure(scene, cells_per_half_width=setting.cells_per_half_width)
+
+    def measure(
+        self, scene: Scene, setting: Setting, workdir: Any, *, x: Any, ranks: int, repeats: int
+    ) -> Measurement:
+        n = setting.cells_per_half_width
+        wall, sol = median_time(lambda: solve(scene, cells_per_half_width=n), repeats)
+        return Measurement(wall, sol.x, sol.centreline, cells=int(sol.cells), repeats=repeats)
+
+    def decomposition(self, bed: BedPressure) -> list[tuple[str, float]]:
+        return [
+            (
+                "potential flow in the real 3D tank: water escapes past the plate's sides too",
+                bed.projection(),
+            )
+        ]
+
+
+register(Potential3D())
