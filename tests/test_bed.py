@@ -215,3 +215,30 @@ def test_a_3d_extension_refuses_what_it_cannot_do():
         with pytest.raises(OptionError, match=r"no tank\.half_span; give the breadth"):
             modes_across(SQUARE)
     assert modes_across(SQUARE, breadth=0.15) == math.ceil(2 * 0.15 / SQUARE.gap.height)
+
+
+def test_a_plan_field_on_a_tensor_grid_equals_its_pointwise_values():
+    """The tables-per-axis evaluation (x along one axis, z the other, y on the grid or
+    constant) is the pointwise sum, every derivative, both orientations."""
+    rng = np.random.default_rng(11)
+    m, n = np.meshgrid(np.arange(6), np.arange(5), indexing="ij")
+    keep = (m + n > 0).ravel()
+    field = PlanField(
+        4.0,
+        3.0,
+        (m.ravel() * np.pi / 4)[keep],
+        (n.ravel() * np.pi / 3)[keep],
+        rng.normal(size=keep.sum()),
+        1.3,
+    )
+    x, z = rng.uniform(0, 4, 13), rng.uniform(0, 3, 9)
+    heights = 0.2 * rng.random((9, 13)) - 0.1
+    X, Z = np.meshgrid(x, z)
+    for y in (heights, np.full((9, 13), -0.4)):
+        for d in ({}, {"dx": 1}, {"dz": 2}, {"dx": 2, "dz": 1}):
+            for dy in (1, 0, -1, -2):
+                pointwise = field(X.ravel(), Z.ravel(), y.ravel(), dy=dy, **d).reshape(9, 13)
+                rows = field(x[None, :], z[:, None], y, dy=dy, **d)
+                cols = field(x[:, None], z[None, :], y.T, dy=dy, **d)
+                np.testing.assert_allclose(rows, pointwise, rtol=1e-13, atol=1e-13)
+                np.testing.assert_allclose(cols, pointwise.T, rtol=1e-13, atol=1e-13)

@@ -1,0 +1,256 @@
+"""The heap in plan view: it is the slice's heap on a field the same across, `exner` keeps its
+volume, the quarter domain's symmetry is exact, the schemes converge at their design orders to
+an exact solution, the repose stop lands on |grad h| = tan(angle), and bad options are refused."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pipeline import theory
+from pipeline.bed import BedPressure, ModalField, PlanField
+from pipeline.errors import OptionError
+from pipeline.heap.model import MODELS, make_model
+from pipeline.heap.plan import (
+    PLAN_MODELS,
+    PLAN_SCHEMES,
+    Extruded,
+    PlanGrid,
+    evolve_plan,
+    get_plan_scheme,
+    make_plan_model,
+    steepest_gradient,
+)
+from pipeline.heap.schemes import SCHEMES
+from pipeline.heap.solve import evolve
+
+REPOSE = math.tan(math.radians(17.0))
+THEORY = ModalField.theory()
+
+
+def plate_field(*, length: float = 4.0, breadth: float = 3.0, modes: int = 8) -> PlanField:
+    """The harmonic extension of a plate-like suction: (2.1)'s cosine under the plate's
+    quarter 0 <= x~, z~ <= 1, nothing beyond; a bed of depth 4/3 (square-15hz's D/W)."""
+    x, z = np.linspace(0.0, length, 81), np.linspace(0.0, breadth, 61)
+    px = np.where(x < 1.0, np.cos(0.5 * np.pi * x), 0.0)
+    pz = np.where(z < 1.0, np.cos(0.5 * np.pi * z), 0.0)
+    return PlanField.from_profile(
+        x,
+        z,
+        np.outer(pz, px),
+        length=length,
+        breadth=breadth,
+        depth=4 / 3,
+        modes=modes,
+        modes_z=modes,
+    )
+
+
+def plan_run(model: str, scheme: str, field, *, cells_x: int, cells_z: int, **options):
+    return evolve_plan(
+        make_plan_model(model, field),
+        PLAN_SCHEMES[scheme],
+        length=field.length,
+        breadth=field.breadth,
+        cells_x=cells_x,
+        cells_z=cells_z,
+        **{"repose_slope": REPOSE, "output_interval": 0.02, **options},
+    )
+
+
+def test_registries_name_the_slice_models_and_schemes():
+    assert set(PLAN_MODELS) == set(MODELS)
+    assert set(PLAN_SCHEMES) <= set(SCHEMES)
+    for name, scheme in PLAN_SCHEMES.items():
+        assert (scheme.order, scheme.stages) == (SCHEMES[name].order, SCHEMES[name].stages)
+
+
+# --- the slice as a special case ------------------------------------------------------------
+
+
+@pytest.mark.parametrize("scheme", sorted(PLAN_SCHEMES))
+@pytest.mark.parametrize("model", sorted(PLAN_MODELS))
+def test_a_field_the_same_across_gives_the_slices_heap(model, scheme):
+    """(2.1) taken across: every row of the plan-view heap is the slice's heap, every output
+    time and the repose stop (1e-8 asked; the terms are the same, so it holds exactly)."""
+    line = evolve(
+        make_model(model, THEORY),
+        SCHEMES[scheme],
+        length=2.0,
+        cells=40,
+        repose_slope=REPOSE,
+        output_interval=0.02,
+    )
+    plan = plan_run(model, scheme, Extruded(THEORY, 1.5), cells_x=40, cells_z=9)
+    assert plan.stop == line.stop == "repose"
+    np.testing.assert_allclose(plan.t, line.t, rtol=0, atol=1e-12)
+    assert plan.h.shape == (line.t.size, 9, 40)
+    np.testing.assert_allclose(
+        plan.h, np.broadcast_to(line.h[:, None, :], plan.h.shape), rtol=0, atol=1e-8
+    )
+
+
+def test_a_3d_extension_of_a_profile_the_same_across_gives_the_slices_heap():
+    """Through the schema: a bed pressure p_s(z, x) = p_s(x) extended in 3D (its modes across
+    vanish to round-off) grows the heap of its 2D extension, to 1e-8."""
+    W, L, D, B = 0.0375, 0.15, 0.05, 0.1
+    x, z = np.linspace(0.0, L, 161), np.linspace(0.0, B, 21)
+    profile = np.where(x < W, np.cos(0.5 * np.pi * x / W), 0.0)
+    bed = BedPressure("test", x, np.tile(profile, (z.size, 1)), 1.0, W, L, D, z=z, breadth=B)
+    flat, plan = bed.extension(modes=15), bed.extension(modes=15, modes_z=5)
+    line = evolve(
+        make_model("exner", flat),
+        SCHEMES["weno5"],
+        length=flat.length,
+        cells=48,
+        repose_slope=REPOSE,
+        output_interval=0.02,
+    )
+    grown = plan_run("exner", "weno5", plan, cells_x=48, cells_z=8)
+    np.testing.assert_allclose(grown.t, line.t, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(
+        grown.h, np.broadcast_to(line.h[:, None, :], grown.h.shape), rtol=0, atol=1e-8
+    )
+
+
+# --- conservation, symmetry, walls ----------------------------------------------------------
+
+
+@pytest.mark.parametrize("scheme", sorted(PLAN_SCHEMES))
+def test_exner_keeps_its_volume_to_round_off(scheme):
+    """Over 100+ steps under a plate-like 3D field the volume stays 0 (a flat start) to
+    round-off of the heights it moves (measured: 4e-18 against 0.055 moved)."""
+    ev = plan_run(
+        "exner",
+        scheme,
+        plate_field(),
+        cells_x=32,
+        cells_z=24,
+        t_end=0.07,
+        cfl=0.01,
+        output_interval=0.005,
+    )
+    assert ev.steps >= 100
+    grid = PlanGrid.cells(4.0, 3.0, 32, 24)
+    volume = ev.h.sum(axis=(1, 2)) * grid.dx * grid.dz
+    moved = np.abs(ev.h).sum(axis=(1, 2)) * grid.dx * grid.dz
+    assert moved[-1] > 1e-3
+    assert np.max(np.abs(volume)) < 1e-15 * moved[-1]
+
+
+@pytest.mark.parametrize("scheme", sorted(PLAN_SCHEMES))
+def test_nothing_crosses_the_walls(scheme):
+    """The divergence of any heights under `exner` integrates to zero: the interior fluxes
+    telescope and the four mirror walls carry none."""
+    rng = np.random.default_rng(3)
+    model = make_plan_model("exner", plate_field())
+    grid = PlanGrid.cells(4.0, 3.0, 20, 15)
+    h = 0.1 * rng.random(grid.shape)
+    rate = get_plan_scheme(scheme).operator(model, grid, h)
+    assert abs(rate.sum()) < 1e-14 * np.abs(rate).sum()
+
+
+@pytest.mark.parametrize("scheme", sorted(PLAN_SCHEMES))
+@pytest.mark.parametrize("model", sorted(PLAN_MODELS))
+def test_a_field_symmetric_in_x_and_z_grows_a_symmetric_heap(model, scheme):
+    """c_mn = c_nm on a square: h(x, z) = h(z, x) to round-off (the field's sums only differ
+    in the order of the modes)."""
+    field = plate_field(length=3.0, breadth=3.0, modes=6)
+    m = np.rint(field.kx * 3.0 / np.pi).astype(int)
+    n = np.rint(field.kz * 3.0 / np.pi).astype(int)
+    index = {(a, b): i for i, (a, b) in enumerate(zip(m, n, strict=True))}
+    mirrored = field.coefficients[[index[(b, a)] for a, b in zip(m, n, strict=True)]]
+    symmetric = PlanField(
+        3.0, 3.0, field.kx, field.kz, 0.5 * (field.coefficients + mirrored), field.depth
+    )
+    ev = plan_run(model, scheme, symmetric, cells_x=24, cells_z=24, t_end=0.05)
+    assert np.max(np.abs(ev.h[-1])) > 1e-2
+    np.testing.assert_allclose(ev.h, np.swapaxes(ev.h, 1, 2), rtol=0, atol=1e-13)
+
+
+# --- accuracy -------------------------------------------------------------------------------
+
+# g = cos(pi x/2) e^{pi y/2} + 1/2 cos(pi z/3) e^{pi y/3} on [0, 2] x [0, 3]: paper-linear's
+# speeds are a_x(x), a_z(z), so h = h1(x, t) + h2(z, t) with each the slice's (2.12), scaled.
+SEPARABLE = PlanField(
+    2.0, 3.0, np.array([0.5 * np.pi, 0.0]), np.array([0.0, np.pi / 3]), np.array([1.0, 0.5])
+)
+# Grids (cells along x; dz = dx) in each scheme's asymptotic range at t~ = 0.2.
+GRIDS = {"upwind": (25, 50, 100), "muscl": (25, 50, 100), "weno5": (32, 64, 128)}
+
+
+def separable_exact(x: np.ndarray, z: np.ndarray, t: float) -> np.ndarray:
+    """(2.12) along x, plus (2.12) across at xi = 2 z/3 and t' = (2/pi)(1/2)(pi/3) t = t/3."""
+    return theory.heap_linear(x[None, :], t) + theory.heap_linear(2.0 * z[:, None] / 3.0, t / 3)
+
+
+def test_every_plan_scheme_has_a_convergence_grid():
+    assert set(GRIDS) == set(PLAN_SCHEMES)
+
+
+@pytest.mark.parametrize("name", sorted(PLAN_SCHEMES))
+def test_observed_order_matches_design_order(name):
+    """Max error against the exact separable heap on three grids; the fitted slope within
+    10 % of the design order. dt shrinks as dx^(p/q) (p the spatial order, q the stepper's),
+    as in the slice's test, so that the time error never hides the spatial order."""
+    scheme = PLAN_SCHEMES[name]
+    grids = np.array(GRIDS[name])
+    errors = []
+    for cells in grids:
+        cfl = scheme.cfl * (grids[0] / cells) ** (scheme.order / len(scheme.stages) - 1)
+        ev = plan_run(
+            "paper-linear",
+            name,
+            SEPARABLE,
+            cells_x=int(cells),
+            cells_z=int(1.5 * cells),
+            t_end=0.2,
+            output_interval=0.2,
+            cfl=cfl,
+        )
+        grid = PlanGrid.cells(2.0, 3.0, int(cells), int(1.5 * cells))
+        errors.append(np.max(np.abs(ev.h[-1] - separable_exact(grid.x, grid.z, 0.2))))
+    errors = np.array(errors)
+    assert np.all(np.diff(errors) < 0), errors
+    order = np.polyfit(np.log(2.0 / grids), np.log(errors), 1)[0]
+    assert abs(order - scheme.order) <= 0.1 * scheme.order, (order, errors)
+
+
+@pytest.mark.parametrize("scheme", sorted(PLAN_SCHEMES))
+def test_the_repose_stop_lands_on_the_repose_slope(scheme):
+    ev = plan_run("paper", scheme, plate_field(), cells_x=32, cells_z=24)
+    grid = PlanGrid.cells(4.0, 3.0, 32, 24)
+    assert ev.stop == "repose"
+    assert steepest_gradient(ev.h[-1], grid.dx, grid.dz) == pytest.approx(REPOSE, abs=1e-10)
+    assert steepest_gradient(ev.h[-2], grid.dx, grid.dz) < REPOSE
+
+
+# --- refusals -------------------------------------------------------------------------------
+
+
+def test_bad_options_are_refused_naming_the_value():
+    field = plate_field()
+    with pytest.raises(OptionError, match="cells_x = 4: need at least 8"):
+        plan_run("exner", "weno5", field, cells_x=4, cells_z=16)
+    with pytest.raises(OptionError, match="cells_z = 7: need at least 8"):
+        plan_run("exner", "weno5", field, cells_x=16, cells_z=7)
+    with pytest.raises(OptionError, match=r"cfl = 1\.5 is past .*'muscl' \(0 < cfl <= 1:"):
+        plan_run("exner", "muscl", field, cells_x=16, cells_z=16, cfl=1.5)
+    with pytest.raises(OptionError, match="t_end = -1: must be a positive number"):
+        plan_run("exner", "muscl", field, cells_x=16, cells_z=16, t_end=-1)
+    with pytest.raises(OptionError, match=r"breadth = 0\.0: must be a positive length"):
+        evolve_plan(
+            make_plan_model("exner", field),
+            PLAN_SCHEMES["weno5"],
+            length=4.0,
+            breadth=0.0,
+            cells_x=16,
+            cells_z=16,
+            repose_slope=REPOSE,
+        )
+    with pytest.raises(OptionError, match="'exnr'; allowed: paper-linear, paper, exner"):
+        make_plan_model("exnr", field)
+    with pytest.raises(OptionError, match="'characteristics'; allowed: upwind, muscl, weno5"):
+        get_plan_scheme("characteristics")
