@@ -162,4 +162,4 @@ def paper_forms() -> list[Tier]:
 
 
 # The registrations: one line per tier module.
-from pipeline.tiers import theory, potential, foam, forms  # noqa: E402, F401, I001
+from pipeline.tiers import theory, potential, potential3d, foam, forms  # noqa: E402, F401, I001

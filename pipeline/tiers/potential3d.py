@@ -16,19 +16,26 @@ bed pressure is
 
     p_s(x, z) = rho A omega^2 phi_1(x, 0, z)   [Pa].
 
-Finite volumes, cell-centred, on a rectilinear grid graded away from the plate's edges (cell
-size h(d) = h_f (1 + d / W) at a distance d from the nearest plate edge, capped at 8 h_f), so
-the grid is one smooth mapping refined by a single number: the cells across W (and as many
-across b). The seven-point scheme is second order for a smooth solution; the plate's edges are
-re-entrant 270 degree wedges where phi ~ r^(2/3), and their pollution limits a value on the bed
-to O(h^(4/3)) (measured: `convergence`). The symmetric positive definite system is solved by
-conjugate gradients preconditioned with smoothed-aggregation algebraic multigrid (pyamg) to a
-relative residual of `TOLERANCE`.
+Finite volumes, cell-centred (seven-point), on a rectilinear grid graded away from the plate's
+edges: cell size h(d) = h_f (1 + GROWTH d / l) at a distance d from the nearest plate edge
+(l = W along x, b across, min(W, b) up), capped at CAP times the coarser edge size toward the
+walls and the lid, h_f chosen so that n cells span W (and n span b). A grid of n = n0 2^k
+cells is the graded grid of n0 >= BASE_CELLS with every cell bisected k times, so the grids of
+a convergence study are nested. The scheme is second order for a smooth solution; the plate's
+edges are re-entrant 270 degree wedges where phi ~ r^(2/3), whose pollution limits a value on
+the bed to O(h^(4/3)) asymptotically; the strong grading toward the edges makes the coarse
+grids better than that (orders 1.5 to 1.8 measured on 6 to 48 cells, falling toward 4/3:
+`convergence`). The symmetric positive definite system is solved by conjugate gradients
+preconditioned with classical (Ruge-Stuben) algebraic multigrid (pyamg), to a relative
+residual of TOLERANCE. On these stretched grids smoothed aggregation needs 21-28 CG iterations
+against classical AMG's 8-10 (measured, one thread: setup + solve 0.19 s against 0.34 s at 16
+cells, 0.78 s against 1.68 s at 24, 1.68 s against 3.9 s at 32).
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -43,13 +50,13 @@ from scipy.optimize import brentq
 from pipeline import archive, plate, theory
 from pipeline.archive import cf
 from pipeline.bed import BedPressure, projection_ratio
-from pipeline.errors import OptionError
+from pipeline.errors import OptionError, SolverError
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene
 from pipeline.tiers import Measurement, Setting, Tier, median_time, register
 
 Array = NDArray[np.float64]
-MIN_CELLS = 4  # cells across W: below it the plate's edge region has no interior cell
+MIN_CELLS = 4  # cells across W, as the 2D tier: fewer leave the profile under the plate 3 samples
 BASE_CELLS = 6  # the coarsest graded grid that finer ones bisect (`base_cells`)
 DEFAULT_CELLS = 16
 GRIDS = (8, 12, 16, 24, 32)  # the grids the fidelity ladder measures
@@ -145,12 +152,13 @@ def base_cells(cells_per_half_width: int) -> tuple[int, int]:
 
 def grid(scene: Scene, cells_per_half_width: int) -> Grid:
     """The graded grid of the quarter tank with the plate cut out (module docstring)."""
-    if not (isinstance(cells_per_half_width, int) and cells_per_half_width >= MIN_CELLS):
+    whole = isinstance(cells_per_half_width, numbers.Integral)
+    if not (whole and cells_per_half_width >= MIN_CELLS):
         raise OptionError(
             f"potential3d cells_per_half_width = {cells_per_half_width!r}: need a whole number "
             f">= {MIN_CELLS} (cells across the plate's half-width W)"
         )
-    n0, k = base_cells(cells_per_half_width)
+    n0, k = base_cells(int(cells_per_half_width))
     xf, yf, zf = (_bisect(f, k) for f in _graded(scene, n0))
     return Grid(xf, yf, zf, _plate_hole(scene, xf, yf, zf))
 
@@ -290,8 +298,8 @@ def solve(
     phi = ml.solve(rhs, tol=tolerance, maxiter=200, accel="cg", residuals=residuals)
     lap("solve")
     residual = float(np.linalg.norm(rhs - matrix @ phi) / np.linalg.norm(rhs))
-    if not residual <= 10.0 * tolerance:  # CG's own estimate can differ a little
-        raise RuntimeError(  # pragma: no cover - a solver failure, not a bad input
+    if not residual <= 10.0 * tolerance:  # pyamg's stopping test reads its own residual
+        raise SolverError(  # a solver failure, not a bad input
             f"potential3d: multigrid-CG stopped at relative residual {residual:.3g} "
             f"> {tolerance:g} after {len(residuals)} iterations"
         )
