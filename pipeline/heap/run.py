@@ -9,12 +9,15 @@ import xarray as xr
 
 from pipeline import archive, theory, tiers
 from pipeline.archive import cf
-from pipeline.bed import BedPressure, modes_for
+from pipeline.bed import BedPressure, PlanField, modes_across, modes_for
 from pipeline.errors import OptionError, SceneError
 from pipeline.heap.field import BedField
 from pipeline.heap.foamfield import SampledField
 from pipeline.heap.model import make_model
 from pipeline.heap.peaks import heap_count, heap_peaks
+from pipeline.heap.plan.model import make_plan_model
+from pipeline.heap.plan.schemes import get_plan_scheme
+from pipeline.heap.plan.solve import evolve_plan, steepest_gradient
 from pipeline.heap.schemes import get_scheme
 from pipeline.heap.solve import Evolution, evolve, steepest_slope
 from pipeline.runfolder import RunFolder
@@ -50,6 +53,14 @@ def bed_field(scene: Scene, bed: BedPressure, field: str = "sampled") -> tuple[B
     if bed.field is not None:
         return bed.field, bed.field_name
     modes = modes_for(scene)
+    if bed.dims == 3:
+        across = modes_across(scene, bed.breadth)
+        if scene.plate.kind == "flexible":  # rectified, as in the slice (below)
+            rectified = np.abs(bed.p_s)
+            return bed.extension(modes=modes, modes_z=across, p_s=rectified), (
+                "rectified extension"
+            )
+        return bed.extension(modes=modes, modes_z=across), "extension"
     if scene.plate.kind == "flexible":
         # Where a bending plate makes p_s change sign, that part of the bed is sucked in the
         # other half of the cycle: each part fails under its own suction, so the mobile-phase
@@ -85,9 +96,12 @@ def run_heap(
     field: str = "sampled",
     progress: bool = False,
 ) -> xr.Dataset:
-    """Grow the heap of `scene` on a bed pressure; return its archive."""
+    """Grow the heap of `scene` on a bed pressure; return its archive. A 3D bed pressure
+    grows the heap in plan view on the quarter domain."""
     h = scene.heap
     g, used = bed_field(scene, bed, field)
+    if bed.dims == 3:
+        return _run_plan(scene, bed, g, used, progress=progress)
     model = make_model(h.model, g, mobile_depth=mobile_depth(scene))
     scheme = get_scheme(h.scheme)
     repose = math.tan(math.radians(scene.bed.repose_angle))
@@ -105,6 +119,92 @@ def run_heap(
         progress=progress,
     )
     return heap_dataset(scene, ev, pressure=bed.tier, bed_field=used, repose_slope=repose)
+
+
+# Cells along x of a plan view (the spacing across is the same): the slice's 200 would cost
+# ~30 s a run in plan view; 100 keeps its heap within the scheme's error of finer grids.
+PLAN_CELLS = 100
+
+
+def _run_plan(
+    scene: Scene, bed: BedPressure, g: PlanField, used: str, *, progress: bool
+) -> xr.Dataset:
+    """The heap in plan view, h~(t~, x~, z~), on the 3D bed field `g`."""
+    h = scene.heap
+    W = scene.plate.half_width
+    repose = math.tan(math.radians(scene.bed.repose_angle))
+    cells_x = min(h.cells, PLAN_CELLS)
+    cells_z = max(8, round(cells_x * g.breadth / g.length))
+    ev = evolve_plan(
+        make_plan_model(h.model, g, mobile_depth=mobile_depth(scene)),
+        get_plan_scheme(h.scheme),
+        length=g.length,
+        breadth=g.breadth,
+        cells_x=cells_x,
+        cells_z=cells_z,
+        repose_slope=repose,
+        t_end=None if math.isnan(h.t_end) else h.t_end,
+        output_interval=h.output_interval,
+        h_max=(scene.gap.height - scene.forcing.amplitude) / W,
+        cfl=None if math.isnan(h.cfl) else h.cfl,
+        progress=progress,
+    )
+    tau = theory.tau(scene)
+    dx, dz = ev.x[1] - ev.x[0], ev.z[1] - ev.z[0]
+    slopes = np.array([steepest_gradient(row, dx, dz) for row in ev.h])
+    ds = xr.Dataset(
+        {
+            "h": (
+                ("t", "x", "z"),
+                np.transpose(ev.h, (0, 2, 1)),
+                cf("1", "bed height above the flat bed, h/W"),
+            ),
+            "slope_max": ("t", slopes, cf("1", "steepest slope max|grad h|")),
+            "time_s": ("t", ev.t * tau, cf("s", "physical time t~ tau")),
+            "cycles": (
+                "t",
+                ev.t * tau * scene.forcing.frequency,
+                cf("1", "plate oscillation cycles"),
+            ),
+        },
+        coords={
+            "t": ("t", ev.t, {**cf("1", "dimensionless time t/tau"), "standard_name": "time"}),
+            "x": ("x", ev.x, cf("1", "distance from the plate centre along the plate, x/W")),
+            "z": ("z", ev.z, cf("1", "distance from the centreline across the plate, z/W")),
+        },
+    )
+    ds.attrs = archive.provenance(
+        scene, wall_time_s=ev.wall_s, title=f"heap of {scene.name} in plan view"
+    )
+    _heap_attrs(ds, scene, ev, pressure=bed.tier, bed_field=used, repose_slope=repose)
+    ds.attrs.update(
+        cells=int(cells_x),
+        cells_z=int(cells_z),
+        plate_half_span_w=float(0.5 * scene.plate.span / W),
+    )
+    peaks = heap_peaks(ev.x, ev.h[-1, 0, :])  # along the centreline z = 0
+    ds.attrs["heap_peaks_x"] = " ".join(f"{p:.4f}" for p in peaks)
+    ds.attrs["heap_count"] = heap_count(peaks)
+    return ds
+
+
+def _heap_attrs(
+    ds: xr.Dataset, scene: Scene, ev, *, pressure: str, bed_field: str, repose_slope: float
+) -> None:
+    """The attributes every heap archive carries (DESIGN section 8)."""
+    ds.attrs.update(
+        model=scene.heap.model,
+        pressure=pressure,
+        bed_field=bed_field,
+        scheme=scene.heap.scheme,
+        cells=int(scene.heap.cells),
+        tau_s=float(theory.tau(scene)),
+        p0_pa=float(theory.pressure_amplitude(scene)),
+        stop=ev.stop,
+        t_stop=float(ev.t[-1]),
+        repose_slope=float(repose_slope),
+        steps=int(ev.steps),
+    )
 
 
 def heap_dataset(
@@ -143,19 +243,7 @@ def heap_dataset(
         },
     )
     ds.attrs = archive.provenance(scene, wall_time_s=ev.wall_s, title=f"heap of {scene.name}")
-    ds.attrs.update(
-        model=scene.heap.model,
-        pressure=pressure,
-        bed_field=bed_field,
-        scheme=scene.heap.scheme,
-        cells=int(scene.heap.cells),
-        tau_s=float(tau),
-        p0_pa=float(theory.pressure_amplitude(scene)),
-        stop=ev.stop,
-        t_stop=float(ev.t[-1]),
-        repose_slope=float(repose_slope),
-        steps=int(ev.steps),
-    )
+    _heap_attrs(ds, scene, ev, pressure=pressure, bed_field=bed_field, repose_slope=repose_slope)
     peaks = heap_peaks(ev.x, ev.h[-1])
     ds.attrs["heap_peaks_x"] = " ".join(f"{p:.4f}" for p in peaks)  # x~, 0: on the centre line
     ds.attrs["heap_count"] = heap_count(peaks)  # beneath the plate, |x~| <= 1
