@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 import scipy.sparse.linalg as sla
 
-from pipeline import theory, tiers
+from pipeline import archive, theory, tiers
+from pipeline.bed import BedPressure
 from pipeline.errors import OptionError
 from pipeline.scene import Scene, load_scene
 from pipeline.tiers import Setting
@@ -140,3 +141,13 @@ def test_the_tier_writes_the_schema_with_its_attributes(tmp_path):
     assert ds["p_s"].dims == ("z", "x")
     m = tier.measure(SQUARE, Setting("potential3d", 8), tmp_path, x=None, ranks=1, repeats=1)
     np.testing.assert_allclose(m.p_s, bed.p_s[0], rtol=1e-6)
+
+
+def test_the_archive_round_trips(tmp_path):
+    bed = p3.bed_pressure(SQUARE, cells_per_half_width=6)
+    path = archive.write(bed.to_dataset(), tmp_path / "pressure-potential3d.nc")
+    back = BedPressure.from_dataset(archive.read(path))
+    np.testing.assert_array_equal(back.z, bed.z)
+    np.testing.assert_array_equal(back.p_s, bed.p_s)
+    assert back.projection() == bed.attrs["projection_ratio"]
+    back.check(SQUARE)

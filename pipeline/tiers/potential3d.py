@@ -453,6 +453,7 @@ class Potential3D(Tier):
     name = "potential3d"
     rung = 2
     dims = 3
+    family = "linear inviscid flow"  # the 3D twin of `potential`: their gap is the slice's error
     archive = "pressure-potential3d.nc"
     cheap = True
     style = ("tab:purple", "--")
