@@ -67,6 +67,15 @@ def projection_ratio(x: ArrayLike, p_s: ArrayLike, W: float, P0: float) -> float
     return float(2.0 / W * np.trapezoid(ps * np.cos(0.5 * np.pi * xs / W), xs) / P0)
 
 
+def from_centre(x: Array, p: Array) -> tuple[Array, Array]:
+    """Samples that start off the symmetry plane (cell centres) extended to x = 0, where
+    dp/dx = 0 by symmetry, so p(0) = p(x0) to second order: a projection then needs no
+    sample near 0 however coarse the grid. Samples that hold x = 0 are returned as they are."""
+    if x[0] <= 0.0:
+        return x, p
+    return np.insert(x, 0, 0.0), np.insert(p, 0, p[0])
+
+
 def modes_for(scene: Scene) -> int:
     """ceil(2 L / H) cosine modes on [0, L]: down to the wavelength H and no further.
 
@@ -406,9 +415,11 @@ class BedPressure:
         return replace(self, z=None, p_s=self.p_s[at], p_c=p_c)
 
     def projection(self, p: ArrayLike | None = None) -> float:
-        """Pi of the centreline's p_s (or of `p` on the same x) [-]."""
+        """Pi of the centreline's p_s (or of `p` on the same x) [-], from x = 0 however coarse
+        the samples (`from_centre`)."""
         line = self.centreline()
-        return projection_ratio(line.x, line.p_s if p is None else p, self.half_width, self.p0)
+        x, q = from_centre(line.x, line.p_s if p is None else np.asarray(p, float))
+        return projection_ratio(x, q, self.half_width, self.p0)
 
     def extension(
         self, *, modes: int, modes_z: int | None = None, p_s: ArrayLike | None = None
@@ -442,6 +453,8 @@ class BedPressure:
             )
         W = self.half_width
         g = (self.p_s if p_s is None else np.asarray(p_s, float)) / self.p0
+        # A 3D grid is graded coarse towards the walls: no more modes than its samples resolve
+        # (half their number), whatever the gap would allow.
         return PlanField.from_profile(
             self.x / W,
             self.z / W,
@@ -449,8 +462,8 @@ class BedPressure:
             length=self.length / W,
             breadth=self.breadth / W,
             depth=self.bed_depth / W,
-            modes=modes,
-            modes_z=modes_z,
+            modes=min(modes, self.x.size // 2),
+            modes_z=min(modes_z, self.z.size // 2),
         )
 
     def extension_column(

@@ -57,18 +57,33 @@ def summary(
 
 
 def decomposition_table(reference: BedPressure, pressures: dict[str, BedPressure]) -> str:
-    """From (2.1) to the highest tier one step at a time, each step with what it adds."""
-    steps = tiers.get(reference.tier).decomposition(reference)
+    """From (2.1) to the highest 2D tier one step at a time, each step with what it adds;
+    then each 3D tier, its factor over its 2D twin (the same physics): the slice's step."""
+    steps = [
+        (label, value, None) for label, value in tiers.get(reference.tier).decomposition(reference)
+    ]
     notes = []
-    for tier, bed in pressures.items():
-        steps += tiers.get(tier).decomposition(bed)
+    flat = {t: b for t, b in pressures.items() if tiers.get(t).dims == 2}
+    solid = {t: b for t, b in pressures.items() if tiers.get(t).dims == 3}
+    for tier, bed in flat.items():
+        steps += [(label, value, None) for label, value in tiers.get(tier).decomposition(bed)]
+        notes += tiers.get(tier).decomposition_notes(bed)
+    for tier, bed in solid.items():
+        family = tiers.get(tier).family
+        twins = [t for t in flat if family and tiers.get(t).family == family]
+        over = flat[twins[0]].projection() if twins else None
+        steps += [(label, value, over) for label, value in tiers.get(tier).decomposition(bed)]
         notes += tiers.get(tier).decomposition_notes(bed)
     lines = ["| step | projection / P0 | factor over the step before |", "|---|---:|---:|"]
     previous = None
-    for label, value in steps:
-        factor = "" if previous is None else f"{value / previous:.4f}"
+    for label, value, over in steps:
+        base = previous if over is None else over
+        factor = "" if base is None else f"{value / base:.4f}"
+        if over is not None:
+            factor += " (over its 2D twin)"
         lines.append(f"| {label} | {value:.4f} | {factor} |")
-        previous = value
+        if over is None:
+            previous = value
     return "\n".join(lines) + ("\n\n" + " ".join(notes) if notes else "")
 
 

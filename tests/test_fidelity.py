@@ -145,29 +145,37 @@ def test_a_scene_not_benchmarked_gets_the_worst_case():
     assert choice.error == worst <= 0.05
 
 
-def test_show_names_the_setting_for_an_accuracy(tmp_path):
+def test_show_names_the_setting_for_an_accuracy_with_the_slice_counted(tmp_path):
     done = heapfoam("show", "square-15hz", "--accuracy", "0.05", "--json", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     chosen = json.loads(done.stdout)["fidelity"]
     ds, _ = fidelity.load()
-    assert chosen["setting"] == fidelity.choose(SQUARE, 0.05, ds).setting.label
+    slices = fidelity.slice_errors(SQUARE)
+    want = fidelity.choose(SQUARE, 0.05, ds, slices=slices)
+    assert chosen["setting"] == want.setting.label
+    assert chosen["slice_error"] == pytest.approx(max(s.error for s in slices), rel=1e-9)
     assert chosen["measured_error"] <= 0.05 and chosen["source"].endswith(fidelity.FILE)
+    # the square plate's 2D slice is off by half (README): the choice is a 3D tier
+    assert chosen["slice_error"] > 0.05 and chosen["setting"].startswith("potential3d")
+    assert "the 2D slice's own error" in chosen["basis"]
 
 
-def test_run_with_an_accuracy_the_potential_tier_meets_runs_no_openfoam(tmp_path):
+def test_run_with_an_accuracy_a_potential_tier_meets_runs_no_openfoam(tmp_path):
+    """The 3D potential tier is credited with the error of its 2D twin against the CFD (the
+    physics both leave out): an accuracy just above it runs no OpenFOAM."""
     ds, _ = fidelity.load()
     table = credited(ds, "square-15hz")
-    # the potential tier meets it, and every CFD setting is slower
     best = min(error for label, (_, error) in table.items() if label.startswith("potential"))
     accuracy = max(best, reference_change(ds, "square-15hz")) * 1.01
     done = heapfoam("run", "square-15hz", "--accuracy", f"{accuracy:.6f}", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
-    assert "potential" in done.stdout.splitlines()[0]
+    assert "potential3d" in done.stdout.splitlines()[0]
     root = tmp_path / "runs" / "square-15hz"
     assert not (root / "case").exists() and not (root / "pressure.nc").exists()
-    assert (root / "heap-potential.nc").is_file() and (root / "summary.md").is_file()
+    assert (root / "heap-potential3d.nc").is_file() and (root / "summary.md").is_file()
     assert not (root / "heap-foam.nc").exists()
-    assert "Run with the setting `--accuracy` chose: potential" in (root / "summary.md").read_text()
+    summary = (root / "summary.md").read_text()
+    assert "Run with the setting `--accuracy` chose: potential3d" in summary
 
 
 def test_the_slice_error_counts_and_the_choice_climbs_to_3d_where_it_must():

@@ -45,11 +45,12 @@ def uniform():
 
 
 def test_the_registered_tiers_and_their_places():
-    assert [t.name for t in tiers.ladder()] == ["theory", "potential", "foam"]
+    assert [t.name for t in tiers.ladder()] == ["theory", "potential", "potential3d", "foam"]
     assert [t.name for t in tiers.paper_forms()] == ["two-plates", "three-plates"]
-    assert [t.name for t in tiers.archived()] == ["potential", "foam"]
+    assert [t.name for t in tiers.archived()] == ["potential", "potential3d", "foam"]
+    assert [t.name for t in tiers.TIERS.values() if t.dims == 3] == ["potential3d"]
     for tier in tiers.TIERS.values():
-        assert tier.dims == 2
+        assert tier.dims in (2, 3)
         assert tier.settings(), tier.name
         for setting in tier.settings(quick=True):
             assert setting.label.startswith(tier.name)
@@ -72,5 +73,7 @@ def test_a_new_tier_runs_through_the_stages_and_the_cli(tmp_path, uniform):
 
 
 def test_a_tier_that_keeps_no_archive_cannot_be_extracted(tmp_path):
-    with pytest.raises(OptionError, match=r"'theory' keeps no archive.*potential, foam"):
+    with pytest.raises(
+        OptionError, match=r"'theory' keeps no archive.*potential, potential3d, foam"
+    ):
         stages.extract(SQUARE, RunFolder.of(SQUARE, tmp_path), tier="theory")

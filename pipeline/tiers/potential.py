@@ -30,7 +30,7 @@ from scipy.sparse.linalg import spsolve
 
 from pipeline import archive, plate, theory
 from pipeline.archive import cf
-from pipeline.bed import BedPressure, modes_for, projection_ratio
+from pipeline.bed import BedPressure, from_centre, modes_for, projection_ratio
 from pipeline.errors import OptionError
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene
@@ -153,12 +153,6 @@ def gap_projection(scene: Scene) -> float:
     return s / math.sinh(s)
 
 
-def _from_centre(x: Array, p: Array) -> tuple[Array, Array]:
-    """Cell-centre samples extended to x = 0, where dp/dx = 0 by symmetry (so p(0) = p(x0) to
-    second order): the projection needs [0, W] however coarse the grid."""
-    return np.insert(x, 0, 0.0), np.insert(p, 0, p[0])
-
-
 def bed_pressure(scene: Scene, *, cells_per_half_width: int = DEFAULT_CELLS) -> BedPressure:
     """pressure-potential.nc: the tank's p_s, and beside it the periodic array's, the plate's
     shape, (2.1) and the harmonic extension down the column at x = 0."""
@@ -215,8 +209,8 @@ def bed_pressure(scene: Scene, *, cells_per_half_width: int = DEFAULT_CELLS) -> 
     attrs.update(
         setting=sol.setting,
         p0_pa=float(P0),
-        projection_ratio=projection_ratio(*_from_centre(sol.x, sol.p_s), W, P0),
-        projection_ratio_periodic=projection_ratio(*_from_centre(x_gap, p_gap), W, P0),
+        projection_ratio=projection_ratio(*from_centre(sol.x, sol.p_s), W, P0),
+        projection_ratio_periodic=projection_ratio(*from_centre(x_gap, p_gap), W, P0),
         projection_ratio_periodic_exact=gap_projection(scene),
         phase_lag_rad=0.0,
         harmonic_residual=0.0,

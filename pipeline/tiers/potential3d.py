@@ -37,7 +37,7 @@ from __future__ import annotations
 import math
 import numbers
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -49,7 +49,7 @@ from scipy.optimize import brentq
 
 from pipeline import archive, plate, theory
 from pipeline.archive import cf
-from pipeline.bed import BedPressure, projection_ratio
+from pipeline.bed import BedPressure, modes_across, modes_for, projection_ratio
 from pipeline.errors import OptionError, SolverError
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene
@@ -370,6 +370,7 @@ def bed_pressure(scene: Scene, *, cells_per_half_width: int = DEFAULT_CELLS) -> 
         p0=P0,
         half_width=W,
         length=scene.tank.half_width,
+        breadth=scene.tank.half_span,
         bed_depth=D,
         attrs=attrs,
         extra=_extra(scene, sol.x),
@@ -379,7 +380,26 @@ def bed_pressure(scene: Scene, *, cells_per_half_width: int = DEFAULT_CELLS) -> 
         },
     )
     bed.attrs["projection_ratio"] = bed.projection()
-    return bed
+    # Into the bed the field is the harmonic extension in x and z, down the column x = z = 0.
+    depth = np.linspace(0.0, D, 101)
+    modes = {"modes": modes_for(scene), "modes_z": modes_across(scene)}
+    column = bed.extension_column(0.0, depth, **modes)
+    coords = {
+        "depth": (
+            "depth",
+            depth,
+            {**cf("m", "depth below the bed surface, -y"), "positive": "down"},
+        )
+    }
+    extra = bed.extra.assign(
+        p_s_depth=("depth", column, cf("Pa", "harmonic extension of p_s into the bed, x = z = 0")),
+        p_theory_depth=(
+            "depth",
+            theory.in_phase(scene, 0.0, -depth),
+            cf("Pa", "eq. (2.1) at x = 0: P0 exp(-pi depth/2W)"),
+        ),
+    ).assign_coords(coords)
+    return replace(bed, extra=extra)
 
 
 def observed_order(h: Array, f: Array) -> float:
