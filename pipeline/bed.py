@@ -36,6 +36,7 @@ from pipeline.scene import Scene
 
 Array = NDArray[np.float64]
 MIN_MODES = 4
+SAMPLES_PER_MODE = 4  # a 3D surface series is fitted on at least this many samples per mode
 
 
 def projection_ratio(x: ArrayLike, p_s: ArrayLike, W: float, P0: float) -> float:
@@ -453,17 +454,25 @@ class BedPressure:
             )
         W = self.half_width
         g = (self.p_s if p_s is None else np.asarray(p_s, float)) / self.p0
-        # A 3D grid is graded coarse towards the walls: no more modes than its samples resolve
-        # (half their number), whatever the gap would allow.
+        x, z = self.x, self.z
+        if x.size < SAMPLES_PER_MODE * modes + 1 or z.size < SAMPLES_PER_MODE * modes_z + 1:
+            # A 3D solver's grid is graded, its samples sparse towards the walls: the series
+            # on them alone is ill-posed for the higher modes (coefficients of 1e20 were seen
+            # on potential3d's default grid). Its linear interpolant, sampled uniformly
+            # SAMPLES_PER_MODE times per mode, is fitted instead.
+            x = np.linspace(0.0, self.length, SAMPLES_PER_MODE * modes + 1)
+            z = np.linspace(0.0, self.breadth, SAMPLES_PER_MODE * modes_z + 1)
+            along = np.array([np.interp(x, self.x, row) for row in g])
+            g = np.array([np.interp(z, self.z, column) for column in along.T]).T
         return PlanField.from_profile(
-            self.x / W,
-            self.z / W,
+            x / W,
+            z / W,
             g,
             length=self.length / W,
             breadth=self.breadth / W,
             depth=self.bed_depth / W,
-            modes=min(modes, self.x.size // 2),
-            modes_z=min(modes_z, self.z.size // 2),
+            modes=modes,
+            modes_z=modes_z,
         )
 
     def extension_column(

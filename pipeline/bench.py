@@ -24,8 +24,9 @@ from pipeline.bed import ModalField, projection_ratio
 from pipeline.heap.model import MODELS, make_model
 from pipeline.heap.schemes import SCHEMES
 from pipeline.heap.solve import evolve
-from pipeline.scene import load_scene
-from pipeline.tiers import potential
+from pipeline.runfolder import RunFolder
+from pipeline.scene import builtin_names, load_scene
+from pipeline.tiers import potential, potential3d
 
 T_BENCH = 0.2
 CELLS = (25, 50, 100, 200, 400, 800)
@@ -253,6 +254,73 @@ def gap_figure(ds: xr.Dataset) -> plt.Figure:
     return fig
 
 
+def convergence_table(ds: xr.Dataset) -> str:
+    """Each grid's projection, cells, wall time and error against the extrapolated value."""
+    a = ds.attrs
+    lines = [
+        "| cells across W | cells | wall [s] | projection / P0 | error |",
+        "|---:|---:|---:|---:|---:|",
+    ]
+    for n in ds["cells_per_half_width"].values:
+        v = ds.sel(cells_per_half_width=n)
+        lines.append(
+            f"| {int(n)} | {int(v['cells'])} | {float(v['wall_s']):.3g} | "
+            f"{float(v['projection_ratio']):.5f} | {float(v['error']):+.2%} |"
+        )
+    lines.append(
+        f"\nObserved order {a['observed_order']:.3f} (the plate edge's wedge limits it to "
+        f"{a['edge_limited_order']:.3f}; the scheme's {a['design_order']}), extrapolated "
+        f"projection {a['extrapolated_projection_ratio']:.5f}; the default grid is "
+        f"{potential3d.DEFAULT_CELLS} cells across W."
+    )
+    return "\n".join(lines)
+
+
+def slice_study() -> xr.Dataset:
+    """Every built-in scene: the 2D potential tier against the 3D one's centreline at their
+    defaults (the fidelity ladder's slice error), and the two projections."""
+    names = builtin_names()
+    flat, solid, error = [], [], []
+    for name in names:
+        scene = load_scene(name)
+        (cut,) = fidelity.slice_errors(scene)
+        folder = RunFolder.of(scene)
+        for tier, out in ((cut.flat, flat), (cut.solid.tier, solid)):
+            t = tiers.get(tier)
+            out.append(t.compute(scene, t.default(scene), folder).projection())
+        error.append(cut.error)
+    ds = xr.Dataset(
+        {
+            "projection_2d": ("scene", flat, cf("1", "2D slice: projection / P0")),
+            "projection_3d": ("scene", solid, cf("1", "3D centreline: projection / P0")),
+            "slice_error": (
+                "scene",
+                error,
+                cf("1", "max |p_2D - p_3D| / max |p_3D| under the plate, on the centreline"),
+            ),
+        },
+        coords={"scene": ("scene", names, cf("1", "built-in scene"))},
+    )
+    ds.attrs = archive.provenance(
+        load_scene(names[0]), wall_time_s=0.0, title="the error of the 2D slice"
+    )
+    return ds
+
+
+def slice_table(ds: xr.Dataset) -> str:
+    lines = [
+        "| scene | 2D slice projection | 3D centreline projection | 3D / 2D | slice error |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for name in ds["scene"].values:
+        v = ds.sel(scene=name)
+        p2, p3 = float(v["projection_2d"]), float(v["projection_3d"])
+        lines.append(
+            f"| {name} | {p2:.4f} | {p3:.4f} | {p3 / p2:.3f} | {float(v['slice_error']):.1%} |"
+        )
+    return "\n".join(lines)
+
+
 def pareto_table(ds: xr.Dataset, scene: str) -> str:
     """One scene's settings by wall time; the Pareto front marked (the reference, whose
     error is 0 by construction, is not on it)."""
@@ -332,7 +400,8 @@ def pareto_figure(ds: xr.Dataset) -> plt.Figure:
 
 
 def run(out: Path, *, quick: bool = False, ranks: int = 2) -> Path:
-    """Write runs/bench/: heap-schemes.{nc,png}, pressure-pareto.{nc,png} and bench.md."""
+    """Write runs/bench/: heap-schemes.{nc,png}, gap-to-width.{nc,png},
+    potential3d-convergence.nc, slice-error.nc, pressure-pareto.{nc,png} and bench.md."""
     out.mkdir(parents=True, exist_ok=True)
     ds = heap_schemes(quick=quick)
     archive.write(ds, out / "heap-schemes.nc")
@@ -341,6 +410,11 @@ def run(out: Path, *, quick: bool = False, ranks: int = 2) -> Path:
     gaps = gap_study(quick=quick)
     archive.write(gaps, out / "gap-to-width.nc")
     plots.save(gap_figure(gaps), out / "gap-to-width.png")
+    grids = (6, 12, 24) if quick else (12, 24, 48)  # nested: one grid halved, twice
+    solid = potential3d.convergence(load_scene("square-15hz"), grids)
+    archive.write(solid, out / "potential3d-convergence.nc")
+    slices = slice_study()
+    archive.write(slices, out / "slice-error.nc")
     pareto = fidelity.sweep(out / "pareto-runs", quick=quick, ranks=ranks)
     archive.write(pareto, out / fidelity.FILE)
     plots.save(pareto_figure(pareto), out / "pressure-pareto.png")
@@ -363,6 +437,14 @@ def run(out: Path, *, quick: bool = False, ranks: int = 2) -> Path:
         "## Bed pressure over H/W: from (2.1) to the tank (gap-to-width.png)",
         "",
         gap_table(gaps),
+        "",
+        "## The 3D potential tier: grid convergence on square-15hz",
+        "",
+        convergence_table(solid),
+        "",
+        "## The 2D slice against the 3D tank (potential flow, default grids)",
+        "",
+        slice_table(slices),
         "",
         "## Bed pressure: every tier and setting (pressure-pareto.png)",
         "",

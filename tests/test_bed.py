@@ -206,7 +206,9 @@ def test_a_3d_extension_refuses_what_it_cannot_do():
     x, z = np.linspace(0.0, L, 41), np.linspace(0.0, B, 11)
     bed = plan(P0 * np.ones((z.size, x.size)), x, z)
     with pytest.raises(OptionError, match=r"modes_z = 6: need 1 <= modes_z <= 5 for 11 points"):
-        bed.extension(modes=4, modes_z=6)
+        PlanField.from_profile(
+            x / W, z / W, bed.p_s / P0, length=L / W, breadth=B / W, depth=D / W, modes=4, modes_z=6
+        )
     with pytest.raises(OptionError, match="needs the breadth across"):
         replace(bed, breadth=None).extension(modes=4, modes_z=2)
     with pytest.raises(OptionError, match="modes_z = 2: a 2D bed pressure has no modes across"):
