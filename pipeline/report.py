@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
 import xarray as xr
 
 from pipeline import tiers
@@ -26,6 +27,7 @@ def summary(
     pressures: dict[str, BedPressure],
     heaps: dict[str, xr.Dataset],
     stages: dict[str, Any],
+    across: dict[str, BedPressure] | None = None,
 ) -> str:
     """The whole summary but a flexible plate's table of the paper's forms."""
     lines = [
@@ -48,7 +50,7 @@ def summary(
     notes = [n for tier, bed in pressures.items() for n in tiers.get(tier).notes(bed)]
     lines += ["", " ".join([f"P0 = {reference.p0:.2f} Pa.", *notes])]
     lines += ["", *heap_table(heaps)]
-    if sliced := slice_table(pressures, heaps):
+    if sliced := slice_table(pressures, heaps, across):
         lines += ["", "The 2D slice against the plate as it is (3D):", "", sliced]
     if chosen := stages.get("run", {}).get("setting"):
         lines += ["", f"Run with the setting `--accuracy` chose: {chosen}."]
@@ -158,9 +160,47 @@ def _heap_values(ds: xr.Dataset) -> dict[str, float]:
     }
 
 
-def slice_table(pressures: dict[str, BedPressure], heaps: dict[str, xr.Dataset]) -> str:
+def _profile_error(x: np.ndarray, p: np.ndarray, x3: np.ndarray, p3: np.ndarray, edge: float):
+    """max |p - p_3D| / max |p_3D| on the 3D samples under the plate (x3 <= edge)."""
+    keep = x3 <= edge
+    return float(np.max(np.abs(np.interp(x3[keep], x, p) - p3[keep])) / np.max(np.abs(p3[keep])))
+
+
+def across_notes(pressures: dict[str, BedPressure], across: dict[str, BedPressure]) -> str:
+    """The slice across the plate (`Scene.turned`) and the slice along it, each against the
+    3D tier's profile on its own axis: which slice comes closer."""
+    notes = []
+    for reference in (t for t in pressures if tiers.get(t).dims == 3):
+        solid = pressures[reference]
+        edge_x, edge_z = solid.half_width, float(across_edge(across))
+        for tier, turned in across.items():
+            along = pressures[tier].centreline()
+            e_along = _profile_error(along.x, along.p_s, solid.x, solid.p_s[0], edge_x)
+            e_across = _profile_error(turned.x, turned.p_s, solid.z, solid.p_s[:, 0], edge_z)
+            centre = turned.p_s[0] / solid.p_s[0, 0] - 1.0
+            closer = "across" if e_across < e_along else "along"
+            notes.append(
+                f"{tier} across the plate (the scene turned) against {reference} along z at "
+                f"x = 0: centre pressure {centre:+.1%}, profile under the plate off by "
+                f"{e_across:.1%}, against {e_along:.1%} for the slice along the plate: the "
+                f"slice {closer} the plate comes closer."
+            )
+    return " ".join(notes)
+
+
+def across_edge(across: dict[str, BedPressure]) -> float:
+    """The turned plate's half-width: the real plate's half-span [m]."""
+    return next(iter(across.values())).half_width
+
+
+def slice_table(
+    pressures: dict[str, BedPressure],
+    heaps: dict[str, xr.Dataset],
+    across: dict[str, BedPressure] | None = None,
+) -> str:
     """The error of the 2D slice: every 2D tier beside every 3D one (its centreline z = 0),
-    the bed pressure and the heap it grows to its stop ("" without a 3D tier)."""
+    the bed pressure and the heap it grows to its stop ("" without a 3D tier); with `across`
+    (2D tiers on the scene turned across a long plate), which slice comes closer."""
     solid = [t for t in pressures if tiers.get(t).dims == 3]
     if not solid:
         return ""
@@ -196,4 +236,9 @@ def slice_table(pressures: dict[str, BedPressure], heaps: dict[str, xr.Dataset])
             names["h"] = "centre height"
             diffs = ", ".join(f"{names[k]} {v[k] / ref[k] - 1.0:+.1%}" for k in shared)
             notes.append(f"{tier} (2D slice) against {reference}: {diffs}.")
+    if across:
+        for tier, turned in across.items():
+            centre = float(turned.p_s[0] / next(iter(pressures.values())).p0)
+            lines.append(f"| {tier} across the plate | 2 | | {centre:.4f} | | | | | |")
+        notes.append(across_notes(pressures, across))
     return "\n".join(lines) + "\n\n" + " ".join(notes)

@@ -206,6 +206,21 @@ class Scene:
         data[section] = {**data[section], **changes}
         return scene_from_dict(data, source=f"{self.name} with {section} {changes}")
 
+    def turned(self) -> Scene:
+        """The rigid scene seen across the plate (named `<name>-across`): the plate's half-width
+        and half-span swapped, and the tank's, so that a 2D slice of it is the slice across
+        the plate at its centre. A bending plate bends along its length: refused."""
+        if self.plate.kind != "rigid":
+            raise SceneError(
+                f"scene {self.name!r}: plate.kind = {self.plate.kind!r}; only a rigid plate can "
+                "be turned (a bending plate bends along its length)"
+            )
+        data = self.to_dict()
+        data["name"] = f"{self.name}-across"
+        data["plate"] |= {"half_width": 0.5 * self.plate.span, "span": 2 * self.plate.half_width}
+        data["tank"] |= {"half_width": self.tank.half_span, "half_span": self.tank.half_width}
+        return scene_from_dict(data, source=f"{self.name} turned across the plate")
+
 
 def builtin_names() -> list[str]:
     folder = resources.files("pipeline") / "scenes"

@@ -98,7 +98,8 @@ def compare(scene: Scene, folder: RunFolder, *, upto: str | None = None) -> Path
         driven = heaps[list(heaps)[-1]]  # the highest tier run
         plots.save(plots.flexible_plate(pressures, driven, scene=scene), folder.figure("flexible"))
     folder.record("compare", {"wall_s": time.perf_counter() - start})
-    text = report.summary(scene, reference, pressures, heaps, folder.recorded())
+    across = across_slices(scene, pressures, folder)
+    text = report.summary(scene, reference, pressures, heaps, folder.recorded(), across)
     if flexible:
         forms = {
             t.name: archive.read(path)
@@ -110,6 +111,22 @@ def compare(scene: Scene, folder: RunFolder, *, upto: str | None = None) -> Path
     tmp.write_text(text)
     tmp.replace(folder.summary)
     return folder.summary
+
+
+def across_slices(
+    scene: Scene, pressures: dict[str, BedPressure], folder: RunFolder
+) -> dict[str, BedPressure]:
+    """Under a rigid plate narrower than long, the 2D twin of each 3D tier present on the
+    scene turned across the plate (`Scene.turned`): the slice across, at its default."""
+    if scene.plate.kind != "rigid" or scene.plate.span >= 2.0 * scene.plate.half_width:
+        return {}
+    turned = scene.turned()
+    out = {}
+    for solid in (tiers.get(t) for t in pressures if tiers.get(t).dims == 3):
+        for twin in tiers.ladder():
+            if twin.dims == 2 and twin.family and twin.family == solid.family:
+                out[twin.name] = twin.compute(turned, twin.default(turned), folder)
+    return out
 
 
 def _rungs(upto: str | None) -> list[tiers.Tier]:

@@ -12,7 +12,7 @@ import scipy.sparse.linalg as sla
 
 from pipeline import archive, theory, tiers
 from pipeline.bed import BedPressure
-from pipeline.errors import OptionError
+from pipeline.errors import OptionError, SceneError
 from pipeline.scene import Scene, load_scene
 from pipeline.tiers import Setting
 from pipeline.tiers import potential3d as p3
@@ -151,3 +151,20 @@ def test_the_archive_round_trips(tmp_path):
     np.testing.assert_array_equal(back.p_s, bed.p_s)
     assert back.projection() == bed.attrs["projection_ratio"]
     back.check(SQUARE)
+
+
+def test_across_a_long_plate_the_slice_across_comes_closer_than_the_slice_along():
+    """Under the 3.5 x 17.5 cm plate the water escapes sideways: the 2D slice across the
+    plate (the scene turned) is nearer the 3D centre pressure than the slice along it."""
+    from pipeline.tiers import potential
+
+    scene = load_scene("rigid-long-30hz")
+    turned = scene.turned()
+    assert (turned.plate.half_width, turned.plate.span) == (0.0175, 0.175)
+    assert (turned.tank.half_width, turned.tank.half_span) == (0.18, 0.25)
+    solid = p3.bed_pressure(scene).p_s[0, 0]
+    along = potential.bed_pressure(scene).p_s[0]
+    across = potential.bed_pressure(turned).p_s[0]
+    assert abs(across / solid - 1) < abs(along / solid - 1)
+    with pytest.raises(SceneError, match=r"only a rigid plate can be turned"):
+        load_scene("flexible-60hz").turned()
