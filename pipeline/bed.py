@@ -493,16 +493,38 @@ class BedPressure:
         """
         W = self.half_width
         d = np.asarray(depth, float) / W
+        g, mean = self._extension_and_mean(modes, modes_z)
+        if isinstance(g, PlanField):
+            at_x, at_z = np.full_like(d, x_column / W), np.full_like(d, z_column / W)
+            return self.p0 * (g(at_x, at_z, -d) + mean)
+        return self.p0 * (g(np.full_like(d, x_column / W), -d) + mean)
+
+    def extension_rows(
+        self, heights: ArrayLike, *, modes: int, modes_z: int | None = None
+    ) -> Array:
+        """The harmonic extension, its mean added back as in `extension_column`, on the
+        surface samples at each of `heights` y [m] (<= 0) [Pa]: shape (heights, [z,] x)."""
+        W = self.half_width
+        g, mean = self._extension_and_mean(modes, modes_z)
+        if isinstance(g, PlanField):
+            xs, zs = self.x[None, :] / W, np.asarray(self.z)[:, None] / W
+            return np.array([self.p0 * (g(xs, zs, y / W) + mean) for y in np.ravel(heights)])
+        xs = self.centreline().x / W
+        return np.array([self.p0 * (g(xs, y / W) + mean) for y in np.ravel(heights)])
+
+    def _extension_and_mean(
+        self, modes: int, modes_z: int | None
+    ) -> tuple[ModalField | PlanField, float]:
+        """The extension, and the mean it leaves out: for a least-squares fit the residual is
+        orthogonal to the constant, so the mean coefficient is the mean misfit."""
+        W = self.half_width
         g = self.extension(modes=modes, modes_z=modes_z)
         if isinstance(g, PlanField):
             xs, zs = np.meshgrid(self.x / W, np.asarray(self.z) / W)
-            mean = float(np.mean(self.p_s / self.p0 - g(xs, zs, np.zeros_like(xs))))
-            at_x, at_z = np.full_like(d, x_column / W), np.full_like(d, z_column / W)
-            return self.p0 * (g(at_x, at_z, -d) + mean)
+            return g, float(np.mean(self.p_s / self.p0 - g(xs, zs, np.zeros_like(xs))))
         line = self.centreline()
         xs = line.x / W
-        mean = float(np.mean(line.p_s / self.p0 - g(xs, np.zeros_like(xs))))
-        return self.p0 * (g(np.full_like(d, x_column / W), -d) + mean)
+        return g, float(np.mean(line.p_s / self.p0 - g(xs, np.zeros_like(xs))))
 
     def check(self, scene: Scene) -> None:
         """Refuse a bed pressure computed for other dimensions than `scene`'s."""

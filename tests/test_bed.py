@@ -244,3 +244,19 @@ def test_a_plan_field_on_a_tensor_grid_equals_its_pointwise_values():
                 cols = field(x[:, None], z[None, :], y.T, dy=dy, **d)
                 np.testing.assert_allclose(rows, pointwise, rtol=1e-13, atol=1e-13)
                 np.testing.assert_allclose(cols, pointwise.T, rtol=1e-13, atol=1e-13)
+
+
+def test_the_rows_inside_the_bed_are_the_column_where_they_cross():
+    """extension_rows and extension_column are one field: at the column's x (and z) they agree."""
+    x = np.linspace(0.0, L, 201)
+    bed = BedPressure("test", x, P0 * np.cos(np.pi * x / L) + 0.3 * P0, P0, W, L, D)
+    heights = -np.array([0.125, 0.5]) * D
+    rows = bed.extension_rows(heights, modes=modes_for(SQUARE))
+    column = bed.extension_column(0.0, -heights, modes=modes_for(SQUARE))
+    np.testing.assert_allclose(rows[:, 0], column, rtol=1e-13)
+    z = np.linspace(0.0, B, 31)
+    solid = plan(np.outer(1.0 + 0.5 * np.cos(np.pi * z / B), bed.p_s), x, z)
+    rows = solid.extension_rows(heights, modes=8, modes_z=4)
+    column = solid.extension_column(0.0, -heights, modes=8, modes_z=4)
+    assert rows.shape == (2, z.size, x.size)
+    np.testing.assert_allclose(rows[:, 0, 0], column, rtol=1e-13)

@@ -51,6 +51,7 @@ from pipeline import archive, plate, theory
 from pipeline.archive import cf
 from pipeline.bed import BedPressure, modes_across, modes_for, projection_ratio
 from pipeline.errors import OptionError, SolverError
+from pipeline.foam.sampling import BED_LINE_FRACTIONS
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene
 from pipeline.tiers import Measurement, Setting, Tier, median_time, register
@@ -380,17 +381,14 @@ def bed_pressure(scene: Scene, *, cells_per_half_width: int = DEFAULT_CELLS) -> 
         },
     )
     bed.attrs["projection_ratio"] = bed.projection()
-    # Into the bed the field is the harmonic extension in x and z, down the column x = z = 0.
+    # Into the bed the field is the harmonic extension in x and z: down the column x = z = 0,
+    # and on the surface grid at the depths the CFD samples its bed lines.
     depth = np.linspace(0.0, D, 101)
     modes = {"modes": modes_for(scene), "modes_z": modes_across(scene)}
     column = bed.extension_column(0.0, depth, **modes)
-    coords = {
-        "depth": (
-            "depth",
-            depth,
-            {**cf("m", "depth below the bed surface, -y"), "positive": "down"},
-        )
-    }
+    rows = -D * np.asarray(BED_LINE_FRACTIONS)
+    inside = bed.extension_rows(rows, **modes)
+    down = {**cf("m", "depth below the bed surface, -y"), "positive": "down"}
     extra = bed.extra.assign(
         p_s_depth=("depth", column, cf("Pa", "harmonic extension of p_s into the bed, x = z = 0")),
         p_theory_depth=(
@@ -398,7 +396,19 @@ def bed_pressure(scene: Scene, *, cells_per_half_width: int = DEFAULT_CELLS) -> 
             theory.in_phase(scene, 0.0, -depth),
             cf("Pa", "eq. (2.1) at x = 0: P0 exp(-pi depth/2W)"),
         ),
-    ).assign_coords(coords)
+        p_s_inside=(
+            ("y_inside", "z", "x"),
+            inside,
+            cf("Pa", "harmonic extension of p_s into the bed, at the heights y_inside"),
+        ),
+    ).assign_coords(
+        depth=("depth", depth, down),
+        y_inside=(
+            "y_inside",
+            rows,
+            {**cf("m", "height in the bed (y = 0: surface)"), "positive": "up"},
+        ),
+    )
     return replace(bed, extra=extra)
 
 
