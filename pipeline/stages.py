@@ -11,12 +11,14 @@ rerun, so a repeated `run` runs no OpenFOAM. Which tiers there are comes from th
 
 from __future__ import annotations
 
+import hashlib
 import time
 from pathlib import Path
 
+import numpy as np
 import xarray as xr
 
-from pipeline import archive, plots, report, tiers
+from pipeline import __version__, archive, plots, report, tiers
 from pipeline.bed import BedPressure
 from pipeline.errors import OptionError
 from pipeline.heap.run import bed_pressure, run_heap
@@ -56,11 +58,20 @@ def heap(
 ) -> xr.Dataset:
     """Grow the heap on a tier's bed pressure; archive it with its figure and VTK surface.
 
-    With `out`, the archive goes there and nothing is written under the run folder."""
+    With `out`, the archive goes there and nothing is written under the run folder. An archive
+    already grown from the same inputs (the scene, the bed pressure's values, the field, the
+    package version: `inputs_sha256`) is kept and returned: a repeated run grows nothing."""
     if out is not None and Path(out).suffix != ".nc":
         raise OptionError(f"--out {out}: the archive must end in .nc")
-    ds = run_heap(scene, bed_pressure(scene, pressure, folder), field=field, progress=progress)
+    bed = bed_pressure(scene, pressure, folder)
     path = heap_path(folder, pressure, field) if out is None else Path(out)
+    key = inputs_digest(scene, bed, field)
+    if path.is_file() and path.with_suffix(".png").is_file():
+        kept = archive.read(path)
+        if kept.attrs.get("inputs_sha256") == key:
+            return kept
+    ds = run_heap(scene, bed, field=field, progress=progress)
+    ds.attrs["inputs_sha256"] = key
     archive.write(ds, path)
     plan = "z" in ds["h"].dims
     plots.save((plots.plan_view if plan else plots.heap_profiles)(ds), path.with_suffix(".png"))
@@ -68,6 +79,18 @@ def heap(
     if out is None:
         folder.record(f"heap-{pressure}", {"wall_s": ds.attrs["wall_time_s"], "path": str(path)})
     return ds
+
+
+def inputs_digest(scene: Scene, bed: BedPressure, field: str) -> str:
+    """What a heap archive is grown from, as one SHA-256: the scene, the bed pressure's tier,
+    coordinates and values, the bed field asked for and the package version."""
+    digest = hashlib.sha256()
+    for text in (scene.to_json(), bed.tier, field, __version__):
+        digest.update(text.encode())
+    for values in (bed.x, bed.z, bed.p_s, bed.interior.p_s if bed.interior else None):
+        if values is not None:
+            digest.update(np.ascontiguousarray(values, dtype=float).tobytes())
+    return digest.hexdigest()
 
 
 def compare(scene: Scene, folder: RunFolder, *, upto: str | None = None) -> Path:

@@ -79,3 +79,17 @@ def test_heap_out_writes_nothing_under_the_run_folder(tmp_path, runs):
     lone = RunFolder.of(SQUARE, tmp_path / "runs")
     stages.heap(SQUARE, lone, pressure="theory", out=tmp_path / "alone.nc", progress=False)
     assert not lone.runs.exists()
+
+
+def test_a_heap_grown_from_the_same_inputs_is_kept_and_a_changed_one_regrown(tmp_path):
+    folder = RunFolder.of(SQUARE, tmp_path)
+    first = stages.heap(SQUARE, folder, pressure="theory", progress=False)
+    path = stages.heap_path(folder, "theory")
+    stamp = path.stat().st_mtime_ns
+    again = stages.heap(SQUARE, folder, pressure="theory", progress=False)
+    assert path.stat().st_mtime_ns == stamp
+    assert again.attrs["inputs_sha256"] == first.attrs["inputs_sha256"]
+    finer = SQUARE.replace("heap", cells=120)
+    other = stages.heap(finer, folder, pressure="theory", progress=False)
+    assert other.attrs["inputs_sha256"] != first.attrs["inputs_sha256"]
+    assert other.sizes["x"] == 120 and path.stat().st_mtime_ns != stamp
