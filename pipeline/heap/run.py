@@ -149,7 +149,6 @@ def _run_plan(
         cfl=None if math.isnan(h.cfl) else h.cfl,
         progress=progress,
     )
-    tau = theory.tau(scene)
     dx, dz = ev.x[1] - ev.x[0], ev.z[1] - ev.z[0]
     slopes = np.array([steepest_gradient(row, dx, dz) for row in ev.h])
     ds = xr.Dataset(
@@ -160,12 +159,7 @@ def _run_plan(
                 cf("1", "bed height above the flat bed, h/W"),
             ),
             "slope_max": ("t", slopes, cf("1", "steepest slope max|grad h|")),
-            "time_s": ("t", ev.t * tau, cf("s", "physical time t~ tau")),
-            "cycles": (
-                "t",
-                ev.t * tau * scene.forcing.frequency,
-                cf("1", "plate oscillation cycles"),
-            ),
+            **_in_seconds(scene, ev.t),
         },
         coords={
             "t": ("t", ev.t, {**cf("1", "dimensionless time t/tau"), "standard_name": "time"}),
@@ -186,6 +180,15 @@ def _run_plan(
     ds.attrs["heap_peaks_x"] = " ".join(f"{p:.4f}" for p in peaks)
     ds.attrs["heap_count"] = heap_count(peaks)
     return ds
+
+
+def _in_seconds(scene: Scene, t: np.ndarray) -> dict[str, tuple]:
+    """t~ as physical time t~ tau [s] and as plate cycles [-]."""
+    tau = theory.tau(scene)
+    return {
+        "time_s": ("t", t * tau, cf("s", "physical time t~ tau")),
+        "cycles": ("t", t * tau * scene.forcing.frequency, cf("1", "plate oscillation cycles")),
+    }
 
 
 def _heap_attrs(
@@ -210,7 +213,6 @@ def _heap_attrs(
 def heap_dataset(
     scene: Scene, ev: Evolution, *, pressure: str, bed_field: str, repose_slope: float
 ) -> xr.Dataset:
-    tau = theory.tau(scene)
     dx = ev.x[1] - ev.x[0]
     slopes = np.array([steepest_slope(row, dx) for row in ev.h])
     ds = xr.Dataset(
@@ -226,12 +228,7 @@ def heap_dataset(
                 cf("1", "heap of eq. (2.12) (paper-linear under eq. 2.1), h/W"),
             ),
             "slope_max": ("t", slopes, cf("1", "steepest slope max|dh/dx|")),
-            "time_s": ("t", ev.t * tau, cf("s", "physical time t~ tau")),
-            "cycles": (
-                "t",
-                ev.t * tau * scene.forcing.frequency,
-                cf("1", "plate oscillation cycles"),
-            ),
+            **_in_seconds(scene, ev.t),
         },
         coords={
             "t": (

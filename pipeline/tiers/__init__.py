@@ -133,6 +133,23 @@ class Tier:
         return []
 
 
+class GridTier(Tier):
+    """A tier resolved by its grid alone: `cells_per_half_width` cells across W."""
+
+    grids: ClassVar[tuple[int, ...]]  # what the fidelity ladder measures, coarsest first
+    quick_grids: ClassVar[tuple[int, ...]]
+    default_cells: ClassVar[int]  # a run's grid
+
+    def settings(self, *, quick: bool = False) -> list[Setting]:
+        return [Setting(self.name, n) for n in (self.quick_grids if quick else self.grids)]
+
+    def default(self, scene: Scene) -> Setting:
+        return Setting(self.name, self.default_cells)
+
+    def label(self, setting: Setting) -> str:
+        return f"{self.name} {setting.cells_per_half_width}"
+
+
 TIERS: dict[str, Tier] = {}
 
 

@@ -34,7 +34,7 @@ from pipeline.bed import BedPressure, from_centre, modes_for, projection_ratio
 from pipeline.errors import OptionError
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene
-from pipeline.tiers import Measurement, Setting, Tier, median_time, register
+from pipeline.tiers import GridTier, Measurement, Setting, median_time, register
 
 Array = NDArray[np.float64]
 SETTINGS = ("tank", "periodic")
@@ -242,7 +242,7 @@ def bed_pressure(scene: Scene, *, cells_per_half_width: int = DEFAULT_CELLS) -> 
     return replace(bed, extra=extra.assign(p_s_depth=("depth", column, doc)))
 
 
-class Potential(Tier):
+class Potential(GridTier):
     name = "potential"
     rung = 1
     family = "linear inviscid flow"
@@ -251,16 +251,8 @@ class Potential(Tier):
     style = ("tab:blue", "-.")
     marker = "^"
     floor_at_finest = True
+    grids, quick_grids, default_cells = GRIDS, QUICK_GRIDS, DEFAULT_CELLS
     heap_label = "potential flow, bending beam: heap model"
-
-    def settings(self, *, quick: bool = False) -> list[Setting]:
-        return [Setting(self.name, n) for n in (QUICK_GRIDS if quick else GRIDS)]
-
-    def default(self, scene: Scene) -> Setting:
-        return Setting(self.name, DEFAULT_CELLS)
-
-    def label(self, setting: Setting) -> str:
-        return f"{self.name} {setting.cells_per_half_width}"
 
     def compute(self, scene: Scene, setting: Setting, folder: RunFolder) -> BedPressure:
         return bed_pressure(scene, cells_per_half_width=setting.cells_per_half_width)

@@ -54,7 +54,7 @@ from pipeline.errors import OptionError, SolverError
 from pipeline.foam.sampling import BED_LINE_FRACTIONS
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene
-from pipeline.tiers import Measurement, Setting, Tier, median_time, register
+from pipeline.tiers import GridTier, Measurement, Setting, median_time, register
 
 Array = NDArray[np.float64]
 MIN_CELLS = 4  # cells across W, as the 2D tier: fewer leave the profile under the plate 3 samples
@@ -479,7 +479,7 @@ def convergence(scene: Scene, grids: tuple[int, ...] = GRIDS, *, repeats: int = 
     )
 
 
-class Potential3D(Tier):
+class Potential3D(GridTier):
     name = "potential3d"
     rung = 2
     dims = 3
@@ -489,16 +489,8 @@ class Potential3D(Tier):
     style = ("tab:purple", "--")
     marker = "D"
     floor_at_finest = True
+    grids, quick_grids, default_cells = GRIDS, QUICK_GRIDS, DEFAULT_CELLS
     heap_label = "3D potential flow, bending beam across the span: heap model"
-
-    def settings(self, *, quick: bool = False) -> list[Setting]:
-        return [Setting(self.name, n) for n in (QUICK_GRIDS if quick else GRIDS)]
-
-    def default(self, scene: Scene) -> Setting:
-        return Setting(self.name, DEFAULT_CELLS)
-
-    def label(self, setting: Setting) -> str:
-        return f"{self.name} {setting.cells_per_half_width}"
 
     def compute(self, scene: Scene, setting: Setting, folder: RunFolder) -> BedPressure:
         return bed_pressure(scene, cells_per_half_width=setting.cells_per_half_width)
