@@ -15,7 +15,15 @@ from pipeline.heap.model import MODELS
 from pipeline.heap.run import BED_FIELDS
 from pipeline.heap.schemes import SCHEMES
 from pipeline.runfolder import DEFAULT_RUNS, RunFolder, bench_folder
-from pipeline.scene import GRAVITY, MESH_LEVELS, Scene, builtin_names, load_scene
+from pipeline.scene import (
+    GRAVITY,
+    MESH_LEVELS,
+    Scene,
+    builtin_names,
+    load_scene,
+    parse_overrides,
+    with_overrides,
+)
 from pipeline.tiers import foam
 
 ACCURACY_HELP = (
@@ -120,12 +128,17 @@ def choose(scene: Scene, accuracy: float, runs: Path) -> fidelity.Choice:
     return fidelity.choose(scene, accuracy, pareto, source=str(path), slices=slices)
 
 
+def scene_of(args: argparse.Namespace) -> Scene:
+    """The scene a command names, with its `--set` overrides."""
+    return with_overrides(load_scene(args.scene), parse_overrides(args.set or []))
+
+
 def folder_of(scene: Scene, args: argparse.Namespace) -> RunFolder:
     return RunFolder.of(scene, Path(args.runs))
 
 
 def cmd_show(args: argparse.Namespace) -> None:
-    scene = load_scene(args.scene)
+    scene = scene_of(args)
     data = show_data(scene)
     if args.accuracy is not None:
         data["fidelity"] = {
@@ -139,7 +152,7 @@ def cmd_show(args: argparse.Namespace) -> None:
 
 
 def cmd_heap(args: argparse.Namespace) -> None:
-    scene = load_scene(args.scene)
+    scene = scene_of(args)
     changes = {
         key: value
         for key, value in (
@@ -165,12 +178,12 @@ def cmd_heap(args: argparse.Namespace) -> None:
 
 
 def cmd_generate(args: argparse.Namespace) -> None:
-    scene = load_scene(args.scene)
+    scene = scene_of(args)
     print(foam.generate(scene, folder_of(scene, args), level=args.level))
 
 
 def cmd_solve(args: argparse.Namespace) -> None:
-    scene = load_scene(args.scene)
+    scene = scene_of(args)
     entry = foam.solve(scene, folder_of(scene, args), ranks=args.np)
     state = "periodic" if entry["converged"] else "NOT periodic"
     print(
@@ -180,19 +193,19 @@ def cmd_solve(args: argparse.Namespace) -> None:
 
 
 def cmd_extract(args: argparse.Namespace) -> None:
-    scene = load_scene(args.scene)
+    scene = scene_of(args)
     path = stages.extract(scene, folder_of(scene, args), tier=args.tier)
     ds = archive.read(path)
     print(f"{path}: projection on (2.1)'s mode / P0 = {ds.attrs['projection_ratio']:.4f}")
 
 
 def cmd_compare(args: argparse.Namespace) -> None:
-    scene = load_scene(args.scene)
+    scene = scene_of(args)
     print(stages.compare(scene, folder_of(scene, args)).read_text())
 
 
 def cmd_run(args: argparse.Namespace) -> None:
-    scene = load_scene(args.scene)
+    scene = scene_of(args)
     setting = None
     if args.level is not None:
         if args.accuracy is not None:
@@ -216,6 +229,16 @@ def cmd_bench(args: argparse.Namespace) -> None:
     print(path.read_text())
 
 
+def with_set(cmd: argparse.ArgumentParser) -> None:
+    cmd.add_argument(
+        "--set",
+        action="append",
+        metavar="SECTION.KEY=VALUE",
+        help="change a scene value, validated as the scene file is (repeatable); the scene "
+        "is then named after its changes",
+    )
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="heapfoam", description=__doc__)
     p.add_argument("--version", action="version", version=f"heapfoam {__version__}")
@@ -234,11 +257,13 @@ def parser() -> argparse.ArgumentParser:
     add("scenes", help="list the built-in scenes").set_defaults(func=cmd_scenes)
     show = add("show", help="resolved scene and derived numbers")
     show.add_argument("scene", help="built-in scene name or path to a scene TOML file")
+    with_set(show)
     show.add_argument("--json", action="store_true", help="machine-readable output")
     show.add_argument("--accuracy", type=float, help=ACCURACY_HELP)
     show.set_defaults(func=cmd_show)
     generate = add("generate", help="write the OpenFOAM case runs/<scene>/case/")
     generate.add_argument("scene")
+    with_set(generate)
     generate.add_argument("--level", choices=list(MESH_LEVELS), help="mesh level (default: scene)")
     generate.set_defaults(func=cmd_generate)
     for name, func, text in (
@@ -247,6 +272,7 @@ def parser() -> argparse.ArgumentParser:
     ):
         cmd = add(name, help=text)
         cmd.add_argument("scene")
+        with_set(cmd)
         cmd.add_argument("--np", type=int, default=2, help="MPI ranks (1: serial; default 2)")
         cmd.set_defaults(func=func)
         if name == "run":
@@ -254,11 +280,13 @@ def parser() -> argparse.ArgumentParser:
             cmd.add_argument("--level", choices=list(MESH_LEVELS), help="CFD mesh level")
     extract = add("extract", help="bed pressure archive runs/<scene>/pressure*.nc")
     extract.add_argument("scene")
+    with_set(extract)
     archived = [t.name for t in tiers.archived()]
     extract.add_argument("--tier", choices=archived, default=archived[-1])
     extract.set_defaults(func=cmd_extract)
     heap = add("heap", help="grow the heap on a bed pressure and archive it")
     heap.add_argument("scene")
+    with_set(heap)
     heap.add_argument("--pressure", choices=list(tiers.TIERS), default=tiers.ladder()[0].name)
     heap.add_argument(
         "--field",
@@ -278,6 +306,7 @@ def parser() -> argparse.ArgumentParser:
     heap.set_defaults(func=cmd_heap)
     compare = add("compare", help="compare.png and summary.md from the archives")
     compare.add_argument("scene")
+    with_set(compare)
     compare.set_defaults(func=cmd_compare)
     bench = add("bench", help="speed against error; writes runs/bench/")
     bench.add_argument("--quick", action="store_true", help="CI-sized studies")

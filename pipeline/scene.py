@@ -10,6 +10,7 @@ inconsistent combinations (A >= H, a mesh too coarse to hold the plate).
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import itertools
 import json
 import math
@@ -178,6 +179,7 @@ class Scene:
     mesh: Mesh
     heap: Heap
     assumptions: dict[str, str]
+    overrides: dict[str, Any] = field(default_factory=dict)  # "section.key" -> value (`--set`)
 
     @property
     def omega(self) -> float:
@@ -195,6 +197,8 @@ class Scene:
                 if not (isinstance(v, float) and math.isnan(v)) and v != ()
             }
         out["assumptions"] = dict(self.assumptions)
+        if self.overrides:  # a scene as its file gives it records none
+            out["overrides"] = dict(self.overrides)
         return out
 
     def to_json(self) -> str:
@@ -220,6 +224,53 @@ class Scene:
         data["plate"] |= {"half_width": 0.5 * self.plate.span, "span": 2 * self.plate.half_width}
         data["tank"] |= {"half_width": self.tank.half_span, "half_span": self.tank.half_width}
         return scene_from_dict(data, source=f"{self.name} turned across the plate")
+
+
+def parse_overrides(texts: list[str] | tuple[str, ...]) -> dict[str, Any]:
+    """`section.key=value` texts (`--set`) as {"section.key": value}; a value is read as a
+    TOML value (20, 1e-3, true, "fine"), else kept as the text (fine)."""
+    out: dict[str, Any] = {}
+    for text in texts:
+        key, sep, raw = text.partition("=")
+        if not sep or "." not in key or not raw.strip():
+            raise SceneError(f"--set {text!r}: need section.key=value, e.g. forcing.frequency=20")
+        try:
+            value = tomllib.loads(f"v = {raw.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw.strip()
+        out[key.strip()] = value
+    return out
+
+
+def with_overrides(scene: Scene, overrides: dict[str, Any]) -> Scene:
+    """`scene` with values changed ("section.key" -> value), validated exactly as a scene
+    file is. The result records its overrides and is named `<name>-<8 hex>` after them, so
+    two variants never share a run folder; no overrides: the scene itself."""
+    if not overrides:
+        return scene
+    data = scene.to_dict()
+    for key, value in overrides.items():
+        section, _, name = key.partition(".")
+        if section not in SECTIONS:
+            raise SceneError(
+                f"--set {key}={value!r}: no section [{section}]; allowed: {', '.join(SECTIONS)}"
+            )
+        names = [f.name for f in dataclasses.fields(SECTIONS[section])]
+        if section == "forcing":
+            names.append("amplitude_diameters")
+        if name not in names:
+            raise SceneError(
+                f"--set {key}={value!r}: no key {name!r} in [{section}]; allowed: "
+                f"{', '.join(names)}"
+            )
+        if key == "forcing.amplitude_diameters":
+            data["forcing"].pop("amplitude", None)  # the amplitude follows from it
+        data[section][name] = value
+    recorded = {**scene.overrides, **overrides}
+    digest = hashlib.sha256(json.dumps(overrides, sort_keys=True).encode()).hexdigest()[:8]
+    data["name"] = f"{scene.name}-{digest}"
+    data["overrides"] = recorded
+    return scene_from_dict(data, source=f"{scene.name} with --set {overrides}")
 
 
 def builtin_names() -> list[str]:
@@ -253,7 +304,7 @@ def load_scene(spec: str | Path) -> Scene:
 
 def scene_from_dict(data: dict[str, Any], *, source: str = "scene") -> Scene:
     """Validate plain data (as parsed from TOML) into a Scene."""
-    allowed = {"name", "description", "assumptions", *SECTIONS}
+    allowed = {"name", "description", "assumptions", "overrides", *SECTIONS}
     _refuse_unknown(source, "", data, allowed)
     name = data.get("name")
     if not isinstance(name, str):
@@ -285,10 +336,14 @@ def scene_from_dict(data: dict[str, Any], *, source: str = "scene") -> Scene:
         if known is None or name_ not in {f.name for f in dataclasses.fields(known)}:
             raise SceneError(f"{source}: assumptions names {key!r}, which is not a scene key")
     sections["tank"] = _square_by_default(sections["tank"])
+    overrides = data.get("overrides", {})
+    if not isinstance(overrides, dict):
+        raise SceneError(f"{source}: 'overrides' must map 'section.key' to a value")
     scene = Scene(
         name=name,
         description=str(data["description"]),
         assumptions=dict(assumptions),
+        overrides=dict(overrides),
         **sections,
     )
     _check_consistency(source, scene)

@@ -117,3 +117,19 @@ def test_show_a_filmed_plate_without_its_material(tmp_path):
     data = json.loads(out.stdout)
     assert data["drive"]["shape"] == "measured (deflection_x, deflection_w)"
     assert "beam_modes" not in data and len(data["drive"]["shape_nodes_m"]) == 1
+
+
+def test_set_changes_the_scene_of_every_command_and_its_run_folder(tmp_path):
+    done = heapfoam(
+        "heap", "square-15hz", "--set", "forcing.frequency=20", "--set", "heap.cells=40",
+        "--pressure", "theory", cwd=tmp_path,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    (folder,) = (tmp_path / "runs").iterdir()
+    assert folder.name.startswith("square-15hz-")
+    ds = archive.read(folder / "heap-theory.nc")
+    scene = json.loads(ds.attrs["scene"])
+    assert scene["forcing"]["frequency"] == 20.0 and ds.sizes["x"] == 40
+    assert scene["overrides"] == {"forcing.frequency": 20, "heap.cells": 40}
+    bad = heapfoam("show", "square-15hz", "--set", "forcing.frequency=2000", cwd=tmp_path)
+    assert bad.returncode == 2 and "frequency = 2000 Hz is outside" in bad.stderr

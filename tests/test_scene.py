@@ -205,3 +205,38 @@ def test_builtin_scenes_state_the_tank_half_span(name):
     assert "tank.half_span" in scene.assumptions
     assert "half_span" in tomllib.loads(builtin_toml(name))["tank"]
     assert scene.tank.half_span > 0.5 * scene.plate.span
+
+
+def test_overrides_change_a_scene_as_its_file_would_and_name_it_apart():
+    from pipeline.scene import parse_overrides, with_overrides
+
+    base = load_scene("square-15hz")
+    changes = parse_overrides(["forcing.frequency=20", "mesh.level=fine", "gap.height=1.8e-2"])
+    assert changes == {"forcing.frequency": 20, "mesh.level": "fine", "gap.height": 0.018}
+    scene = with_overrides(base, changes)
+    assert (scene.forcing.frequency, scene.mesh.level, scene.gap.height) == (20.0, "fine", 0.018)
+    assert scene.to_dict()["overrides"] == changes and "overrides" not in base.to_dict()
+    other = with_overrides(base, {"forcing.frequency": 25})
+    assert len({base.name, scene.name, other.name}) == 3
+    assert scene.name.startswith("square-15hz-") and scene == with_overrides(base, changes)
+    assert with_overrides(base, {}) is base
+    # given in particle diameters, as the scene files may give it
+    dp = with_overrides(base, {"forcing.amplitude_diameters": 1.5})
+    assert dp.forcing.amplitude == pytest.approx(1.5 * base.bed.particle_diameter, rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("texts", "message"),
+    [
+        (["forcing.freq=20"], r"no key 'freq' in \[forcing\]; allowed: amplitude, frequency"),
+        (["bogus.a=1"], r"no section \[bogus\]; allowed: plate, gap"),
+        (["frequency"], r"need section.key=value"),
+        (["forcing.frequency=2000"], r"frequency = 2000 Hz is outside the allowed range"),
+        (["forcing.amplitude=0.03"], r"must be below \[gap\] height = 0.021 m"),  # A >= H
+    ],
+)
+def test_bad_overrides_are_refused_as_a_bad_scene_file_is(texts, message):
+    from pipeline.scene import parse_overrides, with_overrides
+
+    with pytest.raises(SceneError, match=message):
+        with_overrides(load_scene("square-15hz"), parse_overrides(texts))
