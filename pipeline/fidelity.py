@@ -122,7 +122,7 @@ def sweep(
     grid = settings(quick=quick)
     ref = reference(quick)
     rows, profiles = [], []
-    bar = tqdm(total=len(names) * len(grid), desc="pareto", unit="setting")
+    bar = tqdm(total=len(names) * len(grid), desc="pareto", unit="setting", disable=None)
     for name in names:
         scene = load_scene(name)
         measured = {}

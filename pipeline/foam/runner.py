@@ -247,7 +247,7 @@ def progress_bar(scene: Scene, latest: float, *, progress: bool) -> tqdm:
         unit_scale=False,
         desc=f"pimpleFoam {scene.name}",
         bar_format="{l_bar}{bar}| {n:.4g}/{total:.4g} s simulated [{elapsed}<{remaining}]",
-        disable=not progress,
+        disable=None if progress else True,  # None: a bar on a terminal only, no \r in logs
     )
 
 

@@ -218,7 +218,7 @@ def evolve(
     rules: list[StopRule] = [AtRepose(repose_slope) if t_end is None else AtTime(t_end)]
     bar = tqdm(
         total=t_end,
-        disable=not progress,
+        disable=None if progress else True,  # None: a bar on a terminal only, no \r in logs
         unit="t~",
         desc=f"heap {scheme.name}",
         bar_format="{l_bar}{bar}| {n:.3f}/{total_fmt} t~ [{elapsed}<{remaining}]",

@@ -174,7 +174,7 @@ def evolve_plan(
     ]
     bar = tqdm(
         total=t_end,
-        disable=not progress,
+        disable=None if progress else True,  # None: a bar on a terminal only, no \r in logs
         unit="t~",
         desc=f"plan heap {scheme.name}",
         bar_format="{l_bar}{bar}| {n:.3f}/{total_fmt} t~ [{elapsed}<{remaining}]",
