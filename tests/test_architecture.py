@@ -22,7 +22,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("foam",),
     ("tiers",),
     ("heap",),
-    ("plots", "report", "stages", "fidelity", "bench"),
+    ("plots", "report", "stages", "fidelity", "bench", "sweep"),
     ("cli", "__main__", "__init__"),
 ]
 

@@ -1,0 +1,3 @@
+"""Parameter sweeps (DESIGN section 12): a spec (`spec`), its Snakemake workflow
+(`workflow`) whose jobs run one point each (`point`), the points stacked into sweep.nc
+(`collect`) and its phase diagrams (`figures`)."""

@@ -1,0 +1,180 @@
+"""The points of a sweep stacked into one dataset, runs/sweeps/<name>/sweep.nc.
+
+One dimension per axis, named after its scene key with dots as underscores
+(`forcing_frequency`), the axis values as its coordinate (with `zip = true` one dimension
+`point`, every axis a coordinate along it), and `tier` for what each tier gives:
+
+    projection_ratio(..., tier)    Pi, the bed pressure's projection on (2.1)'s mode / P0
+    onset_t, onset_s, onset_cycles(..., tier)   when the heap reaches the repose slope
+                                   (NaN where it stopped otherwise)
+    centre_height(..., tier)       h~ at the plate centre when the heap stopped
+    heap_count(..., tier)          heaps beneath the plate, heap_peak_x(..., tier, peak)
+    wall_time_s(...), extract_wall_time_s / heap_wall_time_s(..., tier)
+    status(...)                    0 ok, 1 failed, 2 not run; reason(...) why it failed
+
+Missing values are NaN (counts too: a float variable), so a failed point leaves a hole.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from pipeline import archive, plots, stages, tiers
+from pipeline.archive import cf
+from pipeline.bed import BedPressure
+from pipeline.runfolder import RunFolder
+from pipeline.scene import SECTIONS, load_scene, scene_from_dict
+from pipeline.sweep.point import point_folder, read_spec, read_status
+
+STATUS = {"ok": 0, "failed": 1, "missing": 2}
+
+
+def sweep_folder(runs: Path, name: str) -> Path:
+    """runs/sweeps/<name>."""
+    return Path(runs) / "sweeps" / name
+
+
+def axis_attrs(key: str) -> dict[str, str]:
+    """A swept key's units and meaning, from the scene's field metadata."""
+    section, _, name = key.partition(".")
+    fields = {f.name: f for f in dataclasses.fields(SECTIONS[section])}
+    meta = fields[name].metadata if name in fields else {}
+    return {
+        **cf(meta.get("unit", "1"), f"{key}: {meta.get('doc', key)}"),
+        "scene_key": key,
+    }
+
+
+def tier_values(folder: RunFolder, name: str) -> dict[str, Any]:
+    """What one tier left in a point's folder (NaN where it left nothing)."""
+    out: dict[str, Any] = {"projection_ratio": math.nan}
+    tier = tiers.get(name)
+    heap_file = stages.heap_path(folder, name)
+    if not heap_file.is_file():
+        return out
+    ds = archive.read(heap_file)
+    if tier.archive is not None:
+        bed = BedPressure.from_dataset(archive.read(folder.pressure(tier.archive)))
+    else:
+        scene = scene_from_dict(json.loads(ds.attrs["scene"]), source=str(heap_file))
+        bed = tier.compute(scene, tier.default(scene), folder)
+    onset = ds.attrs["stop"] == "repose"
+    peaks = [float(p) for p in str(ds.attrs.get("heap_peaks_x", "")).split()]
+    out |= {
+        "projection_ratio": bed.projection(),
+        "onset_t": float(ds["t"].values[-1]) if onset else math.nan,
+        "onset_s": float(ds["time_s"].values[-1]) if onset else math.nan,
+        "onset_cycles": float(ds["cycles"].values[-1]) if onset else math.nan,
+        "centre_height": float(ds["h"].values[-1].flat[0]),
+        "heap_count": float(ds.attrs["heap_count"]),
+        "heap_peak_x": peaks,
+        "heap_wall_time_s": float(ds.attrs["wall_time_s"]),
+    }
+    return out
+
+
+PER_TIER = {
+    "projection_ratio": cf("1", "projection of the bed pressure on (2.1)'s mode over P0, Pi"),
+    "onset_t": cf("1", "time the heap reaches the repose slope, t~ = t/tau"),
+    "onset_s": cf("s", "time the heap reaches the repose slope, t~ tau"),
+    "onset_cycles": cf("1", "plate cycles until the heap reaches the repose slope"),
+    "centre_height": cf("1", "bed height at the plate centre when the heap stopped, h/W"),
+    "heap_count": cf("1", "heaps beneath the plate, |x~| <= 1 (NaN: no value)"),
+    "heap_wall_time_s": cf("s", "wall time of the heap stage"),
+    "extract_wall_time_s": cf("s", "wall time of the bed-pressure stage (prepare, extract)"),
+}
+
+
+def sweep_dataset(sweep_dir: Path) -> xr.Dataset:
+    spec = read_spec(sweep_dir)
+    points = spec.points()
+    shape = spec.shape
+    dims = ("point",) if spec.zip else tuple(a.dim for a in spec.axes)
+    nt = len(spec.tiers)
+    per_tier = {k: np.full((*shape, nt), np.nan) for k in PER_TIER}
+    peaks: dict[tuple, list[float]] = {}
+    wall = np.full(shape, np.nan)
+    status = np.full(shape, STATUS["missing"], dtype=np.int8)
+    reason = np.full(shape, "", dtype=object)
+    scene_name = np.full(shape, "", dtype=object)
+    for point in points:
+        got = read_status(sweep_dir, point.name)
+        if got is None:
+            reason[point.index] = "not run"
+            continue
+        status[point.index] = STATUS[got["status"]]
+        reason[point.index] = got["reason"]
+        scene_name[point.index] = got.get("scene", "")
+        wall[point.index] = got["wall_s"]
+        if got["status"] != "ok":
+            continue
+        folder = point_folder(sweep_dir, point.name)
+        for j, name in enumerate(spec.tiers):
+            values = tier_values(folder, name)
+            values["extract_wall_time_s"] = got["stages"].get(f"extract-{name}", math.nan)
+            for key in PER_TIER:
+                per_tier[key][(*point.index, j)] = values.get(key, math.nan)
+            peaks[(*point.index, j)] = values.get("heap_peak_x", [])
+    npeak = max([len(p) for p in peaks.values()] + [1])
+    peak_x = np.full((*shape, nt, npeak), np.nan)
+    for index, found in peaks.items():
+        peak_x[index][: len(found)] = found
+    coords: dict[str, Any] = {
+        "tier": (
+            "tier",
+            np.array(spec.tiers, dtype=object),
+            {"long_name": "bed-pressure tier", "units": "1"},
+        )
+    }
+    for axis in spec.axes:
+        dim = "point" if spec.zip else axis.dim
+        coords[axis.dim] = (dim, np.array(axis.values), axis_attrs(axis.key))
+    if spec.zip:
+        coords["point"] = ("point", np.arange(shape[0]), cf("1", "point of the zipped axes"))
+    data = {key: ((*dims, "tier"), per_tier[key], attrs) for key, attrs in PER_TIER.items()}
+    data["heap_peak_x"] = (
+        (*dims, "tier", "peak"),
+        peak_x,
+        cf("1", "heap crest positions x~ = x/W from the centre, NaN-padded"),
+    )
+    data["wall_time_s"] = (dims, wall, cf("s", "wall time of the point's job"))
+    data["status"] = (
+        dims,
+        status,
+        {
+            **cf("1", "outcome of the point's job"),
+            "flag_values": np.array(list(STATUS.values()), dtype=np.int8),
+            "flag_meanings": " ".join(STATUS),
+        },
+    )
+    data["reason"] = (dims, reason, cf("1", "why the point failed (empty: it did not)"))
+    data["scene_name"] = (dims, scene_name, cf("1", "the point's scene (base-<8 hex>)"))
+    ds = xr.Dataset(data, coords=coords)
+    base = load_scene(spec.base)
+    ds.attrs = archive.provenance(
+        base, wall_time_s=float(np.nansum(wall)), title=f"sweep {spec.name}"
+    )
+    ds.attrs["sweep"] = spec.to_json()
+    ds.attrs["sweep_name"] = spec.name
+    ds.attrs["points_ok"] = int(np.sum(status == STATUS["ok"]))
+    ds.attrs["points_failed"] = int(np.sum(status == STATUS["failed"]))
+    return ds
+
+
+def collect(sweep_dir: Path) -> Path:
+    """Write sweep.nc (atomically) and the phase diagrams beside it; return sweep.nc."""
+    from pipeline.sweep import figures  # matplotlib only when writing
+
+    sweep_dir = Path(sweep_dir)
+    ds = sweep_dataset(sweep_dir)
+    out = archive.write(ds, sweep_dir / "sweep.nc")
+    for name, fig in figures.all_figures(ds).items():
+        plots.save(fig, sweep_dir / f"{name}.png")
+    return out
