@@ -229,6 +229,26 @@ def cmd_bench(args: argparse.Namespace) -> None:
     print(path.read_text())
 
 
+def cmd_sweep(args: argparse.Namespace) -> None:
+    from pipeline.sweep import workflow  # Snakemake's world loads only when asked for
+
+    workflow.sweep(
+        args.spec,
+        runs=Path(args.runs),
+        cores=args.cores,
+        profile=None if args.profile is None else Path(args.profile),
+        dry_run=args.dry_run,
+        retry=args.retry,
+        quiet=args.quiet,
+    )
+
+
+def cmd_collect(args: argparse.Namespace) -> None:
+    from pipeline.sweep import collect
+
+    print(collect.collect_named(Path(args.runs), args.name))
+
+
 def with_set(cmd: argparse.ArgumentParser) -> None:
     cmd.add_argument(
         "--set",
@@ -312,6 +332,17 @@ def parser() -> argparse.ArgumentParser:
     bench.add_argument("--quick", action="store_true", help="CI-sized studies")
     bench.add_argument("--np", type=int, default=2, help="MPI ranks of the CFD runs")
     bench.set_defaults(func=cmd_bench)
+    sweep = add("sweep", help="a parameter sweep through Snakemake: runs/sweeps/<name>/")
+    sweep.add_argument("spec", help="built-in sweep name or path to a sweep TOML file")
+    sweep.add_argument("--cores", type=int, help="local cores (default: all; with --profile: its)")
+    sweep.add_argument("--profile", metavar="DIR", help="a Snakemake profile (e.g. for Slurm)")
+    sweep.add_argument("--dry-run", action="store_true", help="list the jobs, run none")
+    sweep.add_argument("--retry", action="store_true", help="rerun the points that failed")
+    sweep.add_argument("--quiet", action="store_true", help="no line per finished point")
+    sweep.set_defaults(func=cmd_sweep)
+    collect = add("collect", help="a sweep's points into runs/sweeps/<name>/sweep.nc")
+    collect.add_argument("name", help="the sweep's name")
+    collect.set_defaults(func=cmd_collect)
     return p
 
 

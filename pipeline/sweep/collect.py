@@ -29,9 +29,10 @@ import xarray as xr
 from pipeline import archive, plots, stages, tiers
 from pipeline.archive import cf
 from pipeline.bed import BedPressure
+from pipeline.errors import OptionError
 from pipeline.runfolder import RunFolder
 from pipeline.scene import SECTIONS, load_scene, scene_from_dict
-from pipeline.sweep.point import point_folder, read_spec, read_status
+from pipeline.sweep.point import SPEC_FILE, point_folder, read_spec, read_status
 
 STATUS = {"ok": 0, "failed": 1, "missing": 2}
 
@@ -178,3 +179,11 @@ def collect(sweep_dir: Path) -> Path:
     for name, fig in figures.all_figures(ds).items():
         plots.save(fig, sweep_dir / f"{name}.png")
     return out
+
+
+def collect_named(runs: Path, name: str) -> Path:
+    """`heapfoam collect NAME`: runs/sweeps/<name>/sweep.nc from the points done so far."""
+    folder = sweep_folder(runs, name)
+    if not (folder / SPEC_FILE).is_file():
+        raise OptionError(f"collect {name!r}: no sweep in {folder}; run `heapfoam sweep` first")
+    return collect(folder)

@@ -191,3 +191,67 @@ def _mtime(folder: Path, name: str) -> int | None:
         return path.stat().st_mtime_ns
     except FileNotFoundError:
         return None
+
+
+def point_line(count: str, name: str, status: dict) -> str:
+    """One line for a finished point, readable in a log file (no carriage returns)."""
+    if status.get("status") != "ok":
+        return f"[{count}] {name}: FAILED: {status.get('reason', 'no status.json')}"
+    walls = ", ".join(f"{k} {v:.2g} s" for k, v in status.get("stages", {}).items())
+    return f"[{count}] {name}: ok in {status['wall_s']:.1f} s ({walls})"
+
+
+def sweep(
+    spec_name: str,
+    *,
+    runs: Path,
+    cores: int | None = None,
+    profile: Path | None = None,
+    dry_run: bool = False,
+    retry: bool = False,
+    quiet: bool = False,
+    say: Callable[[str], None] = print,
+) -> Outcome:
+    """`heapfoam sweep`: load the spec, run its workflow in runs/sweeps/<name>, say one line
+    per finished point (none with `quiet`) and one at the end."""
+    from pipeline.sweep.collect import sweep_folder
+    from pipeline.sweep.spec import load_spec
+
+    spec = load_spec(spec_name)
+    folder = sweep_folder(runs, spec.name)
+    total = len(spec.points())
+    seen: list[str] = []
+
+    def heard(name: str, status: dict) -> None:
+        seen.append(name)
+        if not quiet:
+            say(point_line(f"{len(seen)}/{total}", name, status))
+
+    outcome = run(
+        spec,
+        folder,
+        cores=cores,
+        profile=profile,
+        dry_run=dry_run,
+        retry=retry,
+        on_point=heard,
+        echo=say,
+    )
+    if dry_run:
+        return outcome
+    failed = [
+        n
+        for n in (p.name for p in spec.points())
+        if (read_status(folder, n) or {}).get("status") != "ok"
+    ]
+    if outcome.nothing_to_do:
+        say(f"sweep {spec.name}: nothing to do, all {total} points done ({len(failed)} failed)")
+    else:
+        say(
+            f"sweep {spec.name}: {len(outcome.finished)} points run, "
+            f"{len(failed)} of {total} failed"
+        )
+    for name in failed:
+        say(f"  failed: {name}: {(read_status(folder, name) or {}).get('reason', 'not run')}")
+    say(str(folder / "sweep.nc"))
+    return outcome
