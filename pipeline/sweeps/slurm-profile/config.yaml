@@ -12,7 +12,6 @@ default-resources:
   slurm_partition: "compute"   # edit: the cluster's partition
   slurm_account: "myproject"   # edit: the account to charge
   runtime: 30                  # minutes; the Snakefile asks 24 h for a CFD point
-  mem_mb_per_cpu: 2000
 set-resources:
   collect:
     runtime: 10
