@@ -165,16 +165,21 @@ def run(
     finished: list[str] = []
     with log.open("w") as out:
         proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, cwd=folder)
-        while True:
-            done = proc.poll() is not None
-            for name in names:
-                if name not in finished and _mtime(folder, name) not in (None, before[name]):
-                    finished.append(name)
-                    if on_point is not None:
-                        on_point(name, read_status(folder, name) or {})
-            if done:
-                break
-            time.sleep(0.2)
+        try:
+            while True:
+                done = proc.poll() is not None
+                for name in names:
+                    if name not in finished and _mtime(folder, name) not in (None, before[name]):
+                        finished.append(name)
+                        if on_point is not None:
+                            on_point(name, read_status(folder, name) or {})
+                if done:
+                    break
+                time.sleep(0.2)
+        except BaseException:  # interrupted: Snakemake stops its jobs and releases its lock
+            proc.terminate()
+            proc.wait()
+            raise
     text = log.read_text()
     if dry_run and echo is not None:
         echo(text)

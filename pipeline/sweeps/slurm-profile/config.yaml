@@ -15,3 +15,12 @@ default-resources:
 set-resources:
   collect:
     runtime: 10
+#
+# What it submits, shown here without a cluster (sbatch, sacctmgr replaced by scripts that
+# print their arguments) for a point of a spec with ranks = 4:
+#   sbatch --parsable --job-name <run id> --output <sweep>/.snakemake/slurm_logs/rule_point/
+#     <point>/%j.log --export=ALL --comment rule_point_wildcards_<point> -A myproject
+#     -p compute -t 30 --mem 8000 --ntasks=4 --cpus-per-task=1 -D <sweep>
+#     --wrap=<python> -m snakemake --snakefile <sweep>/Snakefile
+#     --target-jobs 'point:point=<point>' ... --executor slurm-jobstep --jobs 1 --mode remote
+# `heapfoam sweep SPEC --profile DIR --dry-run` lists the jobs with these resources.
