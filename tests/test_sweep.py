@@ -223,3 +223,14 @@ def test_spec_validation_names_the_key_value_and_allowed(change, match):
 def test_an_unknown_spec_is_refused_by_the_cli(tmp_path, capsys):
     assert main(["sweep", str(tmp_path / "no.toml"), "--runs", str(tmp_path)]) == 2
     assert "not a built-in sweep" in capsys.readouterr().err
+
+
+def test_the_command_line_sweeps_into_the_default_relative_runs_folder(tmp_path):
+    """As a user types it, from the folder that holds runs/ (Snakemake runs elsewhere)."""
+    from tests.conftest import heapfoam
+
+    write_spec(tmp_path / "one.toml", "one", '"forcing.frequency" = [12.0]\n')
+    done = heapfoam("sweep", "one.toml", "--cores", "1", cwd=tmp_path)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert (tmp_path / "runs" / "sweeps" / "one" / "sweep.nc").is_file()
+    assert "1 points run, 0 of 1 failed" in done.stdout

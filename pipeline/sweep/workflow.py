@@ -152,6 +152,7 @@ def run(
     dry run. `retry`: the failed points' status.json are removed first, so they run again."""
     if cores is not None and cores < 1:
         raise OptionError(f"--cores {cores}; allowed: an integer >= 1")
+    folder = Path(folder).resolve()  # Snakemake runs in it: a relative --runs must still hold
     snakefile = write_workflow(spec, folder)
     names = [p.name for p in spec.points()]
     if retry and not dry_run:
