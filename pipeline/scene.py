@@ -145,6 +145,7 @@ class Heap:
     model: str = _choice(HEAP_MODELS, "heap-model variant", "paper")
     scheme: str = _choice(HEAP_SCHEMES, "numerical scheme", "weno5")
     cells: int = _num("1", 8, 100000, "cells across the heap domain", 200)
+    plan_cells: int = _num("1", 8, 2000, "cells along x of a plan-view heap (across: alike)", 100)
     t_end: float = _num("1", 1e-6, 100.0, "end time t~ (NaN: stop at the repose slope)", math.nan)
     output_interval: float = _num("1", 1e-5, 10.0, "t~ between archived profiles", 0.01)
     mobile_depth: str = _choice(MOBILE_DEPTHS, "depth of the moving layer (exner)", "half-width")

@@ -168,3 +168,15 @@ def test_across_a_long_plate_the_slice_across_comes_closer_than_the_slice_along(
     assert abs(across / solid - 1) < abs(along / solid - 1)
     with pytest.raises(SceneError, match=r"only a rigid plate can be turned"):
         load_scene("flexible-60hz").turned()
+
+
+def test_the_plan_view_heap_grows_on_the_scenes_grid():
+    """[heap] plan_cells along x, the same spacing across: the archive's h(t, x, z)."""
+    from pipeline.heap.run import run_heap
+
+    scene = load_scene("rigid-long-30hz").replace("heap", plan_cells=24)
+    ds = run_heap(scene, p3.bed_pressure(scene, cells_per_half_width=8))
+    across = round(24 * scene.tank.half_span / scene.tank.half_width)
+    assert ds["h"].dims == ("t", "x", "z") and ds["h"].shape[1:] == (24, across)
+    assert ds.attrs["cells"] == 24 and ds.attrs["cells_z"] == across
+    assert ds.attrs["stop"] == "repose"

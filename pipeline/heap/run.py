@@ -121,11 +121,6 @@ def run_heap(
     return heap_dataset(scene, ev, pressure=bed.tier, bed_field=used, repose_slope=repose)
 
 
-# Cells along x of a plan view (the spacing across is the same): the slice's 200 would cost
-# ~30 s a run in plan view; 100 keeps its heap within the scheme's error of finer grids.
-PLAN_CELLS = 100
-
-
 def _run_plan(
     scene: Scene, bed: BedPressure, g: PlanField, used: str, *, progress: bool
 ) -> xr.Dataset:
@@ -133,7 +128,7 @@ def _run_plan(
     h = scene.heap
     W = scene.plate.half_width
     repose = math.tan(math.radians(scene.bed.repose_angle))
-    cells_x = min(h.cells, PLAN_CELLS)
+    cells_x = h.plan_cells  # the spacing across is the same
     cells_z = max(8, round(cells_x * g.breadth / g.length))
     ev = evolve_plan(
         make_plan_model(h.model, g, mobile_depth=mobile_depth(scene)),
