@@ -274,11 +274,14 @@ def with_overrides(scene: Scene, overrides: dict[str, Any]) -> Scene:
     return scene_from_dict(data, source=f"{scene.name} with --set {overrides}")
 
 
+def packaged_names(folder: str) -> list[str]:
+    """The names of the TOML files the package ships in `folder` (scenes, sweeps)."""
+    files = resources.files("pipeline") / folder
+    return sorted(p.name.removesuffix(".toml") for p in files.iterdir() if p.name.endswith(".toml"))
+
+
 def builtin_names() -> list[str]:
-    folder = resources.files("pipeline") / "scenes"
-    return sorted(
-        p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml")
-    )
+    return packaged_names("scenes")
 
 
 def load_scene(spec: str | Path) -> Scene:

@@ -32,7 +32,7 @@ from typing import Any
 
 from pipeline import tiers
 from pipeline.errors import OptionError
-from pipeline.scene import NAME_PATTERN, SECTIONS, builtin_names
+from pipeline.scene import NAME_PATTERN, SECTIONS, builtin_names, packaged_names
 
 KEYS = {"name", "base", "tiers", "axes", "set", "zip", "compare", "ranks", "description"}
 RANGE_KEYS = ({"start", "stop", "num"}, {"start", "stop", "step"})
@@ -121,10 +121,7 @@ def value_text(value: Any) -> str:
 
 
 def builtin_sweeps() -> list[str]:
-    folder = resources.files("pipeline") / "sweeps"
-    return sorted(
-        p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml")
-    )
+    return packaged_names("sweeps")
 
 
 def load_spec(spec: str | Path) -> SweepSpec:
