@@ -46,8 +46,37 @@ class Stepper(Protocol):
     def archive(self, times: list[float], profiles: list[Array]) -> tuple[Array, Array]: ...
 
 
+class StepByStep:
+    """What every stepper that takes whole time steps shares: counting the steps, landing on
+    a crossing inside one, archiving the profiles. A subclass gives `_step(h, dt)` and a
+    `steps` counter."""
+
+    steps: int
+
+    def _step(self, h: Array, dt: float) -> Array:
+        raise NotImplementedError
+
+    def advance(self, t: float, h: Array, dt: float) -> Array:
+        self.steps += 1
+        return self._step(h, dt)
+
+    def land(
+        self, t: float, h: Array, dt: float, excess: Callable[[Array], float]
+    ) -> tuple[float, Array]:
+        """The partial step s in [0, dt] at which excess(h(s)) = 0, by brentq on s."""
+
+        def along(s: float) -> float:
+            return excess(self._step(h, s))
+
+        s = brentq(along, 0.0, dt, xtol=XTOL, rtol=XTOL) if along(0.0) < 0 else 0.0
+        return t + s, self._step(h, s)
+
+    def archive(self, times: list[float], profiles: list[Array]) -> tuple[Array, Array]:
+        return np.array(times), np.array(profiles)
+
+
 @dataclass
-class GridStepper:
+class GridStepper(StepByStep):
     """One SSP-RK step of a grid scheme per call; counts the steps it takes (not the trial
     steps of `land`). `fallback` [tau] is the step when the speed vanishes everywhere."""
 
@@ -78,24 +107,6 @@ class GridStepper:
 
     def _step(self, h: Array, dt: float) -> Array:
         return step(self.scheme, self.model, self.x, h, self.dx, dt)
-
-    def advance(self, t: float, h: Array, dt: float) -> Array:
-        self.steps += 1
-        return self._step(h, dt)
-
-    def land(
-        self, t: float, h: Array, dt: float, excess: Callable[[Array], float]
-    ) -> tuple[float, Array]:
-        """The partial step s in [0, dt] at which excess(h(s)) = 0, by brentq on s."""
-
-        def along(s: float) -> float:
-            return excess(self._step(h, s))
-
-        s = brentq(along, 0.0, dt, xtol=XTOL, rtol=XTOL) if along(0.0) < 0 else 0.0
-        return t + s, self._step(h, s)
-
-    def archive(self, times: list[float], profiles: list[Array]) -> tuple[Array, Array]:
-        return np.array(times), np.array(profiles)
 
 
 @dataclass

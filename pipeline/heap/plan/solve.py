@@ -14,11 +14,9 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 from tqdm import tqdm
 
 from pipeline.errors import OptionError
@@ -26,7 +24,7 @@ from pipeline.heap.field import Array
 from pipeline.heap.plan.model import AXES, PlanBalance
 from pipeline.heap.plan.schemes import PlanGrid, PlanScheme, step
 from pipeline.heap.solve import integrate
-from pipeline.heap.stepper import XTOL
+from pipeline.heap.stepper import StepByStep
 from pipeline.heap.stop import AtRepose, AtTime, StopRule
 
 MIN_CELLS = 8
@@ -50,7 +48,7 @@ class PlanEvolution:
 
 
 @dataclass
-class PlanStepper:
+class PlanStepper(StepByStep):
     """One SSP-RK step of a plan scheme per call; counts the steps it takes (not the trial
     steps of `land`). `fallback` [tau] is the step when the speed vanishes everywhere."""
 
@@ -85,24 +83,6 @@ class PlanStepper:
 
     def _step(self, h: Array, dt: float) -> Array:
         return step(self.scheme, self.model, self.grid, h, dt)
-
-    def advance(self, t: float, h: Array, dt: float) -> Array:
-        self.steps += 1
-        return self._step(h, dt)
-
-    def land(
-        self, t: float, h: Array, dt: float, excess: Callable[[Array], float]
-    ) -> tuple[float, Array]:
-        """The partial step s in [0, dt] at which excess(h(s)) = 0, by brentq on s."""
-
-        def along(s: float) -> float:
-            return excess(self._step(h, s))
-
-        s = brentq(along, 0.0, dt, xtol=XTOL, rtol=XTOL) if along(0.0) < 0 else 0.0
-        return t + s, self._step(h, s)
-
-    def archive(self, times: list[float], profiles: list[Array]) -> tuple[Array, Array]:
-        return np.array(times), np.array(profiles)
 
 
 def _validate(
