@@ -162,6 +162,24 @@ def _finish(
     return Evolution(stepper.x, t, h, stop.rule, stepper.steps, time.perf_counter() - start)
 
 
+def check_end_time(t_end: float | None) -> None:
+    """An end time t~, when given, is a positive number."""
+    if t_end is not None and not (math.isfinite(t_end) and t_end > 0):
+        raise OptionError(f"t_end = {t_end!r}: must be a positive number")
+
+
+def progress_bar(desc: str, t_end: float | None, *, progress: bool) -> tqdm:
+    """The t~ a heap run has reached (against t_end when one is given); on a terminal only,
+    so that a log holds no carriage returns."""
+    return tqdm(
+        total=t_end,
+        disable=None if progress else True,
+        unit="t~",
+        desc=desc,
+        bar_format="{l_bar}{bar}| {n:.3f}/{total_fmt} t~ [{elapsed}<{remaining}]",
+    )
+
+
 def _validate(
     model: Balance,
     scheme: Scheme,
@@ -174,8 +192,7 @@ def _validate(
 ) -> None:
     if cells < 8:
         raise OptionError(f"cells = {cells}: need at least 8")
-    if t_end is not None and not (math.isfinite(t_end) and t_end > 0):
-        raise OptionError(f"t_end = {t_end!r}: must be a positive number")
+    check_end_time(t_end)
     if cfl is not None and not 0 < cfl <= scheme.cfl_max:
         raise OptionError(
             f"cfl = {cfl:g} is past the stability limit of scheme {scheme.name!r} "
@@ -216,12 +233,5 @@ def evolve(
     x, dx = cell_centres(length, cells)
     stepper = make_stepper(model, scheme, x, dx, cfl=cfl, output_interval=output_interval)
     rules: list[StopRule] = [AtRepose(repose_slope) if t_end is None else AtTime(t_end)]
-    bar = tqdm(
-        total=t_end,
-        disable=None if progress else True,  # None: a bar on a terminal only, no \r in logs
-        unit="t~",
-        desc=f"heap {scheme.name}",
-        bar_format="{l_bar}{bar}| {n:.3f}/{total_fmt} t~ [{elapsed}<{remaining}]",
-    )
-    with bar:
+    with progress_bar(f"heap {scheme.name}", t_end, progress=progress) as bar:
         return integrate(stepper, rules, output_interval=output_interval, h_max=h_max, bar=bar)

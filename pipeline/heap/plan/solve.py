@@ -17,13 +17,12 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from tqdm import tqdm
 
 from pipeline.errors import OptionError
 from pipeline.heap.field import Array
 from pipeline.heap.plan.model import AXES, PlanBalance
 from pipeline.heap.plan.schemes import PlanGrid, PlanScheme, step
-from pipeline.heap.solve import integrate
+from pipeline.heap.solve import check_end_time, integrate, progress_bar
 from pipeline.heap.stepper import StepByStep
 from pipeline.heap.stop import AtRepose, AtTime, StopRule
 
@@ -101,8 +100,7 @@ def _validate(
     for name, cells in (("cells_x", cells_x), ("cells_z", cells_z)):
         if cells < MIN_CELLS:
             raise OptionError(f"{name} = {cells}: need at least {MIN_CELLS}")
-    if t_end is not None and not (math.isfinite(t_end) and t_end > 0):
-        raise OptionError(f"t_end = {t_end!r}: must be a positive number")
+    check_end_time(t_end)
     if cfl is not None and not 0 < cfl <= scheme.cfl_max:
         raise OptionError(
             f"cfl = {cfl:g} is past the stability limit of plan-view scheme {scheme.name!r} "
@@ -152,14 +150,7 @@ def evolve_plan(
     rules: list[StopRule] = [
         AtRepose(repose_slope, steepness=steepness) if t_end is None else AtTime(t_end)
     ]
-    bar = tqdm(
-        total=t_end,
-        disable=None if progress else True,  # None: a bar on a terminal only, no \r in logs
-        unit="t~",
-        desc=f"plan heap {scheme.name}",
-        bar_format="{l_bar}{bar}| {n:.3f}/{total_fmt} t~ [{elapsed}<{remaining}]",
-    )
-    with bar:
+    with progress_bar(f"plan heap {scheme.name}", t_end, progress=progress) as bar:
         ev = integrate(
             stepper,
             rules,
