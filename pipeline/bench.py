@@ -24,7 +24,6 @@ from pipeline.bed import ModalField, projection_ratio
 from pipeline.heap.model import MODELS, make_model
 from pipeline.heap.schemes import SCHEMES
 from pipeline.heap.solve import evolve
-from pipeline.runfolder import RunFolder
 from pipeline.scene import builtin_names, load_scene
 from pipeline.tiers import potential, potential3d
 
@@ -284,10 +283,8 @@ def slice_study() -> xr.Dataset:
     for name in names:
         scene = load_scene(name)
         (cut,) = fidelity.slice_errors(scene)
-        folder = RunFolder.of(scene)
-        for tier, out in ((cut.flat, flat), (cut.solid.tier, solid)):
-            t = tiers.get(tier)
-            out.append(t.compute(scene, t.default(scene), folder).projection())
+        flat.append(cut.projections[0])
+        solid.append(cut.projections[1])
         error.append(cut.error)
     ds = xr.Dataset(
         {

@@ -68,6 +68,7 @@ class SliceError:
     solid: Setting  # the 3D tier at its default
     error: float
     wall_s: float  # the 3D tier's wall time [s]
+    projections: tuple[float, float]  # the 2D tier's and the 3D centreline's, / P0
 
 
 def slice_errors(scene: Scene) -> list[SliceError]:
@@ -86,7 +87,8 @@ def slice_errors(scene: Scene) -> list[SliceError]:
         on3 = np.interp(XW, p3.x / W, p3.p_s)
         on2 = np.interp(XW, p2.x / W, p2.p_s)
         error = float(np.max(np.abs(on2 - on3)) / np.max(np.abs(on3)))
-        out.append(SliceError(twins[0].name, solid.default(scene), error, wall))
+        projections = (p2.projection(), p3.projection())
+        out.append(SliceError(twins[0].name, solid.default(scene), error, wall, projections))
     return out
 
 

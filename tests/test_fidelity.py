@@ -189,11 +189,11 @@ def test_the_slice_error_counts_and_the_choice_climbs_to_3d_where_it_must():
     before = fidelity.choose(scene, 0.02, pareto)
     assert before.setting.tier == "potential" and before.slice_error == 0.0
     solid = Setting("potential", 8)  # stands in for a 3D tier's setting: only its label shows
-    tiny = fidelity.SliceError("potential", solid, 1e-6, 1.0)
+    tiny = fidelity.SliceError("potential", solid, 1e-6, 1.0, (1.0, 1.0))
     same = fidelity.choose(scene, 0.02, pareto, slices=[tiny])
     assert same.setting == before.setting
     assert same.error == pytest.approx(before.error + 1e-6, abs=1e-15)
-    large = fidelity.SliceError("potential", solid, 0.05, 1.5)
+    large = fidelity.SliceError("potential", solid, 0.05, 1.5, (1.0, 0.95))
     climbed = fidelity.choose(scene, 0.02, pareto, slices=[large])
     assert climbed.setting == solid and climbed.wall_s == 1.5
     finest = [
