@@ -172,11 +172,13 @@ def across_notes(pressures: dict[str, BedPressure], across: dict[str, BedPressur
     notes = []
     for reference in (t for t in pressures if tiers.get(t).dims == 3):
         solid = pressures[reference]
-        edge_x, edge_z = solid.half_width, float(across_edge(across))
         for tier, turned in across.items():
             along = pressures[tier].centreline()
-            e_along = _profile_error(along.x, along.p_s, solid.x, solid.p_s[0], edge_x)
-            e_across = _profile_error(turned.x, turned.p_s, solid.z, solid.p_s[:, 0], edge_z)
+            e_along = _profile_error(along.x, along.p_s, solid.x, solid.p_s[0], solid.half_width)
+            # the turned plate's half-width is the real plate's half-span
+            e_across = _profile_error(
+                turned.x, turned.p_s, solid.z, solid.p_s[:, 0], turned.half_width
+            )
             centre = turned.p_s[0] / solid.p_s[0, 0] - 1.0
             closer = "across" if e_across < e_along else "along"
             notes.append(
@@ -186,11 +188,6 @@ def across_notes(pressures: dict[str, BedPressure], across: dict[str, BedPressur
                 f"slice {closer} the plate comes closer."
             )
     return " ".join(notes)
-
-
-def across_edge(across: dict[str, BedPressure]) -> float:
-    """The turned plate's half-width: the real plate's half-span [m]."""
-    return next(iter(across.values())).half_width
 
 
 def slice_table(
