@@ -1,12 +1,23 @@
-"""netCDF archives: CF attributes, provenance, atomic writes."""
+"""netCDF archives: CF attributes, provenance, atomic writes.
+
+Every archive goes through `write`, which makes it CF-1.10 clean as it writes (`conform`):
+no _FillValue on coordinates, an `axis` on the coordinates of space and time, zlib on the
+data variables large enough for it to pay. The checker (`compliance-checker --test cf:1.10`)
+passes every archive the pipeline writes (tests/test_compliance.py).
+"""
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
 import os
+import re
+import shlex
 import shutil
 import subprocess
+import sys
 import tempfile
+from collections.abc import Iterator
 from functools import cache
 from pathlib import Path
 
@@ -46,7 +57,7 @@ def provenance(scene: Scene, *, wall_time_s: float, title: str) -> dict[str, str
         "title": title,
         "institution": "heapfoam",
         "source": f"heapfoam {__version__}",
-        "history": f"{dt.datetime.now(dt.UTC).isoformat(timespec='seconds')} created by heapfoam",
+        "history": f"{dt.datetime.now(dt.UTC).isoformat(timespec='seconds')} {command_line()}",
         "references": "particle motion in a bed under an oscillated plate (J. Fluid Mech.)",
         "heapfoam_version": __version__,
         "openfoam_version": openfoam_version(),
@@ -56,31 +67,85 @@ def provenance(scene: Scene, *, wall_time_s: float, title: str) -> dict[str, str
     }
 
 
+def command_line() -> str:
+    """The command that is running, as a user would type it again."""
+    program = Path(sys.argv[0])
+    head = f"python -m {program.parent.name}" if program.name == "__main__.py" else program.name
+    return " ".join([head or "python", *map(shlex.quote, sys.argv[1:])])
+
+
+# The project's x runs along the plate, z across it, y up (depth down): CF's X, Y and Z. The
+# heap's t~ is dimensionless: no axis T for it, which CF (and the checker) would read as a
+# claim of time units; its seconds are the variable time_s.
+AXES = {"X": r"x(_\w+)?", "Y": r"z(_\w+)?", "Z": r"depth|y_\w+", "T": r"time"}
+STANDARD_NAMES = {"time": "time", "depth": "depth"}
+# CF's time is counted from an epoch; the pipeline's from the plate's start, which the file
+# states as this one (archive.read gives the seconds back, not dates)
+TIME_UNITS = "s since 1970-01-01 00:00:00"
+COMPRESS_FROM = 1024  # values: below this zlib saves less than its own header
+
+
+def conform(ds: xr.Dataset) -> xr.Dataset:
+    """`ds` ready for a CF-1.10 archive: coordinates without _FillValue, with their `axis`
+    (and the standard names the checker expects of `time` and `depth`; time counted from
+    TIME_UNITS' epoch), no standard name of time on a dimensionless time, zlib on the large
+    data variables. `provenance` gives the global attributes; a producer without them gets
+    Conventions here."""
+    ds = ds.copy()
+    ds.attrs.setdefault("Conventions", "CF-1.10")
+    for name, coord in ds.coords.items():
+        coord.encoding["_FillValue"] = None
+        dimensional = coord.attrs.get("units", "1") != "1"
+        if not dimensional and coord.attrs.get("standard_name") == "time":
+            del coord.attrs["standard_name"]
+        axis = next((a for a, pattern in AXES.items() if re.fullmatch(pattern, str(name))), None)
+        if axis and name in ds.dims and (dimensional or axis != "T"):
+            coord.attrs.setdefault("axis", axis)
+            if name in STANDARD_NAMES:
+                coord.attrs.setdefault("standard_name", STANDARD_NAMES[name])
+            if axis == "T" and coord.attrs["units"] == "s":
+                coord.attrs["units"] = TIME_UNITS
+    for var in ds.data_vars.values():
+        if var.size >= COMPRESS_FROM and var.dtype.kind in "fiub":
+            var.encoding.update(zlib=True, complevel=4)
+    return ds
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
 
 
-def write(ds: xr.Dataset, path: Path) -> Path:
-    """Write to a temporary file beside `path`, then rename: a crash never leaves half a file."""
+@contextlib.contextmanager
+def replacing(path: Path) -> Iterator[Path]:
+    """A temporary path beside `path` (unique: concurrent writers never share one), renamed
+    onto `path` when the block ends: a crash never leaves half a file, and the old one stays."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=".nc.tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(
+        prefix=f".{path.stem}-", suffix=f"{path.suffix}.tmp", dir=path.parent
+    )
     os.close(fd)
     try:
-        ds.to_netcdf(tmp, engine="netcdf4")
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp's 0600 would hide the archive from others
+        yield Path(tmp)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp's 0600 would hide the file from others
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
-    return path
+
+
+def write(ds: xr.Dataset, path: Path) -> Path:
+    """Write the archive, CF-clean (`conform`), atomically (`replacing`)."""
+    with replacing(path) as tmp:
+        conform(ds).to_netcdf(tmp, engine="netcdf4")
+    return Path(path)
 
 
 def read(path: Path) -> xr.Dataset:
-    """Open an archive fully into memory (the file is closed again)."""
-    with xr.open_dataset(path, engine="netcdf4") as ds:
+    """Open an archive fully into memory (the file is closed again); times stay seconds."""
+    with xr.open_dataset(path, engine="netcdf4", decode_times=False) as ds:
         return ds.load()
 
 

@@ -1,8 +1,14 @@
-"""The package's exceptions: every error a user can cause or meet derives from HeapfoamError."""
+"""The package's exceptions: every error a user can cause or meet derives from HeapfoamError.
+
+Each class carries the CLI's exit status (DESIGN section 8): 2 for bad usage and bad scenes,
+1 for failures at run time (a solver, I/O, a held lock)."""
 
 
 class HeapfoamError(Exception):
-    """Base of every error the CLI reports as a one-line message (exit status 2)."""
+    """Base of every error the CLI reports as a message (exit status `exit_status`)."""
+
+    exit_status = 2
+    keeps_lines = False  # False: the CLI prints the message on one line
 
 
 class SceneError(HeapfoamError, ValueError):
@@ -16,6 +22,18 @@ class OptionError(HeapfoamError, ValueError):
 class StabilityError(HeapfoamError, ArithmeticError):
     """A computation left its stable range (non-finite values, a blown-up solution)."""
 
+    exit_status = 1
+
 
 class SolverError(HeapfoamError, RuntimeError):
-    """An OpenFOAM tool failed; the message names it and carries the tail of its log."""
+    """An OpenFOAM tool failed; the message names it and carries the tail of its log, whose
+    lines the CLI prints as they are."""
+
+    exit_status = 1
+    keeps_lines = True
+
+
+class LockError(HeapfoamError, RuntimeError):
+    """A case or run folder is held by another process; the message names it."""
+
+    exit_status = 1

@@ -4,17 +4,25 @@ runs/<scene>/case/                  the OpenFOAM case
 runs/<scene>/pressure*.nc           a tier's bed pressure (the tier names its file)
 runs/<scene>/heap-<pressure>.nc     a heap archive, with its .png and .vtu beside it
 runs/<scene>/stages.json            the wall time and outcome of every stage
+runs/<scene>/case.lock, stages.lock held by the process solving the case, writing stages.json
 runs/<scene>/summary.md, compare.png, centre-height.png, flexible.png
 runs/bench/                         the benchmarks (not a scene)
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
+import os
+import sys
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from pipeline import archive
+from pipeline.errors import LockError
 from pipeline.scene import Scene
 
 DEFAULT_RUNS = Path("runs")
@@ -65,13 +73,44 @@ class RunFolder:
         return json.loads(path.read_text()) if path.is_file() else {}
 
     def record(self, stage: str, entry: dict[str, Any]) -> None:
-        """Keep what a stage did (written atomically: a crash leaves the old file)."""
-        data = self.recorded()
-        data[stage] = entry
+        """Keep what a stage did: read, changed and written under the run folder's lock
+        (waiting for it: concurrent stages each keep their entry), through a temporary file
+        of its own and a rename (a crash leaves the old file)."""
         self.root.mkdir(parents=True, exist_ok=True)
-        tmp = self.stages_file.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
-        tmp.replace(self.stages_file)
+        with hold(self.root / "stages.lock", wait=True):
+            data = self.recorded()
+            data[stage] = entry
+            with archive.replacing(self.stages_file) as tmp:
+                tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+
+    def solving(self) -> contextlib.AbstractContextManager[None]:
+        """The case's lock, held while a process solves it: a second one is refused with a
+        LockError naming the holder."""
+        self.root.mkdir(parents=True, exist_ok=True)
+        return hold(self.root / "case.lock", what=f"the case {self.case}")
+
+
+@contextlib.contextmanager
+def hold(path: Path, *, what: str = "", wait: bool = False) -> Iterator[None]:
+    """An exclusive lock on `path` for the `with` block (flock: the kernel releases it when the
+    holder dies, so no stale lock outlives a killed run). The file names the holder (pid and
+    command line); without `wait`, a held lock raises LockError with that name."""
+    with open(path, "a+") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        except BlockingIOError:
+            lock.seek(0)
+            holder = lock.read().strip() or "another process"
+            raise LockError(f"{what or path} is held by {holder} (lock {path})") from None
+        lock.seek(0)
+        lock.truncate()
+        lock.write(f"pid {os.getpid()}: {' '.join(sys.argv)}\n")
+        lock.flush()
+        try:
+            yield
+        finally:
+            lock.truncate(0)
+            fcntl.flock(lock, fcntl.LOCK_UN)
 
 
 def bench_folder(runs: Path = DEFAULT_RUNS) -> Path:

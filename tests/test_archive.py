@@ -19,7 +19,7 @@ def heap_ds() -> xr.Dataset:
 
 def test_heap_archive_round_trips(tmp_path, heap_ds):
     path = archive.write(heap_ds, tmp_path / "heap.nc")
-    xr.testing.assert_identical(archive.read(path), heap_ds)
+    xr.testing.assert_identical(archive.read(path), archive.conform(heap_ds))
 
 
 def test_heap_archive_layout_and_cf_attributes(heap_ds):

@@ -42,7 +42,7 @@ def test_every_archive_reads_into_the_schema_and_back(tmp_path, source):
     bed = BedPressure.from_dataset(ds)
     xr.testing.assert_identical(bed.to_dataset(), ds)
     again = BedPressure.from_dataset(archive.read(archive.write(ds, tmp_path / "p.nc")))
-    xr.testing.assert_identical(again.to_dataset(), ds)
+    xr.testing.assert_identical(again.to_dataset(), archive.conform(ds))  # CF attributes added
     assert bed.dims == 2 and bed.centreline() is bed
     assert bed.projection() == ds.attrs["projection_ratio"]
     assert (bed.interior is not None) == (source == "foam")
@@ -194,7 +194,7 @@ def test_a_3d_archive_carries_its_breadth_and_the_scene_checks_it(tmp_path):
     assert ds.attrs["tank_half_span_m"] == B
     back = BedPressure.from_dataset(archive.read(archive.write(ds, tmp_path / "p.nc")))
     assert back.breadth == B
-    xr.testing.assert_identical(back.to_dataset(), ds)
+    xr.testing.assert_identical(back.to_dataset(), archive.conform(ds))  # CF attributes added
     assert "tank_half_span_m" not in cosine().to_dataset().attrs  # 2D archives unchanged
     if hasattr(SQUARE.tank, "half_span"):
         other = SQUARE.replace("tank", half_span=2 * B)

@@ -152,7 +152,7 @@ def test_global_attributes(sample):
 
 def test_round_trip(tmp_path, sample):
     path = archive.write(sample, tmp_path / "pressure.nc")
-    xr.testing.assert_identical(archive.read(path), sample)
+    xr.testing.assert_identical(archive.read(path), archive.conform(sample))  # CF attributes added
 
 
 def test_the_extract_stage_writes_the_archive(tmp_path, sample):
