@@ -72,11 +72,12 @@ class SliceError:
 
 
 def slice_errors(scene: Scene) -> list[SliceError]:
-    """Every 3D tier against its 2D twin on `scene` (each computed once: seconds)."""
+    """Every cheap 3D tier against its 2D twin on `scene` (each computed once: seconds); the
+    3D CFD's slice error is the bench's (`bench.cfd_slice_study`): it takes minutes."""
     W = scene.plate.half_width
     folder = RunFolder.of(scene)  # nothing is read or written: the twins keep no case
     out = []
-    for solid in (t for t in tiers.ladder() if t.dims == 3):
+    for solid in (t for t in tiers.ladder() if t.dims == 3 and t.cheap):
         twins = [t for t in flat_ladder() if t.family and t.family == solid.family]
         if not twins:
             continue

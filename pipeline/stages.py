@@ -154,7 +154,7 @@ def across_slices(
 
 def _rungs(upto: str | None) -> list[tiers.Tier]:
     ladder = tiers.ladder()
-    top = ladder[-1] if upto is None else tiers.get(upto)
+    top = tiers.top() if upto is None else tiers.get(upto)
     return [t for t in ladder if t.rung <= top.rung]
 
 
@@ -165,12 +165,17 @@ def run(
     ranks: int = 2,
     progress: bool = True,
     setting: Setting | None = None,
+    tier: str | None = None,
 ) -> Path:
-    """Every stage, in order; returns summary.md. A fidelity setting (`run --accuracy`) climbs
+    """Every stage, in order, up the ladder to `tier` (default `tiers.top()`, all but what
+    runs on request); returns summary.md. A fidelity setting (`run --accuracy`) climbs
     the ladder only to its tier, with its resolution: the CFD runs only for a CFD setting.
     The cheap tiers' pressures are always extracted, for the comparison; for a bending plate
     the heaps on the paper's forms are grown too, for its table."""
-    top = tiers.get(setting.tier) if setting else tiers.ladder()[-1]
+    if setting and tier and setting.tier != tier:
+        raise OptionError(f"--tier {tier} and a setting of {setting.tier}; allowed: one tier")
+    name = setting.tier if setting else tier
+    top = tiers.get(name) if name else tiers.top()
     scene = setting.apply(scene) if setting else scene
     folder.record("run", {"setting": setting.label if setting else None})
     rungs = _rungs(top.name)

@@ -47,6 +47,7 @@ from pipeline.foam.foamcase import FoamCase
 from pipeline.foam.sampling import (
     BED_LINE_FRACTIONS,
     COLUMN,
+    GRID,
     LINES,
     SAMPLE_OFFSET,
     SURFACE,
@@ -429,3 +430,37 @@ def extract(
         cfd_wall_s=wall,
     )
     return ds
+
+
+# --- the 3D case's bed-surface grid ----------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SurfaceGrid:
+    """The first harmonic of the bed-surface pressure over (x, z), fitted over the window of
+    the centreline's fit: each variable (z, x) [Pa]."""
+
+    x: Array  # [m]
+    z: Array  # [m]
+    fit: Harmonic
+
+
+def surface_grid(scene: Scene, case_dir: Path, *, fit_t1: float, periods: int) -> SurfaceGrid:
+    """The `bedGrid` set of a 3D case (pipeline.foam.sampling), fitted over the `periods`
+    whole periods ending at `fit_t1` [s] (the centreline fit's window, `extract`)."""
+    case = FoamCase(case_dir)
+    params = case.parameters
+    nx, nz = int(params["nSampleX"]), int(params["nSampleZ"])
+    s = case.read_set(GRID)
+    if s.coord.size != nx * nz:
+        raise HeapfoamError(
+            f"{case.path}: set {GRID} holds {s.coord.size} points, the grid {nz} x {nx}"
+        )
+    f = scene.forcing.frequency
+    keep = s.time <= fit_t1 + 0.25 / (f * float(params["stepsPerPeriod"]))
+    window = fit_window(s.time[keep], f, periods=periods)
+    p = scene.fluid.density * s.p[keep].reshape(-1, nz, nx)
+    harmonic = fit(s.time[keep], p, f, window)
+    x = np.linspace(float(params["sampleXStart"]), float(params["sampleXEnd"]), nx)
+    z = np.linspace(float(params["sampleZ"]), float(params["sampleZEnd"]), nz)
+    return SurfaceGrid(x, z, harmonic)

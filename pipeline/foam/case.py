@@ -51,8 +51,13 @@ from pipeline.foam.foamcase import (
     is_written_time,
     time_name,
 )
-from pipeline.foam.sampling import BED_LINE_FRACTIONS, SAMPLE_OFFSET, SAMPLES_PER_HALF_WIDTH
-from pipeline.scene import MESH_LEVELS, TIME_SCHEMES, Scene
+from pipeline.foam.sampling import (
+    BED_LINE_FRACTIONS,
+    GRID_SAMPLES_PER_HALF_WIDTH,
+    SAMPLE_OFFSET,
+    SAMPLES_PER_HALF_WIDTH,
+)
+from pipeline.scene import MESH_LEVELS, MESH_LEVELS_3D, TIME_SCHEMES, Scene
 
 
 def _templates() -> Path:
@@ -64,10 +69,13 @@ def _templates() -> Path:
     return Path(next(iter(spec.submodule_search_locations)))
 
 
-TEMPLATE = _templates() / "plate-bed"
-# Files that replace the template's own for a flexible plate (same relative paths).
-FLEXIBLE_OVERLAY = TEMPLATE.with_name("plate-bed-flexible")
+TEMPLATE = _templates() / "plate-bed"  # the 2D slice
+QUARTER_TEMPLATE = _templates() / "quarter-tank"  # the 3D quarter tank
+TEMPLATES = {2: TEMPLATE, 3: QUARTER_TEMPLATE}
+# Files that replace a template's own for a flexible plate (same relative paths).
+FLEXIBLE_OVERLAYS = {dims: t.with_name(f"{t.name}-flexible") for dims, t in TEMPLATES.items()}
 BOUNDARY_DATA = Path("constant") / "boundaryData" / "plate"
+BED_GRID = Path("system") / "bedGrid"  # the 3D case's bed-surface sampling points
 
 # Mesh layout, in units of dx = W / cells_per_half_width (see the module docstring). Changing
 # any of these changes every case: regenerate tests/golden (tests/test_foam_case.py).
@@ -150,27 +158,78 @@ DOC: dict[str, str] = {
     "bedLineY4": "[m] y of bed line 4 (-3D/4)",
     "nSubdomains": "[-] decomposePar subdomains (method simple)",
     "nSubdomainsX": "[-] simple decomposition: splits in x",
+    # the 3D quarter tank only
+    "plateHalfSpan": "[m] b, plate half-span (plate spans 0 <= z <= b)",
+    "tankHalfSpan": "[m] Lz, tank half-span (side wall at z = Lz)",
+    "nzPlate": "[-] cells in z over 0..b",
+    "gradeZPlate": "[-] expansion ratio over 0..b (< 1: fine at the plate edge)",
+    "nzOuter": "[-] cells in z over b..Lz",
+    "gradeZOuter": "[-] expansion ratio (last/first cell) over b..Lz",
+    "sampleZ": "[m] z of the centreline sets (1e-6)",
+    "sampleZEnd": "[m] Lz - 1e-6, last z of the bed-surface grid",
+    "nSampleZ": "[-] rows across z of the bed-surface grid (system/bedGrid)",
+    "nSubdomainsZ": "[-] simple decomposition: splits in z",
 }
+# Entries of one geometry only: the slice's one-cell z direction, the quarter tank's z.
+SLICE_ONLY = frozenset({"zThickness", "zMid"})
+QUARTER_ONLY = frozenset(
+    {
+        "plateHalfSpan",
+        "tankHalfSpan",
+        "nzPlate",
+        "gradeZPlate",
+        "nzOuter",
+        "gradeZOuter",
+        "sampleZ",
+        "sampleZEnd",
+        "nSampleZ",
+        "nSubdomainsZ",
+    }
+)
+DECOMPOSITION = ("nSubdomains", "nSubdomainsX", "nSubdomainsZ")
 WORDS: dict[str, tuple[str, ...]] = {"timeScheme": TIME_SCHEMES}
 COUNTS = frozenset(
     name
     for name in DOC
-    if name.startswith(("nx", "ny", "nS", "nO", "nC", "nN"))
+    if name.startswith(("nx", "ny", "nz", "nS", "nO", "nC", "nN"))
     or name
     in {"stepsPerPeriod", "writeEverySteps", "sampleEverySteps", "writePrecision", "timePrecision"}
 )
 
 
-def resolve_cells(scene: Scene, level: str | None = None, cells: int | None = None) -> int:
-    """Cells across the plate half-width W: `cells` if given, else the level's (MESH_LEVELS)."""
+def resolve_cells(
+    scene: Scene, level: str | None = None, cells: int | None = None, *, dims: int = 2
+) -> int:
+    """Cells across the plate half-width W: `cells` if given, else the level's (MESH_LEVELS
+    in the slice, MESH_LEVELS_3D in the quarter tank)."""
     if cells is not None:
         if isinstance(cells, bool) or not isinstance(cells, int) or not 2 <= cells <= 1000:
             raise OptionError(f"cells_per_half_width = {cells!r}; allowed: a whole number 2..1000")
         return cells
+    levels = MESH_LEVELS if dims == 2 else MESH_LEVELS_3D
     name = scene.mesh.level if level is None else level
-    if name not in MESH_LEVELS:
-        raise OptionError(f"mesh level {name!r}; allowed: {', '.join(MESH_LEVELS)}")
-    return MESH_LEVELS[name]
+    if name not in levels:
+        raise OptionError(f"mesh level {name!r}; allowed: {', '.join(levels)}")
+    return levels[name]
+
+
+def check_ranks(ranks: Any) -> int:
+    """MPI ranks: a whole number >= 1 (1: serial)."""
+    if isinstance(ranks, bool) or not isinstance(ranks, int) or ranks < 1:
+        raise OptionError(f"--np = {ranks!r}; allowed: a whole number >= 1 (1: serial)")
+    return ranks
+
+
+def decomposition(ranks: int, dims: int) -> dict[str, int]:
+    """decomposePar's `simple` split of `ranks` subdomains: along x in the slice; in the
+    quarter tank across z first (the plate's rows of cells stay whole: (1 1 2) measured ~20 %
+    faster than (2 1 1) on 2 ranks, DESIGN section 9), then x, as evenly as the factors allow;
+    never in y, the thin direction."""
+    check_ranks(ranks)
+    if dims == 2:
+        return {"nSubdomains": ranks, "nSubdomainsX": ranks}
+    across = min(f for f in range(1, ranks + 1) if ranks % f == 0 and f * f >= ranks)
+    return {"nSubdomains": ranks, "nSubdomainsX": ranks // across, "nSubdomainsZ": across}
 
 
 def smallest_cell(length: float, cells: int, expansion: float) -> float:
@@ -220,11 +279,37 @@ def mesh_layout(scene: Scene, cells_per_half_width: int) -> dict[str, Any]:
     }
 
 
+def quarter_layout(scene: Scene, cells: int) -> dict[str, Any]:
+    """The 3D quarter tank's cell counts and gradings: `cells` across the plate's smaller
+    half-size min(W, b) (a square plate: across W), the same spacing dx along the other; x and
+    y as the slice's layout of W/dx cells across W (`mesh_layout`), z as x (the plate column
+    graded to the edge z = b, the outer block grown from the edge cell to the wall)."""
+    W, b = scene.plate.half_width, 0.5 * scene.plate.span
+    dx = min(W, b) / cells
+    layout = mesh_layout(scene, max(2, round(W / dx)))
+    nz = max(2, round(b / dx))
+    edge = smallest_cell(b, nz, EDGE_EXPANSION)
+    outer = max(1.0, OUTER_LAST * dx / edge)
+    return layout | {
+        "nzPlate": nz,
+        "gradeZPlate": 1.0 / EDGE_EXPANSION,
+        "nzOuter": graded_cells(scene.tank.half_span - b, edge, outer),
+        "gradeZOuter": outer,
+    }
+
+
 def cell_count(parameters: dict[str, Any]) -> int:
-    """Cells of the blockMesh layout: 8 blocks minus the plate hole."""
+    """Cells of the blockMesh layout: 8 blocks (the slice) or 16 (the quarter tank) minus the
+    plate hole."""
     p = parameters
     ny = p["nyBed"] + p["nyGap"] + p["nyPlate"] + p["nyAbove"]
-    return (p["nxPlate"] + p["nxOuter"]) * ny - p["nxPlate"] * p["nyPlate"]
+    nz, hole_z = (p["nzPlate"] + p["nzOuter"], p["nzPlate"]) if "nzPlate" in p else (1, 1)
+    return (p["nxPlate"] + p["nxOuter"]) * ny * nz - p["nxPlate"] * p["nyPlate"] * hole_z
+
+
+def dims_of(parameters: dict[str, Any]) -> int:
+    """2 for the slice's parameters, 3 for the quarter tank's."""
+    return 3 if "nzPlate" in parameters else 2
 
 
 def case_parameters(
@@ -233,15 +318,19 @@ def case_parameters(
     *,
     cells_per_half_width: int | None = None,
     n_subdomains: int = 2,
+    dims: int = 2,
 ) -> dict[str, Any]:
     """Every entry of the template's `parameters` file, computed from the scene.
 
     `level` is a MESH_LEVELS name (default: the scene's); `cells_per_half_width` overrides it
     with an explicit number of cells across W (tests, studies). deltaT = 1/(f steps) [s],
     writes every quarter period (so T/4 and 3T/4, the extreme plate positions, are written).
+    `dims` = 2: the slice (template plate-bed); 3: the quarter tank (quarter-tank).
     """
+    if dims not in TEMPLATES:
+        raise OptionError(f"dims = {dims!r}; allowed: 2 (the slice) or 3 (the quarter tank)")
     s, m = scene, scene.mesh
-    n = resolve_cells(scene, level, cells_per_half_width)
+    n = resolve_cells(scene, level, cells_per_half_width, dims=dims)
     if isinstance(n_subdomains, bool) or not isinstance(n_subdomains, int) or n_subdomains < 1:
         raise OptionError(f"n_subdomains = {n_subdomains!r}; allowed: a whole number >= 1")
     steps = m.steps_per_period
@@ -254,6 +343,15 @@ def case_parameters(
     H, tp = s.gap.height, s.plate.thickness
     f = s.forcing.frequency
     z = Z_FRACTION * W
+    samples = SAMPLES_PER_HALF_WIDTH if dims == 2 else GRID_SAMPLES_PER_HALF_WIDTH
+    if dims == 2:
+        geometry: dict[str, Any] = {"zThickness": z, "zMid": 0.5 * z, **mesh_layout(scene, n)}
+    else:
+        geometry = {
+            "plateHalfSpan": 0.5 * s.plate.span,
+            "tankHalfSpan": s.tank.half_span,
+            **quarter_layout(scene, n),
+        }
     params: dict[str, Any] = {
         "plateHalfWidth": W,
         "tankHalfWidth": L,
@@ -270,9 +368,7 @@ def case_parameters(
         "yBedBottom": -D,
         "yPlateTop": H + tp,
         "motionDiffusivityAlpha": 1.0 / H,
-        "zThickness": z,
-        "zMid": 0.5 * z,
-        **mesh_layout(scene, n),
+        **geometry,
         "timeScheme": m.time_scheme,
         "deltaT": 1.0 / (f * steps),
         "stepsPerPeriod": steps,
@@ -286,19 +382,46 @@ def case_parameters(
         "sampleXEnd": L - SAMPLE_OFFSET,
         "sampleYSurface": -SAMPLE_OFFSET,
         "sampleYDeep": -D + SAMPLE_OFFSET,
-        "nSampleX": round(SAMPLES_PER_HALF_WIDTH * L / W) + 1,
-        "nSampleDepth": round(SAMPLES_PER_HALF_WIDTH * D / W) + 1,
+        "nSampleX": round(samples * L / W) + 1,
+        "nSampleDepth": round(samples * D / W) + 1,
         **{f"bedLineY{i}": -D * q for i, q in enumerate(BED_LINE_FRACTIONS, start=1)},
-        "nSubdomains": n_subdomains,
-        "nSubdomainsX": n_subdomains,
+        **decomposition(n_subdomains, dims),
     }
+    if dims == 3:
+        params |= {
+            "sampleZ": SAMPLE_OFFSET,
+            "sampleZEnd": s.tank.half_span - SAMPLE_OFFSET,
+            "nSampleZ": round(samples * s.tank.half_span / W) + 1,
+        }
     _validate(params)
     return params
 
 
+def bed_grid(params: dict[str, Any]) -> tuple[Any, Any]:
+    """The 3D case's bed-surface sampling grid: x [m] (nSampleX points along each row) and
+    z [m] (nSampleZ rows), SAMPLE_OFFSET inside the walls, at y = sampleYSurface."""
+    import numpy as np
+
+    x = np.linspace(params["sampleXStart"], params["sampleXEnd"], params["nSampleX"])
+    z = np.linspace(params["sampleZ"], params["sampleZEnd"], params["nSampleZ"])
+    return x, z
+
+
+def bed_grid_text(params: dict[str, Any]) -> str:
+    """system/bedGrid: `bedGridPoints (...)`, the points of the `cloud` set `bedGrid`, row by
+    row in z (x fastest); controlDict includes it at its top level (a directive inside the
+    list of sets is not read as one)."""
+    x, z = bed_grid(params)
+    y = params["sampleYSurface"]
+    body = "\n".join(f"    ({xi!r} {y!r} {zi!r})" for zi in z.tolist() for xi in x.tolist())
+    head = "// heapfoam: bed-surface sampling points (pipeline.foam.case.bed_grid)"
+    return f"{head}\nbedGridPoints\n(\n{body}\n);\n"
+
+
 def _validate(params: dict[str, Any]) -> None:
     """Refuse anything but finite numbers and fixed words: these reach OpenFOAM dictionaries."""
-    unknown = sorted(set(params) ^ set(DOC))
+    own = set(DOC) - (QUARTER_ONLY if dims_of(params) == 2 else SLICE_ONLY)
+    unknown = sorted(set(params) ^ own)
     if unknown:
         raise OptionError(f"parameters {unknown} are not documented template entries")
 
@@ -335,7 +458,7 @@ def parameters_text(params: dict[str, Any]) -> str:
 def case_record(scene: Scene, params: dict[str, Any], *, level: str | None, cells: int) -> str:
     """`case.json`: what the case was generated from, stable across regenerations."""
     record = {
-        "template": TEMPLATE.name,
+        "template": TEMPLATES[dims_of(params)].name,
         "scene": scene.to_dict(),
         "level": level,
         "cells_per_half_width": cells,
@@ -358,14 +481,17 @@ def generate(
     level: str | None = None,
     cells_per_half_width: int | None = None,
     n_subdomains: int = 2,
+    dims: int = 2,
 ) -> Path:
-    """Write the case of `scene` into `case_dir` (the CLI passes runs/<scene>/case).
+    """Write the case of `scene` into `case_dir` (the CLI passes runs/<scene>/case, or
+    runs/<scene>/case3d for `dims` = 3, the quarter tank).
 
     Files whose content would not change are left alone (bytes and modification times), so a
     regeneration with the same inputs is a no-op for Make. If `case.json` changes (a changed
     scene, level or option), the outputs of an earlier run in the case (mesh, time folders,
-    samples, logs) are removed: they no longer belong to it. A non-empty folder that is not a
-    generated case is refused rather than overwritten.
+    samples, logs) are removed: they no longer belong to it; another decomposition alone (a
+    changed `n_subdomains`) keeps them (the runner decomposes the latest time again). A
+    non-empty folder that is not a generated case is refused rather than overwritten.
     """
     case_dir = Path(case_dir)
     params = case_parameters(
@@ -373,8 +499,9 @@ def generate(
         level,
         cells_per_half_width=cells_per_half_width,
         n_subdomains=n_subdomains,
+        dims=dims,
     )
-    cells = resolve_cells(scene, level, cells_per_half_width)
+    cells = resolve_cells(scene, level, cells_per_half_width, dims=dims)
     shown_level = None if cells_per_half_width is not None else (level or scene.mesh.level)
     record = case_record(scene, params, level=shown_level, cells=cells)
     record_path = case_dir / CASE_JSON
@@ -386,12 +513,15 @@ def generate(
                 f"case folder {case_dir} is not empty and holds no {CASE_JSON}: "
                 "refusing to overwrite something that is not a heapfoam case"
             )
-        if record_path.is_file() and record_path.read_text() != record:
+        if record_path.is_file() and not _same_case(record_path.read_text(), record):
             clean_outputs(case_dir)
     case_dir.mkdir(parents=True, exist_ok=True)
     flexible = scene.plate.kind == "flexible"
-    _copy_tree(TEMPLATE, case_dir, overlay=FLEXIBLE_OVERLAY if flexible else None)
+    template = TEMPLATES[dims]
+    _copy_tree(template, case_dir, overlay=FLEXIBLE_OVERLAYS[dims] if flexible else None)
     _write_if_changed(case_dir / PARAMETERS, parameters_text(params))
+    if dims == 3:
+        _write_if_changed(case_dir / BED_GRID, bed_grid_text(params))
     if flexible:
         write_plate_motion(scene, params, case_dir)
     elif (case_dir / BOUNDARY_DATA).exists():  # a rigid plate: the table would be stale
@@ -400,6 +530,32 @@ def generate(
             (case_dir / BOUNDARY_DATA.parent).rmdir()
     _write_if_changed(record_path, record)
     return case_dir
+
+
+def _same_case(old: str, new: str) -> bool:
+    """Whether two case.json texts describe one case: equal but for the decomposition."""
+    if old == new:
+        return True
+    try:
+        a, b = json.loads(old), json.loads(new)
+    except json.JSONDecodeError:
+        return False
+    for record in (a, b):
+        for key in DECOMPOSITION:
+            record.get("parameters", {}).pop(key, None)
+    return a == b
+
+
+def decompose_for(case_dir: Path, ranks: int) -> None:
+    """Rewrite a generated case's decomposition for `ranks` subdomains (its `parameters` and
+    case.json), keeping everything it has run: decomposePar reads the new split."""
+    case = FoamCase(case_dir)
+    record = case.record
+    params = dict(record["parameters"])
+    params |= decomposition(ranks, dims_of(params))
+    record["parameters"] = params
+    _write_if_changed(case.path / PARAMETERS, parameters_text(params))
+    _write_if_changed(case.path / CASE_JSON, json.dumps(record, indent=2, sort_keys=True) + "\n")
 
 
 def clean_outputs(case_dir: Path) -> None:
@@ -419,6 +575,7 @@ def clean_outputs(case_dir: Path) -> None:
     if mesh.is_dir():
         shutil.rmtree(mesh)
     (case_dir / CHUNK_CONTROL).unlink(missing_ok=True)
+    (case_dir / "0" / "U.initial").unlink(missing_ok=True)
 
 
 def _copy_tree(source: Path, target: Path, *, overlay: Path | None = None) -> None:

@@ -28,6 +28,7 @@ from __future__ import annotations
 import json
 import math
 import shutil
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -40,6 +41,7 @@ from tqdm import tqdm
 
 from pipeline.errors import OptionError, SolverError
 from pipeline.foam import logs
+from pipeline.foam.case import check_ranks, decompose_for
 from pipeline.foam.foamcase import CHUNK_CONTROL, FoamCase
 from pipeline.foam.mappedplate import drop_mapped_plate_values, tool_cwd
 from pipeline.foam.sampling import SURFACE, set_points
@@ -220,21 +222,15 @@ def write_chunk_control(case: FoamCase, end_time: float) -> None:
     writer.writeFile()
 
 
-def recorded_parameters(scene: Scene, case: FoamCase, ranks: int) -> dict[str, Any]:
-    """The recorded parameters of a case generated from `scene` for `ranks` ranks."""
+def recorded_parameters(scene: Scene, case: FoamCase) -> dict[str, Any]:
+    """The recorded parameters of a case generated from `scene`."""
     record = case.record
     if record["scene"] != json.loads(json.dumps(scene.to_dict())):
         raise OptionError(
             f"{case.path} was generated from another scene than {scene.name!r} as given now; "
             "generate the case again"
         )
-    params = record["parameters"]
-    if ranks > 1 and params["nSubdomains"] != ranks:
-        raise SolverError(
-            f"ranks = {ranks}, but the case in {case.path} is decomposed into "
-            f"{params['nSubdomains']} subdomains; generate it with n_subdomains = {ranks}"
-        )
-    return params
+    return record["parameters"]
 
 
 def progress_bar(scene: Scene, latest: float, *, progress: bool) -> tqdm:
@@ -294,21 +290,79 @@ def bring_home(scene: Scene, case: FoamCase, stages: dict[str, float]) -> None:
     drop_mapped_plate_values(case.path)
 
 
-def solve(scene: Scene, case_dir: Path, *, ranks: int = 2, progress: bool = True) -> SolveResult:
+# --- the initial field ------------------------------------------------------------------
+
+INITIAL_U = Path("0") / "U.initial"  # included by 0/U after its uniform internalField
+
+
+def cell_centres(case: FoamCase, stages: dict[str, float]) -> Array:
+    """The cell centres (n, 3) [m] of the case's mesh, by OpenFOAM's writeCellCentres."""
+    stages["writeCellCentres"] = run_tool(
+        case.path, ["postProcess", "-func", "writeCellCentres", "-time", "0"], log="log.centres"
+    )
+    written = [case.path / "0" / name for name in ("C", "Cx", "Cy", "Cz", "V")]
+    try:
+        return read_vectors(written[0].read_text())
+    finally:
+        for path in written:
+            path.unlink(missing_ok=True)
+
+
+def read_vectors(text: str) -> Array:
+    """The internalField of an ascii volVectorField file, (n, 3)."""
+    head, _, body = text.partition("internalField")
+    count, _, rest = body.partition("(")
+    n = int(count.split()[-1])
+    values = np.array(rest.replace("(", " ").replace(")", " ").split()[: 3 * n], float)
+    return values.reshape(n, 3)
+
+
+def write_initial_velocity(case: FoamCase, u: Array) -> None:
+    """0/U.initial: the internalField the run starts from, (n, 3) [m/s]."""
+    body = "\n".join(f"({a!r} {b!r} {c!r})" for a, b, c in np.asarray(u, float).tolist())
+    text = f"internalField   nonuniform List<vector>\n{len(u)}\n(\n{body}\n);\n"
+    (case.path / INITIAL_U).write_text(text)
+
+
+def start_field(
+    case: FoamCase, initial: Callable[[Array], Array] | None, stages: dict[str, float]
+) -> None:
+    """Before the first step: the velocity `initial` gives at the cell centres (the potential
+    flow at t = 0, which removes the start-up transient), or rest."""
+    (case.path / INITIAL_U).unlink(missing_ok=True)
+    if initial is not None:
+        write_initial_velocity(case, initial(cell_centres(case, stages)))
+
+
+def solve(
+    scene: Scene,
+    case_dir: Path,
+    *,
+    ranks: int = 2,
+    progress: bool = True,
+    initial: Callable[[Array], Array] | None = None,
+) -> SolveResult:
     """Run the generated case until the bed pressure is periodic (module docstring).
 
     `ranks` = 1 runs serially, otherwise decomposePar and `mpirun -np ranks pimpleFoam
-    -parallel` (the case must be generated with n_subdomains = ranks). Resumes whatever an
-    earlier, interrupted call left; a finished case returns at once.
+    -parallel` (a case generated for another number of subdomains is decomposed again).
+    `initial` maps the cell centres (n, 3) [m] to the velocity (n, 3) [m/s] a run from t = 0
+    starts with (default: rest). Resumes whatever an earlier, interrupted call left; a
+    finished case returns at once.
     """
     case = FoamCase(case_dir)
-    params = recorded_parameters(scene, case, ranks)
+    check_ranks(ranks)
+    if ranks > 1 and case.record["parameters"]["nSubdomains"] != ranks:
+        decompose_for(case.path, ranks)
+    params = recorded_parameters(scene, case)
     dt = float(params["deltaT"])
     stages: dict[str, float] = {}
     with sigterm_as_interrupt():
         if not case.mesh_ready:
             build_mesh(case, stages)
         latest, root = restart_time(case, params)
+        if latest == 0.0:
+            start_field(case, initial, stages)
         done = math.floor(latest / (1.0 / scene.forcing.frequency) + 1e-6)
         periods = periods_in_case(case.path, scene, done, dt)
         if not periods.converged and periods.done < scene.mesh.max_periods:

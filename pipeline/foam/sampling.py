@@ -8,6 +8,12 @@ and OpenFOAM's kinematic p [m^2/s^2] (multiply by rho for pascals). The sets:
 * `bedDepth`, the column x = SAMPLE_OFFSET from y = -SAMPLE_OFFSET down to -D + SAMPLE_OFFSET;
 * `bedLine1..4`, horizontal lines at y = -D times BED_LINE_FRACTIONS, along the surface's x.
 
+The 3D quarter tank samples these along its centreline z = SAMPLE_OFFSET, and the bed surface
+over (x, z) as one `cloud` set `bedGrid` (nSampleZ rows of nSampleX points; its coordinate
+column is the point's index, `axis distance`), GRID_SAMPLES_PER_HALF_WIDTH points per W both
+ways: the extraction reads nothing finer, and a denser grid would cost a file of every point
+at every time step.
+
 Points sit SAMPLE_OFFSET inside the boundaries, so that each is found in a cell of the bed.
 Reading the files of a case is `FoamCase.read_set` (pipeline.foam.foamcase).
 """
@@ -28,10 +34,12 @@ SURFACE = "bedSurface"
 COLUMN = "bedDepth"
 LINES = ("bedLine1", "bedLine2", "bedLine3", "bedLine4")
 SETS = (SURFACE, COLUMN, *LINES)
+GRID = "bedGrid"
 
 SAMPLE_OFFSET = 1e-6  # [m] sampling points sit this far inside the boundaries
 SAMPLES_PER_HALF_WIDTH = 75  # bed-line sampling density, points per W
 BED_LINE_FRACTIONS = (0.125, 0.25, 0.5, 0.75)  # depths of bedLine1..4 / D
+GRID_SAMPLES_PER_HALF_WIDTH = 12  # the 3D case's sampling density, points per W
 
 
 @dataclass(frozen=True)
@@ -48,7 +56,9 @@ def set_file(name: str) -> str:
 
 
 def set_points(parameters: Mapping[str, Any]) -> dict[str, int]:
-    """Points of every set, from the case's parameters (nSampleX, nSampleDepth)."""
+    """Points of every set, from the case's parameters (nSampleX, nSampleDepth, nSampleZ)."""
     points = {name: parameters["nSampleX"] for name in SETS}
     points[COLUMN] = parameters["nSampleDepth"]
+    if "nSampleZ" in parameters:
+        points[GRID] = parameters["nSampleX"] * parameters["nSampleZ"]
     return points

@@ -76,6 +76,8 @@ class Tier:
     ladder: ClassVar[bool] = True  # False: a paper form beside the ladder, not a rung
     archive: ClassVar[str | None] = None  # file under runs/<scene>; None: computed when asked
     cheap: ClassVar[bool] = False  # computed on every run for the comparison
+    on_request: ClassVar[bool] = False  # run only when asked for: `run` climbs to it if named
+    runs_case: ClassVar[bool] = False  # an OpenFOAM case: `generate` and `solve` take it
     style: ClassVar[tuple[str, str]] = ("tab:green", ":")  # colour, line style in figures
     marker: ClassVar[str] = "x"  # in the Pareto figure
     # A grid whose error against the reference can only be credited as low as the finest grid
@@ -167,6 +169,11 @@ def get(name: str) -> Tier:
 def ladder() -> list[Tier]:
     """The rungs of the fidelity ladder, cheapest first."""
     return sorted((t for t in TIERS.values() if t.ladder), key=lambda t: t.rung)
+
+
+def top() -> Tier:
+    """The rung a plain `run` climbs to: the highest not run only on request."""
+    return [t for t in ladder() if not t.on_request][-1]
 
 
 def archived() -> list[Tier]:

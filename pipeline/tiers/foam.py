@@ -1,6 +1,8 @@
-"""Tier `foam`: OpenFOAM's pimpleFoam in the 2D slice, laminar, dynamic mesh, Darcy porous
-bed (DESIGN sections 2 and 4), run until the bed pressure is periodic, then fitted
-(`pipeline.foam.bedfit`). `prepare` generates the case and runs it; `compute` extracts.
+"""Tiers `foam` and `foam3d`: OpenFOAM's pimpleFoam, laminar, dynamic mesh, Darcy porous bed
+(DESIGN sections 2, 4 and 9), run until the bed pressure is periodic, then fitted
+(`pipeline.foam.bedfit`): `foam` in the 2D slice (runs/<scene>/case), `foam3d` in the
+quarter tank (runs/<scene>/case3d, symmetry at x = 0 and z = 0). `prepare` generates the
+case and runs it; `compute` extracts.
 """
 
 from __future__ import annotations
@@ -13,39 +15,67 @@ from typing import Any
 from pipeline.bed import BedPressure
 from pipeline.errors import OptionError
 from pipeline.runfolder import RunFolder
-from pipeline.scene import MESH_LEVELS, TIME_SCHEMES, Scene
+from pipeline.scene import MESH_LEVELS, MESH_LEVELS_3D, TIME_SCHEMES, Scene
 from pipeline.tiers import Measurement, Setting, Tier, register
 
 # Steps per period the fidelity ladder measures at each level, each with every time scheme;
 # the reference is the finest: the last level, backward, the most steps.
 GRID = {"coarse": (40, 60, 120), "medium": (40, 60, 120), "fine": (60, 120)}
 QUICK_GRID = {"coarse": (40, 60)}
+# The quarter tank: its levels at the default time step (a fine 3D run takes minutes).
+GRID_3D = {"coarse": (60,), "medium": (60,), "fine": (60,)}
+QUICK_GRID_3D = {"coarse": (60,)}
+CASES = {2: "case", 3: "case3d"}  # the case folder under runs/<scene> of each geometry
 
 
-def setting(level: str, time_scheme: str, steps: int) -> Setting:
-    return Setting(Foam.name, MESH_LEVELS[level], level, time_scheme, steps)
+def case_dir(folder: RunFolder, dims: int) -> Path:
+    return folder.root / CASES[dims]
 
 
-def generate(scene: Scene, folder: RunFolder, *, level: str | None = None) -> Path:
-    """runs/<scene>/case: the case of `scene` (an unchanged case is left untouched)."""
+def _suffix(dims: int) -> str:
+    return "" if dims == 2 else "3d"
+
+
+def start_field(scene: Scene, dims: int) -> Any:
+    """The velocity a run from rest starts with: the potential flow of the same geometry at
+    t = 0 (`potential.start_velocity`), a function of the cell centres."""
+    from pipeline.tiers import potential
+
+    if dims == 3:
+        return None
+    return lambda centres: potential.start_velocity(scene, centres)
+
+
+def generate(
+    scene: Scene, folder: RunFolder, *, level: str | None = None, ranks: int = 2, dims: int = 2
+) -> Path:
+    """runs/<scene>/case (the slice) or case3d (the quarter tank): the case of `scene`,
+    decomposed for `ranks` (an unchanged case is left untouched)."""
     from pipeline.foam import case
 
     start = time.perf_counter()
-    path = case.generate(scene, folder.case, level=level)
+    path = case.generate(
+        scene, case_dir(folder, dims), level=level, n_subdomains=case.check_ranks(ranks), dims=dims
+    )
     cells = case.read_record(path)["cells"]
-    folder.record("generate", {"wall_s": time.perf_counter() - start, "cells": cells})
+    entry = {"wall_s": time.perf_counter() - start, "cells": cells}
+    folder.record(f"generate{_suffix(dims)}", entry)
     return path
 
 
 def solve(
-    scene: Scene, folder: RunFolder, *, ranks: int = 2, progress: bool = True
+    scene: Scene, folder: RunFolder, *, ranks: int = 2, progress: bool = True, dims: int = 2
 ) -> dict[str, Any]:
     """Run the generated case until periodic (a periodic case returns at once)."""
     from pipeline.foam import case, runner
 
-    if not (folder.case / case.CASE_JSON).is_file():
-        raise OptionError(f"no case in {folder.case}; run `heapfoam generate {scene.name}` first")
-    result = runner.solve(scene, folder.case, ranks=ranks, progress=progress)
+    where = case_dir(folder, dims)
+    if not (where / case.CASE_JSON).is_file():
+        tier = " --tier foam3d" if dims == 3 else ""
+        raise OptionError(f"no case in {where}; run `heapfoam generate {scene.name}{tier}` first")
+    result = runner.solve(
+        scene, where, ranks=ranks, progress=progress, initial=start_field(scene, dims)
+    )
     entry = {
         "periods": result.periods,
         "converged": result.converged,
@@ -54,36 +84,45 @@ def solve(
         "cells": result.cells,
         "ranks": ranks,
     }
+    name = f"solve{_suffix(dims)}"
     if result.stage_seconds:  # a finished case returns at once: keep the times of the real run
         entry["stage_seconds"] = result.stage_seconds
     else:
-        entry["stage_seconds"] = folder.recorded().get("solve", {}).get("stage_seconds", {})
-    folder.record("solve", entry)
+        entry["stage_seconds"] = folder.recorded().get(name, {}).get("stage_seconds", {})
+    folder.record(name, entry)
     return entry
 
 
 class Foam(Tier):
     name = "foam"
     rung = 3
+    family = "viscous flow with the Darcy bed"  # the 2D twin of `foam3d`
     archive = "pressure.nc"
     style = ("tab:red", "-")
     marker = "o"
     samples_interior = True
+    runs_case = True
     heap_label = "OpenFOAM, bending beam: heap model"
+    grid, quick_grid, levels = GRID, QUICK_GRID, MESH_LEVELS
+
+    def setting(self, level: str, time_scheme: str, steps: int) -> Setting:
+        return Setting(self.name, self.levels[level], level, time_scheme, steps)
 
     def settings(self, *, quick: bool = False) -> list[Setting]:
-        grid = QUICK_GRID if quick else GRID
-        schemes = ("backward",) if quick else TIME_SCHEMES
-        return [setting(lv, s, n) for lv, steps in grid.items() for s in schemes for n in steps]
+        grid = self.quick_grid if quick else self.grid
+        schemes = ("backward",) if quick or self.dims == 3 else TIME_SCHEMES
+        return [
+            self.setting(lv, s, n) for lv, steps in grid.items() for s in schemes for n in steps
+        ]
 
     def reference(self, *, quick: bool = False) -> Setting:
-        grid = QUICK_GRID if quick else GRID
+        grid = self.quick_grid if quick else self.grid
         level = list(grid)[-1]
-        return setting(level, "backward", max(grid[level]))
+        return self.setting(level, "backward", max(grid[level]))
 
     def default(self, scene: Scene) -> Setting:
         m = scene.mesh
-        return setting(m.level, m.time_scheme, m.steps_per_period)
+        return self.setting(m.level, m.time_scheme, m.steps_per_period)
 
     def label(self, s: Setting) -> str:
         return f"{self.name} {s.level} {s.time_scheme} {s.steps_per_period}"
@@ -96,17 +135,20 @@ class Foam(Tier):
     def prepare(
         self, scene: Scene, setting: Setting, folder: RunFolder, *, ranks: int, progress: bool
     ) -> None:
-        generate(scene, folder)
-        solve(scene, folder, ranks=ranks, progress=progress)
+        generate(scene, folder, ranks=ranks, dims=self.dims)
+        solve(scene, folder, ranks=ranks, progress=progress, dims=self.dims)
+
+    def fitted(self, scene: Scene, folder: RunFolder) -> Any:
+        """pressure.nc's dataset of the solved case (the centreline's, in the quarter tank)."""
+        from pipeline.foam import bedfit
+
+        solved = folder.recorded().get(f"solve{_suffix(self.dims)}", {})
+        cfd = sum(solved.get("stage_seconds", {}).values()) or None
+        return bedfit.extract(scene, case_dir(folder, self.dims), cfd_wall_s=cfd)
 
     def compute(self, scene: Scene, setting: Setting, folder: RunFolder) -> BedPressure:
         """The bed pressure of the solved case in runs/<scene>/case (wall time: the CFD's)."""
-        from pipeline.foam import bedfit
-
-        solved = folder.recorded().get("solve", {})
-        cfd = sum(solved.get("stage_seconds", {}).values()) or None
-        ds = bedfit.extract(scene, folder.case, cfd_wall_s=cfd)
-        return BedPressure.from_dataset(ds, tier=self.name)
+        return BedPressure.from_dataset(self.fitted(scene, folder), tier=self.name)
 
     def measure(
         self, scene: Scene, setting: Setting, workdir: Any, *, x: Any, ranks: int, repeats: int
@@ -118,13 +160,15 @@ class Foam(Tier):
 
         folder = Path(workdir) / scene.name / self.label(setting).replace(" ", "-")
         scene = self.apply(scene, setting)
-        case_dir = case.generate(scene, folder / "case", n_subdomains=ranks)
-        record = (case_dir / case.CASE_JSON).read_text()
+        where = case.generate(scene, folder / "case", n_subdomains=ranks, dims=self.dims)
+        record = (where / case.CASE_JSON).read_text()
         kept = folder / "result.json"
         result = json.loads(kept.read_text()) if kept.is_file() else {}
         if result.get("case") != record or result.get("ranks") != ranks:
-            case.clean_outputs(case_dir)  # time a whole run, not a resumed one
-            solved = runner.solve(scene, case_dir, ranks=ranks, progress=False)
+            case.clean_outputs(where)  # time a whole run, not a resumed one
+            solved = runner.solve(
+                scene, where, ranks=ranks, progress=False, initial=start_field(scene, self.dims)
+            )
             result = {
                 "case": record,
                 "ranks": ranks,
@@ -135,7 +179,7 @@ class Foam(Tier):
             }
             _keep(kept, result)
         if "fit_periods" not in result:  # the profile, fitted as pressure.nc fits it
-            ds = bedfit.extract(scene, case_dir)
+            ds = bedfit.extract(scene, where)
             result |= {
                 "fit_periods": ds.attrs["fit_periods"],
                 "change": ds.attrs["periodic_change"],
@@ -160,9 +204,78 @@ class Foam(Tier):
     def notes(self, bed: BedPressure) -> list[str]:
         a = bed.attrs
         return [
-            f"CFD: {a['cells']} cells, periodic change {a['periodic_change']:.2e} (tolerance "
-            f"{a['periodic_tolerance']:.0e}: {a['periodic']}), fitted over "
-            f"[{a['fit_t0_s']:.4f}, {a['fit_t1_s']:.4f}] s."
+            f"CFD{' (3D)' if self.dims == 3 else ''}: {a['cells']} cells, periodic change "
+            f"{a['periodic_change']:.2e} (tolerance {a['periodic_tolerance']:.0e}: "
+            f"{a['periodic']}), fitted over [{a['fit_t0_s']:.4f}, {a['fit_t1_s']:.4f}] s."
+        ]
+
+
+class Foam3D(Foam):
+    """The quarter tank: the plate as it is, a box hole W x b x t_p (DESIGN section 9). Run
+    only when asked for (`--tier foam3d`, the bench): a run takes minutes on 2 cores."""
+
+    name = "foam3d"
+    rung = 4
+    dims = 3
+    on_request = True
+    archive = "pressure-foam3d.nc"
+    style = ("tab:brown", "-")
+    marker = "s"
+    samples_interior = False  # the plan-view heap reads the harmonic extension of p_s(x, z)
+    heap_label = "OpenFOAM in 3D: heap model"
+    grid, quick_grid, levels = GRID_3D, QUICK_GRID_3D, MESH_LEVELS_3D
+
+    def compute(self, scene: Scene, setting: Setting, folder: RunFolder) -> BedPressure:
+        """p_s(z, x) on the bed-surface grid, fitted over the centreline's window; the
+        centreline's time series, column and bed rows as in pressure.nc."""
+        from pipeline.archive import cf
+        from pipeline.foam import bedfit
+
+        ds = self.fitted(scene, folder)
+        grid = bedfit.surface_grid(
+            scene,
+            case_dir(folder, self.dims),
+            fit_t1=float(ds.attrs["fit_t1_s"]),
+            periods=int(ds.attrs["fit_periods"]),
+        )
+        line = BedPressure.from_dataset(ds, tier=self.name)
+        pa = "Pa"
+        extra = line.extra.drop_vars(["p_mean", "residual"]).assign(
+            p_mean=(("z", "x"), grid.fit.mean, cf(pa, "mean bed-surface pressure over the fit")),
+            residual=(
+                ("z", "x"),
+                grid.fit.residual,
+                cf(pa, "rms over the fit window of what the first harmonic leaves"),
+            ),
+        )
+        attrs = {
+            **line.attrs,
+            "plate_half_span_m": float(0.5 * scene.plate.span),
+            "title": f"bed pressure of {scene.name} (OpenFOAM, 3D quarter tank)",
+        }
+        return BedPressure(
+            tier=self.name,
+            x=grid.x,
+            z=grid.z,
+            p_s=grid.fit.p_s,
+            p_c=grid.fit.p_c,
+            p0=line.p0,
+            half_width=line.half_width,
+            length=line.length,
+            bed_depth=line.bed_depth,
+            breadth=scene.tank.half_span,
+            interior=line.interior,
+            attrs=attrs,
+            extra=extra,
+            variable_attrs=line.variable_attrs,
+        )
+
+    def decomposition(self, bed: BedPressure) -> list[tuple[str, float]]:
+        return [
+            (
+                "OpenFOAM in the real 3D tank: viscosity, the Darcy bed, the plate's sides",
+                bed.projection(),
+            )
         ]
 
 
@@ -173,3 +286,4 @@ def _keep(path: Path, result: dict) -> None:
 
 
 register(Foam())
+register(Foam3D())
