@@ -51,6 +51,8 @@ class PotentialSolution:
     cells: int
     setting: str
     spacing: float  # target cell size [m]
+    yc: Array | None = None  # the grid's cell centres up from the bed surface [m]
+    phi: Array | None = None  # phi_1 (x, yc) [m], NaN in the plate
 
 
 def _segments(edges: list[float], spacing: float) -> Array:
@@ -139,7 +141,35 @@ def solve(
     phi_bed = p1 - c2 * yc[0] ** 2
     f = scene.forcing
     p_s = scene.fluid.density * f.amplitude * (2.0 * math.pi * f.frequency) ** 2 * phi_bed
-    return PotentialSolution(xc, phi_bed, p_s, n, setting, h)
+    field = np.full((nx, ny), np.nan)
+    field[fluid] = phi
+    return PotentialSolution(xc, phi_bed, p_s, n, setting, h, yc, field)
+
+
+def start_velocity(scene: Scene, points: Array) -> Array:
+    """The flow at t = 0 [m/s] at `points` (n, 3) [m]: the plate rises at A omega through
+    its mid position (displacement A sin(omega t)), so u = A omega grad(phi_1); none in the
+    bed (y < 0). A CFD run that starts from it skips most of the start-up from rest."""
+    from scipy.interpolate import NearestNDInterpolator, RegularGridInterpolator
+
+    sol = solve(scene)
+    assert sol.yc is not None and sol.phi is not None
+    f = scene.forcing
+    speed = f.amplitude * 2.0 * math.pi * f.frequency
+    grads = np.gradient(sol.phi, sol.x, sol.yc)  # NaN beside the plate
+    x, y = np.asarray(points, float)[:, 0], np.asarray(points, float)[:, 1]
+    at = np.column_stack([x, np.clip(y, sol.yc[0], sol.yc[-1])])
+    known = np.isfinite(grads[0]) & np.isfinite(grads[1])
+    centres = np.column_stack([g[known] for g in np.meshgrid(sol.x, sol.yc, indexing="ij")])
+    u = np.zeros((x.size, 3))
+    for k, g in enumerate(grads):
+        on_grid = RegularGridInterpolator((sol.x, sol.yc), g, bounds_error=False, fill_value=None)
+        value = on_grid(at)
+        gap = ~np.isfinite(value)  # beside the plate: the nearest cell that has a gradient
+        value[gap] = NearestNDInterpolator(centres, g[known])(at[gap])
+        u[:, k] = speed * value
+    u[y < 0.0] = 0.0
+    return u
 
 
 def gap_projection(scene: Scene) -> float:
