@@ -20,11 +20,13 @@ import tempfile
 from collections.abc import Iterator
 from functools import cache
 from pathlib import Path
-
-import xarray as xr
+from typing import TYPE_CHECKING
 
 from pipeline import __version__
 from pipeline.scene import Scene
+
+if TYPE_CHECKING:  # xarray loads when an archive is read or written: the CLI starts fast
+    import xarray as xr
 
 
 @cache
@@ -145,6 +147,8 @@ def write(ds: xr.Dataset, path: Path) -> Path:
 
 def read(path: Path) -> xr.Dataset:
     """Open an archive fully into memory (the file is closed again); times stay seconds."""
+    import xarray as xr
+
     with xr.open_dataset(path, engine="netcdf4", decode_times=False) as ds:
         return ds.load()
 

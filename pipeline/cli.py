@@ -1,4 +1,10 @@
-"""The `heapfoam` command line (DESIGN section 8). Errors print one line and exit with status 2."""
+"""The `heapfoam` command line (DESIGN section 8).
+
+Exit status: 0 success, 1 a failure at run time (a solver, I/O, a held lock), 2 bad usage or a
+bad scene, 130 interrupted. An error prints one line; a solver's keeps its log tail's lines.
+Each subcommand's options are added when it is used (`Deferred`) and each handler imports
+what it runs: `heapfoam --help` and `show` load no tier, no xarray and no matplotlib.
+"""
 
 from __future__ import annotations
 
@@ -9,11 +15,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from pipeline import __version__, archive, fidelity, plate, stages, theory, tiers
+from pipeline import __version__
 from pipeline.errors import HeapfoamError, OptionError
-from pipeline.heap.model import MODELS
-from pipeline.heap.run import BED_FIELDS
-from pipeline.heap.schemes import SCHEMES
 from pipeline.runfolder import DEFAULT_RUNS, RunFolder, bench_folder
 from pipeline.scene import (
     GRAVITY,
@@ -24,7 +27,6 @@ from pipeline.scene import (
     parse_overrides,
     with_overrides,
 )
-from pipeline.tiers import foam
 
 ACCURACY_HELP = (
     "bed-pressure error allowed (0.02 = 2 %%): the cheapest tier and mesh that meets it in the "
@@ -34,6 +36,8 @@ ACCURACY_HELP = (
 
 def derived(scene: Scene) -> dict[str, Any]:
     """The numbers a scene implies, with their units in the key names."""
+    from pipeline import theory
+
     fail = theory.failure(scene)
     tau = theory.tau(scene)
     onset = theory.repose_onset(scene.bed.repose_angle)
@@ -67,6 +71,8 @@ def show_data(scene: Scene) -> dict[str, Any]:
     out: dict[str, Any] = {"scene": scene.to_dict(), "derived": derived(scene)}
     if scene.plate.kind != "flexible":
         return out
+    from pipeline import plate  # its FEM loads scipy: only a bending plate needs it
+
     f = scene.forcing.frequency
     out["drive"] = {
         "frequency_hz": f,
@@ -109,7 +115,8 @@ def cmd_scenes(args: argparse.Namespace) -> None:
         print(f"{name:18s} {load_scene(name).description}")
 
 
-def fidelity_data(choice: fidelity.Choice) -> dict[str, Any]:
+def fidelity_data(choice: Any) -> dict[str, Any]:
+    """A `fidelity.Choice` as --json shows it."""
     return {
         **{k: v for k, v in vars(choice.setting).items() if v not in ("", 0)},
         "setting": choice.setting.label,
@@ -121,11 +128,24 @@ def fidelity_data(choice: fidelity.Choice) -> dict[str, Any]:
     }
 
 
-def choose(scene: Scene, accuracy: float, runs: Path) -> fidelity.Choice:
+def choose(scene: Scene, accuracy: float, runs: Path) -> Any:
     """The cheapest setting within `accuracy`, the 2D slice's error on `scene` counted."""
+    from pipeline import fidelity
+
     pareto, path = fidelity.load(bench_folder(runs))
     slices = fidelity.slice_errors(scene)
     return fidelity.choose(scene, accuracy, pareto, source=str(path), slices=slices)
+
+
+def ranks(text: str) -> int:
+    """--np: a whole number >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}; allowed: a whole number >= 1 (1: serial)")
+    return value
 
 
 def scene_of(args: argparse.Namespace) -> Scene:
@@ -166,6 +186,8 @@ def cmd_heap(args: argparse.Namespace) -> None:
     }
     if changes:
         scene = scene.replace("heap", **changes)
+    from pipeline import stages
+
     ds = stages.heap(
         scene, folder_of(scene, args), pressure=args.pressure, field=args.field, out=args.out
     )
@@ -178,13 +200,24 @@ def cmd_heap(args: argparse.Namespace) -> None:
 
 
 def cmd_generate(args: argparse.Namespace) -> None:
+    from pipeline import tiers
+    from pipeline.tiers import foam
+
     scene = scene_of(args)
-    print(foam.generate(scene, folder_of(scene, args), level=args.level))
+    dims = tiers.get(args.tier).dims
+    print(foam.generate(scene, folder_of(scene, args), level=args.level, ranks=args.np, dims=dims))
 
 
 def cmd_solve(args: argparse.Namespace) -> None:
+    from pipeline import tiers
+    from pipeline.tiers import foam
+
     scene = scene_of(args)
-    entry = foam.solve(scene, folder_of(scene, args), ranks=args.np)
+    dims = tiers.get(args.tier).dims
+    entry = foam.solve(scene, folder_of(scene, args), ranks=args.np, dims=dims)
+    if args.json:
+        print(json.dumps(entry, indent=2, sort_keys=True))
+        return
     state = "periodic" if entry["converged"] else "NOT periodic"
     print(
         f"{entry['periods']} periods, {state} (change {entry['change']:.2e}), "
@@ -193,6 +226,8 @@ def cmd_solve(args: argparse.Namespace) -> None:
 
 
 def cmd_extract(args: argparse.Namespace) -> None:
+    from pipeline import archive, stages
+
     scene = scene_of(args)
     path = stages.extract(scene, folder_of(scene, args), tier=args.tier)
     ds = archive.read(path)
@@ -200,13 +235,17 @@ def cmd_extract(args: argparse.Namespace) -> None:
 
 
 def cmd_compare(args: argparse.Namespace) -> None:
+    from pipeline import stages
+
     scene = scene_of(args)
     print(stages.compare(scene, folder_of(scene, args)).read_text())
 
 
 def cmd_run(args: argparse.Namespace) -> None:
+    from pipeline import stages
+
     scene = scene_of(args)
-    setting = None
+    setting, chosen = None, None
     if args.level is not None:
         if args.accuracy is not None:
             raise OptionError("--level and --accuracy both given; allowed: one of them")
@@ -214,12 +253,19 @@ def cmd_run(args: argparse.Namespace) -> None:
     if args.accuracy is not None:
         choice = choose(scene, args.accuracy, Path(args.runs))
         setting = choice.setting
-        print(
-            f"--accuracy {args.accuracy:g}: {setting.label} (measured error "
-            f"{choice.error:.2%} on {choice.basis}, {choice.wall_s:.3g} s)"
-        )
-    summary = stages.run(scene, folder_of(scene, args), ranks=args.np, setting=setting)
-    print(summary.read_text())
+        chosen = {"accuracy": args.accuracy, **fidelity_data(choice)}
+        if not args.json:
+            print(
+                f"--accuracy {args.accuracy:g}: {setting.label} (measured error "
+                f"{choice.error:.2%} on {choice.basis}, {choice.wall_s:.3g} s)"
+            )
+    folder = folder_of(scene, args)
+    summary = stages.run(scene, folder, ranks=args.np, setting=setting, tier=args.tier)
+    if args.json:
+        data = {"scene": scene.name, "summary": str(summary), "stages": folder.recorded()}
+        print(json.dumps(data | ({"fidelity": chosen} if chosen else {}), indent=2, sort_keys=True))
+    else:
+        print(summary.read_text())
 
 
 def cmd_bench(args: argparse.Namespace) -> None:
@@ -259,52 +305,97 @@ def with_set(cmd: argparse.ArgumentParser) -> None:
     )
 
 
-def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="heapfoam", description=__doc__)
-    p.add_argument("--version", action="version", version=f"heapfoam {__version__}")
-    common = argparse.ArgumentParser(add_help=False)
-    common.add_argument(
-        "--runs",
-        default=str(DEFAULT_RUNS),
-        metavar="DIR",
-        help=f"the runs folder, runs/<scene> inside it (default: {DEFAULT_RUNS})",
-    )
-    sub = p.add_subparsers(dest="command", required=True)
+class Deferred(argparse.ArgumentParser):
+    """A subcommand's parser whose options (`options(parser)`) are added when it is first
+    parsed or its help shown: their choices come from registries that load the tiers."""
 
-    def add(name: str, **kwargs: Any) -> argparse.ArgumentParser:
-        return sub.add_parser(name, parents=[common], **kwargs)
+    def __init__(self, *args: Any, options: Any = None, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._options = options
 
-    add("scenes", help="list the built-in scenes").set_defaults(func=cmd_scenes)
-    show = add("show", help="resolved scene and derived numbers")
+    def _add_options(self) -> None:
+        if self._options is not None:
+            options, self._options = self._options, None
+            options(self)
+
+    def parse_known_args(self, args: Any = None, namespace: Any = None) -> Any:
+        self._add_options()
+        return super().parse_known_args(args, namespace)
+
+    def format_help(self) -> str:
+        self._add_options()
+        return super().format_help()
+
+    def format_usage(self) -> str:
+        self._add_options()
+        return super().format_usage()
+
+
+def with_json(cmd: argparse.ArgumentParser) -> None:
+    cmd.add_argument("--json", action="store_true", help="machine-readable output")
+
+
+def show_options(show: argparse.ArgumentParser) -> None:
     show.add_argument("scene", help="built-in scene name or path to a scene TOML file")
     with_set(show)
-    show.add_argument("--json", action="store_true", help="machine-readable output")
+    with_json(show)
     show.add_argument("--accuracy", type=float, help=ACCURACY_HELP)
-    show.set_defaults(func=cmd_show)
-    generate = add("generate", help="write the OpenFOAM case runs/<scene>/case/")
+
+
+def cfd_tiers() -> list[str]:
+    from pipeline import tiers
+
+    return [t.name for t in tiers.ladder() if t.runs_case]
+
+
+def generate_options(generate: argparse.ArgumentParser) -> None:
     generate.add_argument("scene")
     with_set(generate)
     generate.add_argument("--level", choices=list(MESH_LEVELS), help="mesh level (default: scene)")
-    generate.set_defaults(func=cmd_generate)
-    for name, func, text in (
-        ("solve", cmd_solve, "run OpenFOAM until the flow is periodic (resumable)"),
-        ("run", cmd_run, "every stage, from the scene to the comparison"),
-    ):
-        cmd = add(name, help=text)
-        cmd.add_argument("scene")
-        with_set(cmd)
-        cmd.add_argument("--np", type=int, default=2, help="MPI ranks (1: serial; default 2)")
-        cmd.set_defaults(func=func)
-        if name == "run":
-            cmd.add_argument("--accuracy", type=float, help=ACCURACY_HELP)
-            cmd.add_argument("--level", choices=list(MESH_LEVELS), help="CFD mesh level")
-    extract = add("extract", help="bed pressure archive runs/<scene>/pressure*.nc")
+    cfd = cfd_tiers()
+    generate.add_argument("--tier", choices=cfd, default=cfd[0], help="the slice or the 3D tank")
+    generate.add_argument("--np", type=ranks, default=2, help="MPI ranks to decompose for")
+
+
+def solve_options(cmd: argparse.ArgumentParser) -> None:
+    cmd.add_argument("scene")
+    with_set(cmd)
+    cmd.add_argument("--np", type=ranks, default=2, help="MPI ranks (1: serial; default 2)")
+    with_json(cmd)
+    cfd = cfd_tiers()
+    cmd.add_argument("--tier", choices=cfd, default=cfd[0], help="the case to run")
+
+
+def run_options(cmd: argparse.ArgumentParser) -> None:
+    from pipeline import tiers
+
+    cmd.add_argument("scene")
+    with_set(cmd)
+    cmd.add_argument("--np", type=ranks, default=2, help="MPI ranks (1: serial; default 2)")
+    with_json(cmd)
+    cmd.add_argument("--accuracy", type=float, help=ACCURACY_HELP)
+    cmd.add_argument("--level", choices=list(MESH_LEVELS), help="CFD mesh level")
+    top = [t.name for t in tiers.ladder()]
+    cmd.add_argument(
+        "--tier", choices=top, help="the rung to climb to (default: all but the 3D CFD)"
+    )
+
+
+def extract_options(extract: argparse.ArgumentParser) -> None:
+    from pipeline import tiers
+
     extract.add_argument("scene")
     with_set(extract)
     archived = [t.name for t in tiers.archived()]
     extract.add_argument("--tier", choices=archived, default=archived[-1])
-    extract.set_defaults(func=cmd_extract)
-    heap = add("heap", help="grow the heap on a bed pressure and archive it")
+
+
+def heap_options(heap: argparse.ArgumentParser) -> None:
+    from pipeline import tiers
+    from pipeline.heap.model import MODELS
+    from pipeline.heap.run import BED_FIELDS
+    from pipeline.heap.schemes import SCHEMES
+
     heap.add_argument("scene")
     with_set(heap)
     heap.add_argument("--pressure", choices=list(tiers.TIERS), default=tiers.ladder()[0].name)
@@ -323,35 +414,75 @@ def parser() -> argparse.ArgumentParser:
         "--out",
         help="archive path (default runs/<scene>/heap-<pressure>.nc); nothing goes under runs/",
     )
-    heap.set_defaults(func=cmd_heap)
-    compare = add("compare", help="compare.png and summary.md from the archives")
+
+
+def compare_options(compare: argparse.ArgumentParser) -> None:
     compare.add_argument("scene")
     with_set(compare)
-    compare.set_defaults(func=cmd_compare)
-    bench = add("bench", help="speed against error; writes runs/bench/")
+
+
+def bench_options(bench: argparse.ArgumentParser) -> None:
     bench.add_argument("--quick", action="store_true", help="CI-sized studies")
-    bench.add_argument("--np", type=int, default=2, help="MPI ranks of the CFD runs")
-    bench.set_defaults(func=cmd_bench)
-    sweep = add("sweep", help="a parameter sweep through Snakemake: runs/sweeps/<name>/")
+    bench.add_argument("--np", type=ranks, default=2, help="MPI ranks of the CFD runs")
+
+
+def sweep_options(sweep: argparse.ArgumentParser) -> None:
     sweep.add_argument("spec", help="built-in sweep name or path to a sweep TOML file")
     sweep.add_argument("--cores", type=int, help="local cores (default: all; with --profile: its)")
     sweep.add_argument("--profile", metavar="DIR", help="a Snakemake profile (e.g. for Slurm)")
     sweep.add_argument("--dry-run", action="store_true", help="list the jobs, run none")
     sweep.add_argument("--retry", action="store_true", help="rerun the points that failed")
     sweep.add_argument("--quiet", action="store_true", help="no line per finished point")
-    sweep.set_defaults(func=cmd_sweep)
-    collect = add("collect", help="a sweep's points into runs/sweeps/<name>/sweep.nc")
+
+
+def collect_options(collect: argparse.ArgumentParser) -> None:
     collect.add_argument("name", help="the sweep's name")
-    collect.set_defaults(func=cmd_collect)
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="heapfoam", description=__doc__.split("\n\n")[0])
+    p.add_argument("--version", action="version", version=f"heapfoam {__version__}")
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument(
+        "--runs",
+        default=str(DEFAULT_RUNS),
+        metavar="DIR",
+        help=f"the runs folder, runs/<scene> inside it (default: {DEFAULT_RUNS})",
+    )
+    sub = p.add_subparsers(dest="command", required=True, parser_class=Deferred)
+    for name, options, func, text in (
+        ("scenes", None, cmd_scenes, "list the built-in scenes"),
+        ("show", show_options, cmd_show, "resolved scene and derived numbers"),
+        ("generate", generate_options, cmd_generate, "write the OpenFOAM case runs/<scene>/case/"),
+        ("solve", solve_options, cmd_solve, "run OpenFOAM until the flow is periodic (resumable)"),
+        ("run", run_options, cmd_run, "every stage, from the scene to the comparison"),
+        ("extract", extract_options, cmd_extract, "bed pressure archive runs/<scene>/pressure*.nc"),
+        ("heap", heap_options, cmd_heap, "grow the heap on a bed pressure and archive it"),
+        ("compare", compare_options, cmd_compare, "compare.png and summary.md from the archives"),
+        ("bench", bench_options, cmd_bench, "speed against error; writes runs/bench/"),
+        ("sweep", sweep_options, cmd_sweep, "a parameter sweep through Snakemake: runs/sweeps/"),
+        ("collect", collect_options, cmd_collect, "a sweep's points into runs/sweeps/<name>/"),
+    ):
+        cmd = sub.add_parser(name, parents=[common], options=options, help=text)
+        cmd.set_defaults(func=func)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parser().parse_args(argv)
+    args = parser().parse_args(argv)  # bad usage: argparse exits with status 2
     try:
         args.func(args)
     except HeapfoamError as exc:
-        message = " ".join(str(exc).split())  # one line, whatever the cause printed
-        print(f"heapfoam: error: {message}", file=sys.stderr)
-        return 2
+        return fail(str(exc), exc.exit_status, keep_lines=exc.keeps_lines)
+    except OSError as exc:  # I/O at run time: a folder that cannot be written, a full disk
+        return fail(str(exc), 1)
+    except KeyboardInterrupt:
+        return fail("interrupted", 130)
     return 0
+
+
+def fail(message: str, status: int, *, keep_lines: bool = False) -> int:
+    """Print `message` as the CLI's error (on one line unless `keep_lines`); return `status`."""
+    text = message.rstrip() if keep_lines else " ".join(message.split())
+    print(f"heapfoam: error: {text}", file=sys.stderr)
+    return status
