@@ -4,7 +4,7 @@ runs/<scene>/case/                  the OpenFOAM case
 runs/<scene>/pressure*.nc           a tier's bed pressure (the tier names its file)
 runs/<scene>/heap-<pressure>.nc     a heap archive, with its .png and .vtu beside it
 runs/<scene>/stages.json            the wall time and outcome of every stage
-runs/<scene>/case.lock, stages.lock held by the process solving the case, writing stages.json
+runs/<scene>/case.lock, stages.lock held while a process solves the case, writes stages.json
 runs/<scene>/summary.md, compare.png, centre-height.png, flexible.png
 runs/bench/                         the benchmarks (not a scene)
 """
@@ -83,11 +83,13 @@ class RunFolder:
             with archive.replacing(self.stages_file) as tmp:
                 tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
 
-    def solving(self) -> contextlib.AbstractContextManager[None]:
-        """The case's lock, held while a process solves it: a second one is refused with a
-        LockError naming the holder."""
-        self.root.mkdir(parents=True, exist_ok=True)
-        return hold(self.root / "case.lock", what=f"the case {self.case}")
+    def solving(self, case: Path | None = None) -> contextlib.AbstractContextManager[None]:
+        """The lock of `case` (default: the 2D case), held while a process solves it: a second
+        one is refused with a LockError naming the holder. The lock file sits beside the case
+        (<case>.lock), outside what an OpenFOAM user cleans."""
+        case = self.case if case is None else Path(case)
+        case.parent.mkdir(parents=True, exist_ok=True)
+        return hold(case.with_name(f"{case.name}.lock"), what=f"the case {case}")
 
 
 @contextlib.contextmanager
