@@ -15,7 +15,6 @@ import contextlib
 import fcntl
 import json
 import os
-import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -106,7 +105,7 @@ def hold(path: Path, *, what: str = "", wait: bool = False) -> Iterator[None]:
             raise LockError(f"{what or path} is held by {holder} (lock {path})") from None
         lock.seek(0)
         lock.truncate()
-        lock.write(f"pid {os.getpid()}: {' '.join(sys.argv)}\n")
+        lock.write(f"pid {os.getpid()}: {archive.command_line()}\n")
         lock.flush()
         try:
             yield
