@@ -1,14 +1,16 @@
 """Figures. Each takes archives (heap Datasets, the bed pressures read from pressure*.nc) and
-returns a Figure; none recomputes physics. Tier styles come from the registry."""
+returns a Figure; none recomputes physics. Tier styles come from the registry.
+
+Figures are matplotlib's `Figure` objects, not pyplot's: saving one needs no global backend,
+so importing this module leaves a notebook's backend alone."""
 
 from __future__ import annotations
 
-import matplotlib
+from typing import Any
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 import xarray as xr
+from matplotlib import colormaps
 from matplotlib.figure import Figure
 
 from pipeline import tiers
@@ -28,10 +30,10 @@ def _equal_intervals(t: np.ndarray, count: int) -> np.ndarray:
 def heap_profiles(ds: xr.Dataset) -> Figure:
     """The paper's figure 2: (a) h~ against x~ at equal t~ intervals, (2.12) dashed;
     (b) the same divided by the centre height."""
-    fig, (ax_a, ax_b) = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
+    fig, (ax_a, ax_b) = subplots(1, 2, figsize=(11, 4.2))
     t = ds["t"].values
     picks = _equal_intervals(t, PROFILES)
-    colours = plt.cm.viridis(np.linspace(0.0, 0.9, picks.size))
+    colours = colormaps["viridis"](np.linspace(0.0, 0.9, picks.size))
     x = ds["x"].values
     for colour, i in zip(colours, picks, strict=True):
         h, ref = ds["h"].values[i], ds["h_2_12"].values[i]
@@ -55,9 +57,19 @@ def heap_profiles(ds: xr.Dataset) -> Figure:
     return fig
 
 
+def subplots(rows: int, cols: int, *, figsize: tuple[float, float]) -> tuple[Figure, Any]:
+    """pyplot's subplots without pyplot: a constrained-layout Figure and its axes."""
+    fig = Figure(figsize=figsize, layout="constrained")
+    return fig, fig.subplots(rows, cols)
+
+
 def save(fig: Figure, path) -> None:
+    """Write `fig` (PNG by the path's suffix, through Agg: no display needed)."""
     fig.savefig(path, dpi=120)
-    plt.close(fig)
+    if fig.canvas.manager is not None:  # a pyplot figure (bench's): let pyplot forget it
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
 
 
 def _style(tier: str) -> dict[str, str]:
@@ -159,7 +171,7 @@ def comparison(
 ) -> Figure:
     """compare.png: bed pressure, its decay, heap profiles, centre height, tier by tier, with
     (2.1) (`reference`) drawn in every panel that has it."""
-    fig, axes = plt.subplots(2, 2, figsize=(12, 8.5), constrained_layout=True)
+    fig, axes = subplots(2, 2, figsize=(12, 8.5))
     W = scene.plate.half_width
     _pressure_panel(axes[0, 0], reference, pressures, W, reference.p0)
     _decay_panel(axes[0, 1], reference, pressures, W)
@@ -177,7 +189,7 @@ def comparison(
 
 def centre_height(heaps: dict[str, xr.Dataset]) -> Figure:
     """Centre height against t~, physical time and plate cycles."""
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4), constrained_layout=True)
+    fig, axes = subplots(1, 3, figsize=(13, 4))
     for tier, ds in heaps.items():
         h0 = along_x(ds)[:, 0]
         for ax, key in zip(axes, ("t", "time_s", "cycles"), strict=True):
@@ -194,7 +206,7 @@ def flexible_plate(pressures: dict[str, BedPressure], heap: xr.Dataset, *, scene
     """In the manner of the paper's figures 5, 6 and 8: the plate's deflection (from the first
     bed pressure that records it), the bed pressure along the whole plate, and the heap
     profiles in time (mirrored about x = 0)."""
-    fig, (ax_w, ax_p, ax_h) = plt.subplots(3, 1, figsize=(7, 9), constrained_layout=True)
+    fig, (ax_w, ax_p, ax_h) = subplots(3, 1, figsize=(7, 9))
     W = scene.plate.half_width
     shaped = next(bed for bed in pressures.values() if "w_plate" in bed.extra)
     x = shaped.extra["x_plate"].values / W
@@ -218,7 +230,7 @@ def flexible_plate(pressures: dict[str, BedPressure], heap: xr.Dataset, *, scene
     xh = heap["x"].values
     keep = xh <= 1.5
     picks = _equal_intervals(t, PROFILES)
-    colours = plt.cm.viridis(np.linspace(0.0, 0.9, picks.size))
+    colours = colormaps["viridis"](np.linspace(0.0, 0.9, picks.size))
     for colour, i in zip(colours, picks, strict=True):
         h = along_x(heap)[i][keep]
         ax_h.plot(
@@ -247,7 +259,7 @@ def plan_view(ds: xr.Dataset) -> Figure:
     """A heap in plan view, h~(t~, x~, z~) on the quarter domain: (a) contours of the last
     profile with the plate's outline; (b) profiles along x~ at z~ = 0 and (c) along z~ at
     x~ = 0, at equal t~ intervals."""
-    fig, (ax_c, ax_x, ax_z) = plt.subplots(1, 3, figsize=(15, 4.4), constrained_layout=True)
+    fig, (ax_c, ax_x, ax_z) = subplots(1, 3, figsize=(15, 4.4))
     x, z, t = ds["x"].values, ds["z"].values, ds["t"].values
     h = ds["h"].transpose("t", "x", "z").values
     filled = ax_c.contourf(x, z, h[-1].T, levels=16, cmap="viridis")
@@ -257,7 +269,7 @@ def plan_view(ds: xr.Dataset) -> Figure:
     ax_c.set(xlabel="x / W", ylabel="z / W", aspect="equal", title=f"(a) h at t~ = {t[-1]:.4f}")
     ax_c.legend(fontsize=7, loc="upper right")
     picks = _equal_intervals(t, PROFILES)
-    colours = plt.cm.viridis(np.linspace(0.0, 0.9, picks.size))
+    colours = colormaps["viridis"](np.linspace(0.0, 0.9, picks.size))
     for colour, i in zip(colours, picks, strict=True):
         ax_x.plot(x, h[i, :, 0], color=colour, label=f"t~ = {t[i]:.3f}")
         ax_z.plot(z, h[i, 0, :], color=colour)
