@@ -154,47 +154,29 @@ def read(path: Path) -> xr.Dataset:
 
 
 def write_heap_surface(ds: xr.Dataset, path: Path) -> Path:
-    """The heap as ParaView opens it (via meshio): for h~(t~, x~) one surface (VTK
-    unstructured grid, `path`) with points (x~, t~, h~), quads joining neighbouring profiles;
-    for a plan view h~(t~, x~, z~) a time series of the bed surface (XDMF, `path` with the
-    suffix .xdmf), points (x~, z~, h~) at every archived t~. Point data h carries h~."""
-    if "z" in ds["h"].dims:
-        return _write_plan_series(ds, Path(path).with_suffix(".xdmf"))
+    """The heap as ParaView opens it: a time series (XDMF, `path` with the suffix .xdmf, data
+    inline, via meshio) of the bed at rest, points (x~, z~, 0) joined by quads, or for a slice
+    h~(t~, x~) points (x~, 0, 0) joined by lines; point data h carries h~ at every archived
+    t~ (ParaView's Warp By Scalar raises the surface by it). Written atomically."""
     import meshio
     import numpy as np
 
-    x, t, h = ds["x"].values, ds["t"].values, ds["h"].values
-    nt, nx = h.shape
-    X, T = np.meshgrid(x, t)
-    points = np.column_stack([X.ravel(), T.ravel(), h.ravel()])
-    i, j = np.meshgrid(np.arange(nt - 1), np.arange(nx - 1), indexing="ij")
-    corner = (i * nx + j).ravel()
-    quads = np.column_stack([corner, corner + 1, corner + nx + 1, corner + nx])
-    mesh = meshio.Mesh(points, [("quad", quads)], point_data={"h": h.ravel()})
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    meshio.write(tmp, mesh, file_format="vtu")
-    os.replace(tmp, path)
-    return path
-
-
-def _write_plan_series(ds: xr.Dataset, path: Path) -> Path:
-    """h~(t~, x~, z~) as an XDMF time series of quads on the (x~, z~) grid, data inline."""
-    import meshio
-    import numpy as np
-
-    x, z = ds["x"].values, ds["z"].values
-    h = ds["h"].transpose("t", "x", "z").values
+    plan = "z" in ds["h"].dims
+    x = ds["x"].values
+    z = ds["z"].values if plan else np.zeros(1)
+    h = ds["h"].transpose("t", "x", "z").values if plan else ds["h"].values[:, :, None]
     X, Z = np.meshgrid(x, z, indexing="ij")
     nz = z.size
-    i, j = np.meshgrid(np.arange(x.size - 1), np.arange(nz - 1), indexing="ij")
-    corner = (i * nz + j).ravel()
-    quads = np.column_stack([corner, corner + nz, corner + nz + 1, corner + 1])
-    tmp = path.with_name(f".{path.name}.tmp")
-    with meshio.xdmf.TimeSeriesWriter(tmp, data_format="XML") as writer:
-        flat = np.column_stack([X.ravel(), Z.ravel(), np.zeros(X.size)])
-        writer.write_points_cells(flat, [("quad", quads)])
+    if plan:
+        i, j = np.meshgrid(np.arange(x.size - 1), np.arange(nz - 1), indexing="ij")
+        corner = (i * nz + j).ravel()
+        cells = [("quad", np.column_stack([corner, corner + nz, corner + nz + 1, corner + 1]))]
+    else:
+        cells = [("line", np.column_stack([np.arange(x.size - 1), np.arange(1, x.size)]))]
+    points = np.column_stack([X.ravel(), Z.ravel(), np.zeros(X.size)])
+    path = Path(path).with_suffix(".xdmf")
+    with replacing(path) as tmp, meshio.xdmf.TimeSeriesWriter(tmp, data_format="XML") as writer:
+        writer.write_points_cells(points, cells)
         for t, row in zip(ds["t"].values, h, strict=True):
             writer.write_data(float(t), point_data={"h": row.ravel()})
-    os.replace(tmp, path)
     return path

@@ -2,7 +2,7 @@
 
 runs/<scene>/case/                  the OpenFOAM case
 runs/<scene>/pressure*.nc           a tier's bed pressure (the tier names its file)
-runs/<scene>/heap-<pressure>.nc     a heap archive, with its .png and .vtu beside it
+runs/<scene>/heap-<pressure>.nc     a heap archive, with its .png and .xdmf (ParaView) beside it
 runs/<scene>/stages.json            the wall time and outcome of every stage
 runs/<scene>/case.lock, stages.lock held while a process solves the case, writes stages.json
 runs/<scene>/summary.md, compare.png, centre-height.png, flexible.png

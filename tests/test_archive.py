@@ -54,16 +54,42 @@ def test_failed_write_leaves_the_earlier_archive(tmp_path, heap_ds):
     assert [p.name for p in tmp_path.iterdir()] == ["heap.nc"]
 
 
-def test_heap_surface_opens_as_vtk(tmp_path, heap_ds):
+def read_series(path):
+    """Every step of an XDMF time series, as ParaView reads it: points, cells, (t, h)."""
     import meshio
 
+    with meshio.xdmf.TimeSeriesReader(path) as reader:
+        points, cells = reader.read_points_cells()
+        steps = [reader.read_data(k) for k in range(reader.num_steps)]
+    return points, cells, [(t, data["h"]) for t, data, _ in steps]
+
+
+def test_heap_surface_is_a_time_series(tmp_path, heap_ds):
     path = archive.write_heap_surface(heap_ds, tmp_path / "heap.vtu")
-    mesh = meshio.read(path)
+    assert path == tmp_path / "heap.xdmf" and [p.name for p in tmp_path.iterdir()] == [path.name]
+    points, cells, steps = read_series(path)
     nt, nx = heap_ds["h"].shape
-    assert mesh.points.shape == (nt * nx, 3)
-    assert mesh.cells_dict["quad"].shape == ((nt - 1) * (nx - 1), 4)
-    np.testing.assert_array_equal(mesh.point_data["h"], heap_ds["h"].values.ravel())
-    np.testing.assert_array_equal(mesh.points[:, 2], heap_ds["h"].values.ravel())
+    np.testing.assert_array_equal(points[:, 0], heap_ds["x"].values)  # x~ along, not t~
+    assert not points[:, 1:].any()
+    assert [c.type for c in cells] == ["line"] and cells[0].data.shape == (nx - 1, 2)
+    assert len(steps) == nt
+    for (t, h), t_k, h_k in zip(steps, heap_ds["t"].values, heap_ds["h"].values, strict=True):
+        assert t == t_k
+        np.testing.assert_array_equal(h, h_k)
+
+
+def test_plan_view_surface_is_a_time_series(tmp_path):
+    x, z, t = np.linspace(0, 2, 5), np.linspace(0, 1, 3), np.array([0.0, 0.1])
+    h = np.arange(t.size * x.size * z.size, dtype=float).reshape(t.size, x.size, z.size)
+    ds = xr.Dataset({"h": (("t", "x", "z"), h)}, coords={"t": t, "x": x, "z": z})
+    points, cells, steps = read_series(archive.write_heap_surface(ds, tmp_path / "plan.vtu"))
+    assert points.shape == (x.size * z.size, 3) and cells[0].type == "quad"
+    assert cells[0].data.shape == ((x.size - 1) * (z.size - 1), 4)
+    np.testing.assert_array_equal(points[:, 0].reshape(x.size, z.size)[:, 0], x)
+    np.testing.assert_array_equal(points[:, 1].reshape(x.size, z.size)[0], z)
+    for (t_read, h_read), t_k, h_k in zip(steps, t, h, strict=True):
+        assert t_read == t_k
+        np.testing.assert_array_equal(h_read, h_k.ravel())
 
 
 def test_archives_are_readable_as_the_umask_allows(tmp_path, heap_ds):
