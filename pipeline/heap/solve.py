@@ -8,26 +8,41 @@ each step the rules are asked in order; the first `Stop` ends the run. A run who
 horizon is given up at T_GIVE_UP with the reason of its first rule.
 
 `evolve` composes the two as the CLI asks: from a flat bed to the repose slope (`AtRepose`),
-or to a given t~ (`AtTime`).
+or to a given t~ (`AtTime`); with `past_repose`, through both regimes of the paper's figure
+7a (`grow`): to the first point at the repose slope, then on with the stepper wrapped in
+`Avalanching` (`avalanche.py`), the slope held at the repose slope, to a steady final shape
+(`SteadyShape`: max|h(t~) - h(t~ - interval)| < tolerance) or to t_end. `grow` serves the
+slice and the plan view alike: the caller gives the stepper, the repose rule (its slope
+measure) and the relaxation (its spacings).
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 from tqdm import tqdm
 
 from pipeline.errors import OptionError, StabilityError
+from pipeline.heap.avalanche import Avalanching, Relaxation
 from pipeline.heap.characteristics import reach_time
 from pipeline.heap.field import Array
 from pipeline.heap.model import Balance
 from pipeline.heap.schemes import Scheme
-from pipeline.heap.stepper import Stepper, make_stepper
-from pipeline.heap.stop import T_GIVE_UP, AtRepose, AtTime, Stop, StopRule, Trial, steepest_slope
+from pipeline.heap.stepper import StepByStep, Stepper, make_stepper
+from pipeline.heap.stop import (
+    T_GIVE_UP,
+    AtRepose,
+    AtTime,
+    SteadyShape,
+    Stop,
+    StopRule,
+    Trial,
+    steepest_slope,
+)
 
 __all__ = ["T_GIVE_UP", "Evolution", "cell_centres", "evolve", "integrate", "steepest_slope"]
 
@@ -40,6 +55,20 @@ class Evolution:
     stop: str  # the rule that ended the run: "repose", "t_end" or "steady"
     steps: int  # time steps (grid schemes) or ODE solves (characteristics)
     wall_s: float
+    onset: float = math.nan  # past the repose slope: t~ of the first repose slope
+    moved: Array | None = None  # past it: the volume avalanches moved up to each archived t~
+
+
+@dataclass(frozen=True)
+class PastRepose:
+    """The regime past the repose slope, to a steady shape: the `SteadyShape` rule's tolerance
+    [W] on max|h(t~) - h(t~ - interval)| and its interval [tau]."""
+
+    tolerance: float
+    interval: float
+
+    def __post_init__(self) -> None:
+        SteadyShape(self.tolerance, self.interval)  # the rule's own check of both
 
 
 def cell_centres(length: float, cells: int) -> tuple[Array, float]:
@@ -116,21 +145,28 @@ def integrate(
     give_up: float = T_GIVE_UP,
     bar: tqdm | None = None,
     flat: tuple[int, ...] | None = None,
+    start: tuple[float, Array] | None = None,
 ) -> Evolution:
     """Grow h~ from a flat bed with `stepper` until one of `rules` stops it.
 
     Profiles are archived every output_interval [tau] and at the stop. h_max [W] is the height
     at which the heap would touch the plate: a grid step reaching it (or a direct stepper's
     last profile) raises StabilityError, as do non-finite heights. `flat` is the shape of the
-    bed's heights (the plan view's (z, x)); None: one height per stepper.x.
+    bed's heights (the plan view's (z, x)); None: one height per stepper.x. `start` (t~, h~)
+    continues a run from that state instead of a flat bed at t~ = 0 (the regime past the
+    repose slope from its onset); its output times stay on the same lattice.
     """
-    start = time.perf_counter()
+    began = time.perf_counter()
     plan = _Plan.of(rules, give_up)
-    t, h = 0.0, np.zeros_like(stepper.x) if flat is None else np.zeros(flat)
+    if start is None:
+        t, h = 0.0, np.zeros_like(stepper.x) if flat is None else np.zeros(flat)
+        next_out = output_interval
+    else:
+        t, h = start
+        next_out = (math.floor(t / output_interval * (1 + 1e-12)) + 1) * output_interval
     for rule in rules:
         rule.start(t, h)
     times, profiles = [t], [h]
-    next_out = output_interval
     while True:
         dt, t_new = _next_step(stepper, plan, t, h, next_out)
         # a direct stepper needs no profile between the start and a horizon nobody watches
@@ -141,7 +177,7 @@ def integrate(
         if stop is not None:
             if bar is not None:
                 bar.update(stop.t - t)
-            return _finish(stepper, [*times, stop.t], [*profiles, stop.h], stop, h_max, start)
+            return _finish(stepper, [*times, stop.t], [*profiles, stop.h], stop, h_max, began)
         if not stepper.direct and not plan.bounded and t_new >= plan.limit:
             raise plan.give_up(new, stepper.dx)
         t, h = t_new, new
@@ -221,17 +257,86 @@ def evolve(
     h_max: float = math.inf,
     cfl: float | None = None,
     progress: bool = False,
+    past_repose: PastRepose | None = None,
+    coupling: Callable[[StepByStep], StepByStep] | None = None,
 ) -> Evolution:
     """Grow the heap from a flat bed to the repose slope max|dh~/dx~| = repose_slope, or to
-    t~ = t_end when one is given; see the module docstring.
+    t~ = t_end when one is given; with `past_repose`, through both regimes (`grow`); see the
+    module docstring. `coupling` wraps the grid stepper (the bed pressure's feedback,
+    `feedback.Coupled`).
 
     h_max is the height at which the heap would touch the plate, (H - A)/W: a run that gets
     there has left the model's range and stops with a StabilityError (with exp(pi h/2) kept,
-    `paper` and `exner` grow without bound in finite time at the centre).
+    `paper` and `exner` grow without bound in finite time at the centre). Past the repose
+    slope the avalanches slow the growth, so that is found when it happens, not in advance.
     """
-    _validate(model, scheme, length=length, cells=cells, t_end=t_end, h_max=h_max, cfl=cfl)
+    _validate(
+        model,
+        scheme,
+        length=length,
+        cells=cells,
+        t_end=t_end,
+        h_max=h_max if past_repose is None else math.inf,
+        cfl=cfl,
+    )
     x, dx = cell_centres(length, cells)
     stepper = make_stepper(model, scheme, x, dx, cfl=cfl, output_interval=output_interval)
-    rules: list[StopRule] = [AtRepose(repose_slope) if t_end is None else AtTime(t_end)]
+    if coupling is not None or past_repose is not None:
+        if not isinstance(stepper, StepByStep):
+            raise OptionError(
+                f"scheme {scheme.name!r} computes each t~ from the flat bed; the regime past "
+                "the repose slope and the feedback need a grid scheme"
+            )
+        stepper = stepper if coupling is None else coupling(stepper)
     with progress_bar(f"heap {scheme.name}", t_end, progress=progress) as bar:
+        if past_repose is not None:
+            relaxation = Relaxation(repose_slope, (dx,))
+            return grow(
+                stepper,
+                AtRepose(repose_slope),
+                relaxation,
+                past_repose,
+                t_end=t_end,
+                output_interval=output_interval,
+                h_max=h_max,
+                bar=bar,
+            )
+        rules: list[StopRule] = [AtRepose(repose_slope) if t_end is None else AtTime(t_end)]
         return integrate(stepper, rules, output_interval=output_interval, h_max=h_max, bar=bar)
+
+
+def grow(
+    stepper: StepByStep,
+    repose: AtRepose,
+    relaxation: Relaxation,
+    past: PastRepose,
+    *,
+    t_end: float | None,
+    output_interval: float,
+    h_max: float,
+    bar: tqdm | None,
+    flat: tuple[int, ...] | None = None,
+) -> Evolution:
+    """Both regimes: from a flat bed to the onset (`repose`, or t_end before it), then past it
+    with the avalanche step to the steady shape (`past`) or to t_end (module docstring).
+    The result carries the onset (nan: never reached) and the volume moved by avalanches."""
+    common = {"output_interval": output_interval, "h_max": h_max, "bar": bar, "flat": flat}
+    first_rules: list[StopRule] = [repose] if t_end is None else [repose, AtTime(t_end)]
+    first = integrate(stepper, first_rules, **common)
+    if first.stop != "repose":
+        return replace(first, moved=np.zeros(first.t.size))
+    onset, h_onset = float(first.t[-1]), first.h[-1]
+    after = Avalanching(stepper, relaxation, [(onset, 0.0)])
+    rules: list[StopRule] = (
+        [SteadyShape(past.tolerance, past.interval)] if t_end is None else [AtTime(t_end)]
+    )
+    second = integrate(after, rules, start=(onset, h_onset), **common)
+    at, volume = np.array(after.moved).T
+    return replace(
+        second,
+        t=np.concatenate([first.t, second.t[1:]]),
+        h=np.concatenate([first.h, second.h[1:]]),
+        wall_s=first.wall_s + second.wall_s,
+        onset=onset,
+        moved=np.concatenate([np.zeros(first.t.size), np.interp(second.t[1:], at, volume)]),
+    )

@@ -75,6 +75,34 @@ class StepByStep:
         return np.array(times), np.array(profiles)
 
 
+class Wrapped(StepByStep):
+    """A stepper that does something around each step of an inner one (the avalanche step,
+    the bed pressure's refresh): the inner stepper's grid, name, step count, stable step and
+    archive; a subclass gives `advance` and `_step` in terms of the inner ones."""
+
+    inner: StepByStep
+    direct = False
+
+    @property
+    def name(self) -> str:
+        return self.inner.name
+
+    @property
+    def x(self) -> Array:
+        return self.inner.x
+
+    @property
+    def dx(self) -> float:
+        return self.inner.dx
+
+    @property
+    def steps(self) -> int:
+        return self.inner.steps
+
+    def step_size(self, t: float, h: Array) -> float:
+        return self.inner.step_size(t, h)
+
+
 @dataclass
 class GridStepper(StepByStep):
     """One SSP-RK step of a grid scheme per call; counts the steps it takes (not the trial
