@@ -109,6 +109,8 @@ def conform(ds: xr.Dataset) -> xr.Dataset:
                 coord.attrs["units"] = TIME_UNITS
     for var in ds.data_vars.values():
         if var.size >= COMPRESS_FROM and var.dtype.kind in "fiub":
+            for layout in ("contiguous", "chunksizes"):  # as read from a file: zlib needs chunks
+                var.encoding.pop(layout, None)
             var.encoding.update(zlib=True, complevel=4)
     return ds
 
