@@ -234,3 +234,10 @@ def test_the_command_line_sweeps_into_the_default_relative_runs_folder(tmp_path)
     assert done.returncode == 0, done.stdout + done.stderr
     assert (tmp_path / "runs" / "sweeps" / "one" / "sweep.nc").is_file()
     assert "1 points run, 0 of 1 failed" in done.stdout
+
+
+def test_sweep_nc_passes_the_cf_checker(swept):
+    from tests.test_compliance import cf_errors
+
+    tmp, _, _ = swept
+    assert cf_errors(sweep_folder(tmp / "runs", "f-gap") / "sweep.nc") == []
