@@ -17,6 +17,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 import xarray as xr
+from tqdm import tqdm
 
 from pipeline import archive, fidelity, plots, theory, tiers
 from pipeline.archive import cf
@@ -24,6 +25,7 @@ from pipeline.bed import ModalField, projection_ratio
 from pipeline.heap.model import MODELS, make_model
 from pipeline.heap.schemes import SCHEMES
 from pipeline.heap.solve import evolve
+from pipeline.runfolder import RunFolder
 from pipeline.scene import builtin_names, load_scene
 from pipeline.tiers import potential, potential3d
 
@@ -318,6 +320,87 @@ def slice_table(ds: xr.Dataset) -> str:
     return "\n".join(lines)
 
 
+def cfd_3d_study(out: Path, *, ranks: int) -> xr.Dataset:
+    """The 3D CFD (`foam3d`): square-15hz at each of its levels, every rigid built-in scene at
+    the coarse one; beside each, potential3d's projection (the same geometry without
+    viscosity and the bed) and the 2D CFD at its default, for the slice error measured with
+    viscosity and the bed. Cases are kept under `out` (a repeated bench reruns nothing)."""
+    foam3d, foam2d, pot3d = (tiers.get(t) for t in ("foam3d", "foam", "potential3d"))
+    runs = [("square-15hz", level) for level in foam3d.grid]
+    runs += [(n, "coarse") for n in fidelity.rigid_scenes() if n != "square-15hz"]
+    columns: dict[str, list] = {k: [] for k in COLUMNS_3D}
+    bar = tqdm(total=len(runs), desc="foam3d", unit="case", disable=None)
+    for name, level in runs:
+        scene = load_scene(name)
+        W, P0 = scene.plate.half_width, theory.pressure_amplitude(scene)
+        bar.set_postfix_str(f"{name} {level}")
+        s3 = foam3d.setting(level, "backward", scene.mesh.steps_per_period)
+        m3 = foam3d.measure(scene, s3, out, x=None, ranks=ranks, repeats=1)
+        m2 = foam2d.measure(scene, foam2d.default(scene), out, x=None, ranks=ranks, repeats=1)
+        folder = RunFolder.of(scene)  # the potential flow keeps no case: nothing is written
+        p3 = pot3d.compute(scene, pot3d.default(scene), folder).centreline()
+        values = {
+            "scene": name,
+            "level": level,
+            "cells": m3.cells,
+            "periods": m3.periods,
+            "converged": int(m3.converged),
+            "wall_s": m3.wall_s,
+            "projection": projection_ratio(m3.x, m3.p_s, W, P0),
+            "projection_potential3d": p3.projection(),
+            "projection_foam": projection_ratio(m2.x, m2.p_s, W, P0),
+            "slice_error": fidelity.slice_error(m2.x, m2.p_s, m3.x, m3.p_s, W),
+        }
+        for key, value in values.items():
+            columns[key].append(value)
+        bar.update()
+    bar.close()
+    ds = xr.Dataset(
+        {k: ("run", columns[k], cf(*COLUMNS_3D[k])) for k in COLUMNS_3D if k not in ("scene",)}
+    ).assign_coords(scene=("run", columns["scene"], cf(*COLUMNS_3D["scene"])))
+    ds.attrs = archive.provenance(
+        load_scene(runs[0][0]), wall_time_s=float(sum(columns["wall_s"])), title="the 3D CFD"
+    )
+    ds.attrs["ranks"] = ranks
+    return ds
+
+
+COLUMNS_3D = {
+    "scene": ("1", "built-in scene"),
+    "level": ("1", "foam3d mesh level"),
+    "cells": ("1", "cells of the quarter tank"),
+    "periods": ("1", "periods run"),
+    "converged": ("1", "1: periodic within the scene's tolerance"),
+    "wall_s": ("s", "mesh tools and solver, one run"),
+    "projection": ("1", "foam3d centreline: projection / P0"),
+    "projection_potential3d": ("1", "potential3d centreline: projection / P0"),
+    "projection_foam": ("1", "the 2D CFD at its default: projection / P0"),
+    "slice_error": ("1", "max |p_foam - p_foam3d| / max |p_foam3d| under the plate"),
+}
+
+
+def cfd_3d_table(ds: xr.Dataset) -> str:
+    """The 3D CFD by run, its error against square-15hz's finest level where it has one."""
+    finest = ds.isel(run=[i for i, s in enumerate(ds["scene"].values) if s == "square-15hz"][-1])
+    lines = [
+        "| scene | level | cells | periods | wall [s] | projection / P0 | against finest | "
+        "potential3d | foam3d / potential3d | 2D CFD | slice error |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for i in range(ds.sizes["run"]):
+        v = ds.isel(run=i)
+        name, pr = str(v["scene"].values), float(v["projection"])
+        against = f"{pr / float(finest['projection']) - 1.0:+.2%}" if name == "square-15hz" else ""
+        p3 = float(v["projection_potential3d"])
+        lines.append(
+            f"| {name} | {v['level'].values} | {int(v['cells'])} | {int(v['periods'])}"
+            f"{'' if int(v['converged']) else ' (not periodic)'} | {float(v['wall_s']):.4g} | "
+            f"{pr:.4f} | {against} | {p3:.4f} | {pr / p3:.3f} | "
+            f"{float(v['projection_foam']):.4f} | {float(v['slice_error']):.1%} |"
+        )
+    return "\n".join(lines)
+
+
 def pareto_table(ds: xr.Dataset, scene: str) -> str:
     """One scene's settings by wall time; the Pareto front marked (the reference, whose
     error is 0 by construction, is not on it)."""
@@ -414,6 +497,9 @@ def run(out: Path, *, quick: bool = False, ranks: int = 2) -> Path:
     archive.write(slices, out / "slice-error.nc")
     pareto = fidelity.sweep(out / "pareto-runs", quick=quick, ranks=ranks)
     archive.write(pareto, out / fidelity.FILE)
+    cfd3d = None if quick else cfd_3d_study(out / "foam3d-runs", ranks=ranks)
+    if cfd3d is not None:
+        archive.write(cfd3d, out / "foam3d.nc")
     plots.save(pareto_figure(pareto), out / "pressure-pareto.png")
     text = [
         "# heapfoam benchmarks",
@@ -442,6 +528,10 @@ def run(out: Path, *, quick: bool = False, ranks: int = 2) -> Path:
         "## The 2D slice against the 3D tank (potential flow, default grids)",
         "",
         slice_table(slices),
+        "",
+        "## OpenFOAM in 3D: the quarter tank (foam3d.nc)",
+        "",
+        cfd_3d_table(cfd3d) if cfd3d is not None else "Not measured by the quick bench.",
         "",
         "## Bed pressure: every tier and setting (pressure-pareto.png)",
         "",

@@ -19,6 +19,7 @@ import dataclasses
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import xarray as xr
@@ -71,6 +72,14 @@ class SliceError:
     projections: tuple[float, float]  # the 2D tier's and the 3D centreline's, / P0
 
 
+def slice_error(x2: Any, p2: Any, x3: Any, p3: Any, half_width: float) -> float:
+    """max over 0 <= x <= W of |p_2D - p_3D| / max |p_3D|, the profiles (x [m], p) on the
+    ladder's points XW."""
+    on3 = np.interp(XW, np.asarray(x3) / half_width, p3)
+    on2 = np.interp(XW, np.asarray(x2) / half_width, p2)
+    return float(np.max(np.abs(on2 - on3)) / np.max(np.abs(on3)))
+
+
 def slice_errors(scene: Scene) -> list[SliceError]:
     """Every cheap 3D tier against its 2D twin on `scene` (each computed once: seconds); the
     3D CFD's slice error is the bench's (`bench.cfd_slice_study`): it takes minutes."""
@@ -85,9 +94,7 @@ def slice_errors(scene: Scene) -> list[SliceError]:
         p3 = solid.compute(scene, solid.default(scene), folder).centreline()
         wall = time.perf_counter() - start
         p2 = twins[0].compute(scene, twins[0].default(scene), folder)
-        on3 = np.interp(XW, p3.x / W, p3.p_s)
-        on2 = np.interp(XW, p2.x / W, p2.p_s)
-        error = float(np.max(np.abs(on2 - on3)) / np.max(np.abs(on3)))
+        error = slice_error(p2.x, p2.p_s, p3.x, p3.p_s, W)
         projections = (p2.projection(), p3.projection())
         out.append(SliceError(twins[0].name, solid.default(scene), error, wall, projections))
     return out

@@ -76,6 +76,7 @@ TEMPLATES = {2: TEMPLATE, 3: QUARTER_TEMPLATE}
 FLEXIBLE_OVERLAYS = {dims: t.with_name(f"{t.name}-flexible") for dims, t in TEMPLATES.items()}
 BOUNDARY_DATA = Path("constant") / "boundaryData" / "plate"
 BED_GRID = Path("system") / "bedGrid"  # the 3D case's bed-surface sampling points
+PARAVIEW = "case.foam"  # an empty file ParaView opens the case by
 
 # Mesh layout, in units of dx = W / cells_per_half_width (see the module docstring). Changing
 # any of these changes every case: regenerate tests/golden (tests/test_foam_case.py).
@@ -188,6 +189,7 @@ QUARTER_ONLY = frozenset(
 )
 DECOMPOSITION = ("nSubdomains", "nSubdomainsX", "nSubdomainsZ")
 WORDS: dict[str, tuple[str, ...]] = {"timeScheme": TIME_SCHEMES}
+MAY_BE_ZERO = frozenset({"nNonOrthCorr"})  # counts of which none is a valid choice
 COUNTS = frozenset(
     name
     for name in DOC
@@ -280,12 +282,13 @@ def mesh_layout(scene: Scene, cells_per_half_width: int) -> dict[str, Any]:
 
 
 def quarter_layout(scene: Scene, cells: int) -> dict[str, Any]:
-    """The 3D quarter tank's cell counts and gradings: `cells` across the plate's smaller
-    half-size min(W, b) (a square plate: across W), the same spacing dx along the other; x and
-    y as the slice's layout of W/dx cells across W (`mesh_layout`), z as x (the plate column
-    graded to the edge z = b, the outer block grown from the edge cell to the wall)."""
+    """The 3D quarter tank's cell counts and gradings: `cells` across W and at least half as
+    many across the half-span b (a square plate: `cells` both ways; a long one is refined
+    along x too, to keep its cells near cubes), the same spacing dx both ways; x and y as the
+    slice's layout of W/dx cells across W (`mesh_layout`), z as x (the plate column graded to
+    the edge z = b, the outer block grown from the edge cell to the wall)."""
     W, b = scene.plate.half_width, 0.5 * scene.plate.span
-    dx = min(W, b) / cells
+    dx = min(W, 2.0 * b) / cells
     layout = mesh_layout(scene, max(2, round(W / dx)))
     nz = max(2, round(b / dx))
     edge = smallest_cell(b, nz, EDGE_EXPANSION)
@@ -440,8 +443,9 @@ def _validate(params: dict[str, Any]) -> None:
                 raise OptionError(f"parameter {name} = {value!r}; allowed: {WORDS[name]}")
             continue
         check(name, value)
-        if name in COUNTS and not (isinstance(value, int) and value > 0):
-            raise OptionError(f"parameter {name} = {value!r} must be a positive whole number")
+        least = 0 if name in MAY_BE_ZERO else 1
+        if name in COUNTS and not (isinstance(value, int) and value >= least):
+            raise OptionError(f"parameter {name} = {value!r} must be a whole number >= {least}")
 
 
 def parameters_text(params: dict[str, Any]) -> str:
@@ -528,6 +532,7 @@ def generate(
         shutil.rmtree(case_dir / BOUNDARY_DATA)
         if not any((case_dir / BOUNDARY_DATA.parent).iterdir()):
             (case_dir / BOUNDARY_DATA.parent).rmdir()
+    _write_if_changed(case_dir / PARAVIEW, "")
     _write_if_changed(record_path, record)
     return case_dir
 
@@ -614,15 +619,25 @@ def graded_positions(length: float, cells: int, expansion: float) -> list[float]
 def plate_patch_points(params: dict[str, Any]) -> list[tuple[float, float, float]]:
     """The points [m] of patch `plate` as blockMesh places them (template blockMeshDict).
 
-    Underside y = H and top y = H + tp over the plate column's graded x nodes, the edge
-    x = W over its uniform y nodes in between, each at both z planes (0 and zThickness).
+    The slice: underside y = H and top y = H + tp over the plate column's graded x nodes, the
+    edge x = W over its uniform y nodes in between, each at both z planes (0 and zThickness).
+    The quarter tank: underside and top over the plate's graded (x, z) nodes, the edges x = W
+    and z = b over the y nodes in between (their corner line once).
     """
     W, H, tp = params["plateHalfWidth"], params["gapHeight"], params["plateThickness"]
     xs = graded_positions(W, params["nxPlate"], params["gradeXPlate"])
     ny = params["nyPlate"]
-    faces = [(x, H) for x in xs] + [(x, H + tp) for x in xs]
-    edge = [(W, H + tp * j / ny) for j in range(1, ny)]
-    return [(x, y, z) for z in (0.0, params["zThickness"]) for x, y in faces + edge]
+    heights = [H + tp * j / ny for j in range(1, ny)]
+    if dims_of(params) == 2:
+        faces = [(x, H) for x in xs] + [(x, H + tp) for x in xs]
+        edge = [(W, y) for y in heights]
+        return [(x, y, z) for z in (0.0, params["zThickness"]) for x, y in faces + edge]
+    b = params["plateHalfSpan"]
+    zs = graded_positions(b, params["nzPlate"], params["gradeZPlate"])
+    faces = [(x, y, z) for y in (H, H + tp) for z in zs for x in xs]
+    edge_x = [(W, y, z) for y in heights for z in zs]
+    edge_z = [(x, y, b) for y in heights for x in xs[:-1]]
+    return faces + edge_x + edge_z
 
 
 def plate_motion_times(params: dict[str, Any]) -> list[float]:
@@ -640,17 +655,19 @@ def _vector_list(rows: Any) -> str:
 
 def write_plate_motion(scene: Scene, params: dict[str, Any], case_dir: Path) -> None:
     """`constant/boundaryData/plate`: the patch points and, at every time step t_n,
-    pointDisplacement = (0, w(x) sin(omega t_n), 0) [m] (w from `pipeline.plate.deflection`).
+    pointDisplacement = (0, w sin(omega t_n), 0) [m], w = w(x) in the slice
+    (`pipeline.plate.deflection`), w(x, z) in the quarter tank (`plate.deflection_xz`).
 
     Sampling every time step makes the table's linear interpolation in time exact at the
     solver's times. Folders of another table (a changed deltaT or endTime) are removed.
     """
     import numpy as np
 
-    from pipeline.plate import deflection
+    from pipeline.plate import deflection, deflection_xz
 
     points = plate_patch_points(params)
-    w = np.asarray(deflection(scene, np.array([p[0] for p in points])), float)
+    x, z = (np.array([p[k] for p in points]) for k in (0, 2))
+    w = np.asarray(deflection(scene, x) if dims_of(params) == 2 else deflection_xz(scene, x, z))
     if not np.all(np.isfinite(w)):
         raise OptionError(f"scene {scene.name!r}: the plate deflection is not finite")
     root = Path(case_dir) / BOUNDARY_DATA

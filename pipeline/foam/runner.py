@@ -310,7 +310,7 @@ def cell_centres(case: FoamCase, stages: dict[str, float]) -> Array:
 
 def read_vectors(text: str) -> Array:
     """The internalField of an ascii volVectorField file, (n, 3)."""
-    head, _, body = text.partition("internalField")
+    _, _, body = text.partition("internalField")
     count, _, rest = body.partition("(")
     n = int(count.split()[-1])
     values = np.array(rest.replace("(", " ").replace(")", " ").split()[: 3 * n], float)
@@ -376,6 +376,8 @@ def solve(
         if solver_seconds:
             stages["pimpleFoam"] = solver_seconds
         bring_home(scene, case, stages)
+    # The case's own controls again: `./Allrun` in it runs to its endTime, not to the chunk's.
+    (case.path / CHUNK_CONTROL).unlink(missing_ok=True)
     cells = case.cells
     if cells is None:
         raise SolverError(f"{case.path}: cannot read the cell count from constant/polyMesh/owner")

@@ -23,6 +23,10 @@ from pipeline.foam.logs import log_tail
 
 FOAM_DIR = "/usr/share/openfoam"
 POLL_SECONDS = 0.2  # how often a running tool's log is read for `on_output`
+# The parallel launcher, `{ranks}` replaced by the rank count. One case across machines:
+# HEAPFOAM_MPIRUN="mpirun --hostfile hosts -np {ranks}" or, in a Slurm allocation,
+# HEAPFOAM_MPIRUN="srun -n {ranks}" (README "One large case across machines").
+MPIRUN_ENV = "HEAPFOAM_MPIRUN"
 
 
 def foam_env() -> dict[str, str]:
@@ -37,13 +41,23 @@ def foam_env() -> dict[str, str]:
 
 def tool_command(args: list[str], *, ranks: int = 1, case_dir: Path | None = None) -> list[str]:
     """The command line of a tool: with `-case <case_dir>` when run from elsewhere, and under
-    `mpirun -np ranks ... -parallel` for ranks > 1."""
+    the launcher (`launcher`) for ranks > 1."""
     cmd = list(args)
     if case_dir is not None:
         cmd += ["-case", str(Path(case_dir).resolve())]
     if ranks > 1:
-        cmd = ["mpirun", "-np", str(ranks), *cmd, "-parallel"]
+        cmd = [*launcher(ranks), *cmd, "-parallel"]
     return cmd
+
+
+def launcher(ranks: int) -> list[str]:
+    """`$HEAPFOAM_MPIRUN` with {ranks} filled in, else `mpirun -np ranks`, oversubscribed
+    when the ranks outnumber this machine's cores (Open MPI refuses that otherwise)."""
+    given = os.environ.get(MPIRUN_ENV)
+    if given:
+        return given.replace("{ranks}", str(ranks)).split()
+    extra = ["--oversubscribe"] if ranks > (os.cpu_count() or 1) else []
+    return ["mpirun", *extra, "-np", str(ranks)]
 
 
 def run_tool(

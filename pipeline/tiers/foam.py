@@ -73,9 +73,10 @@ def solve(
     if not (where / case.CASE_JSON).is_file():
         tier = " --tier foam3d" if dims == 3 else ""
         raise OptionError(f"no case in {where}; run `heapfoam generate {scene.name}{tier}` first")
-    result = runner.solve(
-        scene, where, ranks=ranks, progress=progress, initial=start_field(scene, dims)
-    )
+    with folder.solving(where):  # one process a case: a second `solve` is refused
+        result = runner.solve(
+            scene, where, ranks=ranks, progress=progress, initial=start_field(scene, dims)
+        )
     entry = {
         "periods": result.periods,
         "converged": result.converged,

@@ -1,0 +1,122 @@
+"""The 3D quarter tank with real OpenFOAM on a tiny mesh: the mesh blockMesh builds is the one
+the generator counts, the bed stays frozen, the mesh holds at both extreme plate positions,
+serial and 2 ranks agree, and the bed pressure under the plate is the 3D potential flow's
+within what viscosity, the Darcy bed and the coarse mesh leave.
+
+The tiny case has 4 cells across W, 24 steps per period and runs exactly 2 periods (its
+periodic tolerance at the floor, 1e-8, is never reached).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.foam import case as foamcase
+from pipeline.foam.bedfit import surface_grid
+from pipeline.foam.meshcheck import bed_displacement, check_mesh_at_extremes
+from pipeline.foam.runner import period_fit, solve
+from pipeline.runfolder import RunFolder
+from pipeline.scene import Scene, load_scene
+from pipeline.tiers import get
+from tests.conftest import require_openfoam
+
+pytestmark = pytest.mark.foam
+
+TINY_CELLS = 4
+PERIODS = 2
+
+
+def tiny_scene() -> Scene:
+    return load_scene("square-15hz").replace(
+        "mesh", steps_per_period=24, max_periods=PERIODS, periodic_tolerance=1e-8
+    )
+
+
+def tiny_case(path, ranks: int):
+    return foamcase.generate(
+        tiny_scene(), path, cells_per_half_width=TINY_CELLS, n_subdomains=ranks, dims=3
+    )
+
+
+def last_p_s(case) -> np.ndarray:
+    scene = tiny_scene()
+    dt = 1.0 / (scene.forcing.frequency * scene.mesh.steps_per_period)
+    return period_fit(case, scene.forcing.frequency, PERIODS, dt)
+
+
+def rel(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+@pytest.fixture(scope="module")
+def serial(tmp_path_factory):
+    require_openfoam()
+    case = tiny_case(tmp_path_factory.mktemp("serial3d") / "case3d", 1)
+    return case, solve(tiny_scene(), case, ranks=1, progress=False)
+
+
+@pytest.fixture(scope="module")
+def parallel(tmp_path_factory):
+    require_openfoam()
+    case = tiny_case(tmp_path_factory.mktemp("parallel3d") / "case3d", 2)
+    return case, solve(tiny_scene(), case, ranks=2, progress=False)
+
+
+def test_the_quarter_tank_holds_the_cells_the_generator_counts(serial):
+    case, result = serial
+    params = foamcase.read_record(case)["parameters"]
+    assert result.cells == foamcase.cell_count(params)
+    assert foamcase.read_record(case)["template"] == "quarter-tank"
+    boundary = (case / "constant" / "polyMesh" / "boundary").read_text()
+    for patch in ("symmetryX", "symmetryZ", "sideWall", "bedBottom", "lid", "plate"):
+        assert patch in boundary
+    assert "empty" not in boundary  # a 3D case: no one-cell direction
+
+
+def test_serial_and_two_ranks_agree(serial, parallel):
+    (s_case, _), (p_case, p_result) = serial, parallel
+    assert {"decomposePar", "reconstructPar"} <= set(p_result.stage_seconds)
+    assert foamcase.read_record(p_case)["parameters"]["nSubdomainsZ"] == 2  # split across z
+    assert rel(last_p_s(p_case), last_p_s(s_case)) < 1e-3
+
+
+def test_the_bed_does_not_move_and_the_mesh_holds(serial, parallel):
+    for case, _ in (serial, parallel):
+        assert bed_displacement(case) < 1e-9  # [m]
+        checks = check_mesh_at_extremes(case)
+        assert all(c["ok"] for c in checks.values()), checks
+
+
+def test_the_bed_grid_holds_the_centreline(serial):
+    """The grid's first row lies on the centreline set's points: the same pressure. A grid
+    read in the wrong order would differ by order one; the two set types locate the corner
+    point, 1e-6 m from both symmetry planes, in different cells (1e-5 apart, measured)."""
+    case, _ = serial
+    scene = tiny_scene()
+    period = 1.0 / scene.forcing.frequency
+    grid = surface_grid(scene, case, fit_t1=PERIODS * period, periods=1)
+    line = scene.fluid.density * last_p_s(case)
+    assert grid.fit.p_s.shape == (grid.z.size, grid.x.size)
+    assert rel(grid.fit.p_s[0], line) < 1e-4
+
+
+def test_the_tier_is_the_3d_potential_flow_within_the_viscous_share(serial, tmp_path):
+    """foam3d's projection against potential3d's on the same geometry. In the slice the CFD
+    stands 3 % from the potential tier (viscosity, the bed, nonlinearity: README); the tiny
+    mesh adds its own error, which the 2D tiny case measures at 5 % (tests/test_foam_run.py):
+    10 % bounds both."""
+    case, _ = serial
+    scene = tiny_scene()
+    folder = RunFolder(tmp_path, scene.name)
+    folder.root.mkdir(parents=True)
+    (folder.root / "case3d").symlink_to(case)
+    foam3d = get("foam3d")
+    bed = foam3d.compute(scene, foam3d.default(scene), folder)
+    assert bed.dims == 3 and bed.breadth == scene.tank.half_span
+    potential3d = get("potential3d")
+    reference = potential3d.compute(scene, potential3d.default(scene), folder)
+    assert abs(bed.projection() / reference.projection() - 1.0) < 0.10
+    # across the plate the suction falls off past the plate's side, as in potential flow
+    ds = bed.to_dataset()
+    assert ds["p_s"].dims == ("z", "x")
