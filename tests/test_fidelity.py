@@ -204,3 +204,13 @@ def test_the_slice_error_counts_and_the_choice_climbs_to_3d_where_it_must():
     ]
     assert climbed.error == finest[0]  # the twin's error: the 2D tier's finest grid
     assert "slice's own error 0.05 counted" in climbed.basis
+
+
+@pytest.mark.foam
+def test_the_bench_archives_pass_the_cf_checker(quick):
+    from tests.test_compliance import cf_errors
+
+    written = sorted(quick.glob("*.nc"))
+    assert len(written) >= 5  # heap schemes, gap, 3D convergence, slice error, Pareto
+    for path in written:
+        assert cf_errors(path) == [], path.name
