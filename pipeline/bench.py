@@ -4,13 +4,16 @@ Heap schemes: for every registered scheme and several cell counts, the median wa
 repeated runs of `paper-linear` under (2.1) to t~ = 0.2 and the largest error against (2.12).
 Models: `paper-linear`, `paper` and `exner` each to its own repose onset, and their difference
 at the onset of `paper`. Bed-pressure tiers: every setting of the fidelity ladder on every rigid
-built-in scene (pipeline.fidelity), with its Pareto front.
+built-in scene (pipeline.fidelity), with its Pareto front. The command line's start-up:
+`heapfoam --help` and `heapfoam show`, each in a fresh process.
 """
 
 from __future__ import annotations
 
 import math
 import statistics
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -479,6 +482,29 @@ def pareto_figure(ds: xr.Dataset) -> plt.Figure:
     return fig
 
 
+CLI_COMMANDS = (("--help",), ("show", "square-15hz"))
+
+
+def cli_start(*, repeats: int = 7) -> dict[str, float]:
+    """The median wall time [s] of `repeats` runs of each of CLI_COMMANDS in a fresh process
+    (`python -m pipeline ARGS`: the interpreter's start and every import included)."""
+    walls: dict[str, float] = {}
+    for args in CLI_COMMANDS:
+        runs = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            command = [sys.executable, "-m", "pipeline", *args]
+            subprocess.run(command, check=True, capture_output=True)
+            runs.append(time.perf_counter() - start)
+        walls[" ".join(args)] = statistics.median(runs)
+    return walls
+
+
+def cli_table(walls: dict[str, float]) -> str:
+    rows = [f"| `heapfoam {args}` | {wall:.3f} |" for args, wall in walls.items()]
+    return "\n".join(["| command | wall [s] |", "|---|---:|", *rows])
+
+
 def run(out: Path, *, quick: bool = False, ranks: int = 2) -> Path:
     """Write runs/bench/: heap-schemes.{nc,png}, gap-to-width.{nc,png},
     potential3d-convergence.nc, slice-error.nc, pressure-pareto.{nc,png} and bench.md."""
@@ -501,6 +527,8 @@ def run(out: Path, *, quick: bool = False, ranks: int = 2) -> Path:
     if cfd3d is not None:
         archive.write(cfd3d, out / "foam3d.nc")
     plots.save(pareto_figure(pareto), out / "pressure-pareto.png")
+    repeats = 3 if quick else 7
+    start_up = cli_start(repeats=repeats)
     text = [
         "# heapfoam benchmarks",
         "",
@@ -532,6 +560,10 @@ def run(out: Path, *, quick: bool = False, ranks: int = 2) -> Path:
         "## OpenFOAM in 3D: the quarter tank (foam3d.nc)",
         "",
         cfd_3d_table(cfd3d) if cfd3d is not None else "Not measured by the quick bench.",
+        "",
+        f"## The command line's start-up, median of {repeats} runs in a fresh process",
+        "",
+        cli_table(start_up),
         "",
         "## Bed pressure: every tier and setting (pressure-pareto.png)",
         "",
