@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pipeline import archive
 from pipeline.foam import case as foamcase
 from pipeline.foam.bedfit import surface_grid
 from pipeline.foam.meshcheck import bed_displacement, check_mesh_at_extremes
@@ -19,7 +20,7 @@ from pipeline.foam.runner import period_fit, solve
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene, load_scene
 from pipeline.tiers import get
-from tests.conftest import require_openfoam
+from tests.conftest import heapfoam, require_openfoam
 
 pytestmark = pytest.mark.foam
 
@@ -120,3 +121,31 @@ def test_the_tier_is_the_3d_potential_flow_within_the_viscous_share(serial, tmp_
     # across the plate the suction falls off past the plate's side, as in potential flow
     ds = bed.to_dataset()
     assert ds["p_s"].dims == ("z", "x")
+
+
+def test_the_3d_chain_through_the_command_line(tmp_path):
+    """generate, solve, extract and heap with --tier foam3d, as a user types them, on the
+    coarse quarter tank cut to 24 steps and 2 periods."""
+    require_openfoam()
+    tiny = ["--set", "mesh.steps_per_period=24", "--set", "mesh.max_periods=2"]
+    runs = ["--runs", str(tmp_path)]
+    for args in (
+        ["generate", "square-15hz", "--tier", "foam3d", *tiny],
+        ["solve", "square-15hz", "--tier", "foam3d", "--np", "2", *tiny],
+        ["extract", "square-15hz", "--tier", "foam3d", *tiny],
+        ["heap", "square-15hz", "--pressure", "foam3d", "--set", "heap.plan_cells=24", *tiny],
+    ):
+        done = heapfoam(*args, *runs)
+        assert done.returncode == 0, (args, done.stderr[-2000:])
+    (folder,) = tmp_path.iterdir()  # the scene with its overrides: one run folder
+    pressure = archive.read(folder / "pressure-foam3d.nc")
+    assert pressure["p_s"].dims == ("z", "x") and pressure.attrs["tier"] == "foam3d"
+    heap = archive.read(folder / "heap-foam3d.nc")
+    assert "z" in heap["h"].dims
+    assert (folder / "case3d" / "case.foam").is_file()
+
+
+def test_np_below_one_is_a_usage_error(tmp_path):
+    done = heapfoam("solve", "square-15hz", "--np", "0", "--runs", str(tmp_path))
+    assert done.returncode == 2
+    assert "--np" in done.stderr and "allowed: a whole number >= 1" in done.stderr

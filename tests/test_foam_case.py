@@ -22,10 +22,14 @@ import pytest
 
 from pipeline.errors import HeapfoamError, OptionError, SolverError
 from pipeline.foam.case import (
+    BED_GRID,
     CASE_JSON,
     PARAMETERS,
     case_parameters,
     cell_count,
+    check_ranks,
+    decompose_for,
+    decomposition,
     generate,
     graded_cells,
     smallest_cell,
@@ -218,6 +222,88 @@ def test_blockmesh_builds_the_counted_cells(tmp_path):
     p = json.loads((case / CASE_JSON).read_text())["parameters"]
     assert f"nCells:{cell_count(p)} " in owner
     assert FoamCase(case).cells == cell_count(p)
+
+
+# --- the quarter tank, the decomposition, the files an OpenFOAM user opens -----------------------
+
+
+@pytest.mark.parametrize(
+    ("ranks", "dims", "split"),
+    [
+        (1, 2, (1, 1)),
+        (2, 2, (2, 1)),
+        (4, 2, (4, 1)),
+        (1, 3, (1, 1)),
+        (2, 3, (1, 2)),
+        (4, 3, (2, 2)),
+        (6, 3, (2, 3)),
+        (8, 3, (2, 4)),
+        (7, 3, (1, 7)),
+    ],
+)
+def test_the_decomposition_follows_the_ranks(ranks, dims, split):
+    d = decomposition(ranks, dims)
+    assert d["nSubdomains"] == ranks and d["nSubdomainsX"] == split[0]
+    assert d.get("nSubdomainsZ", 1) == split[1]
+    assert d["nSubdomainsX"] * d.get("nSubdomainsZ", 1) == ranks
+
+
+@pytest.mark.parametrize("ranks", [0, -1, True, 1.5, "2"])
+def test_ranks_below_one_or_not_whole_are_refused(ranks):
+    with pytest.raises(OptionError, match=r"--np = .*allowed: a whole number >= 1"):
+        check_ranks(ranks)
+
+
+def test_another_decomposition_keeps_what_the_case_ran(tmp_path):
+    case = generate(scene(), tmp_path / "case", n_subdomains=2)
+    (case / "0.1").mkdir()
+    generate(scene(), case, n_subdomains=4)
+    assert (case / "0.1").is_dir(), "only the split changed: the run stays"
+    assert FoamCase(case).record["parameters"]["nSubdomainsX"] == 4
+    decompose_for(case, 2)
+    params = FoamCase(case).parameters
+    assert (params["nSubdomains"], params["nSubdomainsX"]) == (2, 2)
+    assert (case / "0.1").is_dir()
+
+
+def test_the_quarter_tank_has_its_own_parameters_and_files(tmp_path):
+    s = load_scene("square-15hz")
+    case = generate(s, tmp_path / "case3d", level="coarse", dims=3)
+    p = FoamCase(case).record["parameters"]
+    assert FoamCase(case).record["template"] == "quarter-tank"
+    assert "zThickness" not in p and p["tankHalfSpan"] == s.tank.half_span
+    assert p["plateHalfSpan"] == 0.5 * s.plate.span
+    assert (p["nxPlate"], p["nzPlate"]) == (6, 6)  # a square plate: the level's cells both ways
+    assert cell_count(p) == 7509  # 15 blocks: 19 x 21 x 19 minus the 6 x 2 x 6 plate hole
+    ny = p["nyBed"] + p["nyGap"] + p["nyPlate"] + p["nyAbove"]
+    assert (p["nxPlate"] + p["nxOuter"], ny, p["nyPlate"]) == (19, 21, 2)
+    grid = (case / BED_GRID).read_text()
+    assert grid.count("\n    (") == p["nSampleX"] * p["nSampleZ"]
+    # a long plate keeps near-cubic cells: at least half the level's cells across its span
+    long = case_parameters(load_scene("rigid-long-30hz"), "coarse", dims=3)
+    assert long["nzPlate"] == 3 and long["nxPlate"] == 15
+
+
+def test_every_case_opens_in_paraview_and_runs_and_cleans_by_hand(tmp_path):
+    for dims in (2, 3):
+        case = generate(scene(), tmp_path / f"case{dims}", dims=dims)
+        assert (case / "case.foam").is_file()
+        for script in ("Allrun", "Allclean"):
+            assert os.access(case / script, os.X_OK)
+        allrun = (case / "Allrun").read_text()
+        assert "nSubdomains" in allrun and "topoSet" in allrun and "chunkControl" in allrun
+
+
+@pytest.mark.foam
+def test_allclean_leaves_the_generated_case(tmp_path):
+    require_openfoam()
+    case = generate(scene(), tmp_path / "case", cells_per_half_width=6)
+    before = set(files_of(case))
+    for name in ("0.1/U", "processor0/constant/x", "log.blockMesh", "system/chunkControl"):
+        (case / name).parent.mkdir(parents=True, exist_ok=True)
+        (case / name).write_text("ran\n")
+    subprocess.run([str(case / "Allclean")], check=True, env=foam_env(), timeout=60)
+    assert set(files_of(case)) == before
 
 
 # --- FoamCase: the case on disk read back ------------------------------------------------------

@@ -91,6 +91,17 @@ def test_serial_and_parallel_agree(serial, parallel):
     assert any(p.name.startswith("0.2") for p in p_case.iterdir())
 
 
+def test_four_ranks_agree_with_serial(serial, tmp_path):
+    """A case generated for 2 ranks, run on 4 (more ranks than this machine has cores): the
+    runner decomposes it again, and the result is the serial one."""
+    require_openfoam()
+    case = generate(tiny_scene(), tmp_path / "case", cells_per_half_width=TINY_CELLS)
+    result = solve(tiny_scene(), case, ranks=4, progress=False)
+    assert read_record(case)["parameters"]["nSubdomains"] == 4
+    assert len(list(case.glob("processor*"))) == 4 and result.periods == PERIODS
+    assert rel(last_p_s(case), last_p_s(serial[0])) < 1e-3
+
+
 def test_the_bed_does_not_move_and_the_mesh_holds(serial, parallel):
     require_openfoam()
     for case, _ in (serial, parallel):
