@@ -43,4 +43,4 @@ def test_a_terminal_gets_the_bar(tmp_path):
         seen += chunk
     os.close(leader)
     assert proc.wait(timeout=300) == 0
-    assert b"\r" in seen and b"heap upwind" in seen  # the bar, redrawn in place
+    assert b"\r" in seen and b"heap upwind: t~ = 0.1" in seen  # the bar, redrawn in place

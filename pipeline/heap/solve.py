@@ -205,14 +205,16 @@ def check_end_time(t_end: float | None) -> None:
 
 
 def progress_bar(desc: str, t_end: float | None, *, progress: bool) -> tqdm:
-    """The t~ a heap run has reached (against t_end when one is given); on a terminal only,
+    """The t~ a heap run has reached (against t_end when one is given; a run to the repose
+    slope, whose end nobody knows, shows the t~ alone, not an empty bar); on a terminal only,
     so that a log holds no carriage returns."""
+    towards = "{l_bar}{bar}| {n:.3f}/{total_fmt} t~ [{elapsed}<{remaining}]"
     return tqdm(
         total=t_end,
         disable=None if progress else True,
         unit="t~",
         desc=desc,
-        bar_format="{l_bar}{bar}| {n:.3f}/{total_fmt} t~ [{elapsed}<{remaining}]",
+        bar_format=towards if t_end is not None else "{desc}: t~ = {n:.3f} [{elapsed}]",
     )
 
 
