@@ -1,15 +1,21 @@
-"""The plate's natural frequencies (paper Appendix B).
+"""The plate's natural frequencies (paper Appendix B) and its shape at the drive.
 
 The half plate is a cantilever of length W clamped at the drive rod. The paper takes the
 coefficients lambda_k from a table for cantilever plates (Song 1986, a/W ~ 0.67) and the
-added-mass coefficients xi_k from Yadykin et al. (2003).
+added-mass coefficients xi_k from Yadykin et al. (2003). `[plate] model` chooses the shape a
+flexible plate takes at the drive: "beam" (the half plate as a clamped-free beam, `Beam`) or
+"fem" (the whole plate held by the rod, `pipeline.platefem`, in water: `WetPlate`); a measured
+table (`deflection_x`, `deflection_w`) wins over both.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
+from pipeline import platefem
 from pipeline.scene import Scene
 
 # The paper's coefficients, mode 1 and mode 2 (Appendix B).
@@ -126,9 +132,10 @@ class Beam:
 
 def deflection(scene: Scene, x, *, frequency: float | None = None):
     """The plate's displacement amplitude along x [m]: rigid plates move as a whole (A), a
-    flexible one takes its measured shape if the scene gives one, else the beam's forced shape
-    at the drive frequency; scaled so that the largest displacement along the plate is A (the
-    paper's definition of the amplitude)."""
+    flexible one takes its measured shape if the scene gives one, else its model's forced
+    shape at the drive frequency (the beam's, or the plate FEM's on the centreline z = 0);
+    scaled so that the largest displacement of the plate is A (the paper's definition of the
+    amplitude)."""
     import numpy as np
 
     x = np.asarray(x, float)
@@ -139,6 +146,8 @@ def deflection(scene: Scene, x, *, frequency: float | None = None):
         w = np.asarray(scene.plate.deflection_w)
         return A * np.interp(np.abs(x), scene.plate.deflection_x, w) / w[np.argmax(np.abs(w))]
     f = scene.forcing.frequency if frequency is None else frequency
+    if scene.plate.model == "fem":
+        return WetPlate.of(scene).deflection(x, np.zeros_like(x), f, A)
     beam = Beam.of(scene)
     dense = beam.forced_shape(np.linspace(0.0, beam.length, 2001), f)
     peak = dense[np.argmax(np.abs(dense))]
@@ -150,6 +159,168 @@ def shape_nodes(scene: Scene) -> list[float]:
     import numpy as np
 
     x = np.linspace(0.0, scene.plate.half_width, 4001)
-    w = deflection(scene, x)
-    flips = np.nonzero(np.sign(w[1:]) != np.sign(w[:-1]))[0]
-    return [float(x[i] - w[i] * (x[i + 1] - x[i]) / (w[i + 1] - w[i])) for i in flips]
+    return platefem.sign_changes(x, deflection(scene, x))
+
+
+def deflection_xz(scene: Scene, x, z, *, frequency: float | None = None):
+    """The plate's displacement amplitude [m] at the points (x, z) of the plate (broadcast
+    together; x along the plate from its centre, z across it): the plate FEM's shape over
+    the plate, else `deflection` along x, the same at every z. Points past an edge take the
+    edge's value. Scaled as `deflection`."""
+    import numpy as np
+
+    x, z = np.asarray(x, float), np.asarray(z, float)
+    p = scene.plate
+    if p.kind == "flexible" and p.model == "fem" and not p.measured:
+        f = scene.forcing.frequency if frequency is None else frequency
+        return WetPlate.of(scene).deflection(x, z, f, scene.forcing.amplitude)
+    # along x as `deflection` computes it (the same arithmetic on the same x), extruded
+    w = deflection(scene, x.reshape(-1), frequency=frequency).reshape(x.shape)
+    return np.broadcast_to(w, np.broadcast_shapes(x.shape, z.shape)).copy()
+
+
+# --- the whole plate by finite elements, in water (DESIGN section 10) --------------------------
+
+FEM_MODES = 6  # the plate's modes symmetric about x = 0 and z = 0 in the modal basis
+# The water's added mass on plate shapes, Callable(scene, shapes) -> matrix [kg]: the 3D
+# potential flow, which lives in a layer above this one and registers it here.
+_water: list[Callable[..., Any]] = []
+_wet: dict[tuple, WetPlate] = {}
+
+
+def register_water(added_mass: Callable[..., Any]) -> None:
+    _water[:] = [added_mass]
+
+
+@dataclass(frozen=True)
+class WetPlate:
+    """The plate FEM held by the rod (`platefem.rod_held`), its modes symmetric in x and z
+    (the only ones a rod at the centre drives, and the ones the quarter tank holds) and the
+    generalized added mass of the water over (rigid translation, mode 1, ..., mode n)."""
+
+    fe: platefem.PlateFE
+    dry: platefem.Modes
+    added: Any  # [kg], (n + 1) x (n + 1)
+
+    @classmethod
+    def of(cls, scene: Scene) -> WetPlate:
+        """Cached per plate, gap, tank and water: the added mass costs n + 1 3D solves."""
+        key = (scene.plate, scene.gap, scene.tank, scene.fluid)
+        if key not in _wet:
+            _wet[key] = cls._compute(scene)
+        return _wet[key]
+
+    @classmethod
+    def _compute(cls, scene: Scene) -> WetPlate:
+        import numpy as np
+
+        from pipeline.errors import SceneError
+
+        if not _water:
+            raise SceneError(
+                f"scene {scene.name!r}: [plate] model = 'fem' needs the water's added mass of "
+                "the 3D potential flow; import pipeline.tiers first"
+            )
+        p = scene.plate
+        fe = platefem.rod_held(p)
+        every = platefem.modes(fe, 4 * FEM_MODES + 4, half=(p.half_width, 0.5 * p.span))
+        both = np.array([s == "SS" for s in every.symmetry])
+        dry = every.select(both & (np.cumsum(both) <= FEM_MODES))
+        shapes = np.column_stack([fe.rigid, dry.vectors])
+
+        def on_plate(x, z):
+            """The shapes at the cells (x, z) over the plate, 0 past it (evaluated there only)."""
+            x, z = np.broadcast_arrays(x, z)
+            inside = (x <= p.half_width) & (z <= 0.5 * p.span)
+            out = np.zeros((shapes.shape[1], *x.shape))
+            out[:, inside] = fe.values(shapes, x[inside], z[inside])
+            return out
+
+        return cls(fe, dry, _water[0](scene, on_plate))
+
+    def wet(self):
+        """Wet frequencies [Hz] and shapes (dofs) of the held plate."""
+        return platefem.wet_modes(self.dry, self.added)
+
+    def shape(self, frequency: float):
+        """The forced shape (dofs) of a unit rod motion at `frequency` [Hz]."""
+        return platefem.forced_response(self.fe, self.dry, frequency, self.added)
+
+    def deflection(self, x, z, frequency: float, amplitude: float):
+        """The forced shape at (x, z) [m], its largest displacement `amplitude` [m]."""
+        import numpy as np
+
+        p = self.fe.basis.mesh.p
+        W, b = p[0].max(), p[1].max()
+        shape = self.shape(frequency)
+        nodal = self.fe.nodal_values(shape)
+        peak = nodal[np.argmax(np.abs(nodal))]
+        x, z = np.broadcast_arrays(np.minimum(np.abs(x), W), np.minimum(np.abs(z), b))
+        return amplitude * self.fe.values(shape, x, z)[0] / peak
+
+
+def fem_modes(scene: Scene) -> list[dict[str, Any]]:
+    """The rod-driven modes (symmetric in x and z): dry and wet frequencies [Hz], and where
+    the wet mode's nodal lines cross the quarter plate's sides (`platefem.nodal_lines`)."""
+    wet_plate = WetPlate.of(scene)
+    f_wet, shapes = wet_plate.wet()
+    lines = platefem.nodal_lines(wet_plate.fe, shapes, scene.plate)
+    return [
+        {"mode": k + 1, "f_dry_hz": float(f_dry), "f_wet_hz": float(f_wet[k]), "nodal_lines": line}
+        for k, (f_dry, line) in enumerate(zip(wet_plate.dry.frequency_hz, lines, strict=True))
+    ]
+
+
+def fem_drive(scene: Scene, frequency: float | None = None) -> dict[str, Any]:
+    """The forced shape at the drive: its nodal lines and the rod's motion against the
+    largest displacement of the plate (the amplitude A) [-]."""
+    import numpy as np
+
+    wet_plate = WetPlate.of(scene)
+    f = scene.forcing.frequency if frequency is None else frequency
+    shape = wet_plate.shape(f)
+    nodal = wet_plate.fe.nodal_values(shape)
+    return {
+        "frequency_hz": f,
+        "rod_to_amplitude": float(1.0 / np.max(np.abs(nodal))),
+        "nodal_lines": platefem.nodal_lines(wet_plate.fe, shape, scene.plate)[0],
+    }
+
+
+def fem_shapes(scene: Scene, frequencies: tuple[float, ...] = (30.0, 60.0, 90.0), *, count=3):
+    """The figure's data (`plots.plate_shapes`): the first `count` wet rod-driven modes and
+    the forced shapes at `frequencies` [Hz] over the whole plate, each scaled to a largest
+    |w| of 1 [-]."""
+    import numpy as np
+    import xarray as xr
+
+    from pipeline.archive import cf
+
+    wet_plate = WetPlate.of(scene)
+    p = scene.plate
+    x = np.linspace(-p.half_width, p.half_width, 121)
+    z = np.linspace(-0.5 * p.span, 0.5 * p.span, 41)
+    f_wet, modes = wet_plate.wet()
+    forced = [wet_plate.shape(f) for f in frequencies]
+    w = wet_plate.fe.values(np.column_stack([*modes[:, :count].T, *forced]), x[None, :], z[:, None])
+    flat = w.reshape(len(w), -1)
+    w = w / flat[np.arange(len(w)), np.abs(flat).argmax(axis=1)][:, None, None]
+    return xr.Dataset(
+        {
+            "w_mode": (("mode", "z", "x"), w[:count], cf("1", "wet mode shape")),
+            "w_forced": (
+                ("frequency", "z", "x"),
+                w[count:],
+                cf("1", "forced shape of the rod's motion, largest |w| 1"),
+            ),
+            "f_wet_hz": ("mode", f_wet[:count], cf("Hz", "wet natural frequency")),
+            "f_dry_hz": ("mode", wet_plate.dry.frequency_hz[:count], cf("Hz", "dry")),
+        },
+        coords={
+            "mode": ("mode", np.arange(1, count + 1)),
+            "frequency": ("frequency", np.asarray(frequencies, float), cf("Hz", "drive")),
+            "x": ("x", x, cf("m", "along the plate from its centre")),
+            "z": ("z", z, cf("m", "across the plate from its centre")),
+        },
+        attrs={"scene_name": scene.name, "rod_radius_m": p.rod_radius},
+    )

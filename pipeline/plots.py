@@ -255,6 +255,29 @@ def flexible_plate(pressures: dict[str, BedPressure], heap: xr.Dataset, *, scene
     return fig
 
 
+def plate_shapes(ds: xr.Dataset) -> Figure:
+    """The plate FEM in water (`plate.fem_shapes`): its rod-driven wet modes (top row) and
+    its forced shapes at the drive frequencies (bottom row) over the whole plate, nodal lines
+    in black."""
+    rows = (("mode", "w_mode"), ("frequency", "w_forced"))
+    cols = max(ds.sizes["mode"], ds.sizes["frequency"])
+    fig, axes = subplots(2, cols, figsize=(4.2 * cols, 3.4))
+    x, z = ds["x"].values * 100.0, ds["z"].values * 100.0
+    for row, (dim, name) in zip(axes, rows, strict=True):
+        for ax, value in zip(row, ds[dim].values, strict=False):
+            w = ds[name].sel({dim: value}).values
+            image = ax.contourf(x, z, w, levels=np.linspace(-1, 1, 21), cmap="RdBu_r")
+            ax.contour(x, z, w, levels=[0.0], colors="k", linewidths=1.2)
+            if dim == "mode":
+                wet, dry = (ds[k].sel(mode=value).item() for k in ("f_wet_hz", "f_dry_hz"))
+                title = f"wet mode {value}: {wet:.1f} Hz (dry {dry:.0f})"
+            else:
+                title = f"forced shape at {value:g} Hz"
+            ax.set(title=title, xlabel="x [cm]", ylabel="z [cm]", aspect="equal")
+    fig.colorbar(image, ax=axes, shrink=0.8, label="w / max |w|")
+    return fig
+
+
 def plan_view(ds: xr.Dataset) -> Figure:
     """A heap in plan view, h~(t~, x~, z~) on the quarter domain: (a) contours of the last
     profile with the plate's outline; (b) profiles along x~ at z~ = 0 and (c) along z~ at

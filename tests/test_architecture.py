@@ -18,7 +18,7 @@ from pipeline import tiers
 
 PACKAGE = Path(__file__).resolve().parents[1] / "pipeline"
 LAYERS: list[tuple[str, ...]] = [
-    ("errors", "scene", "archive", "harmonic", "theory", "plate", "runfolder", "bed"),
+    ("errors", "scene", "archive", "harmonic", "theory", "plate", "platefem", "runfolder", "bed"),
     ("foam",),
     ("tiers",),
     ("heap",),

@@ -196,12 +196,15 @@ def _plate_hole(scene: Scene, xf: Array, yf: Array, zf: Array) -> NDArray[np.boo
     return ~(under & ((yc > H) & (yc < H + p.thickness))[None, :, None])
 
 
-def assemble(scene: Scene, g: Grid) -> tuple[sp.csr_matrix, Array, NDArray[np.int64]]:
+def assemble(
+    scene: Scene, g: Grid, *, velocity: Array | None = None
+) -> tuple[sp.csr_matrix, Array, NDArray[np.int64]]:
     """The finite-volume system A phi = rhs and the index of each cell (-1: plate).
 
     Row i: sum over its faces of T (phi_i - phi_nb) = sum over its plate faces of
     (d phi / dn out of the cell) x face area, T = face area / centre distance [m]; a lid face
-    (phi = 0 half a cell above the centre) adds area / (dy / 2) to the diagonal.
+    (phi = 0 half a cell above the centre) adds area / (dy / 2) to the diagonal. `velocity`:
+    the plate's upward velocity v(x, z) at the cell centres (x, z), else the scene's plate.
     """
     fluid = g.fluid
     index = -np.ones(fluid.shape, np.int64)
@@ -221,7 +224,8 @@ def assemble(scene: Scene, g: Grid) -> tuple[sp.csr_matrix, Array, NDArray[np.in
         vals += [-tab, -tab]
         diag += np.bincount(ia, tab, n) + np.bincount(ib, tab, n)
         if axis == 1:  # the plate's underside and top: the fluid's normal velocity is +-v
-            v = np.broadcast_to(_plate_velocity(scene, g)[:, None, None], trans.shape)
+            v = _plate_velocity(scene, g) if velocity is None else velocity
+            v = np.broadcast_to(v[:, None, :], trans.shape)
             area = np.broadcast_to(area, trans.shape)
             below, above = (a >= 0) & (b < 0), (a < 0) & (b >= 0)
             rhs += np.bincount(a[below], (area * v)[below], n)
@@ -254,9 +258,11 @@ def _neighbours(
 
 
 def _plate_velocity(scene: Scene, g: Grid) -> Array:
-    """v(x) at the cell centres along x: 1 for a rigid plate, w(x)/A for a flexible one (its
-    bending shape, the same at every z across the span); the largest is 1."""
-    return plate.deflection(scene, Grid.centres(g.xf)) / scene.forcing.amplitude
+    """v(x, z) at the cell centres (x, z): 1 for a rigid plate, w(x, z)/A for a flexible one
+    (`plate.deflection_xz`: the beam's or a measured shape the same at every z, the plate
+    FEM's over the plate); the largest is 1."""
+    x, z = Grid.centres(g.xf), Grid.centres(g.zf)
+    return plate.deflection_xz(scene, x[:, None], z[None, :]) / scene.forcing.amplitude
 
 
 def _bed_value(phi: Array, index: NDArray[np.int64], yc: Array) -> Array:
@@ -295,15 +301,8 @@ def solve(
     lap("assemble")
     ml = pyamg.ruge_stuben_solver(matrix, max_coarse=500, coarse_solver="splu")
     lap("setup")
-    residuals: list[float] = []
-    phi = ml.solve(rhs, tol=tolerance, maxiter=200, accel="cg", residuals=residuals)
+    phi, residuals, residual = _multigrid_cg(ml, matrix, rhs, tolerance)
     lap("solve")
-    residual = float(np.linalg.norm(rhs - matrix @ phi) / np.linalg.norm(rhs))
-    if not residual <= 10.0 * tolerance:  # pyamg's stopping test reads its own residual
-        raise SolverError(  # a solver failure, not a bad input
-            f"potential3d: multigrid-CG stopped at relative residual {residual:.3g} "
-            f"> {tolerance:g} after {len(residuals)} iterations"
-        )
     x, y, z = (Grid.centres(f) for f in (g.xf, g.yf, g.zf))
     x0, phi_bed = _to_symmetry_plane(x, _bed_value(phi, index, y), 0)
     z0, phi_bed = _to_symmetry_plane(z, phi_bed, 1)
@@ -312,6 +311,62 @@ def solve(
     return Potential3DSolution(
         x0, z0, phi_bed.T, p_s, n_cells(g), len(residuals) - 1, residual, times
     )
+
+
+def _multigrid_cg(
+    ml: Any, matrix: sp.csr_matrix, rhs: Array, tolerance: float
+) -> tuple[Array, list[float], float]:
+    """phi of A phi = rhs by CG preconditioned with the hierarchy `ml`, its residual history
+    and its final relative residual (checked: a solver failure raises)."""
+    residuals: list[float] = []
+    phi = ml.solve(rhs, tol=tolerance, maxiter=200, accel="cg", residuals=residuals)
+    residual = float(np.linalg.norm(rhs - matrix @ phi) / np.linalg.norm(rhs))
+    if not residual <= 10.0 * tolerance:  # pyamg's stopping test reads its own residual
+        raise SolverError(  # a solver failure, not a bad input
+            f"potential3d: multigrid-CG stopped at relative residual {residual:.3g} "
+            f"> {tolerance:g} after {len(residuals)} iterations"
+        )
+    return phi, residuals, residual
+
+
+def added_mass(scene: Scene, shapes: Any, *, cells_per_half_width: int = DEFAULT_CELLS) -> Array:
+    """The generalized added mass [kg] of the plate moving in the shapes w_i(x, z), each
+    symmetric about x = 0 and z = 0 (`shapes(x, z)` -> (n, x, z) at the cell centres):
+
+        M_a,ij = rho int_plate (phi_j below - phi_j above) w_i dA = rho b_i . A^-1 b_j + ...
+
+    phi_j this tier's potential of the plate velocity w_j, b_i the plate faces' right-hand side
+    of w_i; the second term carries phi from the cells' centres half a cell to the faces
+    (d phi / dy = w there). Four quarters: the whole plate. Symmetric positive definite."""
+    g = grid(scene, cells_per_half_width)
+    x, z = Grid.centres(g.xf), Grid.centres(g.zf)
+    velocities = np.asarray(shapes(x[:, None], z[None, :]), float)
+    systems = [assemble(scene, g, velocity=v) for v in velocities]
+    matrix = systems[0][0]
+    ml = pyamg.ruge_stuben_solver(matrix, max_coarse=500, coarse_solver="splu")
+    b = np.array([rhs for _, rhs, _ in systems])
+    phi = np.array([_multigrid_cg(ml, matrix, rhs, TOLERANCE)[0] for rhs in b])
+    p, H = scene.plate, scene.gap.height
+    under = (x < p.half_width)[:, None] & (z < 0.5 * p.span)[None, :]
+    dy = np.diff(g.yf)
+    below, above = np.argmin(np.abs(g.yf - H)) - 1, np.argmin(np.abs(g.yf - H - p.thickness))
+    area = np.outer(np.diff(g.xf), np.diff(g.zf)) * under * 0.5 * (dy[below] + dy[above])
+    faces = np.einsum("ixz,jxz,xz->ij", velocities, velocities, area)
+    m = 4.0 * scene.fluid.density * (b @ phi.T + faces)
+    return 0.5 * (m + m.T)  # the solves' residuals leave an asymmetry of order TOLERANCE
+
+
+def start_velocity(scene: Scene, points: Array) -> Array:
+    """The 3D potential flow at t = 0 [m/s] at `points` (n, 3) [m]: the start field of the
+    quarter tank's CFD run (`potential.start_velocity` is the slice's)."""
+    from pipeline.tiers.potential import flow_at
+
+    g = grid(scene, DEFAULT_CELLS)
+    matrix, rhs, index = assemble(scene, g)
+    ml = pyamg.ruge_stuben_solver(matrix, max_coarse=500, coarse_solver="splu")
+    phi = _multigrid_cg(ml, matrix, rhs, TOLERANCE)[0]
+    field = np.where(index >= 0, phi[index], np.nan)
+    return flow_at(scene, tuple(Grid.centres(f) for f in (g.xf, g.yf, g.zf)), field, points)
 
 
 def n_cells(g: Grid) -> int:
@@ -512,3 +567,4 @@ class Potential3D(GridTier):
 
 
 register(Potential3D())
+plate.register_water(added_mass)  # the plate FEM's water (pipeline.plate sits below the tiers)

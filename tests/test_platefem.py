@@ -1,0 +1,178 @@
+"""The plate FEM: Leissa's square cantilever, the beam as its narrow (and its nu = 0) limit,
+the rod-held plate's symmetries, its water from the 3D potential flow, and its forced shape."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pipeline import plate, platefem, plots, tiers  # noqa: F401  (tiers: the water)
+from pipeline.cli import show_data
+from pipeline.errors import SceneError
+from pipeline.scene import load_scene
+
+FLEX = load_scene("flexible-90hz")
+FEM = FLEX.replace("plate", model="fem")
+PMMA = platefem.Sheet(0.003, 2.9e9, 0.2, 1180.0)
+
+
+def frequency_parameters(cells: int) -> np.ndarray:
+    """omega a^2 sqrt(rho h / D) of the unit square cantilever, nu = 0.3."""
+    sheet = platefem.Sheet(0.01, 1.0, 0.3, 1.0)
+    modes = platefem.modes(platefem.cantilever(1.0, 1.0, sheet, cells=cells), 5)
+    return 2.0 * math.pi * modes.frequency_hz * math.sqrt(sheet.areal_mass / sheet.rigidity)
+
+
+def test_square_cantilever_is_leissas_within_one_percent():
+    """Argyris is conforming, so its eigenvalues are upper bounds that fall as the mesh is
+    refined. They settle 0.2-0.7 % below Leissa's 36-term Ritz values (measured on 8 x 8:
+    3.4715, 8.5081, 21.288, 27.199, 30.961); Ritz with beam functions is an upper bound too,
+    and a loose one for the cantilever's free corners."""
+    coarse, fine = frequency_parameters(2), frequency_parameters(4)
+    leissa = np.array(platefem.LEISSA_SQUARE_CANTILEVER)
+    assert np.all(np.abs(fine / leissa - 1.0) < 0.01)
+    assert np.all(fine < coarse)
+
+
+def bending(fe: platefem.PlateFE, length: float, width: float, count: int = 3) -> np.ndarray:
+    """The cantilever's first `count` bending frequencies: modes whose free corners move
+    alike (torsion moves them opposite)."""
+    modes = platefem.modes(fe, 14)
+    corners = fe.values(modes.vectors, np.array([length, length]), np.array([0.0, width]))
+    alike = np.isclose(corners[:, 0], corners[:, 1], rtol=1e-3)
+    return modes.frequency_hz[alike][:count]
+
+
+def narrow_beam(length: float, width: float, sheet: platefem.Sheet) -> plate.Beam:
+    """The clamped-free beam of the strip: EI = E w h^3 / 12 (a narrow beam's sides bend
+    freely across, so no 1 - nu^2)."""
+    rigidity = sheet.youngs_modulus * width * sheet.thickness**3 / 12.0
+    return plate.Beam(length, rigidity, sheet.areal_mass * width, 0.0)
+
+
+def test_at_nu_zero_the_cantilever_plate_is_the_beam():
+    """With nu = 0 the beam's w(x) satisfies the plate's free-edge conditions exactly, so the
+    plate is the beam at any width; the quintic elements reproduce it to 2e-8 (measured)."""
+    L, w = 0.075, 0.015
+    sheet = platefem.Sheet(0.003, 2.9e9, 0.0, 1180.0)
+    fem = bending(platefem.cantilever(L, w, sheet, cells=8), L, w)
+    beam = narrow_beam(L, w, sheet).frequencies(3, wet=False)
+    np.testing.assert_allclose(fem, beam, rtol=1e-7)
+
+
+def test_narrow_cantilever_tends_to_the_beam():
+    """With nu = 0.2 the clamp holds the section flat across, stiffening a boundary layer as
+    wide as the strip: the first frequency lies above the narrow beam's by 0.59 %, 0.33 %,
+    0.20 % at L/w = 5, 10, 20 (measured): it falls with the width, toward the beam."""
+    L = 0.075
+    excess = []
+    for aspect in (5, 10, 20):
+        w = L / aspect
+        fem = bending(platefem.cantilever(L, w, PMMA, cells=16), L, w)
+        excess.append(fem / narrow_beam(L, w, PMMA).frequencies(3, wet=False) - 1.0)
+    excess = np.array(excess)
+    assert np.all(excess > 0.0)
+    assert np.all(np.diff(excess, axis=0) < 0.0)
+    assert np.all(excess[-1] < 0.0025)
+
+
+@pytest.fixture(scope="module")
+def held():
+    fe = platefem.rod_held(FLEX.plate, cells=6)
+    p = FLEX.plate
+    return fe, platefem.modes(fe, 12, half=(p.half_width, 0.5 * p.span))
+
+
+def test_the_rod_held_plate_moves_rigidly_without_strain_and_its_modes_are_symmetric(held):
+    fe, modes = held
+    r = fe.rigid
+    assert np.abs(fe.stiffness @ r).max() <= 1e-12 * np.abs(fe.stiffness).max()
+    held_dofs = np.setdiff1d(np.arange(fe.basis.N), fe.free)
+    assert held_dofs.size > 0 and np.all(modes.vectors[held_dofs] == 0.0)
+    # the mesh is its own mirror image: so is each mode, with its sign, to the eigensolver's
+    # tolerance (measured 1e-7 of the mode's size; the first 8 are well apart in frequency)
+    x, z = np.array([0.02, 0.05, 0.07]), np.array([0.004, 0.02, 0.011])
+    w = fe.values(modes.vectors, x, z)
+    for k, sym in enumerate(modes.symmetry[:8]):
+        sx, sz = (1.0 if s == "S" else -1.0 for s in sym)
+        tol = 1e-6 * np.abs(w[k]).max()
+        np.testing.assert_allclose(fe.values(modes.vectors[:, k], -x, z)[0], sx * w[k], atol=tol)
+        np.testing.assert_allclose(fe.values(modes.vectors[:, k], x, -z)[0], sz * w[k], atol=tol)
+    # the rod drives the doubly symmetric bending; the paper's (B3) mode 2 (372 Hz) is a
+    # twist, antisymmetric across: the rod at the centre does not drive it
+    assert modes.symmetry[:4] == ("AS", "SS", "SA", "AA")
+
+
+@pytest.fixture(scope="module")
+def wet():
+    return plate.WetPlate.of(FEM)
+
+
+def test_the_water_is_symmetric_positive_and_lowers_every_frequency(wet):
+    m = wet.added
+    np.testing.assert_allclose(m, m.T, rtol=0, atol=1e-12 * np.abs(m).max())
+    assert np.linalg.eigvalsh(m).min() > 0.0
+    f_wet, _ = wet.wet()
+    assert np.all(f_wet < wet.dry.frequency_hz)
+    # the rigid plate's added mass is 11 times its own (strip estimate rho pi b^2 2W: 14)
+    own = FEM.plate.density * FEM.plate.thickness * 2 * FEM.plate.half_width * FEM.plate.span
+    assert 5.0 < m[0, 0] / own < 20.0
+
+
+def test_the_forced_shape_resonates_at_the_wet_frequencies(wet):
+    f_wet, _ = wet.wet()
+    for f in f_wet[:2]:
+        near = np.abs(wet.fe.nodal_values(wet.shape(f * (1 + 1e-7)))).max()
+        off = np.abs(wet.fe.nodal_values(wet.shape(f * 1.2))).max()
+        assert near > 1e5 * off
+
+
+def test_the_forced_shape_moves_with_the_rod_and_scales_to_the_amplitude(wet):
+    A, W, b = FEM.forcing.amplitude, FEM.plate.half_width, 0.5 * FEM.plate.span
+    shape = wet.shape(90.0)
+    assert wet.fe.values(shape, np.array([0.0]), np.array([0.0]))[0, 0] == pytest.approx(1.0)
+    nodes = wet.fe.basis.mesh.p
+    # evaluated at the nodes, the shape gives back its nodal values to the round-off of the
+    # Argyris basis (3e-9, measured)
+    assert np.abs(plate.deflection_xz(FEM, *nodes)).max() == pytest.approx(A, rel=1e-8)
+    x, z = np.meshgrid(np.linspace(-W, W, 61), np.linspace(-b, b, 21))
+    w = plate.deflection_xz(FEM, x, z)
+    assert np.abs(w).max() <= A * (1 + 1e-8)
+    np.testing.assert_allclose(w, w[:, ::-1], atol=1e-9 * A)
+    line = np.linspace(0.0, W, 41)
+    np.testing.assert_array_equal(
+        plate.deflection(FEM, line), plate.deflection_xz(FEM, line, 0 * line)
+    )
+
+
+def test_show_lists_the_modes_and_the_drive_and_the_figure_draws(wet, tmp_path):
+    data = show_data(FEM)
+    modes = data["plate_fem_modes"]
+    assert [m["mode"] for m in modes] == list(range(1, plate.FEM_MODES + 1))
+    assert all(m["f_wet_hz"] < m["f_dry_hz"] for m in modes)
+    drive = data["drive"]["plate_fem"]
+    assert len(drive["nodal_lines"]["centreline_x_m"]) == 1  # between wet modes 1 and 2
+    assert data["drive"]["shape"] == "fem"
+    path = tmp_path / "plate.png"
+    plots.save(plots.plate_shapes(plate.fem_shapes(FEM)), path)
+    assert path.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"model": "shell"}, r"\[plate\] model = 'shell'; allowed: beam, fem"),
+        ({"model": "fem", "rod_radius": 0.02}, r"rod_radius = 0.02 m; allowed: below half"),
+        ({"rod_radius": 0.2}, r"rod_radius = 0.2 m is outside the allowed range"),
+    ],
+)
+def test_bad_plate_model_keys_are_refused(changes, message):
+    with pytest.raises(SceneError, match=message):
+        FLEX.replace("plate", **changes)
+
+
+def test_a_rigid_plate_has_no_fem_model():
+    with pytest.raises(SceneError, match=r"model = 'fem': a rigid plate does not bend"):
+        load_scene("square-15hz").replace("plate", model="fem")
