@@ -71,12 +71,15 @@ def show_data(scene: Scene) -> dict[str, Any]:
     out: dict[str, Any] = {"scene": scene.to_dict(), "derived": derived(scene)}
     if scene.plate.kind != "flexible":
         return out
+    import pipeline.tiers  # noqa: F401  (registers the water of the plate FEM)
     from pipeline import plate  # its FEM loads scipy: only a bending plate needs it
 
     f = scene.forcing.frequency
     out["drive"] = {
         "frequency_hz": f,
-        "shape": "measured (deflection_x, deflection_w)" if scene.plate.measured else "beam",
+        "shape": "measured (deflection_x, deflection_w)"
+        if scene.plate.measured
+        else scene.plate.model,
         "shape_nodes_m": plate.shape_nodes(scene),
     }
     if scene.plate.has_material:
@@ -88,6 +91,8 @@ def show_data(scene: Scene) -> dict[str, Any]:
             for k, (d, w) in enumerate(zip(dry, wet, strict=True))
         ]
         out["drive"]["nearest_beam_mode"] = 1 + min(range(len(wet)), key=lambda k: abs(wet[k] - f))
+        out["plate_fem_modes"] = plate.fem_modes(scene)  # the whole plate held by the rod, wet
+        out["drive"]["plate_fem"] = plate.fem_drive(scene)
     return out
 
 
@@ -165,6 +170,10 @@ def cmd_show(args: argparse.Namespace) -> None:
             "accuracy": args.accuracy,
             **fidelity_data(choose(scene, args.accuracy, Path(args.runs))),
         }
+    if args.plate_figure:
+        from pipeline import plate, plots
+
+        plots.save(plots.plate_shapes(plate.fem_shapes(scene)), args.plate_figure)
     if args.json:
         print(json.dumps(data, indent=2, sort_keys=True))
     else:
@@ -352,6 +361,11 @@ def generate_options(generate: argparse.ArgumentParser) -> None:
     generate.add_argument("scene")
     with_set(generate)
     generate.add_argument("--level", choices=list(MESH_LEVELS), help="mesh level (default: scene)")
+    show.add_argument(
+        "--plate-figure",
+        metavar="PATH",
+        help="write the plate FEM's wet modes and forced shapes at 30, 60, 90 Hz (flexible)",
+    )
     cfd = cfd_tiers()
     generate.add_argument("--tier", choices=cfd, default=cfd[0], help="the slice or the 3D tank")
     generate.add_argument("--np", type=ranks, default=2, help="MPI ranks to decompose for")

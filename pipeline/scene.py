@@ -36,6 +36,7 @@ PLATE_KINDS = ("rigid", "flexible")
 # Above A/H = 0.3 the moving mesh shears the cells beside the plate edge: non-orthogonality 50-58
 # degrees at A/H = 0.5, where the bed pressure changes by half between 6 and 12 cells across W;
 # checkMesh fails at 0.55 and pimpleFoam dies of a floating-point exception at 0.6.
+PLATE_MODELS = ("beam", "fem")  # a flexible plate's shape: the half-plate beam or the plate FEM
 MAX_AMPLITUDE_TO_GAP = 0.3
 # The implicit time schemes stay stable with few steps, but the bed pressure does not: +11 % at
 # 12 steps and +27 % at 8 against 24 (6 cells across W); 60, the default, is within 1 % of 120.
@@ -71,6 +72,8 @@ class Plate:
     # that the largest |w| is the forcing amplitude A.
     deflection_x: tuple[float, ...] = _table("m", "measured shape: x from the centre, 0..W [m]")
     deflection_w: tuple[float, ...] = _table("1", "measured shape: w at deflection_x, any unit")
+    model: str = _choice(PLATE_MODELS, "flexible plate: half-plate beam or plate FEM", "beam")
+    rod_radius: float = _num("m", 1e-4, 0.05, "drive rod radius, held plate disc [m]", 0.0025)
 
     @property
     def measured(self) -> bool:
@@ -524,4 +527,12 @@ def _check_consistency(source: str, scene: Scene) -> None:
         fail(
             f"[mesh] level = {scene.mesh.level!r} gives cells of {dx:.3g} m, too coarse to hold a "
             f"plate of thickness {p.thickness:g} m; choose a finer level"
+        )
+    if p.model == "fem" and p.kind != "flexible":
+        fail("[plate] model = 'fem': a rigid plate does not bend; use kind = flexible")
+    if p.model == "fem" and p.rod_radius >= 0.5 * min(p.half_width, 0.5 * p.span):
+        fail(
+            f"[plate] rod_radius = {p.rod_radius:g} m; allowed: below half the smaller of "
+            f"half_width and span/2 = {0.5 * min(p.half_width, 0.5 * p.span):g} m (the rod "
+            "holds the plate at its centre, not across it)"
         )
