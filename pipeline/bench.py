@@ -517,7 +517,12 @@ def run(out: Path, *, quick: bool = False, ranks: int = 2) -> Path:
     archive.write(gaps, out / "gap-to-width.nc")
     plots.save(gap_figure(gaps), out / "gap-to-width.png")
     grids = (6, 12, 24) if quick else (12, 24, 48)  # nested: one grid halved, twice
-    solid = potential3d.convergence(load_scene("square-15hz"), grids)
+    square, start = load_scene("square-15hz"), time.perf_counter()
+    solid = potential3d.convergence(square, grids)
+    title = "3D potential tier: grid convergence of the centreline projection"
+    solid.attrs = archive.provenance(
+        square, wall_time_s=time.perf_counter() - start, title=title
+    ) | dict(solid.attrs)
     archive.write(solid, out / "potential3d-convergence.nc")
     slices = slice_study()
     archive.write(slices, out / "slice-error.nc")
