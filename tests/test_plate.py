@@ -95,3 +95,14 @@ def test_a_measured_shape_replaces_the_beam():
 def test_a_bad_deflection_table_is_refused(x, w, changes, message):
     with pytest.raises(SceneError, match=message):
         measured(x, w, **changes)
+
+
+def test_over_the_plate_the_beam_and_a_measured_shape_are_the_same_at_every_z():
+    x = np.linspace(0.0, FLEX.plate.half_width, 31)
+    z = np.linspace(0.0, 0.5 * FLEX.plate.span, 7)
+    w = plate.deflection_xz(FLEX, x[:, None], z[None, :])
+    assert w.shape == (31, 7)
+    np.testing.assert_array_equal(w, np.repeat(plate.deflection(FLEX, x)[:, None], 7, axis=1))
+    # a measured table wins over the plate FEM too (no FEM, no water is computed for it)
+    filmed = measured(x, np.cos(x / 0.03), model="fem")
+    np.testing.assert_array_equal(plate.deflection_xz(filmed, x, 0.01), plate.deflection(filmed, x))

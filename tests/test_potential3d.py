@@ -180,3 +180,35 @@ def test_the_plan_view_heap_grows_on_the_scenes_grid():
     assert ds["h"].dims == ("t", "x", "z") and ds["h"].shape[1:] == (24, across)
     assert ds.attrs["cells"] == 24 and ds.attrs["cells_z"] == across
     assert ds.attrs["stop"] == "repose"
+
+
+def test_a_plate_velocity_the_same_across_the_span_is_the_beams_extruded():
+    """The plate's velocity is v(x, z); the beam's shape gives w(x) at every z, by the same
+    arithmetic as before the plate FEM (so today's values are unchanged bit for bit)."""
+    from pipeline import plate
+
+    scene = load_scene("flexible-90hz")
+    g = p3.grid(scene, 8)
+    w = plate.deflection(scene, p3.Grid.centres(g.xf)) / scene.forcing.amplitude
+    extruded = np.repeat(w[:, None], g.zf.size - 1, axis=1)
+    _, rhs, _ = p3.assemble(scene, g)
+    _, given, _ = p3.assemble(scene, g, velocity=extruded)
+    np.testing.assert_array_equal(rhs, given)
+
+
+def test_the_added_mass_is_symmetric_positive_and_quadratic_in_the_shapes():
+    """M_a = rho (B^T A^-1 B + face terms) for shapes 1, x/W and 2: symmetric to the solves'
+    tolerance, positive definite on independent shapes, and M(2, 2) = 4 M(1, 1),
+    M(1, 2) = 2 M(1, 1) (linear solves: exact but for the CG residual, 1e-6)."""
+    scene = load_scene("flexible-90hz")
+    W = scene.plate.half_width
+
+    def shapes(x, z):
+        x, z = np.broadcast_arrays(x, z)
+        return np.array([np.ones_like(x), x / W, 2.0 * np.ones_like(x)])
+
+    m = p3.added_mass(scene, shapes, cells_per_half_width=6)
+    np.testing.assert_array_equal(m, m.T)
+    assert np.linalg.eigvalsh(m[:2, :2]).min() > 0.0
+    assert m[2, 2] == pytest.approx(4.0 * m[0, 0], rel=1e-5)
+    assert m[0, 2] == pytest.approx(2.0 * m[0, 0], rel=1e-5)

@@ -386,7 +386,7 @@ def _extra(scene: Scene, x: Array) -> xr.Dataset:
             "w_plate": (
                 "x_plate",
                 plate.deflection(scene, x_plate),
-                cf("m", "plate displacement amplitude (the same across the span)"),
+                cf("m", "plate displacement amplitude on the centreline z = 0"),
             ),
         },
         coords={"x_plate": ("x_plate", x_plate, cf("m", "distance from the plate centre"))},
@@ -545,7 +545,7 @@ class Potential3D(GridTier):
     marker = "D"
     floor_at_finest = True
     grids, quick_grids, default_cells = GRIDS, QUICK_GRIDS, DEFAULT_CELLS
-    heap_label = "3D potential flow, bending beam across the span: heap model"
+    heap_label = "3D potential flow, the scene's plate shape (`[plate] model`): heap model"
 
     def compute(self, scene: Scene, setting: Setting, folder: RunFolder) -> BedPressure:
         return bed_pressure(scene, cells_per_half_width=setting.cells_per_half_width)
