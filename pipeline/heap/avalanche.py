@@ -57,8 +57,9 @@ RATE = 1e6  # nu [W^2/tau]: the avalanche's relaxation rate (module docstring)
 TOLERANCE = 1e-4  # a face slope above S (1 + TOLERANCE) after a step is an error
 NEWTON_ITERATIONS = 60  # per stage of the continuation in nu dt
 NEWTON_STAGES = 12
-QUICK_ITERATIONS = 8  # a step whose Newton solve converges in these needs no continuation
-RESIDUAL = 1e-11  # [W]: the Newton solve's tolerance on max|h - h* - nu dt div E(h)|
+QUICK_ITERATIONS = 40  # a step whose Newton solve converges in these needs no continuation
+RESIDUAL = 1e-11  # [W]: the Newton solve's tolerance on max|h - h* - nu dt div E(h)|, plus
+# the round-off floor of the residual (`Relaxation._newton`)
 
 
 def _cut(axis: int, start: int | None, stop: int | None, ndim: int) -> tuple[slice, ...]:
@@ -176,10 +177,12 @@ class Relaxation:
         def residual(h: Array) -> Array:
             return h - h_star - lam * _divergence(self.excess_flux(h), self.spacing)
 
+        # the residual's round-off floor: |g| - S loses eps S, which lam / d^2 magnifies
+        floor = RESIDUAL + 32 * np.finfo(float).eps * self.slope * lam / min(self.spacing) ** 2
         r = residual(h)
         size = float(np.max(np.abs(r)))
         for _ in range(iterations):
-            if size <= RESIDUAL:
+            if size <= floor:
                 return h
             delta = spsolve(self._jacobian(h, lam).tocsc(), r.ravel()).reshape(h.shape)
             # faces turning on and off make the residual kinked: a full step can overshoot
@@ -190,17 +193,20 @@ class Relaxation:
                 delta = 0.5 * delta
             h, r = trial, r_trial
             size = float(np.max(np.abs(r)))
-        return h if size <= RESIDUAL or not strict else None
+        return h if size <= floor or not strict else None
 
-    def relax(self, h_star: Array, dt: float) -> tuple[Array, float]:
+    def relax(self, h_star: Array, dt: float, guess: Array | None = None) -> tuple[Array, float]:
         """The avalanche step after a fluid step of dt [tau]: the relaxed heights, and the
         volume the avalanches moved, half of sum |dh| times the cell [W^2 per unit span W in
-        a slice, W^3 in plan view]."""
+        a slice, W^3 in plan view]. `guess`: a start for the Newton solve (the previous
+        step's avalanche added to h*, whose over-steep faces are nearly this step's)."""
         limit = self.slope * (1.0 + self.tolerance)
         if steepest_face_slope(h_star, self.spacing) <= self.slope:
             return h_star, 0.0
         lam = self.rate * dt
-        h = self._newton(h_star, h_star, lam, QUICK_ITERATIONS)
+        h = None if guess is None else self._newton(h_star, guess, lam, QUICK_ITERATIONS)
+        if h is None:
+            h = self._newton(h_star, h_star, lam, QUICK_ITERATIONS)
         if h is None:
             # the over-steep region must spread further than a few cells in this step (each
             # Newton iteration moves the edge of the active faces by about one cell): solve
@@ -231,10 +237,18 @@ class Avalanching(Wrapped):
     relaxation: Relaxation
     moved: list[tuple[float, float]]
 
+    last: Array | None = None  # the last accepted avalanche step's change of h
+
     def advance(self, t: float, h: Array, dt: float) -> Array:
-        relaxed, volume = self.relaxation.relax(self.inner.advance(t, h, dt), dt)
+        fluid = self.inner.advance(t, h, dt)
+        relaxed, volume = self.relaxation.relax(fluid, dt, self._guess(fluid))
+        self.last = relaxed - fluid
         self.moved.append((t + dt, self.moved[-1][1] + volume))
         return relaxed
 
     def _step(self, h: Array, dt: float) -> Array:
-        return self.relaxation.relax(self.inner._step(h, dt), dt)[0]
+        fluid = self.inner._step(h, dt)
+        return self.relaxation.relax(fluid, dt, self._guess(fluid))[0]
+
+    def _guess(self, fluid: Array) -> Array | None:
+        return None if self.last is None else fluid + self.last
