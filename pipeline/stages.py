@@ -56,7 +56,7 @@ def heap(
     out: Path | None = None,
     progress: bool = True,
 ) -> xr.Dataset:
-    """Grow the heap on a tier's bed pressure; archive it with its figure and VTK surface.
+    """Grow the heap on a tier's bed pressure; archive it with its figure and its surface (XDMF).
 
     With `out`, the archive goes there and nothing is written under the run folder. An archive
     already grown from the same inputs (the scene, the bed pressure's values, the field, the
@@ -75,7 +75,7 @@ def heap(
     archive.write(ds, path)
     plan = "z" in ds["h"].dims
     plots.save((plots.plan_view if plan else plots.heap_profiles)(ds), path.with_suffix(".png"))
-    archive.write_heap_surface(ds, path.with_suffix(".vtu"))
+    archive.write_heap_surface(ds, path.with_suffix(".xdmf"))
     if out is None:
         folder.record(f"heap-{pressure}", {"wall_s": ds.attrs["wall_time_s"], "path": str(path)})
     return ds
@@ -130,9 +130,8 @@ def compare(scene: Scene, folder: RunFolder, *, upto: str | None = None) -> Path
             if (path := heap_path(folder, t.name)).is_file()
         }
         text += "\n" + report.paper_forms_table(scene, {**heaps, **forms}) + "\n"
-    tmp = folder.summary.with_suffix(".md.tmp")
-    tmp.write_text(text)
-    tmp.replace(folder.summary)
+    with archive.replacing(folder.summary) as tmp:  # a temporary of its own, then a rename
+        tmp.write_text(text)
     return folder.summary
 
 
