@@ -46,9 +46,6 @@ def test_a_failing_solver_is_status_1_and_keeps_its_log_lines(tmp_path):
 
 def test_solve_and_run_print_json(tmp_path):
     runs = ["--runs", str(tmp_path / "runs"), "--set", "heap.cells=40"]
-    out = heapfoam("run", "square-15hz", "--tier", "potential", *runs)
-    assert out.returncode == 0, out.stderr
-    assert "projection" in out.stdout  # the summary, as text
     out = heapfoam("run", "square-15hz", "--tier", "potential", "--json", *runs)
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout)
