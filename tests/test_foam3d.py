@@ -127,13 +127,16 @@ def test_the_3d_chain_through_the_command_line(tmp_path):
     """generate, solve, extract and heap with --tier foam3d, as a user types them, on the
     coarse quarter tank cut to 24 steps and 2 periods."""
     require_openfoam()
-    tiny = ["--set", "mesh.steps_per_period=24", "--set", "mesh.max_periods=2"]
+    tiny = [
+        *("--set", "mesh.steps_per_period=24", "--set", "mesh.max_periods=2"),
+        *("--set", "heap.plan_cells=24"),
+    ]
     runs = ["--runs", str(tmp_path)]
     for args in (
         ["generate", "square-15hz", "--tier", "foam3d", *tiny],
         ["solve", "square-15hz", "--tier", "foam3d", "--np", "2", *tiny],
         ["extract", "square-15hz", "--tier", "foam3d", *tiny],
-        ["heap", "square-15hz", "--pressure", "foam3d", "--set", "heap.plan_cells=24", *tiny],
+        ["heap", "square-15hz", "--pressure", "foam3d", *tiny],
     ):
         done = heapfoam(*args, *runs)
         assert done.returncode == 0, (args, done.stderr[-2000:])
