@@ -190,6 +190,7 @@ def cmd_heap(args: argparse.Namespace) -> None:
             ("cells", args.cells),
             ("t_end", args.t_end),
             ("cfl", args.cfl),
+            ("regime", "past-repose" if args.past_repose else None),
         )
         if value is not None
     }
@@ -206,6 +207,14 @@ def cmd_heap(args: argparse.Namespace) -> None:
         f"({ds['time_s'].values[-1]:.1f} s, {ds['cycles'].values[-1]:.0f} cycles), "
         f"centre h/W = {float(ds['h'].values[-1].flat[0]):.5f}"
     )
+    if ds.attrs.get("regime") == "past-repose":
+        a = ds.attrs
+        ratio = a["h_centre_final"] / a["h_centre_onset"]
+        print(
+            f"onset t~ = {a['t_onset']:.5f} ({a['t_onset_s']:.1f} s), centre h/W there "
+            f"{a['h_centre_onset']:.5f}; final/onset = {ratio:.4f}; moved by avalanches "
+            f"{a['avalanche_volume']:.4g} (in W units)"
+        )
 
 
 def cmd_generate(args: argparse.Namespace) -> None:
@@ -269,6 +278,9 @@ def cmd_run(args: argparse.Namespace) -> None:
                 f"{choice.error:.2%} on {choice.basis}, {choice.wall_s:.3g} s)"
             )
     folder = folder_of(scene, args)
+    if args.past_repose:
+        scene = scene.replace("heap", regime="past-repose")
+        folder = folder_of(scene, args)
     summary = stages.run(scene, folder, ranks=args.np, setting=setting, tier=args.tier)
     if args.json:
         data = {"scene": scene.name, "summary": str(summary), "stages": folder.recorded()}
@@ -349,6 +361,11 @@ def show_options(show: argparse.ArgumentParser) -> None:
     with_set(show)
     with_json(show)
     show.add_argument("--accuracy", type=float, help=ACCURACY_HELP)
+    show.add_argument(
+        "--plate-figure",
+        metavar="PATH",
+        help="write the plate FEM's wet modes and forced shapes at 30, 60, 90 Hz (flexible)",
+    )
 
 
 def cfd_tiers() -> list[str]:
@@ -361,11 +378,6 @@ def generate_options(generate: argparse.ArgumentParser) -> None:
     generate.add_argument("scene")
     with_set(generate)
     generate.add_argument("--level", choices=list(MESH_LEVELS), help="mesh level (default: scene)")
-    show.add_argument(
-        "--plate-figure",
-        metavar="PATH",
-        help="write the plate FEM's wet modes and forced shapes at 30, 60, 90 Hz (flexible)",
-    )
     cfd = cfd_tiers()
     generate.add_argument("--tier", choices=cfd, default=cfd[0], help="the slice or the 3D tank")
     generate.add_argument("--np", type=ranks, default=2, help="MPI ranks to decompose for")
@@ -392,6 +404,9 @@ def run_options(cmd: argparse.ArgumentParser) -> None:
     top = [t.name for t in tiers.ladder()]
     cmd.add_argument(
         "--tier", choices=top, help="the rung to climb to (default: all but the 3D CFD)"
+    )
+    cmd.add_argument(
+        "--past-repose", action="store_true", help="the heaps go on past the repose slope"
     )
 
 
@@ -424,6 +439,11 @@ def heap_options(heap: argparse.ArgumentParser) -> None:
     heap.add_argument("--cells", type=int)
     heap.add_argument("--t-end", type=float, help="end time t~ (default: stop at the repose slope)")
     heap.add_argument("--cfl", type=float, help="Courant number (default: the scheme's)")
+    heap.add_argument(
+        "--past-repose",
+        action="store_true",
+        help="go on past the repose slope with avalanches, to the steady shape or --t-end",
+    )
     heap.add_argument(
         "--out",
         help="archive path (default runs/<scene>/heap-<pressure>.nc); nothing goes under runs/",

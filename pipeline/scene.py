@@ -27,16 +27,21 @@ GRAVITY = 9.81  # [m/s^2]
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9_-]+$")
 # Cells across the plate half-width W for each CFD mesh level.
 MESH_LEVELS = {"coarse": 12, "medium": 24, "fine": 48}
+# The 3D quarter tank at the same level names: cells across W (a 3D case of n cells across W
+# holds about 40 n^3 cells; README "OpenFOAM in three dimensions" measures the levels).
+MESH_LEVELS_3D = {"coarse": 6, "medium": 9, "fine": 12}
 TIME_SCHEMES = ("backward", "Euler")  # OpenFOAM ddtSchemes: 2nd and 1st order implicit
+CFD_STARTS = ("rest", "potential")  # the CFD's initial field: still water, or potential flow
 HEAP_MODELS = ("paper-linear", "paper", "exner")
 HEAP_SCHEMES = ("upwind", "muscl", "weno5", "characteristics")
 MOBILE_DEPTHS = ("half-width", "failure", "bed")
+HEAP_REGIMES = ("linear", "past-repose")
 PLATE_KINDS = ("rigid", "flexible")
+PLATE_MODELS = ("beam", "fem")  # a flexible plate's shape: the half-plate beam or the plate FEM
 # Limits of the CFD, measured on the square plate (README "Hard cases", tests/test_hard_cases.py).
 # Above A/H = 0.3 the moving mesh shears the cells beside the plate edge: non-orthogonality 50-58
 # degrees at A/H = 0.5, where the bed pressure changes by half between 6 and 12 cells across W;
 # checkMesh fails at 0.55 and pimpleFoam dies of a floating-point exception at 0.6.
-PLATE_MODELS = ("beam", "fem")  # a flexible plate's shape: the half-plate beam or the plate FEM
 MAX_AMPLITUDE_TO_GAP = 0.3
 # The implicit time schemes stay stable with few steps, but the bed pressure does not: +11 % at
 # 12 steps and +27 % at 8 against 24 (6 cells across W); 60, the default, is within 1 % of 120.
@@ -68,12 +73,12 @@ class Plate:
     youngs_modulus: float = _num("Pa", 1e6, 1e12, "Young's modulus E [Pa]", math.nan)
     poisson_ratio: float = _num("1", 0.0, 0.5, "Poisson's ratio nu [-]", math.nan)
     density: float = _num("kg/m^3", 100.0, 25000.0, "plate material density [kg/m^3]", math.nan)
+    model: str = _choice(PLATE_MODELS, "flexible plate: half-plate beam or plate FEM", "beam")
+    rod_radius: float = _num("m", 1e-4, 0.05, "drive rod radius, held plate disc [m]", 0.0025)
     # A measured deflection shape (a filmed plate) replaces the beam model: w at x, scaled so
     # that the largest |w| is the forcing amplitude A.
     deflection_x: tuple[float, ...] = _table("m", "measured shape: x from the centre, 0..W [m]")
     deflection_w: tuple[float, ...] = _table("1", "measured shape: w at deflection_x, any unit")
-    model: str = _choice(PLATE_MODELS, "flexible plate: half-plate beam or plate FEM", "beam")
-    rod_radius: float = _num("m", 1e-4, 0.05, "drive rod radius, held plate disc [m]", 0.0025)
 
     @property
     def measured(self) -> bool:
@@ -137,6 +142,9 @@ class Mesh:
     periodic_tolerance: float = _num(
         "1", 1e-8, 0.1, "cycle-to-cycle change of p_s that counts as periodic", 1e-3
     )
+    # rest, or the potential flow at t = 0; measured: the start does not shorten the run
+    # (README "A faster periodic state")
+    start: str = _choice(CFD_STARTS, "the CFD's initial velocity field", "rest")
 
     @property
     def cells_per_half_width(self) -> int:
@@ -153,6 +161,15 @@ class Heap:
     output_interval: float = _num("1", 1e-5, 10.0, "t~ between archived profiles", 0.01)
     mobile_depth: str = _choice(MOBILE_DEPTHS, "depth of the moving layer (exner)", "half-width")
     cfl: float = _num("1", 1e-3, 10.0, "Courant number (NaN: the scheme's default)", math.nan)
+    # Past the repose slope (README "The heap model"): the avalanche regime to a steady shape;
+    # the default keeps the first regime only.
+    regime: str = _choice(HEAP_REGIMES, "stop at the repose slope, or go past it", "linear")
+    steady_tolerance: float = _num(
+        "1", 1e-8, 0.1, "past repose: steady when max|dh~| over steady_cycles is below [W]", 1e-4
+    )
+    steady_cycles: float = _num(
+        "1", 1.0, 1e7, "past repose: plate cycles over which the shape is judged", 1000.0
+    )
 
 
 SECTIONS: dict[str, type] = {
@@ -516,6 +533,14 @@ def _check_consistency(source: str, scene: Scene) -> None:
                 )
     if p.deflection_x or p.deflection_w:
         _check_deflection(fail, p)
+    if p.model == "fem" and p.kind != "flexible":
+        fail("[plate] model = 'fem': a rigid plate does not bend; use kind = flexible")
+    if p.model == "fem" and p.rod_radius >= 0.5 * min(p.half_width, 0.5 * p.span):
+        fail(
+            f"[plate] rod_radius = {p.rod_radius:g} m; allowed: below half the smaller of "
+            f"half_width and span/2 = {0.5 * min(p.half_width, 0.5 * p.span):g} m (the rod "
+            "holds the plate at its centre, not across it)"
+        )
     dx = p.half_width / scene.mesh.cells_per_half_width
     narrowest = g.height - f.amplitude
     if narrowest < 2.0 * dx:
@@ -527,12 +552,4 @@ def _check_consistency(source: str, scene: Scene) -> None:
         fail(
             f"[mesh] level = {scene.mesh.level!r} gives cells of {dx:.3g} m, too coarse to hold a "
             f"plate of thickness {p.thickness:g} m; choose a finer level"
-        )
-    if p.model == "fem" and p.kind != "flexible":
-        fail("[plate] model = 'fem': a rigid plate does not bend; use kind = flexible")
-    if p.model == "fem" and p.rod_radius >= 0.5 * min(p.half_width, 0.5 * p.span):
-        fail(
-            f"[plate] rod_radius = {p.rod_radius:g} m; allowed: below half the smaller of "
-            f"half_width and span/2 = {0.5 * min(p.half_width, 0.5 * p.span):g} m (the rod "
-            "holds the plate at its centre, not across it)"
         )

@@ -56,7 +56,6 @@ from pipeline.heap.stepper import StepByStep, Wrapped
 RATE = 1e6  # nu [W^2/tau]: the avalanche's relaxation rate (module docstring)
 TOLERANCE = 1e-4  # a face slope above S (1 + TOLERANCE) after a step is an error
 NEWTON_ITERATIONS = 60  # per stage of the continuation in nu dt
-NEWTON_STAGES = 12
 QUICK_ITERATIONS = 40  # a step whose Newton solve converges in these needs no continuation
 RESIDUAL = 1e-11  # [W]: the Newton solve's tolerance on max|h - h* - nu dt div E(h)|, plus
 # the round-off floor of the residual (`Relaxation._newton`)
@@ -210,9 +209,10 @@ class Relaxation:
         if h is None:
             # the over-steep region must spread further than a few cells in this step (each
             # Newton iteration moves the edge of the active faces by about one cell): solve
-            # for growing nu dt, from min(d)^2 (a spread of one cell) by factors of 10
-            h = h_star
-            for stage in np.geomspace(min(self.spacing) ** 2, lam, NEWTON_STAGES):
+            # for growing nu dt, from min(d)^2 (a spread of one cell) by factors of 2
+            h, start = h_star, min(self.spacing) ** 2
+            stages = max(2, math.ceil(math.log2(max(lam / start, 2.0))) + 1)
+            for stage in np.geomspace(start, lam, stages):
                 h = self._newton(h_star, h, float(stage), NEWTON_ITERATIONS, strict=False)
         relaxed = h_star + lam * _divergence(self.excess_flux(h), self.spacing)
         steepest = steepest_face_slope(relaxed, self.spacing)

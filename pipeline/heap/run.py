@@ -19,7 +19,7 @@ from pipeline.heap.plan.model import make_plan_model
 from pipeline.heap.plan.schemes import get_plan_scheme
 from pipeline.heap.plan.solve import evolve_plan, steepest_gradient
 from pipeline.heap.schemes import get_scheme
-from pipeline.heap.solve import Evolution, evolve, steepest_slope
+from pipeline.heap.solve import Evolution, PastRepose, evolve, steepest_slope
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene
 
@@ -106,6 +106,7 @@ def run_heap(
     scheme = get_scheme(h.scheme)
     repose = math.tan(math.radians(scene.bed.repose_angle))
     W = scene.plate.half_width
+    past = past_repose(scene)
     ev = evolve(
         model,
         scheme,
@@ -117,8 +118,48 @@ def run_heap(
         h_max=(scene.gap.height - scene.forcing.amplitude) / W,
         cfl=None if math.isnan(h.cfl) else h.cfl,
         progress=progress,
+        past_repose=past,
     )
-    return heap_dataset(scene, ev, pressure=bed.tier, bed_field=used, repose_slope=repose)
+    ds = heap_dataset(scene, ev, pressure=bed.tier, bed_field=used, repose_slope=repose)
+    return ds if past is None else _past_repose_attrs(ds, scene, ev)
+
+
+def past_repose(scene: Scene) -> PastRepose | None:
+    """The regime past the repose slope the scene asks for: its steady-shape rule, the
+    interval given in plate cycles turned into t~; None for the first regime only."""
+    h = scene.heap
+    if h.regime != "past-repose":
+        return None
+    cycles_per_tau = theory.tau(scene) * scene.forcing.frequency
+    return PastRepose(h.steady_tolerance, h.steady_cycles / cycles_per_tau)
+
+
+def _past_repose_attrs(ds: xr.Dataset, scene: Scene, ev) -> xr.Dataset:
+    """What the regime past the repose slope adds to an archive: the regime, the onset, the
+    final centre height, the time to the final shape and the volume moved by avalanches."""
+    W = scene.plate.half_width
+    tau = theory.tau(scene)
+    plan = "z" in ds["h"].dims
+    volume = cf("1", f"volume moved by avalanches since the onset, /W^{3 if plan else 2}")
+    ds["avalanche_volume"] = ("t", ev.moved, volume)
+    centre = ds["h"].values[:, 0, 0] if plan else ds["h"].values[:, 0]
+    reached = not math.isnan(ev.onset)
+    onset_index = int(np.searchsorted(ev.t, ev.onset)) if reached else -1
+    ds.attrs.update(
+        regime="past-repose" if reached else "linear",
+        t_onset=float(ev.onset),
+        t_onset_s=float(ev.onset * tau),
+        h_centre_onset=float(centre[onset_index]) if reached else math.nan,
+        h_centre_final=float(centre[-1]),
+        t_final=float(ev.t[-1]),
+        t_final_s=float(ev.t[-1] * tau),
+        cycles_final=float(ev.t[-1] * tau * scene.forcing.frequency),
+        avalanche_volume=float(ev.moved[-1]),
+        avalanche_volume_m=float(ev.moved[-1] * W ** (3 if plan else 2)),
+        steady_tolerance=float(scene.heap.steady_tolerance),
+        steady_cycles=float(scene.heap.steady_cycles),
+    )
+    return ds
 
 
 def _run_plan(
@@ -143,6 +184,7 @@ def _run_plan(
         h_max=(scene.gap.height - scene.forcing.amplitude) / W,
         cfl=None if math.isnan(h.cfl) else h.cfl,
         progress=progress,
+        past_repose=past_repose(scene),
     )
     dx, dz = ev.x[1] - ev.x[0], ev.z[1] - ev.z[0]
     slopes = np.array([steepest_gradient(row, dx, dz) for row in ev.h])
@@ -174,7 +216,7 @@ def _run_plan(
     peaks = heap_peaks(ev.x, ev.h[-1, 0, :])  # along the centreline z = 0
     ds.attrs["heap_peaks_x"] = " ".join(f"{p:.4f}" for p in peaks)
     ds.attrs["heap_count"] = heap_count(peaks)
-    return ds
+    return ds if ev.moved is None else _past_repose_attrs(ds, scene, ev)
 
 
 def _in_seconds(scene: Scene, t: np.ndarray) -> dict[str, tuple]:

@@ -19,10 +19,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.errors import OptionError
+from pipeline.heap.avalanche import Relaxation
 from pipeline.heap.field import Array
 from pipeline.heap.plan.model import AXES, PlanBalance
 from pipeline.heap.plan.schemes import PlanGrid, PlanScheme, step
-from pipeline.heap.solve import check_end_time, integrate, progress_bar
+from pipeline.heap.solve import PastRepose, check_end_time, grow, integrate, progress_bar
 from pipeline.heap.stepper import StepByStep
 from pipeline.heap.stop import AtRepose, AtTime, StopRule
 
@@ -41,9 +42,11 @@ class PlanEvolution:
     z: Array  # cell centres across it, z~
     t: Array  # archived times, t~
     h: Array  # h~(t, z, x)
-    stop: str  # the rule that ended the run: "repose" or "t_end"
+    stop: str  # the rule that ended the run: "repose", "t_end" or "steady"
     steps: int  # time steps
     wall_s: float
+    onset: float = math.nan  # past the repose slope: t~ of the first repose slope
+    moved: Array | None = None  # past it: the volume avalanches moved up to each t~ [W^3]
 
 
 @dataclass
@@ -123,9 +126,11 @@ def evolve_plan(
     h_max: float = math.inf,
     cfl: float | None = None,
     progress: bool = False,
+    past_repose: PastRepose | None = None,
 ) -> PlanEvolution:
     """Grow the heap from a flat bed on 0 <= x~ <= length, 0 <= z~ <= breadth [W] to the repose
-    slope max|grad h~| = repose_slope, or to t~ = t_end when one is given.
+    slope max|grad h~| = repose_slope, or to t~ = t_end when one is given; with `past_repose`
+    through both regimes (the slice's `grow`, the avalanche step on h[z, x]).
 
     h_max = (H - A)/W is the height at which the heap would touch the plate: a step reaching it
     raises StabilityError, as in the slice (the slice's advance check by characteristics has no
@@ -147,17 +152,14 @@ def evolve_plan(
     def steepness(h: Array) -> float:
         return steepest_gradient(h, grid.dx, grid.dz)
 
-    rules: list[StopRule] = [
-        AtRepose(repose_slope, steepness=steepness) if t_end is None else AtTime(t_end)
-    ]
+    repose = AtRepose(repose_slope, steepness=steepness)
+    rules: list[StopRule] = [repose if t_end is None else AtTime(t_end)]
+    common = {"output_interval": output_interval, "h_max": h_max, "flat": grid.shape}
     with progress_bar(f"plan heap {scheme.name}", t_end, progress=progress) as bar:
-        ev = integrate(
-            stepper,
-            rules,
-            output_interval=output_interval,
-            h_max=h_max,
-            bar=bar,
-            flat=grid.shape,
-        )
+        if past_repose is None:
+            ev = integrate(stepper, rules, bar=bar, **common)
+        else:
+            relaxation = Relaxation(repose_slope, (grid.dz, grid.dx))
+            ev = grow(stepper, repose, relaxation, past_repose, t_end=t_end, bar=bar, **common)
     wall = time.perf_counter() - start
-    return PlanEvolution(grid.x, grid.z, ev.t, ev.h, ev.stop, ev.steps, wall)
+    return PlanEvolution(grid.x, grid.z, ev.t, ev.h, ev.stop, ev.steps, wall, ev.onset, ev.moved)

@@ -1,0 +1,164 @@
+"""The regime past the repose slope (issue 13): the avalanche step (heap/avalanche.py) and the
+two regimes of solve.grow, in a slice and in plan view.
+
+Under (2.1) on [0, 2] with `exner` the fluid flux q = -(2/pi) sin(pi x/2)(e^{pi h/2} -
+e^{-pi d/2}) points to the centre everywhere inside, so a steady shape needs the avalanche
+flux to balance it at every face: the slope is the repose slope S everywhere, and with the
+volume kept (zero) the final shape is the cone h = S (1 - x) exactly, whatever the grid, the
+time step and the details of the pressure. That is the reference the tests below use.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from pipeline.bed import ModalField
+from pipeline.errors import OptionError, StabilityError
+from pipeline.heap.avalanche import Relaxation, steepest_face_slope
+from pipeline.heap.model import make_model
+from pipeline.heap.plan import Extruded, get_plan_scheme, make_plan_model
+from pipeline.heap.plan.solve import evolve_plan, steepest_gradient
+from pipeline.heap.schemes import SCHEMES
+from pipeline.heap.solve import PastRepose, evolve, steepest_slope
+
+THEORY = ModalField.theory()
+REPOSE = math.tan(math.radians(17.0))
+STEADY = PastRepose(1e-4, 0.5)  # [W] over 0.5 tau
+# The steady rule stops when the change over 0.5 tau is < 1e-4; the cone is approached
+# exponentially, measured 3.7e-7 from it at the stop on every grid below: bound 1e-6.
+CONE = 1e-6
+GRIDS = (25, 50, 100)
+
+
+def past(cells: int, *, field=THEORY, slope: float = REPOSE, scheme="weno5", **options):
+    return evolve(
+        make_model("exner", field),
+        SCHEMES[scheme],
+        length=field.length,
+        cells=cells,
+        repose_slope=slope,
+        past_repose=STEADY,
+        output_interval=0.05,
+        **options,
+    )
+
+
+def after_onset(ev) -> list[float]:
+    dx = ev.x[1] - ev.x[0]
+    return [steepest_slope(h, dx) for h, t in zip(ev.h, ev.t, strict=True) if t >= ev.onset]
+
+
+@pytest.mark.parametrize("cells", GRIDS)
+def test_final_shape_is_the_cone_on_every_grid(cells):
+    """Three grids: the final shape is h = S (1 - x) to 1e-6 on each (measured 3.7e-7)."""
+    ev = past(cells)
+    assert ev.stop == "steady"
+    assert np.max(np.abs(ev.h[-1] - REPOSE * (1 - ev.x))) < CONE
+
+
+def test_final_shape_does_not_depend_on_the_time_step():
+    """Half the default Courant number: the same cone to 1e-6; the onset moves by the
+    stepper's time error alone (measured 1.8e-6 in t~ at 50 cells)."""
+    a, b = past(50), past(50, cfl=0.25)
+    assert np.max(np.abs(a.h[-1] - b.h[-1])) < CONE
+    assert a.onset == pytest.approx(b.onset, abs=1e-5)
+
+
+@pytest.mark.parametrize("scheme", ["upwind", "muscl", "weno5"])
+def test_slope_never_above_repose_past_the_onset_and_volume_kept(scheme):
+    """Every archived profile past the onset: max|dh/dx| <= S (1 + 1e-3) (measured
+    1 + 1.8e-6); the volume of `exner` with avalanches stays zero to round-off."""
+    ev = past(50, scheme=scheme)
+    dx = ev.x[1] - ev.x[0]
+    assert max(after_onset(ev)) <= REPOSE * (1 + 1e-3)
+    assert np.max(np.abs(ev.h.sum(axis=1) * dx)) < 1e-15
+    assert ev.moved[-1] > 0.3  # the avalanches did move material (0.41 W^2 measured)
+    before = ev.t < ev.onset
+    assert np.all(ev.moved[before] == 0.0)
+    assert np.all(np.diff(ev.moved) >= 0.0)
+
+
+def test_the_first_regime_is_unchanged():
+    """Up to the onset the run is the one that stops there, to round-off."""
+    ev = past(50)
+    first = evolve(
+        make_model("exner", THEORY),
+        SCHEMES["weno5"],
+        length=2.0,
+        cells=50,
+        repose_slope=REPOSE,
+        output_interval=0.05,
+    )
+    assert ev.onset == first.t[-1]
+    np.testing.assert_array_equal(ev.h[: first.t.size - 1], first.h[:-1])
+
+
+def test_end_time_before_and_after_the_onset():
+    early = past(50, t_end=0.1)
+    assert (early.stop, math.isnan(early.onset)) == ("t_end", True)
+    late = past(50, t_end=0.4)
+    assert late.stop == "t_end" and late.t[-1] == 0.4 and late.onset < 0.4
+
+
+def test_relaxation_of_a_steep_mound_in_a_slice_and_in_plan_view():
+    """A Gaussian mound three times steeper than S, relaxed in one avalanche step: every face
+    at or below S (1 + 1e-4), the volume kept to round-off; in plan view the relaxed mound
+    is symmetric under x <-> z (the face gradient is isotropic) to the Newton tolerance."""
+    x = (np.arange(80) + 0.5) * 0.025
+    bump = 0.3 * np.exp(-(((x - 1.0) / 0.1) ** 2) / 2)  # max slope 1.82 ~ 6 S
+    assert steepest_slope(bump, 0.025) > 3 * REPOSE
+    relaxed, moved = Relaxation(REPOSE, (0.025,)).relax(bump, 0.01)
+    assert steepest_face_slope(relaxed, (0.025,)) <= REPOSE * (1 + 1e-4)
+    assert abs(relaxed.sum() - bump.sum()) * 0.025 < 1e-15
+    assert moved > 0
+    r = np.hypot(*np.meshgrid(x[:40], x[:40]))
+    mound = 0.3 * np.exp(-((r / 0.2) ** 2) / 2)
+    relaxed, _ = Relaxation(REPOSE, (0.025, 0.025)).relax(mound, 0.01)
+    assert steepest_face_slope(relaxed, (0.025, 0.025)) <= REPOSE * (1 + 1e-4)
+    assert abs(relaxed.sum() - mound.sum()) * 0.025**2 < 1e-15
+    # to the Newton solve's tolerance, its round-off floor 32 eps S nu dt / d^2 = 3.5e-8 here
+    np.testing.assert_allclose(relaxed, relaxed.T, rtol=0, atol=1e-7)
+
+
+def test_plan_view_on_a_field_the_same_across_gives_the_slices_final_shape():
+    """Extruded (2.1): every row of the plan view's final shape is the slice's cone."""
+    plan = evolve_plan(
+        make_plan_model("exner", Extruded(THEORY, 0.5)),
+        get_plan_scheme("weno5"),
+        length=2.0,
+        breadth=0.5,
+        cells_x=25,
+        cells_z=8,
+        repose_slope=REPOSE,
+        output_interval=0.05,
+        past_repose=STEADY,
+    )
+    assert plan.stop == "steady"
+    assert np.max(np.abs(plan.h[-1] - REPOSE * (1 - plan.x)[None, :])) < CONE
+    dx, dz = plan.x[1] - plan.x[0], plan.z[1] - plan.z[0]
+    past_onset = [steepest_gradient(h, dx, dz) for h, t in zip(plan.h, plan.t) if t >= plan.onset]
+    assert max(past_onset) <= REPOSE * (1 + 1e-3)
+
+
+def test_bad_options_are_refused():
+    with pytest.raises(OptionError, match=r"'characteristics' computes each t~ from the flat"):
+        past(25, scheme="characteristics")
+    with pytest.raises(OptionError, match=r"repose slope -1.0: must be a positive number"):
+        Relaxation(-1.0, (0.1,))
+    with pytest.raises(OptionError, match=r"tolerance = 0.0, interval = 1.0: both must be"):
+        PastRepose(0.0, 1.0)
+
+
+def test_a_steady_shape_never_reached_is_given_up_with_the_reason():
+    """`paper-linear` keeps adding volume at the centre: no steady shape."""
+    with pytest.raises(StabilityError, match=r"did not settle to max\|dh~\| < 0.0001 over"):
+        evolve(
+            make_model("paper-linear", THEORY),
+            SCHEMES["upwind"],
+            length=2.0,
+            cells=25,
+            repose_slope=REPOSE,
+            past_repose=STEADY,
+            output_interval=0.05,
+        )
