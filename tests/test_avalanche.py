@@ -137,7 +137,8 @@ def test_plan_view_on_a_field_the_same_across_gives_the_slices_final_shape():
     assert plan.stop == "steady"
     assert np.max(np.abs(plan.h[-1] - REPOSE * (1 - plan.x)[None, :])) < CONE
     dx, dz = plan.x[1] - plan.x[0], plan.z[1] - plan.z[0]
-    past_onset = [steepest_gradient(h, dx, dz) for h, t in zip(plan.h, plan.t) if t >= plan.onset]
+    onward = plan.t >= plan.onset
+    past_onset = [steepest_gradient(h, dx, dz) for h in plan.h[onward]]
     assert max(past_onset) <= REPOSE * (1 + 1e-3)
 
 
