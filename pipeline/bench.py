@@ -16,6 +16,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -368,6 +369,113 @@ def cfd_3d_study(out: Path, *, ranks: int) -> xr.Dataset:
     return ds
 
 
+# The CFD's start and solver settings measured side by side (`cfd_speed_study`): name, the
+# scene's [mesh] start, the solver controls replaced (pipeline.foam.case.SOLVER_CONTROLS).
+SPEED_VARIANTS = (
+    ("today", "rest", {}),
+    ("potential start", "potential", {}),
+    ("1 outer corrector", "rest", {"nOuterCorrectors": 1}),
+    ("no non-orthogonal corrector", "rest", {"nNonOrthCorr": 0}),
+    (
+        "looser tolerances (1e-6)",
+        "rest",
+        {"pTolerance": 1e-6, "pcorrTolerance": 1e-6, "UTolerance": 1e-7},
+    ),
+)
+
+
+def cfd_speed_study(out: Path, *, ranks: int, repeats: int = 2) -> xr.Dataset:
+    """The 2D default CFD (square-15hz, coarse) and the 3D coarse one, each start and solver
+    variant run from scratch `repeats` times, alternating: periods to periodic, wall time of
+    the solver per period and per cell and step (medians), and the projection against the
+    first variant's."""
+    from pipeline.foam import bedfit, case, runner
+    from pipeline.tiers.foam import start_field
+
+    scene = load_scene("square-15hz")
+    W, P0 = scene.plate.half_width, theory.pressure_amplitude(scene)
+    variants = [(d, v) for d in (2, 3) for v in SPEED_VARIANTS if d == 2 or v[0] in SPEED_3D]
+    seconds: dict[int, list[float]] = {i: [] for i in range(len(variants))}
+    done: dict[int, Any] = {}
+    bar = tqdm(total=repeats * len(variants), desc="cfd speed", unit="run", disable=None)
+    for _ in range(repeats):
+        for i, (dims, (name, start, controls)) in enumerate(variants):
+            bar.set_postfix_str(f"{dims}D {name}")
+            s = scene.replace("mesh", start=start)
+            where = case.generate(
+                s, out / f"{dims}d-{i}", n_subdomains=ranks, dims=dims, controls=controls
+            )
+            case.clean_outputs(where)
+            solved = runner.solve(
+                s, where, ranks=ranks, progress=False, initial=start_field(s, dims)
+            )
+            seconds[i].append(solved.stage_seconds["pimpleFoam"])
+            done[i] = (solved, bedfit.extract(s, where))
+            bar.update()
+    bar.close()
+    rows: dict[str, list] = {k: [] for k in SPEED_COLUMNS}
+    for i, (dims, (name, _, _)) in enumerate(variants):
+        solved, ds = done[i]
+        wall = statistics.median(seconds[i])
+        steps = solved.periods * scene.mesh.steps_per_period
+        values = {
+            "dims": dims,
+            "variant": name,
+            "cells": solved.cells,
+            "periods": solved.periods,
+            "converged": int(solved.converged),
+            "change_2": solved.changes[0],
+            "solver_s": wall,
+            "s_per_period": wall / solved.periods,
+            "us_per_cell_step": 1e6 * wall * ranks / (solved.cells * steps),
+            "projection": projection_ratio(ds["x"].values, ds["p_s"].values, W, P0),
+        }
+        for key, value in values.items():
+            rows[key].append(value)
+    data = xr.Dataset(
+        {k: ("run", rows[k], cf(*SPEED_COLUMNS[k])) for k in SPEED_COLUMNS if k != "variant"}
+    ).assign_coords(variant=("run", rows["variant"], cf(*SPEED_COLUMNS["variant"])))
+    data.attrs = archive.provenance(scene, wall_time_s=float(sum(map(sum, seconds.values()))))
+    data.attrs.update(ranks=ranks, repeats=repeats, title="the CFD's start and solver settings")
+    return data
+
+
+SPEED_3D = ("today", "potential start")  # the 3D case is measured where the 2D one differs
+SPEED_COLUMNS = {
+    "dims": ("1", "2: the slice, 3: the quarter tank"),
+    "variant": ("1", "start and solver settings"),
+    "cells": ("1", "cells"),
+    "periods": ("1", "periods run to periodic (or to max_periods)"),
+    "converged": ("1", "1: periodic within the tolerance"),
+    "change_2": ("1", "cycle-to-cycle change of p_s after the second period"),
+    "solver_s": ("s", "pimpleFoam wall time, median of the repeats"),
+    "s_per_period": ("s", "pimpleFoam wall time per period"),
+    "us_per_cell_step": ("us", "core-microseconds per cell and time step"),
+    "projection": ("1", "projection / P0 of the fitted p_s"),
+}
+
+
+def cfd_speed_table(ds: xr.Dataset) -> str:
+    lines = [
+        "| case | variant | cells | periods | change after 2 | solver [s] | s per period | "
+        "core-us per cell and step | projection / P0 | against today |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for i in range(ds.sizes["run"]):
+        v = ds.isel(run=i)
+        dims = int(v["dims"])
+        today = ds.isel(run=int(np.nonzero(ds["dims"].values == dims)[0][0]))
+        pr = float(v["projection"])
+        lines.append(
+            f"| {dims}D | {v['variant'].values} | {int(v['cells'])} | {int(v['periods'])}"
+            f"{'' if int(v['converged']) else ' (not periodic)'} | {float(v['change_2']):.2e} | "
+            f"{float(v['solver_s']):.3g} | {float(v['s_per_period']):.3g} | "
+            f"{float(v['us_per_cell_step']):.3g} | {pr:.4f} | "
+            f"{pr / float(today['projection']) - 1.0:+.2%} |"
+        )
+    return "\n".join(lines)
+
+
 COLUMNS_3D = {
     "scene": ("1", "built-in scene"),
     "level": ("1", "foam3d mesh level"),
@@ -529,8 +637,10 @@ def run(out: Path, *, quick: bool = False, ranks: int = 2) -> Path:
     pareto = fidelity.sweep(out / "pareto-runs", quick=quick, ranks=ranks)
     archive.write(pareto, out / fidelity.FILE)
     cfd3d = None if quick else cfd_3d_study(out / "foam3d-runs", ranks=ranks)
-    if cfd3d is not None:
+    speed = None if quick else cfd_speed_study(out / "cfd-speed-runs", ranks=ranks)
+    if cfd3d is not None and speed is not None:
         archive.write(cfd3d, out / "foam3d.nc")
+        archive.write(speed, out / "cfd-speed.nc")
     plots.save(pareto_figure(pareto), out / "pressure-pareto.png")
     repeats = 3 if quick else 7
     start_up = cli_start(repeats=repeats)
@@ -561,6 +671,10 @@ def run(out: Path, *, quick: bool = False, ranks: int = 2) -> Path:
         "## The 2D slice against the 3D tank (potential flow, default grids)",
         "",
         slice_table(slices),
+        "",
+        f"## The CFD's start and solver settings (cfd-speed.nc, {ranks} rank(s))",
+        "",
+        cfd_speed_table(speed) if speed is not None else "Not measured by the quick bench.",
         "",
         "## OpenFOAM in 3D: the quarter tank (foam3d.nc)",
         "",

@@ -132,6 +132,9 @@ def test_graded_blocks_hold_their_smallest_cell():
         ({"level": "huge"}, "mesh level 'huge'; allowed: coarse, medium, fine"),
         ({"cells_per_half_width": 1}, "cells_per_half_width = 1"),
         ({"n_subdomains": 0}, "n_subdomains = 0"),
+        ({"dims": 4}, r"dims = 4; allowed: 2 \(the slice\) or 3"),
+        ({"controls": {"pTolerance": 1e-6, "nope": 1}}, r"solver controls \['nope'\]"),
+        ({"controls": {"nOuterCorrectors": 0}}, "nOuterCorrectors = 0 must be a whole number"),
     ],
 )
 def test_bad_options_are_refused(kwargs, match):

@@ -36,6 +36,7 @@ import importlib.util
 import json
 import math
 import shutil
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -322,6 +323,7 @@ def case_parameters(
     cells_per_half_width: int | None = None,
     n_subdomains: int = 2,
     dims: int = 2,
+    controls: Mapping[str, float | int] | None = None,
 ) -> dict[str, Any]:
     """Every entry of the template's `parameters` file, computed from the scene.
 
@@ -329,6 +331,7 @@ def case_parameters(
     with an explicit number of cells across W (tests, studies). deltaT = 1/(f steps) [s],
     writes every quarter period (so T/4 and 3T/4, the extreme plate positions, are written).
     `dims` = 2: the slice (template plate-bed); 3: the quarter tank (quarter-tank).
+    `controls` replaces entries of SOLVER_CONTROLS (the bench's solver study).
     """
     if dims not in TEMPLATES:
         raise OptionError(f"dims = {dims!r}; allowed: 2 (the slice) or 3 (the quarter tank)")
@@ -380,7 +383,7 @@ def case_parameters(
         "sampleEverySteps": 1,
         "writePrecision": 15,
         "timePrecision": 10,
-        **SOLVER_CONTROLS,
+        **solver_controls(controls),
         "sampleXStart": SAMPLE_OFFSET,
         "sampleXEnd": L - SAMPLE_OFFSET,
         "sampleYSurface": -SAMPLE_OFFSET,
@@ -419,6 +422,14 @@ def bed_grid_text(params: dict[str, Any]) -> str:
     body = "\n".join(f"    ({xi!r} {y!r} {zi!r})" for zi in z.tolist() for xi in x.tolist())
     head = "// heapfoam: bed-surface sampling points (pipeline.foam.case.bed_grid)"
     return f"{head}\nbedGridPoints\n(\n{body}\n);\n"
+
+
+def solver_controls(controls: Mapping[str, float | int] | None) -> dict[str, float | int]:
+    """SOLVER_CONTROLS with `controls` in place of some of them (others refused)."""
+    unknown = sorted(set(controls or {}) - set(SOLVER_CONTROLS))
+    if unknown:
+        raise OptionError(f"solver controls {unknown}; allowed: {', '.join(SOLVER_CONTROLS)}")
+    return {**SOLVER_CONTROLS, **(controls or {})}
 
 
 def _validate(params: dict[str, Any]) -> None:
@@ -486,6 +497,7 @@ def generate(
     cells_per_half_width: int | None = None,
     n_subdomains: int = 2,
     dims: int = 2,
+    controls: Mapping[str, float | int] | None = None,
 ) -> Path:
     """Write the case of `scene` into `case_dir` (the CLI passes runs/<scene>/case, or
     runs/<scene>/case3d for `dims` = 3, the quarter tank).
@@ -504,6 +516,7 @@ def generate(
         cells_per_half_width=cells_per_half_width,
         n_subdomains=n_subdomains,
         dims=dims,
+        controls=controls,
     )
     cells = resolve_cells(scene, level, cells_per_half_width, dims=dims)
     shown_level = None if cells_per_half_width is not None else (level or scene.mesh.level)

@@ -37,13 +37,15 @@ def _suffix(dims: int) -> str:
 
 
 def start_field(scene: Scene, dims: int) -> Any:
-    """The velocity a run from rest starts with: the potential flow of the same geometry at
-    t = 0 (`potential.start_velocity`), a function of the cell centres."""
-    from pipeline.tiers import potential
+    """The velocity a run starts with (`[mesh] start`): rest (None), or the potential flow of
+    the same geometry at t = 0 (`potential.start_velocity`, `potential3d.start_velocity`), a
+    function of the cell centres."""
+    from pipeline.tiers import potential, potential3d
 
-    if dims == 3:
+    if scene.mesh.start == "rest":
         return None
-    return lambda centres: potential.start_velocity(scene, centres)
+    flow = potential.start_velocity if dims == 2 else potential3d.start_velocity
+    return lambda centres: flow(scene, centres)
 
 
 def generate(

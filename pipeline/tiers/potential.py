@@ -149,26 +149,34 @@ def solve(
 def start_velocity(scene: Scene, points: Array) -> Array:
     """The flow at t = 0 [m/s] at `points` (n, 3) [m]: the plate rises at A omega through
     its mid position (displacement A sin(omega t)), so u = A omega grad(phi_1); none in the
-    bed (y < 0). A CFD run that starts from it skips most of the start-up from rest."""
-    from scipy.interpolate import NearestNDInterpolator, RegularGridInterpolator
-
+    bed (y < 0). A CFD run that starts from it skips the start-up from rest."""
     sol = solve(scene)
     assert sol.yc is not None and sol.phi is not None
+    return flow_at(scene, (sol.x, sol.yc), sol.phi, points)
+
+
+def flow_at(scene: Scene, axes: tuple[Array, ...], phi: Array, points: Array) -> Array:
+    """u = A omega grad(phi_1) [m/s] at `points` (n, 3) [m] from phi_1 on the cell centres
+    `axes` (x, y[, z]) of a grid (NaN in the plate); zero in the bed (y < 0). Beside the
+    plate, where the centred difference has no neighbour, the nearest cell's gradient."""
+    from scipy.interpolate import NearestNDInterpolator, RegularGridInterpolator
+
     f = scene.forcing
     speed = f.amplitude * 2.0 * math.pi * f.frequency
-    grads = np.gradient(sol.phi, sol.x, sol.yc)  # NaN beside the plate
-    x, y = np.asarray(points, float)[:, 0], np.asarray(points, float)[:, 1]
-    at = np.column_stack([x, np.clip(y, sol.yc[0], sol.yc[-1])])
-    known = np.isfinite(grads[0]) & np.isfinite(grads[1])
-    centres = np.column_stack([g[known] for g in np.meshgrid(sol.x, sol.yc, indexing="ij")])
-    u = np.zeros((x.size, 3))
+    grads = np.gradient(phi, *axes)
+    points = np.asarray(points, float)
+    at = points[:, : len(axes)].copy()
+    at[:, 1] = np.clip(at[:, 1], axes[1][0], axes[1][-1])
+    known = np.all([np.isfinite(g) for g in grads], axis=0)
+    centres = np.column_stack([c[known] for c in np.meshgrid(*axes, indexing="ij")])
+    u = np.zeros((points.shape[0], 3))
     for k, g in enumerate(grads):
-        on_grid = RegularGridInterpolator((sol.x, sol.yc), g, bounds_error=False, fill_value=None)
+        on_grid = RegularGridInterpolator(axes, g, bounds_error=False, fill_value=None)
         value = on_grid(at)
-        gap = ~np.isfinite(value)  # beside the plate: the nearest cell that has a gradient
+        gap = ~np.isfinite(value)
         value[gap] = NearestNDInterpolator(centres, g[known])(at[gap])
         u[:, k] = speed * value
-    u[y < 0.0] = 0.0
+    u[points[:, 1] < 0.0] = 0.0
     return u
 
 
