@@ -9,14 +9,18 @@ periodic tolerance at the floor, 1e-8, is never reached).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from pipeline import archive
 from pipeline.foam import case as foamcase
 from pipeline.foam.bedfit import surface_grid
+from pipeline.foam.foamcase import FoamCase, read_points
 from pipeline.foam.meshcheck import bed_displacement, check_mesh_at_extremes
 from pipeline.foam.runner import period_fit, solve
+from pipeline.plate import deflection_xz
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene, load_scene
 from pipeline.tiers import get
@@ -152,3 +156,27 @@ def test_np_below_one_is_a_usage_error(tmp_path):
     done = heapfoam("solve", "square-15hz", "--np", "0", "--runs", str(tmp_path))
     assert done.returncode == 2
     assert "--np" in done.stderr and "allowed: a whole number >= 1" in done.stderr
+
+
+def test_a_bending_plate_moves_by_its_tabulated_shape_in_3d(tmp_path):
+    """flexible-90hz in the quarter tank: the table's points are the plate patch's, and at
+    T/4 and 3T/4 the patch sits at +-w(x, z) (`plate.deflection_xz`); the bed stays still."""
+    require_openfoam()
+    scene = load_scene("flexible-90hz").replace(
+        "mesh", steps_per_period=24, max_periods=2, periodic_tolerance=1e-8
+    )
+    case = foamcase.generate(scene, tmp_path / "case3d", cells_per_half_width=2, dims=3)
+    solve(scene, case, ranks=1, progress=False)
+    p = foamcase.read_record(case)["parameters"]
+    rest = read_points(case / "constant" / "polyMesh" / "points")
+    table = np.array(foamcase.plate_patch_points(p))
+    gaps = np.min(np.linalg.norm(rest[:, None, :] - table[None, :, :], axis=2), axis=0)
+    assert gaps.max() < 1e-15  # every tabulated point is a mesh point
+    on = np.min(np.linalg.norm(table[None, :, :] - rest[:, None, :], axis=2), axis=1) < 1e-15
+    w = deflection_xz(scene, rest[on, 0], rest[on, 2])
+    assert w.min() < -0.1 * scene.forcing.amplitude  # it bends: not a rigid motion
+    for folder, moved in FoamCase(case).moved_points():
+        t = round(folder.time / p["deltaT"]) * p["deltaT"]
+        want = w * math.sin(p["omega"] * t)
+        assert np.max(np.abs(moved[on, 1] - rest[on, 1] - want)) < 1e-9, folder.time
+    assert bed_displacement(case) < 1e-9
