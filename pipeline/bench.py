@@ -333,6 +333,7 @@ def cfd_3d_study(out: Path, *, ranks: int) -> xr.Dataset:
     runs = [("square-15hz", level) for level in foam3d.grid]
     runs += [(n, "coarse") for n in fidelity.rigid_scenes() if n != "square-15hz"]
     columns: dict[str, list] = {k: [] for k in COLUMNS_3D}
+    profiles = []
     bar = tqdm(total=len(runs), desc="foam3d", unit="case", disable=None)
     for name, level in runs:
         scene = load_scene(name)
@@ -357,11 +358,14 @@ def cfd_3d_study(out: Path, *, ranks: int) -> xr.Dataset:
         }
         for key, value in values.items():
             columns[key].append(value)
+        profiles.append(np.interp(fidelity.XW, np.asarray(m3.x) / W, m3.p_s) / P0)
         bar.update()
     bar.close()
     ds = xr.Dataset(
         {k: ("run", columns[k], cf(*COLUMNS_3D[k])) for k in COLUMNS_3D if k not in ("scene",)}
     ).assign_coords(scene=("run", columns["scene"], cf(*COLUMNS_3D["scene"])))
+    ds["p_s"] = (("run", "x_over_w"), np.array(profiles), cf("1", "centreline p_s / P0"))
+    ds = ds.assign_coords(x_over_w=("x_over_w", fidelity.XW, cf("1", "x / W")))
     ds.attrs = archive.provenance(
         load_scene(runs[0][0]), wall_time_s=float(sum(columns["wall_s"])), title="the 3D CFD"
     )
@@ -488,6 +492,79 @@ COLUMNS_3D = {
     "projection_foam": ("1", "the 2D CFD at its default: projection / P0"),
     "slice_error": ("1", "max |p_foam - p_foam3d| / max |p_foam3d| under the plate"),
 }
+
+
+def plate_as_it_is(pareto: xr.Dataset, cfd3d: xr.Dataset, *, repeats: int = 3) -> xr.Dataset:
+    """The Pareto front spanning the 2D and 3D tiers on square-15hz: every 2D setting of the
+    fidelity ladder, potential3d on each of its grids and foam3d on each level, their
+    centreline profiles under the plate against foam3d's finest (the plate as it is, with
+    viscosity and the bed)."""
+    name = "square-15hz"
+    scene = load_scene(name)
+    W, P0 = scene.plate.half_width, theory.pressure_amplitude(scene)
+    square = np.nonzero(cfd3d["scene"].values == name)[0]
+    reference = cfd3d["p_s"].values[square[-1]]
+    labels, walls, profiles = [], [], []
+    flat = np.nonzero(pareto["scene"].values == name)[0]
+    for i in flat:
+        labels.append(fidelity.setting_of(pareto, i).label)
+        walls.append(float(pareto["wall_s"].values[i]))
+        profiles.append(pareto["p_s"].values[i])
+    pot3d = tiers.get("potential3d")
+    for s in pot3d.settings():
+        m = pot3d.measure(scene, s, None, x=None, ranks=1, repeats=repeats)
+        labels.append(s.label)
+        walls.append(m.wall_s)
+        profiles.append(np.interp(fidelity.XW, np.asarray(m.x) / W, m.p_s) / P0)
+    for i in square:
+        labels.append(f"foam3d {cfd3d['level'].values[i]}")
+        walls.append(float(cfd3d["wall_s"].values[i]))
+        profiles.append(cfd3d["p_s"].values[i])
+    p = np.array(profiles)
+    error = np.max(np.abs(p - reference), axis=1) / np.max(np.abs(reference))
+    ds = xr.Dataset(
+        {
+            "wall_s": ("run", walls, cf("s", "wall time (the CFD: one run; else a median)")),
+            "error": ("run", error, cf("1", "max |p - p_foam3d fine| / max |p_foam3d fine|")),
+            "p_s": (("run", "x_over_w"), p, cf("1", "centreline p_s / P0")),
+        },
+        coords={
+            "setting": ("run", labels, cf("1", "tier and resolution")),
+            "x_over_w": ("x_over_w", fidelity.XW, cf("1", "x / W")),
+        },
+    )
+    ds.attrs = archive.provenance(scene, wall_time_s=float(sum(walls)))
+    ds.attrs["title"] = "speed against error, 2D and 3D tiers, against foam3d fine"
+    return ds
+
+
+def plate_as_it_is_table(ds: xr.Dataset) -> str:
+    edge = set(fidelity.front(ds["wall_s"].values, ds["error"].values).tolist())
+    lines = ["| setting | wall [s] | error against foam3d fine | front |", "|---|---:|---:|:-:|"]
+    for i in np.argsort(ds["wall_s"].values, kind="stable"):
+        v = ds.isel(run=int(i))
+        lines.append(
+            f"| {v['setting'].values} | {float(v['wall_s']):.4g} | {float(v['error']):.2%} | "
+            f"{'x' if i in edge else ''} |"
+        )
+    return "\n".join(lines)
+
+
+def plate_as_it_is_figure(ds: xr.Dataset) -> plt.Figure:
+    fig, ax = plt.subplots(figsize=(6.0, 4.5), constrained_layout=True)
+    wall, error = ds["wall_s"].values, np.maximum(ds["error"].values, 1e-4)
+    names = [str(s).split()[0] for s in ds["setting"].values]
+    for tier in tiers.ladder():
+        pick = np.array([n == tier.name for n in names])
+        if pick.any():
+            ax.loglog(wall[pick], error[pick], tier.marker, ls="none", label=tier.name)
+    edge = fidelity.front(wall, error)
+    ax.loglog(wall[edge], error[edge], "k-", lw=0.8, label="Pareto front")
+    ax.set_xlabel("wall time [s]")
+    ax.set_ylabel("centreline error against foam3d fine")
+    ax.set_title("square-15hz: the slice and the plate as it is")
+    ax.legend(fontsize=8)
+    return fig
 
 
 def cfd_3d_table(ds: xr.Dataset) -> str:
@@ -638,9 +715,13 @@ def run(out: Path, *, quick: bool = False, ranks: int = 2) -> Path:
     archive.write(pareto, out / fidelity.FILE)
     cfd3d = None if quick else cfd_3d_study(out / "foam3d-runs", ranks=ranks)
     speed = None if quick else cfd_speed_study(out / "cfd-speed-runs", ranks=ranks)
+    spanning = None
     if cfd3d is not None and speed is not None:
         archive.write(cfd3d, out / "foam3d.nc")
         archive.write(speed, out / "cfd-speed.nc")
+        spanning = plate_as_it_is(pareto, cfd3d)
+        archive.write(spanning, out / "pressure-pareto-3d.nc")
+        plots.save(plate_as_it_is_figure(spanning), out / "pressure-pareto-3d.png")
     plots.save(pareto_figure(pareto), out / "pressure-pareto.png")
     repeats = 3 if quick else 7
     start_up = cli_start(repeats=repeats)
@@ -683,6 +764,13 @@ def run(out: Path, *, quick: bool = False, ranks: int = 2) -> Path:
         f"## The command line's start-up, median of {repeats} runs in a fresh process",
         "",
         cli_table(start_up),
+        "",
+        "## The slice and the plate as it is: 2D and 3D tiers against foam3d fine, "
+        "square-15hz (pressure-pareto-3d.png)",
+        "",
+        plate_as_it_is_table(spanning)
+        if spanning is not None
+        else "Not measured by the quick bench.",
         "",
         "## Bed pressure: every tier and setting (pressure-pareto.png)",
         "",
