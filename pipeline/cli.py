@@ -191,6 +191,7 @@ def cmd_heap(args: argparse.Namespace) -> None:
             ("t_end", args.t_end),
             ("cfl", args.cfl),
             ("regime", "past-repose" if args.past_repose else None),
+            ("feedback", "on" if args.feedback else None),
         )
         if value is not None
     }
@@ -278,8 +279,10 @@ def cmd_run(args: argparse.Namespace) -> None:
                 f"{choice.error:.2%} on {choice.basis}, {choice.wall_s:.3g} s)"
             )
     folder = folder_of(scene, args)
-    if args.past_repose:
-        scene = scene.replace("heap", regime="past-repose")
+    if args.past_repose or args.feedback:
+        regime = "past-repose" if args.past_repose else scene.heap.regime
+        feedback = "on" if args.feedback else scene.heap.feedback
+        scene = scene.replace("heap", regime=regime, feedback=feedback)
         folder = folder_of(scene, args)
     summary = stages.run(scene, folder, ranks=args.np, setting=setting, tier=args.tier)
     if args.json:
@@ -408,6 +411,9 @@ def run_options(cmd: argparse.ArgumentParser) -> None:
     cmd.add_argument(
         "--past-repose", action="store_true", help="the heaps go on past the repose slope"
     )
+    cmd.add_argument(
+        "--feedback", action="store_true", help="the heaps' bed pressure on the grown bed"
+    )
 
 
 def extract_options(extract: argparse.ArgumentParser) -> None:
@@ -443,6 +449,11 @@ def heap_options(heap: argparse.ArgumentParser) -> None:
         "--past-repose",
         action="store_true",
         help="go on past the repose slope with avalanches, to the steady shape or --t-end",
+    )
+    heap.add_argument(
+        "--feedback",
+        action="store_true",
+        help="recompute the bed pressure on the grown bed (the potential tier in a slice)",
     )
     heap.add_argument(
         "--out",

@@ -170,6 +170,11 @@ class Heap:
     steady_cycles: float = _num(
         "1", 1.0, 1e7, "past repose: plate cycles over which the shape is judged", 1000.0
     )
+    # The bed pressure recomputed on the grown bed whenever max|dh~| reaches feedback_change.
+    feedback: str = _choice(("off", "on"), "bed pressure recomputed on the grown bed", "off")
+    feedback_change: float = _num(
+        "1", 1e-4, 1.0, "feedback: max|dh~| between two recomputations [W]", 0.02
+    )
 
 
 SECTIONS: dict[str, type] = {

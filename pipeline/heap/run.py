@@ -3,25 +3,29 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import xarray as xr
 
 from pipeline import archive, theory, tiers
 from pipeline.archive import cf
-from pipeline.bed import BedPressure, PlanField, modes_across, modes_for
+from pipeline.bed import BedPressure, ModalField, PlanField, modes_across, modes_for
 from pipeline.errors import OptionError, SceneError
+from pipeline.heap.feedback import Coupled, surface_fit
 from pipeline.heap.field import BedField
 from pipeline.heap.foamfield import SampledField
-from pipeline.heap.model import make_model
+from pipeline.heap.model import Balance, make_model
 from pipeline.heap.peaks import heap_count, heap_peaks
 from pipeline.heap.plan.model import make_plan_model
 from pipeline.heap.plan.schemes import get_plan_scheme
 from pipeline.heap.plan.solve import evolve_plan, steepest_gradient
 from pipeline.heap.schemes import get_scheme
-from pipeline.heap.solve import Evolution, PastRepose, evolve, steepest_slope
+from pipeline.heap.solve import Evolution, PastRepose, cell_centres, evolve, steepest_slope
+from pipeline.heap.stepper import StepByStep
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene
+from pipeline.tiers import potential
 
 BED_FIELDS = ("sampled", "extension")
 
@@ -107,6 +111,7 @@ def run_heap(
     repose = math.tan(math.radians(scene.bed.repose_angle))
     W = scene.plate.half_width
     past = past_repose(scene)
+    coupled: list[Coupled] = []
     ev = evolve(
         model,
         scheme,
@@ -119,9 +124,50 @@ def run_heap(
         cfl=None if math.isnan(h.cfl) else h.cfl,
         progress=progress,
         past_repose=past,
+        coupling=None if h.feedback == "off" else _feedback(scene, bed, g, coupled),
     )
     ds = heap_dataset(scene, ev, pressure=bed.tier, bed_field=used, repose_slope=repose)
+    if coupled:
+        ds.attrs.update(
+            feedback="on",
+            feedback_change=float(h.feedback_change),
+            feedback_updates=len(coupled[0].updates),
+            feedback_times=" ".join(f"{t:.5f}" for t in coupled[0].updates),
+        )
     return ds if past is None else _past_repose_attrs(ds, scene, ev)
+
+
+def _feedback(
+    scene: Scene, bed: BedPressure, g: BedField, made: list[Coupled]
+) -> Callable[[StepByStep], StepByStep]:
+    """The coupling of the heap to its bed pressure (`heap/feedback.py`): the potential tier
+    solved again on the grown bed, at its archive's resolution; the eroded bed (h < 0) is
+    held at y = 0 in the flow (its grid starts there). Appended to `made` when built."""
+    if bed.tier != potential.Potential.name or not isinstance(g, ModalField):
+        raise OptionError(
+            f"[heap] feedback = 'on' needs the {potential.Potential.name!r} tier's bed pressure "
+            f"in a slice (got {bed.tier!r}, {bed.dims}D); the CFD's bed mesh and the plan "
+            "view's 3D tier stay flat"
+        )
+    W, P0 = scene.plate.half_width, theory.pressure_amplitude(scene)
+    cells = int(bed.attrs["cells_per_half_width"])
+    x, _ = cell_centres(g.length, scene.heap.cells)
+
+    def refresh(h: np.ndarray) -> Balance:
+        grown = np.maximum(h, 0.0)
+        sol = potential.solve(
+            scene,
+            cells_per_half_width=cells,
+            bed_height=lambda xm: W * np.interp(xm / W, x, grown),
+        )
+        field = surface_fit(g, sol.x / W, sol.floor / W, sol.p_s / P0)
+        return make_model(scene.heap.model, field, mobile_depth=mobile_depth(scene))
+
+    def couple(stepper: StepByStep) -> StepByStep:
+        made.append(Coupled(stepper, refresh, scene.heap.feedback_change))
+        return made[-1]
+
+    return couple
 
 
 def past_repose(scene: Scene) -> PastRepose | None:

@@ -35,6 +35,7 @@ from pipeline.heap.schemes import Scheme
 from pipeline.heap.stepper import StepByStep, Stepper, make_stepper
 from pipeline.heap.stop import (
     T_GIVE_UP,
+    AtHeight,
     AtRepose,
     AtTime,
     SteadyShape,
@@ -52,7 +53,7 @@ class Evolution:
     x: Array  # cell centres, x~
     t: Array  # archived times, t~
     h: Array  # h~(t, x)
-    stop: str  # the rule that ended the run: "repose", "t_end" or "steady"
+    stop: str  # the rule that ended the run: "repose", "t_end", "steady" or "plate"
     steps: int  # time steps (grid schemes) or ODE solves (characteristics)
     wall_s: float
     onset: float = math.nan  # past the repose slope: t~ of the first repose slope
@@ -322,17 +323,17 @@ def grow(
     """Both regimes: from a flat bed to the onset (`repose`, or t_end before it), then past it
     with the avalanche step to the steady shape (`past`) or to t_end (module docstring).
     The result carries the onset (nan: never reached) and the volume moved by avalanches."""
-    common = {"output_interval": output_interval, "h_max": h_max, "bar": bar, "flat": flat}
-    first_rules: list[StopRule] = [repose] if t_end is None else [repose, AtTime(t_end)]
-    first = integrate(stepper, first_rules, **common)
+    # the heap that fills the gap ends the run there, archived (stop "plate"), not refused
+    common = {"output_interval": output_interval, "bar": bar, "flat": flat}
+    plate: list[StopRule] = [AtHeight(h_max)] if math.isfinite(h_max) else []
+    end: list[StopRule] = [] if t_end is None else [AtTime(t_end)]
+    first = integrate(stepper, [repose, *plate, *end], **common)
     if first.stop != "repose":
         return replace(first, moved=np.zeros(first.t.size))
     onset, h_onset = float(first.t[-1]), first.h[-1]
     after = Avalanching(stepper, relaxation, [(onset, 0.0)])
-    rules: list[StopRule] = (
-        [SteadyShape(past.tolerance, past.interval)] if t_end is None else [AtTime(t_end)]
-    )
-    second = integrate(after, rules, start=(onset, h_onset), **common)
+    settle: list[StopRule] = [SteadyShape(past.tolerance, past.interval)] if t_end is None else []
+    second = integrate(after, [*settle, *plate, *end], start=(onset, h_onset), **common)
     at, volume = np.array(after.moved).T
     return replace(
         second,

@@ -12,6 +12,8 @@ and the reason it gives when the run is given up before it fires (`unmet`).
                              `steepness` function measures another slope (the plan view's
                              max|grad h~|)
   SteadyShape(tol, interval) max|h(t~) - h(t~ - interval)| < tol [W]: the shape has settled
+  AtHeight(height)           max h~ first reaches `height` [W] (the heap fills the gap under
+                             the plate), located as AtRepose's crossing
 """
 
 from __future__ import annotations
@@ -199,3 +201,30 @@ class SteadyShape:
             f"the heap did not settle to max|dh~| < {self.tolerance:.3g} over t~ = "
             f"{self.interval:g} by t~ = {t:g}{seen}; give an end time"
         )
+
+
+@dataclass(frozen=True)
+class AtHeight:
+    """Stop where the highest point max h~ first reaches `height` [W]: past the repose slope,
+    the heap that fills the gap, (H - A)/W, before it settles. Located as `AtRepose` is."""
+
+    height: float
+    name: str = "plate"
+    watches: bool = True
+    horizon: float = math.inf
+
+    def start(self, t: float, h: Array) -> None:
+        return None
+
+    def check(self, trial: Trial) -> Stop | None:
+        if trial.new is None or float(np.max(trial.new)) < self.height:
+            return None
+
+        def excess(h: Array) -> float:
+            return float(np.max(h)) - self.height
+
+        t, h = trial.stepper.land(trial.t, trial.h, trial.dt, excess)
+        return Stop(self.name, t, h)
+
+    def unmet(self, t: float, h: Array | None, dx: float) -> str:
+        return f"the heap did not reach h~ = {self.height:.3g} by t~ = {t:g}"

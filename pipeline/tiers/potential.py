@@ -19,6 +19,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -53,6 +54,7 @@ class PotentialSolution:
     spacing: float  # target cell size [m]
     yc: Array | None = None  # the grid's cell centres up from the bed surface [m]
     phi: Array | None = None  # phi_1 (x, yc) [m], NaN in the plate
+    floor: Array | None = None  # a grown bed: the surface each p_s is read on, above y = 0 [m]
 
 
 def _segments(edges: list[float], spacing: float) -> Array:
@@ -65,9 +67,18 @@ def _segments(edges: list[float], spacing: float) -> Array:
 
 
 def solve(
-    scene: Scene, *, cells_per_half_width: int = DEFAULT_CELLS, setting: str = "tank"
+    scene: Scene,
+    *,
+    cells_per_half_width: int = DEFAULT_CELLS,
+    setting: str = "tank",
+    bed_height: Callable[[Array], Array] | None = None,
 ) -> PotentialSolution:
-    """phi_1 on the scene's geometry and the bed pressure it implies."""
+    """phi_1 on the scene's geometry and the bed pressure it implies.
+
+    `bed_height` (x [m] -> the bed surface's height above the flat bed [m], >= 0), for the
+    heap's feedback: the cells below the grown bed are taken out (a staircase: each column's
+    floor is the first cell face above the surface), the bed surface stays impermeable, and
+    p_s is read on each column's floor. None: the flat bed y = 0."""
     if setting not in SETTINGS:
         raise OptionError(f"potential setting {setting!r}; allowed: {', '.join(SETTINGS)}")
     if cells_per_half_width < 4:
@@ -87,6 +98,9 @@ def solve(
     fluid = np.ones((nx, ny), bool)
     if setting == "tank":
         fluid[np.ix_(xc < W, (yc > H) & (yc < H + tp))] = False
+    plate_cells = ~fluid  # the plate moves; a grown bed's cells below its surface do not
+    if bed_height is not None:
+        fluid &= yc[None, :] > np.asarray(bed_height(xc), float)[:, None]
     index = -np.ones((nx, ny), int)
     index[fluid] = np.arange(fluid.sum())
     n = int(fluid.sum())
@@ -116,9 +130,9 @@ def solve(
     # flexible one, scaled so that the largest is 1.
     shape = plate.deflection(scene, xc) / scene.forcing.amplitude
     width = np.broadcast_to((dx * shape)[:, None], (nx, ny - 1))
-    below_plate = (a >= 0) & (b < 0)  # outward normal +y: d(phi)/dn = +v(x)
+    below_plate = (a >= 0) & plate_cells[:, 1:]  # outward normal +y: d(phi)/dn = +v(x)
     np.add.at(rhs, a[below_plate], width[below_plate])
-    above_plate = (a < 0) & (b >= 0)  # outward normal -y: d(phi)/dn = -v(x)
+    above_plate = plate_cells[:, :-1] & (b >= 0)  # outward normal -y: d(phi)/dn = -v(x)
     np.add.at(rhs, b[above_plate], -width[above_plate])
     # the top edge: phi = 0 (tank lid), or the plate underside moving at unit speed (periodic)
     last = index[:, -1]
@@ -135,15 +149,31 @@ def solve(
         shape=(n, n),
     )
     phi = spsolve(matrix.tocsc(), rhs)
-    # phi at y = 0 from the two lowest rows, with d(phi)/dy = 0 there: phi = c0 + c2 y^2
-    p1, p2 = phi[index[:, 0]], phi[index[:, 1]]
-    c2 = (p2 - p1) / (yc[1] ** 2 - yc[0] ** 2)
-    phi_bed = p1 - c2 * yc[0] ** 2
+    if bed_height is None:
+        # phi at y = 0 from the two lowest rows, with d(phi)/dy = 0 there: phi = c0 + c2 y^2
+        p1, p2 = phi[index[:, 0]], phi[index[:, 1]]
+        c2 = (p2 - p1) / (yc[1] ** 2 - yc[0] ** 2)
+        phi_bed = p1 - c2 * yc[0] ** 2
+        floor = None
+    else:
+        phi_bed, floor = _on_floor(phi, index, yf, yc)
     f = scene.forcing
     p_s = scene.fluid.density * f.amplitude * (2.0 * math.pi * f.frequency) ** 2 * phi_bed
     field = np.full((nx, ny), np.nan)
     field[fluid] = phi
-    return PotentialSolution(xc, phi_bed, p_s, n, setting, h, yc, field)
+    return PotentialSolution(xc, phi_bed, p_s, n, setting, h, yc, field, floor)
+
+
+def _on_floor(phi: Array, index: NDArray, yf: Array, yc: Array) -> tuple[Array, Array]:
+    """phi on each column's floor y_f (its lowest fluid cell's lower face) and y_f [m]: the
+    flat bed's quadratic, phi = c0 + c2 (y - y_f)^2 from the two lowest fluid cells."""
+    lowest = np.argmax(index >= 0, axis=1)
+    columns = np.arange(index.shape[0])
+    p1, p2 = phi[index[columns, lowest]], phi[index[columns, lowest + 1]]
+    floor = yf[lowest]
+    d1, d2 = yc[lowest] - floor, yc[lowest + 1] - floor
+    c2 = (p2 - p1) / (d2**2 - d1**2)
+    return p1 - c2 * d1**2, floor
 
 
 def start_velocity(scene: Scene, points: Array) -> Array:
