@@ -285,6 +285,11 @@ def test_the_quarter_tank_has_its_own_parameters_and_files(tmp_path):
     # a long plate keeps near-cubic cells: at least half the level's cells across its span
     long = case_parameters(load_scene("rigid-long-30hz"), "coarse", dims=3)
     assert long["nzPlate"] == 3 and long["nxPlate"] == 15
+    # another scene's grid: written once, and a regeneration leaves every file alone
+    other = generate(load_scene("rigid-long-30hz"), tmp_path / "long3d", dims=3)
+    first = files_of(other)
+    generate(load_scene("rigid-long-30hz"), other, dims=3)
+    assert files_of(other) == first
 
 
 def test_every_case_opens_in_paraview_and_runs_and_cleans_by_hand(tmp_path):

@@ -597,7 +597,8 @@ def clean_outputs(case_dir: Path) -> None:
 
 
 def _copy_tree(source: Path, target: Path, *, overlay: Path | None = None) -> None:
-    """Copy the template, skipping its own prototype parameters and files already equal.
+    """Copy the template, skipping its own prototype `parameters` and `system/bedGrid` (each
+    case writes its own) and files already equal.
 
     A file of `overlay` at the same relative path replaces the template's (the overlay holds
     no new paths), so a file is written at most once and an unchanged case is left alone.
@@ -609,7 +610,7 @@ def _copy_tree(source: Path, target: Path, *, overlay: Path | None = None) -> No
             path = overlay / rel
         if path.is_dir():
             dest.mkdir(parents=True, exist_ok=True)
-        elif rel.as_posix() != PARAMETERS and not (
+        elif rel.as_posix() not in (PARAMETERS, BED_GRID.as_posix()) and not (
             dest.is_file() and filecmp.cmp(path, dest, shallow=False)
         ):
             shutil.copy2(path, dest)
