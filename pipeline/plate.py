@@ -207,11 +207,20 @@ class WetPlate:
         """Cached per plate, gap, tank and water: the added mass costs n + 1 3D solves."""
         key = (scene.plate, scene.gap, scene.tank, scene.fluid)
         if key not in _wet:
-            _wet[key] = cls._compute(scene)
+            _wet[key] = cls.build(scene)
         return _wet[key]
 
     @classmethod
-    def _compute(cls, scene: Scene) -> WetPlate:
+    def build(
+        cls,
+        scene: Scene,
+        *,
+        cells: int = platefem.DEFAULT_CELLS,
+        count: int = FEM_MODES,
+        water: dict[str, Any] | None = None,
+    ) -> WetPlate:
+        """The plate on `cells` along W with `count` modes; `water`: options of the added
+        mass (the potential grid, `cells_per_half_width`)."""
         import numpy as np
 
         from pipeline.errors import SceneError
@@ -222,10 +231,10 @@ class WetPlate:
                 "the 3D potential flow; import pipeline.tiers first"
             )
         p = scene.plate
-        fe = platefem.rod_held(p)
-        every = platefem.modes(fe, 4 * FEM_MODES + 4, half=(p.half_width, 0.5 * p.span))
+        fe = platefem.rod_held(p, cells=cells)
+        every = platefem.modes(fe, 4 * count + 4, half=(p.half_width, 0.5 * p.span))
         both = np.array([s == "SS" for s in every.symmetry])
-        dry = every.select(both & (np.cumsum(both) <= FEM_MODES))
+        dry = every.select(both & (np.cumsum(both) <= count))
         shapes = np.column_stack([fe.rigid, dry.vectors])
 
         def on_plate(x, z):
@@ -236,7 +245,7 @@ class WetPlate:
             out[:, inside] = fe.values(shapes, x[inside], z[inside])
             return out
 
-        return cls(fe, dry, _water[0](scene, on_plate))
+        return cls(fe, dry, _water[0](scene, on_plate, **(water or {})))
 
     def wet(self):
         """Wet frequencies [Hz] and shapes (dofs) of the held plate."""
@@ -324,3 +333,40 @@ def fem_shapes(scene: Scene, frequencies: tuple[float, ...] = (30.0, 60.0, 90.0)
         },
         attrs={"scene_name": scene.name, "rod_radius_m": p.rod_radius},
     )
+
+
+def fem_convergence(
+    scene: Scene,
+    *,
+    meshes: tuple[int, ...] = (4, 8, 16),
+    grids: tuple[int, ...] = (8, 16, 32),
+    counts: tuple[int, ...] = (4, 6, 8),
+) -> list[dict[str, Any]]:
+    """The plate FEM's convergence: the first two rod-driven modes dry and wet [Hz] and the
+    forced shape's centreline node [m] at the drive, over the plate's mesh (cells along W),
+    the potential grid of the added mass (cells across W) and the modes kept, each varied
+    with the other two at their defaults."""
+    import numpy as np
+
+    defaults = {"cells": platefem.DEFAULT_CELLS, "count": FEM_MODES, "grid": None}
+    studies = [("cells", meshes), ("grid", grids), ("count", counts)]
+    rows = []
+    for name, values in studies:
+        for value in values:
+            o = {**defaults, name: value}
+            water = None if o["grid"] is None else {"cells_per_half_width": o["grid"]}
+            wet_plate = WetPlate.build(scene, cells=o["cells"], count=o["count"], water=water)
+            f_wet, _ = wet_plate.wet()
+            shape = wet_plate.shape(scene.forcing.frequency)
+            line = platefem.nodal_lines(wet_plate.fe, shape, scene.plate)[0]
+            rows.append(
+                {
+                    "varied": name,
+                    "value": value,
+                    "dofs": int(wet_plate.fe.basis.N),
+                    "f_dry_hz": [float(f) for f in wet_plate.dry.frequency_hz[:2]],
+                    "f_wet_hz": [float(f) for f in np.asarray(f_wet)[:2]],
+                    "node_x_m": line["centreline_x_m"],
+                }
+            )
+    return rows

@@ -116,7 +116,8 @@ def test_the_water_is_symmetric_positive_and_lowers_every_frequency(wet):
     assert np.linalg.eigvalsh(m).min() > 0.0
     f_wet, _ = wet.wet()
     assert np.all(f_wet < wet.dry.frequency_hz)
-    # the rigid plate's added mass is 11 times its own (strip estimate rho pi b^2 2W: 14)
+    # the rigid plate's added mass: 10.9 times its own (measured); a strip of width 2b in
+    # unbounded water, rho pi b^2 per length, gives 11.1
     own = FEM.plate.density * FEM.plate.thickness * 2 * FEM.plate.half_width * FEM.plate.span
     assert 5.0 < m[0, 0] / own < 20.0
 
@@ -176,3 +177,23 @@ def test_bad_plate_model_keys_are_refused(changes, message):
 def test_a_rigid_plate_has_no_fem_model():
     with pytest.raises(SceneError, match=r"model = 'fem': a rigid plate does not bend"):
         load_scene("square-15hz").replace("plate", model="fem")
+
+
+@pytest.mark.slow
+def test_the_frequencies_converge_in_the_mesh_the_grid_and_the_modes():
+    """The study of README "Plate modes": the dry frequencies fall as the plate's mesh is
+    refined (upper bounds); the wet ones rise as the potential grid is (the added mass of a
+    coarse grid is too large: it resolves the escape past the plate's edges poorly); both
+    by steps that shrink. Keeping 4, 6 or 8 modes moves the first wet frequency < 0.1 %."""
+    rows = plate.fem_convergence(FEM)
+
+    def series(name, key, mode):
+        return np.array([r[key][mode] for r in rows if r["varied"] == name])
+
+    for mode in (0, 1):
+        dry = series("cells", "f_dry_hz", mode)
+        assert np.all(np.diff(dry) < 0.0) and abs(dry[2] - dry[1]) < abs(dry[1] - dry[0])
+        wet = series("grid", "f_wet_hz", mode)
+        assert np.all(np.diff(wet) > 0.0) and abs(wet[2] - wet[1]) < abs(wet[1] - wet[0])
+    first = series("count", "f_wet_hz", 0)
+    assert np.ptp(first) < 1e-3 * first[-1]
