@@ -189,9 +189,10 @@ def _symmetries(fe: PlateFE, vectors: Array, half: tuple[float, float]) -> tuple
 
 
 def wet_modes(modes: Modes, added: Array) -> tuple[Array, Array]:
-    """Frequencies [Hz] and shapes (dof columns) in water: K x = omega^2 (M + M_a) x in the
-    basis of the dry modes, M_a the modes' generalized added mass [kg] (dry modes first row of
-    `added` left out: it is the rigid translation's, see `forced_response`)."""
+    """Frequencies [Hz] and shapes (dof columns) of the held plate in water: in the basis of
+    its dry modes, diag(omega_k^2) x = omega^2 (I + M_a) x, M_a the modes' generalized added
+    mass [kg] (`added` without its first row and column, the rigid translation's: the rod
+    holds the plate still for a natural mode)."""
     lam = (2.0 * math.pi * modes.frequency_hz) ** 2
     n = lam.size
     mu, x = scipy.linalg.eigh(np.diag(lam), np.eye(n) + added[1:, 1:])

@@ -6,9 +6,10 @@ Laplace's equation for the velocity potential phi_1 [m] of a unit upward plate v
 
 on the quarter domain 0 <= x <= L (tank.half_width), 0 <= z <= B (tank.half_span),
 0 <= y <= H_water (tank.water_depth), with the plate, the box 0 <= x <= W, 0 <= z <= b =
-span/2, H <= y <= H + t_p, cut out (DESIGN section 9). Boundary conditions: d(phi)/dn = n_y v(x)
-on the plate's faces (v = 1 for a rigid plate; for a flexible one its bending shape
-w(x)/A from `plate.deflection`, extruded across the span), phi = 0 on the pressure-release
+span/2, H <= y <= H + t_p, cut out (DESIGN section 9). Boundary conditions: d(phi)/dn =
+n_y v(x, z) on the plate's faces (v = 1 for a rigid plate; for a flexible one its shape
+w(x, z)/A from `plate.deflection_xz`: the beam's or a measured one extruded across the span,
+the plate FEM's over the plate, `added_mass` its water), phi = 0 on the pressure-release
 lid, no flux through the end wall x = L, the side wall z = B, the (low-permeability) bed y = 0
 and the symmetry planes x = 0 and z = 0. As in the 2D tier the plate velocity is
 A omega cos(omega t), so p = -rho d(phi)/dt = rho A omega^2 phi_1 sin(omega t) and the in-phase
