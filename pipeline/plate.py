@@ -13,10 +13,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from pipeline import platefem
 from pipeline.scene import Scene
+
+if TYPE_CHECKING:  # the FEM loads scikit-fem and scipy: imported where it is used
+    from pipeline import platefem
 
 # The paper's coefficients, mode 1 and mode 2 (Appendix B).
 PAPER_LAMBDA = (3.5, 9.5)
@@ -158,8 +160,10 @@ def shape_nodes(scene: Scene) -> list[float]:
     """Positions x [m] along the half plate where the forced shape changes sign."""
     import numpy as np
 
+    from pipeline.platefem import sign_changes
+
     x = np.linspace(0.0, scene.plate.half_width, 4001)
-    return platefem.sign_changes(x, deflection(scene, x))
+    return sign_changes(x, deflection(scene, x))
 
 
 def deflection_xz(scene: Scene, x, z, *, frequency: float | None = None):
@@ -215,14 +219,15 @@ class WetPlate:
         cls,
         scene: Scene,
         *,
-        cells: int = platefem.DEFAULT_CELLS,
+        cells: int | None = None,
         count: int = FEM_MODES,
         water: dict[str, Any] | None = None,
     ) -> WetPlate:
-        """The plate on `cells` along W with `count` modes; `water`: options of the added
-        mass (the potential grid, `cells_per_half_width`)."""
+        """The plate on `cells` along W (None: `platefem.DEFAULT_CELLS`) with `count` modes;
+        `water`: options of the added mass (the potential grid, `cells_per_half_width`)."""
         import numpy as np
 
+        from pipeline import platefem
         from pipeline.errors import SceneError
 
         if not _water:
@@ -231,7 +236,7 @@ class WetPlate:
                 "the 3D potential flow; import pipeline.tiers first"
             )
         p = scene.plate
-        fe = platefem.rod_held(p, cells=cells)
+        fe = platefem.rod_held(p, cells=cells or platefem.DEFAULT_CELLS)
         every = platefem.modes(fe, 4 * count + 4, half=(p.half_width, 0.5 * p.span))
         both = np.array([s == "SS" for s in every.symmetry])
         dry = every.select(both & (np.cumsum(both) <= count))
@@ -249,10 +254,14 @@ class WetPlate:
 
     def wet(self):
         """Wet frequencies [Hz] and shapes (dofs) of the held plate."""
+        from pipeline import platefem
+
         return platefem.wet_modes(self.dry, self.added)
 
     def shape(self, frequency: float):
         """The forced shape (dofs) of a unit rod motion at `frequency` [Hz]."""
+        from pipeline import platefem
+
         return platefem.forced_response(self.fe, self.dry, frequency, self.added)
 
     def deflection(self, x, z, frequency: float, amplitude: float):
@@ -271,6 +280,8 @@ class WetPlate:
 def fem_modes(scene: Scene) -> list[dict[str, Any]]:
     """The rod-driven modes (symmetric in x and z): dry and wet frequencies [Hz], and where
     the wet mode's nodal lines cross the quarter plate's sides (`platefem.nodal_lines`)."""
+    from pipeline import platefem
+
     wet_plate = WetPlate.of(scene)
     f_wet, shapes = wet_plate.wet()
     lines = platefem.nodal_lines(wet_plate.fe, shapes, scene.plate)
@@ -284,6 +295,8 @@ def fem_drive(scene: Scene, frequency: float | None = None) -> dict[str, Any]:
     """The forced shape at the drive: its nodal lines and the rod's motion against the
     largest displacement of the plate (the amplitude A) [-]."""
     import numpy as np
+
+    from pipeline import platefem
 
     wet_plate = WetPlate.of(scene)
     f = scene.forcing.frequency if frequency is None else frequency
@@ -347,6 +360,8 @@ def fem_convergence(
     the potential grid of the added mass (cells across W) and the modes kept, each varied
     with the other two at their defaults."""
     import numpy as np
+
+    from pipeline import platefem
 
     defaults = {"cells": platefem.DEFAULT_CELLS, "count": FEM_MODES, "grid": None}
     studies = [("cells", meshes), ("grid", grids), ("count", counts)]
