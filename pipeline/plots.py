@@ -310,3 +310,33 @@ def plan_view(ds: xr.Dataset) -> Figure:
         fontsize=9,
     )
     return fig
+
+
+def regimes(heaps: dict[str, xr.Dataset]) -> Figure:
+    """The paper's figure 7a: the centre height h(0)/W against t~ (a) and seconds (b) through
+    both regimes, the first (to the onset of avalanches) shaded; one line per archive (with
+    and without feedback), the onset marked."""
+    fig, axes = subplots(1, 2, figsize=(11, 4.2))
+    onsets = []
+    for label, ds in heaps.items():
+        h0 = along_x(ds)[:, 0]
+        onset = ds.attrs.get("t_onset", np.nan)
+        scale = float(ds["time_s"].values[-1] / ds["t"].values[-1])  # tau [s]
+        for ax, factor in zip(axes, (1.0, scale), strict=True):
+            (line,) = ax.plot(ds["t"].values * factor, h0, label=label)
+            if np.isfinite(onset):
+                at = np.interp(onset, ds["t"].values, h0)
+                ax.plot(onset * factor, at, "o", color=line.get_color(), ms=4)
+        onsets.append((onset, scale))
+    first = min((o for o in onsets if np.isfinite(o[0])), default=None)
+    for ax, key, unit in zip(axes, ("t~ = t / tau", "t [s]"), (0, 1), strict=True):
+        if first is not None:
+            ax.axvspan(0.0, first[0] * (first[1] if unit else 1.0), color="0.9", zorder=0)
+        ax.set(xlabel=key, ylabel="h(0) / W")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    axes[0].set_title("(a) centre height (shaded: before the first avalanche; o: onset)")
+    axes[1].set_title("(b) the same in seconds")
+    a = next(iter(heaps.values())).attrs
+    fig.suptitle(f"{a['scene_name']}: model {a['model']}, pressure {a['pressure']}", fontsize=9)
+    return fig

@@ -41,10 +41,20 @@ def extract(scene: Scene, folder: RunFolder, *, tier: str, setting: Setting | No
     return out
 
 
-def heap_path(folder: RunFolder, pressure: str, field: str = "sampled") -> Path:
-    """Where `heap` archives the heap of tier `pressure` on bed field `field`."""
+def heap_path(folder: RunFolder, pressure: str, field: str = "sampled", variant: str = "") -> Path:
+    """Where `heap` archives the heap of tier `pressure` on bed field `field`; `variant` (of
+    `heap_variant`) names a heap past the repose slope or with feedback apart."""
     extension = field == "extension" and tiers.get(pressure).samples_interior
-    return folder.heap(pressure, extension=extension)
+    path = folder.heap(pressure, extension=extension)
+    return path.with_name(f"{path.stem}{variant}{path.suffix}")
+
+
+def heap_variant(scene: Scene) -> str:
+    """'' for a heap to the repose slope; '-past-repose' and/or '-feedback' otherwise."""
+    h = scene.heap
+    return ("-past-repose" if h.regime == "past-repose" else "") + (
+        "-feedback" if h.feedback == "on" else ""
+    )
 
 
 def heap(
@@ -64,7 +74,8 @@ def heap(
     if out is not None and Path(out).suffix != ".nc":
         raise OptionError(f"--out {out}: the archive must end in .nc")
     bed = bed_pressure(scene, pressure, folder)
-    path = heap_path(folder, pressure, field) if out is None else Path(out)
+    variant = heap_variant(scene)
+    path = heap_path(folder, pressure, field, variant) if out is None else Path(out)
     key = inputs_digest(scene, bed, field)
     if path.is_file() and path.with_suffix(".png").is_file():
         kept = archive.read(path)
@@ -76,9 +87,26 @@ def heap(
     plan = "z" in ds["h"].dims
     plots.save((plots.plan_view if plan else plots.heap_profiles)(ds), path.with_suffix(".png"))
     archive.write_heap_surface(ds, path.with_suffix(".xdmf"))
+    if "t_onset" in ds.attrs:  # figure 7a: this heap and its twin with(out) feedback, if grown
+        _regimes_figure(folder, path, pressure, field, ds, out is None)
     if out is None:
         folder.record(f"heap-{pressure}", {"wall_s": ds.attrs["wall_time_s"], "path": str(path)})
     return ds
+
+
+def _regimes_figure(
+    folder: RunFolder, path: Path, pressure: str, field: str, ds: xr.Dataset, in_folder: bool
+) -> None:
+    """regimes-<pressure>.png beside the archive: the centre height through both regimes,
+    with the run folder's heaps past the repose slope with and without feedback."""
+    heaps = {}
+    variants = {"-past-repose": "no feedback", "-past-repose-feedback": "feedback"}
+    for variant, label in variants.items() if in_folder else ():
+        twin = heap_path(folder, pressure, field, variant)
+        if twin.is_file():
+            heaps[label] = ds if twin == path else archive.read(twin)
+    heaps = heaps or {"past the repose slope": ds}
+    plots.save(plots.regimes(heaps), path.with_name(f"regimes-{pressure}.png"))
 
 
 def inputs_digest(scene: Scene, bed: BedPressure, field: str) -> str:

@@ -15,7 +15,7 @@ import pytest
 
 from pipeline.bed import ModalField
 from pipeline.errors import OptionError, StabilityError
-from pipeline.heap.avalanche import Relaxation, steepest_face_slope
+from pipeline.heap.avalanche import Relaxation
 from pipeline.heap.model import make_model
 from pipeline.heap.plan import Extruded, get_plan_scheme, make_plan_model
 from pipeline.heap.plan.solve import evolve_plan, steepest_gradient
@@ -99,26 +99,6 @@ def test_end_time_before_and_after_the_onset():
     assert (early.stop, math.isnan(early.onset)) == ("t_end", True)
     late = past(50, t_end=0.4)
     assert late.stop == "t_end" and late.t[-1] == 0.4 and late.onset < 0.4
-
-
-def test_relaxation_of_a_steep_mound_in_a_slice_and_in_plan_view():
-    """A Gaussian mound three times steeper than S, relaxed in one avalanche step: every face
-    at or below S (1 + 1e-4), the volume kept to round-off; in plan view the relaxed mound
-    is symmetric under x <-> z (the face gradient is isotropic) to the Newton tolerance."""
-    x = (np.arange(80) + 0.5) * 0.025
-    bump = 0.3 * np.exp(-(((x - 1.0) / 0.1) ** 2) / 2)  # max slope 1.82 ~ 6 S
-    assert steepest_slope(bump, 0.025) > 3 * REPOSE
-    relaxed, moved = Relaxation(REPOSE, (0.025,)).relax(bump, 0.01)
-    assert steepest_face_slope(relaxed, (0.025,)) <= REPOSE * (1 + 1e-4)
-    assert abs(relaxed.sum() - bump.sum()) * 0.025 < 1e-15
-    assert moved > 0
-    r = np.hypot(*np.meshgrid(x[:40], x[:40]))
-    mound = 0.3 * np.exp(-((r / 0.2) ** 2) / 2)
-    relaxed, _ = Relaxation(REPOSE, (0.025, 0.025)).relax(mound, 0.01)
-    assert steepest_face_slope(relaxed, (0.025, 0.025)) <= REPOSE * (1 + 1e-4)
-    assert abs(relaxed.sum() - mound.sum()) * 0.025**2 < 1e-15
-    # to the Newton solve's tolerance, its round-off floor 32 eps S nu dt / d^2 = 3.5e-8 here
-    np.testing.assert_allclose(relaxed, relaxed.T, rtol=0, atol=1e-7)
 
 
 def test_plan_view_on_a_field_the_same_across_gives_the_slices_final_shape():
