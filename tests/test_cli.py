@@ -1,4 +1,5 @@
 import json
+import math
 import re
 
 import pytest
@@ -89,6 +90,24 @@ def test_heap_default_archive_path_and_t_end(tmp_path):
     assert out.returncode == 0, out.stderr
     ds = archive.read(tmp_path / "runs" / "square-15hz" / "heap-theory.nc")
     assert ds.attrs["stop"] == "t_end" and ds["t"].values[-1] == pytest.approx(0.05)
+
+
+def test_heap_past_repose_archives_both_regimes_and_figure_7a(tmp_path):
+    """(2.1) with `exner`, 50 cells: the steady cone, h(0) = S (1 - dx/2) at the first cell
+    centre, reached past the onset; the archive, its figure and figure 7a in the run folder."""
+    out = heapfoam(
+        "heap", "square-15hz", "--model", "exner", "--cells", "50", "--past-repose", cwd=tmp_path
+    )
+    assert out.returncode == 0, out.stderr
+    assert re.search(r"onset t~ = 0\.219\d\d \(111\.\d s\)", out.stdout), out.stdout
+    folder = tmp_path / "runs" / "square-15hz"
+    ds = archive.read(folder / "heap-theory-past-repose.nc")
+    a = ds.attrs
+    assert (a["regime"], a["stop"]) == ("past-repose", "steady")
+    assert a["h_centre_final"] == pytest.approx(math.tan(math.radians(17)) * 0.98, abs=1e-6)
+    assert a["t_final_s"] == pytest.approx(a["t_final"] * a["tau_s"])
+    assert a["avalanche_volume"] == ds["avalanche_volume"].values[-1] > 0
+    assert (folder / "regimes-theory.png").read_bytes().startswith(b"\x89PNG")
 
 
 def test_bad_options_are_refused(tmp_path):
