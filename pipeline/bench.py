@@ -324,17 +324,22 @@ def slice_table(ds: xr.Dataset) -> str:
     return "\n".join(lines)
 
 
+def inviscid_3d() -> tiers.Tier:
+    """The cheap 3D tier: the CFD's geometry without viscosity and the bed."""
+    return next(t for t in tiers.ladder() if t.dims == 3 and t.cheap)
+
+
 def cfd_3d_study(out: Path, *, ranks: int) -> xr.Dataset:
     """The 3D CFD (`foam3d`): square-15hz at each of its levels, every rigid built-in scene at
     the coarse one; beside each, potential3d's projection (the same geometry without
     viscosity and the bed) and the 2D CFD at its default, for the slice error measured with
     viscosity and the bed. Cases are kept under `out` (a repeated bench reruns nothing)."""
-    foam3d, foam2d, pot3d = (tiers.get(t) for t in ("foam3d", "foam", "potential3d"))
+    foam3d, foam2d, pot3d = tiers.cfd(3), tiers.cfd(2), inviscid_3d()
     runs = [("square-15hz", level) for level in foam3d.grid]
     runs += [(n, "coarse") for n in fidelity.rigid_scenes() if n != "square-15hz"]
     columns: dict[str, list] = {k: [] for k in COLUMNS_3D}
     profiles = []
-    bar = tqdm(total=len(runs), desc="foam3d", unit="case", disable=None)
+    bar = tqdm(total=len(runs), desc="3D CFD", unit="case", disable=None)
     for name, level in runs:
         scene = load_scene(name)
         W, P0 = scene.plate.half_width, theory.pressure_amplitude(scene)
@@ -377,7 +382,7 @@ def cfd_3d_study(out: Path, *, ranks: int) -> xr.Dataset:
 # scene's [mesh] start, the solver controls replaced (pipeline.foam.case.SOLVER_CONTROLS).
 SPEED_VARIANTS = (
     ("today", "rest", {}),
-    ("potential start", "potential", {}),
+    ("potential-flow start", "potential-flow", {}),
     ("1 outer corrector", "rest", {"nOuterCorrectors": 1}),
     ("no non-orthogonal corrector", "rest", {"nNonOrthCorr": 0}),
     (
@@ -444,7 +449,7 @@ def cfd_speed_study(out: Path, *, ranks: int, repeats: int = 2) -> xr.Dataset:
     return data
 
 
-SPEED_3D = ("today", "potential start")  # the 3D case is measured where the 2D one differs
+SPEED_3D = ("today", "potential-flow start")  # the 3D case is measured where the 2D one differs
 SPEED_COLUMNS = {
     "dims": ("1", "2: the slice, 3: the quarter tank"),
     "variant": ("1", "start and solver settings"),
@@ -510,14 +515,14 @@ def plate_as_it_is(pareto: xr.Dataset, cfd3d: xr.Dataset, *, repeats: int = 3) -
         labels.append(fidelity.setting_of(pareto, i).label)
         walls.append(float(pareto["wall_s"].values[i]))
         profiles.append(pareto["p_s"].values[i])
-    pot3d = tiers.get("potential3d")
+    pot3d = inviscid_3d()
     for s in pot3d.settings():
         m = pot3d.measure(scene, s, None, x=None, ranks=1, repeats=repeats)
         labels.append(s.label)
         walls.append(m.wall_s)
         profiles.append(np.interp(fidelity.XW, np.asarray(m.x) / W, m.p_s) / P0)
     for i in square:
-        labels.append(f"foam3d {cfd3d['level'].values[i]}")
+        labels.append(f"{tiers.cfd(3).name} {cfd3d['level'].values[i]}")
         walls.append(float(cfd3d["wall_s"].values[i]))
         profiles.append(cfd3d["p_s"].values[i])
     p = np.array(profiles)

@@ -31,7 +31,7 @@ MESH_LEVELS = {"coarse": 12, "medium": 24, "fine": 48}
 # holds about 40 n^3 cells; README "OpenFOAM in three dimensions" measures the levels).
 MESH_LEVELS_3D = {"coarse": 6, "medium": 9, "fine": 12}
 TIME_SCHEMES = ("backward", "Euler")  # OpenFOAM ddtSchemes: 2nd and 1st order implicit
-CFD_STARTS = ("rest", "potential")  # the CFD's initial field: still water, or potential flow
+CFD_STARTS = ("rest", "potential-flow")  # the CFD's initial field: still water, or potential flow
 HEAP_MODELS = ("paper-linear", "paper", "exner")
 HEAP_SCHEMES = ("upwind", "muscl", "weno5", "characteristics")
 MOBILE_DEPTHS = ("half-width", "failure", "bed")

@@ -45,10 +45,14 @@ def uniform():
 
 
 def test_the_registered_tiers_and_their_places():
-    assert [t.name for t in tiers.ladder()] == ["theory", "potential", "potential3d", "foam"]
+    ladder = ["theory", "potential", "potential3d", "foam", "foam3d"]
+    assert [t.name for t in tiers.ladder()] == ladder
     assert [t.name for t in tiers.paper_forms()] == ["two-plates", "three-plates"]
-    assert [t.name for t in tiers.archived()] == ["potential", "potential3d", "foam"]
-    assert [t.name for t in tiers.TIERS.values() if t.dims == 3] == ["potential3d"]
+    assert [t.name for t in tiers.archived()] == ["potential", "potential3d", "foam", "foam3d"]
+    assert [t.name for t in tiers.TIERS.values() if t.dims == 3] == ["potential3d", "foam3d"]
+    # a plain run climbs to the 2D CFD: the 3D one runs when asked for (minutes)
+    assert tiers.top().name == "foam" and tiers.get("foam3d").on_request
+    assert (tiers.cfd(2).name, tiers.cfd(3).name) == ("foam", "foam3d")
     for tier in tiers.TIERS.values():
         assert tier.dims in (2, 3)
         assert tier.settings(), tier.name

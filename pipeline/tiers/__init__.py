@@ -171,6 +171,11 @@ def ladder() -> list[Tier]:
     return sorted((t for t in TIERS.values() if t.ladder), key=lambda t: t.rung)
 
 
+def cfd(dims: int) -> Tier:
+    """The tier that runs an OpenFOAM case in `dims` dimensions (the slice, the quarter tank)."""
+    return next(t for t in ladder() if t.runs_case and t.dims == dims)
+
+
 def top() -> Tier:
     """The rung a plain `run` climbs to: the highest not run only on request."""
     return [t for t in ladder() if not t.on_request][-1]
