@@ -36,7 +36,8 @@ stable only for nu dt <= min(d_a)^2 / (2n), n = 1 or 2, i.e. dt ~ 1e-10 tau at n
 it is implicit. Backward Euler of a monotone diffusion is stable at any dt, so the step stays
 the fluid scheme's own (dt = cfl dx / max|a|, the Courant limit, enforced as before); what the
 avalanche step enforces is its outcome: a step after which a face slope is still above
-S (1 + `TOLERANCE`) (the Newton solve not converged) raises StabilityError.
+S (1 + `TOLERANCE`) (the Newton solve not converged) is taken again as 2, 4, 8 avalanche steps
+of nu dt / 2, / 4, / 8 in turn, and past that raises StabilityError naming the slope left.
 """
 
 from __future__ import annotations
@@ -56,6 +57,7 @@ from pipeline.heap.stepper import StepByStep, Wrapped
 RATE = 1e6  # nu [W^2/tau]: the avalanche's relaxation rate (module docstring)
 TOLERANCE = 1e-4  # a face slope above S (1 + TOLERANCE) after a step is an error
 NEWTON_ITERATIONS = 60  # per stage of the continuation in nu dt
+HALVINGS = 3  # a step whose Newton solve fails is taken in 2, 4, 8 parts
 QUICK_ITERATIONS = 40  # a step whose Newton solve converges in these needs no continuation
 RESIDUAL = 1e-11  # [W]: the Newton solve's tolerance on max|h - h* - nu dt div E(h)|, plus
 # the round-off floor of the residual (`Relaxation._newton`)
@@ -199,10 +201,14 @@ class Relaxation:
         volume the avalanches moved, half of sum |dh| times the cell [W^2 per unit span W in
         a slice, W^3 in plan view]. `guess`: a start for the Newton solve (the previous
         step's avalanche added to h*, whose over-steep faces are nearly this step's)."""
-        limit = self.slope * (1.0 + self.tolerance)
+        relaxed = self._solve(h_star, self.rate * dt, guess, HALVINGS)
+        return relaxed, 0.5 * float(np.sum(np.abs(relaxed - h_star))) * self.cell
+
+    def _solve(self, h_star: Array, lam: float, guess: Array | None, halvings: int) -> Array:
+        """h = h* + lam div E(h) (module docstring); where its Newton solve fails, two
+        avalanche steps of lam/2 in turn (up to `halvings` times)."""
         if steepest_face_slope(h_star, self.spacing) <= self.slope:
-            return h_star, 0.0
-        lam = self.rate * dt
+            return h_star
         h = None if guess is None else self._newton(h_star, guess, lam, QUICK_ITERATIONS)
         if h is None:
             h = self._newton(h_star, h_star, lam, QUICK_ITERATIONS)
@@ -216,13 +222,16 @@ class Relaxation:
                 h = self._newton(h_star, h, float(stage), NEWTON_ITERATIONS, strict=False)
         relaxed = h_star + lam * _divergence(self.excess_flux(h), self.spacing)
         steepest = steepest_face_slope(relaxed, self.spacing)
-        if not steepest <= limit:
-            raise StabilityError(
-                f"the avalanche step left a slope of {steepest:.6g} above the repose slope "
-                f"{self.slope:.6g} (1 + {self.tolerance:g}): its Newton solve did not "
-                "converge; take a smaller time step (--cfl)"
-            )
-        return relaxed, 0.5 * float(np.sum(np.abs(relaxed - h_star))) * self.cell
+        if steepest <= self.slope * (1.0 + self.tolerance):
+            return relaxed
+        if halvings > 0:
+            half = self._solve(h_star, 0.5 * lam, None, halvings - 1)
+            return self._solve(half, 0.5 * lam, None, halvings - 1)
+        raise StabilityError(
+            f"the avalanche step left a slope of {steepest:.6g} above the repose slope "
+            f"{self.slope:.6g} (1 + {self.tolerance:g}): its Newton solve did not "
+            f"converge, nor in {2**HALVINGS} parts; take a smaller time step (--cfl)"
+        )
 
 
 @dataclass
