@@ -105,7 +105,7 @@ def _mass(u, v, w):
     return u * v
 
 
-def _assemble(mesh: MeshTri, sheet: Sheet, held: NDArray[np.int64], basis: Basis) -> PlateFE:
+def _assemble(sheet: Sheet, held: NDArray[np.int64], basis: Basis) -> PlateFE:
     stiffness = sheet.rigidity * _bending.assemble(basis, nu=sheet.poisson_ratio)
     mass = sheet.areal_mass * _mass.assemble(basis)
     return PlateFE(basis, stiffness.tocsr(), mass.tocsr(), basis.complement_dofs(held))
@@ -131,7 +131,7 @@ def rod_held(plate: Plate, *, cells: int = DEFAULT_CELLS) -> PlateFE:
     nodes = np.nonzero(np.hypot(*mesh.p) <= inside)[0]
     facets = np.nonzero(np.all(np.hypot(*mesh.p[:, mesh.facets]) <= inside, axis=0))[0]
     held = np.concatenate([basis.get_dofs(nodes=nodes).all(), basis.get_dofs(facets=facets).all()])
-    return _assemble(mesh, Sheet.of(plate), held, basis)
+    return _assemble(Sheet.of(plate), held, basis)
 
 
 def cantilever(length: float, width: float, sheet: Sheet, *, cells: int) -> PlateFE:
@@ -146,7 +146,7 @@ def cantilever(length: float, width: float, sheet: Sheet, *, cells: int) -> Plat
     # along the edge w, its tangential derivatives and the normal slope with its tangential
     # derivative vanish; w_xx stays free
     held = basis.get_dofs(edge).all(["u", "u_x", "u_y", "u_yy", "u_xy", "u_n"])
-    return _assemble(mesh, sheet, held, basis)
+    return _assemble(sheet, held, basis)
 
 
 @dataclass(frozen=True)
