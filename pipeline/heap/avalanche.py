@@ -37,7 +37,8 @@ it is implicit. Backward Euler of a monotone diffusion is stable at any dt, so t
 the fluid scheme's own (dt = cfl dx / max|a|, the Courant limit, enforced as before); what the
 avalanche step enforces is its outcome: a step after which a face slope is still above
 S (1 + `TOLERANCE`) (the Newton solve not converged) is taken again as 2, 4, 8 avalanche steps
-of nu dt / 2, / 4, / 8 in turn, and past that raises StabilityError naming the slope left.
+of nu dt / 2, / 4, / 8 in turn, then finished by explicit pseudo-time sweeps at the explicit
+limit above (slow but sure), and past those raises StabilityError naming the slope left.
 """
 
 from __future__ import annotations
@@ -58,6 +59,7 @@ RATE = 1e6  # nu [W^2/tau]: the avalanche's relaxation rate (module docstring)
 TOLERANCE = 1e-4  # a face slope above S (1 + TOLERANCE) after a step is an error
 NEWTON_ITERATIONS = 60  # per stage of the continuation in nu dt
 HALVINGS = 3  # a step whose Newton solve fails is taken in 2, 4, 8 parts
+SWEEPS = 200_000  # then explicit sweeps at the explicit limit (`Relaxation._sweep`)
 QUICK_ITERATIONS = 40  # a step whose Newton solve converges in these needs no continuation
 RESIDUAL = 1e-11  # [W]: the Newton solve's tolerance on max|h - h* - nu dt div E(h)|, plus
 # the round-off floor of the residual (`Relaxation._newton`)
@@ -227,10 +229,22 @@ class Relaxation:
         if halvings > 0:
             half = self._solve(h_star, 0.5 * lam, None, halvings - 1)
             return self._solve(half, 0.5 * lam, None, halvings - 1)
+        return self._sweep(relaxed)
+
+    def _sweep(self, h: Array) -> Array:
+        """The last resort: explicit pseudo-time steps of the flux at its stability limit
+        (nu dtau = 0.9 min(d)^2 / 2n), slow but sure, until no face slope exceeds
+        S (1 + tolerance); each a divergence, so the volume is kept."""
+        dtau = 0.9 * min(self.spacing) ** 2 / (2 * len(self.spacing))
+        for _ in range(SWEEPS):
+            if steepest_face_slope(h, self.spacing) <= self.slope * (1.0 + self.tolerance):
+                return h
+            h = h + dtau * _divergence(self.excess_flux(h), self.spacing)
         raise StabilityError(
-            f"the avalanche step left a slope of {steepest:.6g} above the repose slope "
-            f"{self.slope:.6g} (1 + {self.tolerance:g}): its Newton solve did not "
-            f"converge, nor in {2**HALVINGS} parts; take a smaller time step (--cfl)"
+            f"the avalanche step left a slope of {steepest_face_slope(h, self.spacing):.6g} "
+            f"above the repose slope {self.slope:.6g} (1 + {self.tolerance:g}) after its "
+            f"Newton solve, {2**HALVINGS} parts and {SWEEPS} explicit sweeps; take a smaller "
+            "time step (--cfl)"
         )
 
 
