@@ -422,7 +422,8 @@ def extract_options(extract: argparse.ArgumentParser) -> None:
     extract.add_argument("scene")
     with_set(extract)
     archived = [t.name for t in tiers.archived()]
-    extract.add_argument("--tier", choices=archived, default=archived[-1])
+    top = tiers.top().name  # the CFD of a plain run, not the 3D one asked for by name
+    extract.add_argument("--tier", choices=archived, default=top, help=f"default: {top}")
 
 
 def heap_options(heap: argparse.ArgumentParser) -> None:
