@@ -12,15 +12,17 @@ from pipeline.scene import load_scene
 
 SAMPLE = Path(__file__).parent / "data" / "square-15hz-c1"
 SQUARE = load_scene("square-15hz").replace("heap", cells=100)
+# The rungs of a plain run: the 3D CFD has no committed sample (tests/test_foam3d.py runs it).
+PLAIN = [t for t in tiers.ladder() if not t.on_request]
 
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory) -> RunFolder:
     runs = RunFolder.of(SQUARE, tmp_path_factory.mktemp("runs"))
     shutil.copytree(SAMPLE, runs.case)
-    for tier in tiers.archived():
+    for tier in (t for t in PLAIN if t.archive):
         stages.extract(SQUARE, runs, tier=tier.name)
-    for tier in tiers.ladder():
+    for tier in PLAIN:
         stages.heap(SQUARE, runs, pressure=tier.name, progress=False)
     stages.heap(SQUARE, runs, pressure="foam", field="extension", progress=False)
     stages.compare(SQUARE, runs)
@@ -37,7 +39,7 @@ def test_compare_writes_figures_and_a_summary_of_the_archives(runs):
     assert f"| foam | {foam.attrs['projection_ratio']:.4f} |" in summary
     assert f"| potential | {potential.attrs['projection_ratio']:.4f} |" in summary
     assert f"{foam.attrs['cells']} cells" in summary
-    for tier in tiers.ladder():
+    for tier in PLAIN:
         heap = archive.read(stages.heap_path(runs, tier.name))
         assert f"| {heap.attrs['t_stop']:.4f} |" in summary
     assert "| extract-foam |" in summary and "| heap-theory |" in summary
