@@ -132,8 +132,11 @@ def compare(scene: Scene, folder: RunFolder, *, upto: str | None = None) -> Path
         path = folder.pressure(t.archive)
         if (t.cheap or t in rungs) and path.is_file():
             pressures[t.name] = BedPressure.from_dataset(archive.read(path))
+    variant = heap_variant(scene)  # a run past the repose slope compares its own heaps
     heaps = {
-        t.name: archive.read(path) for t in rungs if (path := heap_path(folder, t.name)).is_file()
+        t.name: archive.read(path)
+        for t in rungs
+        if (path := heap_path(folder, t.name, variant=variant)).is_file()
     }
     if not pressures or not heaps:
         raise OptionError(
@@ -155,7 +158,7 @@ def compare(scene: Scene, folder: RunFolder, *, upto: str | None = None) -> Path
         forms = {
             t.name: archive.read(path)
             for t in tiers.paper_forms()
-            if (path := heap_path(folder, t.name)).is_file()
+            if (path := heap_path(folder, t.name, variant=variant)).is_file()
         }
         text += "\n" + report.paper_forms_table(scene, {**heaps, **forms}) + "\n"
     with archive.replacing(folder.summary) as tmp:  # a temporary of its own, then a rename
