@@ -43,6 +43,7 @@ from typing import Any
 from PyFoam.Basics.DataStructures import DictProxy
 from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
 
+from pipeline.bed import SAMPLES_PER_MODE, modes_across, modes_for
 from pipeline.errors import OptionError
 from pipeline.foam.foamcase import (
     CASE_JSON,
@@ -52,12 +53,7 @@ from pipeline.foam.foamcase import (
     is_written_time,
     time_name,
 )
-from pipeline.foam.sampling import (
-    BED_LINE_FRACTIONS,
-    GRID_SAMPLES_PER_HALF_WIDTH,
-    SAMPLE_OFFSET,
-    SAMPLES_PER_HALF_WIDTH,
-)
+from pipeline.foam.sampling import BED_LINE_FRACTIONS, SAMPLE_OFFSET, SAMPLES_PER_HALF_WIDTH
 from pipeline.scene import MESH_LEVELS, MESH_LEVELS_3D, TIME_SCHEMES, Scene
 
 
@@ -349,7 +345,6 @@ def case_parameters(
     H, tp = s.gap.height, s.plate.thickness
     f = s.forcing.frequency
     z = Z_FRACTION * W
-    samples = SAMPLES_PER_HALF_WIDTH if dims == 2 else GRID_SAMPLES_PER_HALF_WIDTH
     if dims == 2:
         geometry: dict[str, Any] = {"zThickness": z, "zMid": 0.5 * z, **mesh_layout(scene, n)}
     else:
@@ -388,16 +383,17 @@ def case_parameters(
         "sampleXEnd": L - SAMPLE_OFFSET,
         "sampleYSurface": -SAMPLE_OFFSET,
         "sampleYDeep": -D + SAMPLE_OFFSET,
-        "nSampleX": round(samples * L / W) + 1,
-        "nSampleDepth": round(samples * D / W) + 1,
+        "nSampleX": round(SAMPLES_PER_HALF_WIDTH * L / W) + 1,
+        "nSampleDepth": round(SAMPLES_PER_HALF_WIDTH * D / W) + 1,
         **{f"bedLineY{i}": -D * q for i, q in enumerate(BED_LINE_FRACTIONS, start=1)},
         **decomposition(n_subdomains, dims),
     }
-    if dims == 3:
+    if dims == 3:  # the grid over (x, z), the centreline on its first row
         params |= {
+            "nSampleX": SAMPLES_PER_MODE * modes_for(s) + 1,
             "sampleZ": SAMPLE_OFFSET,
             "sampleZEnd": s.tank.half_span - SAMPLE_OFFSET,
-            "nSampleZ": round(samples * s.tank.half_span / W) + 1,
+            "nSampleZ": SAMPLES_PER_MODE * modes_across(s) + 1,
         }
     _validate(params)
     return params

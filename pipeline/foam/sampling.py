@@ -9,10 +9,11 @@ and OpenFOAM's kinematic p [m^2/s^2] (multiply by rho for pascals). The sets:
 * `bedLine1..4`, horizontal lines at y = -D times BED_LINE_FRACTIONS, along the surface's x.
 
 The 3D quarter tank samples these along its centreline z = SAMPLE_OFFSET, and the bed surface
-over (x, z) as one `cloud` set `bedGrid` (nSampleZ rows of nSampleX points; its coordinate
-column is the point's index, `axis distance`), GRID_SAMPLES_PER_HALF_WIDTH points per W both
-ways: the extraction reads nothing finer, and a denser grid would cost a file of every point
-at every time step.
+over (x, z) as one `cloud` set `bedGrid` (nSampleZ rows of nSampleX points, the first row the
+centreline's; its coordinate column is the point's index, `axis distance`). The grid holds
+`bed.SAMPLES_PER_MODE` points per cosine mode the gap resolves (`bed.modes_for`,
+`modes_across`), what the harmonic extension reads and no more: every point is written at
+every time step.
 
 Points sit SAMPLE_OFFSET inside the boundaries, so that each is found in a cell of the bed.
 Reading the files of a case is `FoamCase.read_set` (pipeline.foam.foamcase).
@@ -39,7 +40,6 @@ GRID = "bedGrid"
 SAMPLE_OFFSET = 1e-6  # [m] sampling points sit this far inside the boundaries
 SAMPLES_PER_HALF_WIDTH = 75  # bed-line sampling density, points per W
 BED_LINE_FRACTIONS = (0.125, 0.25, 0.5, 0.75)  # depths of bedLine1..4 / D
-GRID_SAMPLES_PER_HALF_WIDTH = 12  # the 3D case's sampling density, points per W
 
 
 @dataclass(frozen=True)
