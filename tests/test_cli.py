@@ -110,6 +110,18 @@ def test_heap_past_repose_archives_both_regimes_and_figure_7a(tmp_path):
     assert (folder / "regimes-theory.png").read_bytes().startswith(b"\x89PNG")
 
 
+def test_run_past_repose_compares_the_heaps_past_the_repose_slope(tmp_path):
+    out = heapfoam(
+        "run", "square-15hz", "--tier", "potential", "--past-repose", "--set", "heap.model=exner",
+        "--set", "heap.cells=50", cwd=tmp_path,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    (folder,) = (tmp_path / "runs").iterdir()
+    assert (folder / "summary.md").is_file() and (folder / "regimes-potential.png").is_file()
+    ds = archive.read(folder / "heap-potential-past-repose.nc")
+    assert ds.attrs["stop"] == "plate"  # in the tank the heap fills the gap before it settles
+
+
 def test_bad_options_are_refused(tmp_path):
     out = heapfoam("heap", "square-15hz", "--out", str(tmp_path / "h.txt"))
     assert out.returncode == 2 and "must end in .nc" in out.stderr
