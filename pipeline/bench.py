@@ -444,8 +444,12 @@ def cfd_speed_study(out: Path, *, ranks: int, repeats: int = 2) -> xr.Dataset:
     data = xr.Dataset(
         {k: ("run", rows[k], cf(*SPEED_COLUMNS[k])) for k in SPEED_COLUMNS if k != "variant"}
     ).assign_coords(variant=("run", rows["variant"], cf(*SPEED_COLUMNS["variant"])))
-    data.attrs = archive.provenance(scene, wall_time_s=float(sum(map(sum, seconds.values()))))
-    data.attrs.update(ranks=ranks, repeats=repeats, title="the CFD's start and solver settings")
+    data.attrs = archive.provenance(
+        scene,
+        wall_time_s=float(sum(map(sum, seconds.values()))),
+        title="the CFD's start and solver settings",
+    )
+    data.attrs.update(ranks=ranks, repeats=repeats)
     return data
 
 
@@ -538,8 +542,11 @@ def plate_as_it_is(pareto: xr.Dataset, cfd3d: xr.Dataset, *, repeats: int = 3) -
             "x_over_w": ("x_over_w", fidelity.XW, cf("1", "x / W")),
         },
     )
-    ds.attrs = archive.provenance(scene, wall_time_s=float(sum(walls)))
-    ds.attrs["title"] = "speed against error, 2D and 3D tiers, against foam3d fine"
+    ds.attrs = archive.provenance(
+        scene,
+        wall_time_s=float(sum(walls)),
+        title="speed against error, 2D and 3D tiers, against foam3d fine",
+    )
     return ds
 
 

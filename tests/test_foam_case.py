@@ -18,6 +18,7 @@ import os
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from pipeline.errors import HeapfoamError, OptionError, SolverError
@@ -438,6 +439,27 @@ def test_a_set_is_sampled_when_every_file_is_whole(tmp_path):
     assert not case.sampled_at(0.1, points)
     (folder / "bedDepth_p.xy").write_text("0 1\n1 2\n")
     assert case.sampled_at(0.1, points) and not case.sampled_at(0.2, points)
+
+
+@pytest.mark.foam
+def test_binary_points_read_as_the_ascii_ones(tmp_path):
+    """A case written with `writeFormat binary` (a user's choice): its mesh points read back
+    as the ascii mesh's, to the 15 significant digits ascii writes (writePrecision)."""
+    require_openfoam()
+    meshes = []
+    for fmt in ("ascii", "binary"):
+        case = generate(scene(), tmp_path / fmt, cells_per_half_width=6)
+        for cmd in (
+            ["foamDictionary", "system/controlDict", "-entry", "writeFormat", "-set", fmt],
+            ["blockMesh"],
+        ):
+            subprocess.run(cmd, cwd=case, env=foam_env(), check=True, capture_output=True)
+        points = case / "constant" / "polyMesh" / "points"
+        assert (b"binary" in points.read_bytes()[:1000]) == (fmt == "binary")
+        meshes.append(read_points(points))
+    assert meshes[0].shape == meshes[1].shape
+    # half a unit in the 15th significant digit of each value
+    assert np.all(np.abs(meshes[0] - meshes[1]) <= 5e-15 * np.abs(meshes[1]))
 
 
 def test_points_files_are_read_with_and_without_a_header(tmp_path):

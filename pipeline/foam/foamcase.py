@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import shutil
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -149,10 +150,23 @@ def header_note(header: dict[str, Any]) -> dict[str, str]:
 
 
 def read_points(path: Path) -> Array:
-    """An ascii OpenFOAM pointField file (or a headerless vector list) as an (n, 3) array [m]."""
-    text = Path(path).read_text()
-    if "FoamFile" in text:
-        text = text[text.index("}", text.index("FoamFile")) + 1 :]
+    """An OpenFOAM pointField file, ascii or binary (`writeFormat binary`: the count, then the
+    raw little-endian doubles between parentheses), or a headerless ascii vector list, as an
+    (n, 3) array [m]."""
+    data = Path(path).read_bytes()
+    if b"FoamFile" in data:
+        end = data.index(b"}", data.index(b"FoamFile")) + 1
+        binary = re.search(rb"format\s+binary\s*;", data[:end]) is not None
+        data = data[end:]
+        if binary:
+            found = re.search(rb"(\d+)\s*\(", data)
+            if found is None:
+                raise SolverError(f"{path}: not a binary pointField")
+            n = int(found.group(1))
+            if len(data) < found.end() + 24 * n:
+                raise SolverError(f"{path}: cut short, {n} points announced")
+            return np.frombuffer(data, "<f8", count=3 * n, offset=found.end()).reshape(n, 3)
+    text = data.decode(errors="replace")
     body = "\n".join(ln for ln in text.splitlines() if not ln.lstrip().startswith("//"))
     count, _, rest = body.strip().partition("(")
     if not count.strip().isdigit() or ")" not in rest:

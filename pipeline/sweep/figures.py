@@ -3,10 +3,6 @@ Each takes the Dataset and returns a Figure; nothing is recomputed."""
 
 from __future__ import annotations
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 import xarray as xr
 from matplotlib.figure import Figure
@@ -29,7 +25,8 @@ def phase_diagram(ds: xr.Dataset, variable: str, *, tier: str | None = None) -> 
     tier; each cell carries its value, a failed point an x."""
     x_dim, y_dim = _axes(ds)
     names = list(ds["tier"].values) if tier is None else [tier]
-    fig, axes = plt.subplots(1, len(names), figsize=(5.2 * len(names), 4.2), squeeze=False)
+    fig = Figure(figsize=(5.2 * len(names), 4.2), layout="constrained")  # no pyplot: no backend
+    axes = fig.subplots(1, len(names), squeeze=False)
     for ax, name in zip(axes[0], names, strict=True):
         field = ds[variable].sel(tier=name).transpose(y_dim, x_dim)
         xs, ys = np.arange(ds.sizes[x_dim]), np.arange(ds.sizes[y_dim])
@@ -49,14 +46,14 @@ def phase_diagram(ds: xr.Dataset, variable: str, *, tier: str | None = None) -> 
         ax.set_xlabel(_label(ds, x_dim))
         ax.set_ylabel(_label(ds, y_dim))
         ax.set_title(f"{ds.attrs.get('sweep_name', '')}: {variable} ({name})", fontsize=9)
-    fig.tight_layout()
     return fig
 
 
 def along_axis(ds: xr.Dataset, variable: str) -> Figure:
     """`variable` against the sweep's one axis, a line per tier; failed points as x."""
     (dim,) = _axes(ds)
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig = Figure(figsize=(6, 4), layout="constrained")
+    ax = fig.subplots()
     for name in ds["tier"].values:
         ax.plot(ds[dim].values, ds[variable].sel(tier=name).values, "o-", label=str(name))
     failed = ds["status"].values != 0
@@ -66,7 +63,6 @@ def along_axis(ds: xr.Dataset, variable: str) -> Figure:
     ax.set_ylabel(ds[variable].attrs["long_name"])
     ax.set_title(f"{ds.attrs.get('sweep_name', '')}: {variable}", fontsize=9)
     ax.legend()
-    fig.tight_layout()
     return fig
 
 
