@@ -393,47 +393,59 @@ SPEED_VARIANTS = (
 )
 
 
+# What the speed study runs: (scene, dims, the variants): every variant on the 2D default,
+# the ones that differ there on the 3D coarse case and on the other plate kinds.
+SPEED_CASES = (
+    ("square-15hz", 2, tuple(v[0] for v in SPEED_VARIANTS)),
+    ("square-15hz", 3, ("today", "potential-flow start")),
+    ("rigid-long-30hz", 2, ("today", "1 outer corrector")),
+    ("flexible-60hz", 2, ("today", "1 outer corrector")),
+)
+
+
 def cfd_speed_study(out: Path, *, ranks: int, repeats: int = 2) -> xr.Dataset:
-    """The 2D default CFD (square-15hz, coarse) and the 3D coarse one, each start and solver
-    variant run from scratch `repeats` times, alternating: periods to periodic, wall time of
-    the solver per period and per cell and step (medians), and the projection against the
-    first variant's."""
+    """The coarse CFD of `SPEED_CASES` (2D and 3D), each start and solver variant run from
+    scratch `repeats` times, alternating: periods to periodic, the solver's wall time per
+    period and per cell and step (medians), and the projection against the case's first
+    variant ("today")."""
     from pipeline.foam import bedfit, case, runner
     from pipeline.tiers.foam import start_field
 
-    scene = load_scene("square-15hz")
-    W, P0 = scene.plate.half_width, theory.pressure_amplitude(scene)
-    variants = [(d, v) for d in (2, 3) for v in SPEED_VARIANTS if d == 2 or v[0] in SPEED_3D]
-    seconds: dict[int, list[float]] = {i: [] for i in range(len(variants))}
+    settings = {v[0]: v for v in SPEED_VARIANTS}
+    runs = [(n, d, settings[v]) for n, d, names in SPEED_CASES for v in names]
+    seconds: dict[int, list[float]] = {i: [] for i in range(len(runs))}
     done: dict[int, Any] = {}
-    bar = tqdm(total=repeats * len(variants), desc="cfd speed", unit="run", disable=None)
+    bar = tqdm(total=repeats * len(runs), desc="cfd speed", unit="run", disable=None)
     for _ in range(repeats):
-        for i, (dims, (name, start, controls)) in enumerate(variants):
-            bar.set_postfix_str(f"{dims}D {name}")
-            s = scene.replace("mesh", start=start)
+        for i, (name, dims, (variant, start, controls)) in enumerate(runs):
+            bar.set_postfix_str(f"{name} {dims}D {variant}")
+            s = load_scene(name).replace("mesh", start=start)
             where = case.generate(
-                s, out / f"{dims}d-{i}", n_subdomains=ranks, dims=dims, controls=controls
+                s, out / f"{name}-{dims}d-{i}", n_subdomains=ranks, dims=dims, controls=controls
             )
             case.clean_outputs(where)
             solved = runner.solve(
                 s, where, ranks=ranks, progress=False, initial=start_field(s, dims)
             )
             seconds[i].append(solved.stage_seconds["pimpleFoam"])
-            done[i] = (solved, bedfit.extract(s, where))
+            done[i] = (s, solved, bedfit.extract(s, where))
             bar.update()
     bar.close()
     rows: dict[str, list] = {k: [] for k in SPEED_COLUMNS}
-    for i, (dims, (name, _, _)) in enumerate(variants):
-        solved, ds = done[i]
+    for i, (name, dims, (variant, _, _)) in enumerate(runs):
+        s, solved, ds = done[i]
+        W, P0 = s.plate.half_width, theory.pressure_amplitude(s)
         wall = statistics.median(seconds[i])
-        steps = solved.periods * scene.mesh.steps_per_period
+        steps = solved.periods * s.mesh.steps_per_period
         values = {
+            "scene": name,
             "dims": dims,
-            "variant": name,
+            "variant": variant,
             "cells": solved.cells,
             "periods": solved.periods,
             "converged": int(solved.converged),
             "change_2": solved.changes[0],
+            "change_last": solved.changes[-1],
             "solver_s": wall,
             "s_per_period": wall / solved.periods,
             "us_per_cell_step": 1e6 * wall * ranks / (solved.cells * steps),
@@ -441,11 +453,12 @@ def cfd_speed_study(out: Path, *, ranks: int, repeats: int = 2) -> xr.Dataset:
         }
         for key, value in values.items():
             rows[key].append(value)
+    labels = ("scene", "variant")
     data = xr.Dataset(
-        {k: ("run", rows[k], cf(*SPEED_COLUMNS[k])) for k in SPEED_COLUMNS if k != "variant"}
-    ).assign_coords(variant=("run", rows["variant"], cf(*SPEED_COLUMNS["variant"])))
+        {k: ("run", rows[k], cf(*SPEED_COLUMNS[k])) for k in SPEED_COLUMNS if k not in labels}
+    ).assign_coords({k: ("run", rows[k], cf(*SPEED_COLUMNS[k])) for k in labels})
     data.attrs = archive.provenance(
-        scene,
+        load_scene(runs[0][0]),
         wall_time_s=float(sum(map(sum, seconds.values()))),
         title="the CFD's start and solver settings",
     )
@@ -453,14 +466,15 @@ def cfd_speed_study(out: Path, *, ranks: int, repeats: int = 2) -> xr.Dataset:
     return data
 
 
-SPEED_3D = ("today", "potential-flow start")  # the 3D case is measured where the 2D one differs
 SPEED_COLUMNS = {
+    "scene": ("1", "built-in scene"),
     "dims": ("1", "2: the slice, 3: the quarter tank"),
     "variant": ("1", "start and solver settings"),
     "cells": ("1", "cells"),
     "periods": ("1", "periods run to periodic (or to max_periods)"),
     "converged": ("1", "1: periodic within the tolerance"),
     "change_2": ("1", "cycle-to-cycle change of p_s after the second period"),
+    "change_last": ("1", "cycle-to-cycle change of p_s after the last period"),
     "solver_s": ("s", "pimpleFoam wall time, median of the repeats"),
     "s_per_period": ("s", "pimpleFoam wall time per period"),
     "us_per_cell_step": ("us", "core-microseconds per cell and time step"),
@@ -470,21 +484,22 @@ SPEED_COLUMNS = {
 
 def cfd_speed_table(ds: xr.Dataset) -> str:
     lines = [
-        "| case | variant | cells | periods | change after 2 | solver [s] | s per period | "
-        "core-us per cell and step | projection / P0 | against today |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| scene | case | variant | cells | periods | change after 2 / last | solver [s] | "
+        "s per period | core-us per cell and step | projection / P0 | against today |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
+    first: dict[tuple[str, int], float] = {}
     for i in range(ds.sizes["run"]):
         v = ds.isel(run=i)
-        dims = int(v["dims"])
-        today = ds.isel(run=int(np.nonzero(ds["dims"].values == dims)[0][0]))
+        key = (str(v["scene"].values), int(v["dims"]))
         pr = float(v["projection"])
+        today = first.setdefault(key, pr)
         lines.append(
-            f"| {dims}D | {v['variant'].values} | {int(v['cells'])} | {int(v['periods'])}"
-            f"{'' if int(v['converged']) else ' (not periodic)'} | {float(v['change_2']):.2e} | "
+            f"| {key[0]} | {key[1]}D | {v['variant'].values} | {int(v['cells'])} | "
+            f"{int(v['periods'])}{'' if int(v['converged']) else ' (not periodic)'} | "
+            f"{float(v['change_2']):.2e} / {float(v['change_last']):.2e} | "
             f"{float(v['solver_s']):.3g} | {float(v['s_per_period']):.3g} | "
-            f"{float(v['us_per_cell_step']):.3g} | {pr:.4f} | "
-            f"{pr / float(today['projection']) - 1.0:+.2%} |"
+            f"{float(v['us_per_cell_step']):.3g} | {pr:.4f} | {pr / today - 1.0:+.2%} |"
         )
     return "\n".join(lines)
 
