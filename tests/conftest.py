@@ -10,6 +10,21 @@ import pytest
 IN_CI = os.environ.get("CI", "").lower() == "true"
 
 
+def last_period_p_s(case: Path, scene, periods: int):
+    """p_s (kinematic) of the bed surface over period `periods` of a run of `scene`."""
+    from pipeline.foam.runner import period_fit
+
+    dt = 1.0 / (scene.forcing.frequency * scene.mesh.steps_per_period)
+    return period_fit(case, scene.forcing.frequency, periods, dt)
+
+
+def rel(a, b) -> float:
+    """max |a - b| / max |b|."""
+    import numpy as np
+
+    return float(np.max(np.abs(np.asarray(a) - b)) / np.max(np.abs(b)))
+
+
 def require_openfoam() -> None:
     """Skip without OpenFOAM on a developer machine; in CI a missing OpenFOAM is a failure."""
     if shutil.which("pimpleFoam") is None:

@@ -19,12 +19,12 @@ from pipeline.foam import case as foamcase
 from pipeline.foam.bedfit import surface_grid
 from pipeline.foam.foamcase import FoamCase, read_points
 from pipeline.foam.meshcheck import bed_displacement, check_mesh_at_extremes
-from pipeline.foam.runner import period_fit, solve
+from pipeline.foam.runner import solve
 from pipeline.plate import deflection_xz
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene, load_scene
 from pipeline.tiers import get
-from tests.conftest import heapfoam, require_openfoam
+from tests.conftest import heapfoam, last_period_p_s, rel, require_openfoam
 
 pytestmark = pytest.mark.foam
 
@@ -45,13 +45,7 @@ def tiny_case(path, ranks: int):
 
 
 def last_p_s(case) -> np.ndarray:
-    scene = tiny_scene()
-    dt = 1.0 / (scene.forcing.frequency * scene.mesh.steps_per_period)
-    return period_fit(case, scene.forcing.frequency, PERIODS, dt)
-
-
-def rel(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+    return last_period_p_s(case, tiny_scene(), PERIODS)
 
 
 @pytest.fixture(scope="module")

@@ -26,11 +26,11 @@ from pipeline.foam.case import cell_count, generate, read_record
 from pipeline.foam.foamcase import FoamCase
 from pipeline.foam.logs import TIME_LINE
 from pipeline.foam.meshcheck import bed_displacement, check_mesh_at_extremes
-from pipeline.foam.runner import period_fit, solve
+from pipeline.foam.runner import solve
 from pipeline.harmonic import first_harmonic
 from pipeline.scene import Scene, load_scene
 from pipeline.theory import pressure_amplitude
-from tests.conftest import require_openfoam
+from tests.conftest import last_period_p_s, rel, require_openfoam
 
 pytestmark = pytest.mark.foam
 
@@ -49,14 +49,8 @@ def tiny_case(path: Path) -> Path:
     return generate(tiny_scene(), path, cells_per_half_width=TINY_CELLS)
 
 
-def last_p_s(case: Path) -> np.ndarray:
-    scene = tiny_scene()
-    dt = 1.0 / (scene.forcing.frequency * scene.mesh.steps_per_period)
-    return period_fit(case, scene.forcing.frequency, PERIODS, dt)
-
-
-def rel(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+def last_p_s(case) -> np.ndarray:
+    return last_period_p_s(case, tiny_scene(), PERIODS)
 
 
 @pytest.fixture(scope="module")
