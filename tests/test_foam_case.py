@@ -493,3 +493,17 @@ def test_log_lines():
     }
     bad = check_mesh_summary("Failed 1 mesh checks.\n")
     assert not bad["ok"] and math.isnan(bad["max_skewness"])
+
+
+def test_the_mpi_launcher_for_one_case_across_machines(monkeypatch):
+    from pipeline.foam.tools import MPIRUN_ENV, launcher, tool_command
+
+    monkeypatch.delenv(MPIRUN_ENV, raising=False)
+    cores = os.cpu_count() or 1
+    assert launcher(cores) == ["mpirun", "-np", str(cores)]
+    assert launcher(cores + 1) == ["mpirun", "--oversubscribe", "-np", str(cores + 1)]
+    monkeypatch.setenv(MPIRUN_ENV, "srun -n {ranks}")
+    assert tool_command(["pimpleFoam"], ranks=64) == ["srun", "-n", "64", "pimpleFoam", "-parallel"]
+    monkeypatch.setenv(MPIRUN_ENV, "mpirun --hostfile hosts -np {ranks}")
+    assert launcher(8) == ["mpirun", "--hostfile", "hosts", "-np", "8"]
+    assert tool_command(["pimpleFoam"], ranks=1) == ["pimpleFoam"]  # serial: no launcher

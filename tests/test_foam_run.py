@@ -242,3 +242,27 @@ def test_bed_pressure_converges_over_the_mesh_levels(tmp_path):
     assert abs(found["coarse"] / fine - 1) < 0.015, found
     assert abs(found["medium"] / fine - 1) < 0.01, found
     assert all(2.10 < v < 2.20 for v in found.values()), found
+
+
+def test_a_run_can_start_from_the_potential_flow(serial, tmp_path):
+    """`[mesh] start = "potential-flow"`: the run starts from the 2D potential flow at t = 0
+    (the plate rising at A omega: the largest upward velocity at a cell centre is of that
+    size; the bed cells still), and ends where the run from rest does, within the rest run's
+    own period-to-period change (README: the start changes nothing measurable)."""
+    require_openfoam()
+    from pipeline.foam.runner import INITIAL_U, read_vectors
+    from pipeline.tiers.foam import start_field
+
+    scene = tiny_scene().replace("mesh", start="potential-flow")
+    case = generate(scene, tmp_path / "case", cells_per_half_width=TINY_CELLS)
+    solve(scene, case, ranks=1, progress=False, initial=start_field(scene, 2))
+    u = read_vectors((case / INITIAL_U).read_text())
+    p = read_record(case)["parameters"]
+    speed = scene.forcing.amplitude * 2 * math.pi * scene.forcing.frequency
+    assert u.shape == (cell_count(p), 3) and np.all(u[:, 2] == 0.0)
+    assert u[:, 1].max() > 0.5 * speed
+    still = np.sum(np.all(u == 0.0, axis=1))
+    assert still >= (p["nxPlate"] + p["nxOuter"]) * p["nyBed"]  # every bed cell
+    assert not (case / "0" / "C").exists()  # the centres were read and removed
+    rest_case, rest = serial
+    assert rel(last_p_s(case), last_p_s(rest_case)) <= 2.0 * rest.change
