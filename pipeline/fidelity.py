@@ -82,7 +82,7 @@ def slice_error(x2: Any, p2: Any, x3: Any, p3: Any, half_width: float) -> float:
 
 def slice_errors(scene: Scene) -> list[SliceError]:
     """Every cheap 3D tier against its 2D twin on `scene` (each computed once: seconds); the
-    3D CFD's slice error is the bench's (`bench.cfd_slice_study`): it takes minutes."""
+    3D CFD's slice error is the bench's (`bench.cfd_3d_study`): it takes minutes."""
     W = scene.plate.half_width
     folder = RunFolder.of(scene)  # nothing is read or written: the twins keep no case
     out = []

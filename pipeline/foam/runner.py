@@ -328,7 +328,7 @@ def start_field(
     case: FoamCase, initial: Callable[[Array], Array] | None, stages: dict[str, float]
 ) -> None:
     """Before the first step: the velocity `initial` gives at the cell centres (the potential
-    flow at t = 0, which removes the start-up transient), or rest."""
+    flow at t = 0), or rest."""
     (case.path / INITIAL_U).unlink(missing_ok=True)
     if initial is not None:
         write_initial_velocity(case, initial(cell_centres(case, stages)))

@@ -179,7 +179,8 @@ def _on_floor(phi: Array, index: NDArray, yf: Array, yc: Array) -> tuple[Array, 
 def start_velocity(scene: Scene, points: Array) -> Array:
     """The flow at t = 0 [m/s] at `points` (n, 3) [m]: the plate rises at A omega through
     its mid position (displacement A sin(omega t)), so u = A omega grad(phi_1); none in the
-    bed (y < 0). A CFD run that starts from it skips the start-up from rest."""
+    bed (y < 0). The CFD starts from it under `[mesh] start = "potential-flow"`, which
+    shortens no run (measured: README "A faster periodic state")."""
     sol = solve(scene)
     assert sol.yc is not None and sol.phi is not None
     return flow_at(scene, (sol.x, sol.yc), sol.phi, points)

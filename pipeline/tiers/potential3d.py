@@ -94,6 +94,8 @@ class Potential3DSolution:
     iterations: int
     residual: float  # the solve's relative residual
     times: dict[str, float]  # wall time of each step [s]
+    centres: tuple[Array, Array, Array] | None = None  # the grid's cell centres x, y, z [m]
+    phi: Array | None = None  # phi_1 (x, y, z) [m] on them, NaN in the plate
 
     @property
     def centreline(self) -> Array:
@@ -309,8 +311,9 @@ def solve(
     z0, phi_bed = _to_symmetry_plane(z, phi_bed, 1)
     f = scene.forcing
     p_s = scene.fluid.density * f.amplitude * (2.0 * math.pi * f.frequency) ** 2 * phi_bed.T
+    field = np.where(index >= 0, phi[index], np.nan)
     return Potential3DSolution(
-        x0, z0, phi_bed.T, p_s, n_cells(g), len(residuals) - 1, residual, times
+        x0, z0, phi_bed.T, p_s, n_cells(g), len(residuals) - 1, residual, times, (x, y, z), field
     )
 
 
@@ -362,12 +365,9 @@ def start_velocity(scene: Scene, points: Array) -> Array:
     quarter tank's CFD run (`potential.start_velocity` is the slice's)."""
     from pipeline.tiers.potential import flow_at
 
-    g = grid(scene, DEFAULT_CELLS)
-    matrix, rhs, index = assemble(scene, g)
-    ml = pyamg.ruge_stuben_solver(matrix, max_coarse=500, coarse_solver="splu")
-    phi = _multigrid_cg(ml, matrix, rhs, TOLERANCE)[0]
-    field = np.where(index >= 0, phi[index], np.nan)
-    return flow_at(scene, tuple(Grid.centres(f) for f in (g.xf, g.yf, g.zf)), field, points)
+    sol = solve(scene)
+    assert sol.centres is not None and sol.phi is not None
+    return flow_at(scene, sol.centres, sol.phi, points)
 
 
 def n_cells(g: Grid) -> int:
