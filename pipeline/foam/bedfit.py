@@ -52,6 +52,7 @@ from pipeline.foam.sampling import (
     SAMPLE_OFFSET,
     SURFACE,
     SampledSet,
+    grid_axes,
 )
 from pipeline.harmonic import Harmonic, first_harmonic
 from pipeline.scene import Scene
@@ -461,6 +462,4 @@ def surface_grid(scene: Scene, case_dir: Path, *, fit_t1: float, periods: int) -
     window = fit_window(s.time[keep], f, periods=periods)
     p = scene.fluid.density * s.p[keep].reshape(-1, nz, nx)
     harmonic = fit(s.time[keep], p, f, window)
-    x = np.linspace(float(params["sampleXStart"]), float(params["sampleXEnd"]), nx)
-    z = np.linspace(float(params["sampleZ"]), float(params["sampleZEnd"]), nz)
-    return SurfaceGrid(x, z, harmonic)
+    return SurfaceGrid(*grid_axes(params), harmonic)

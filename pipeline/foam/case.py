@@ -53,7 +53,12 @@ from pipeline.foam.foamcase import (
     is_written_time,
     time_name,
 )
-from pipeline.foam.sampling import BED_LINE_FRACTIONS, SAMPLE_OFFSET, SAMPLES_PER_HALF_WIDTH
+from pipeline.foam.sampling import (
+    BED_LINE_FRACTIONS,
+    SAMPLE_OFFSET,
+    SAMPLES_PER_HALF_WIDTH,
+    grid_axes,
+)
 from pipeline.scene import MESH_LEVELS, MESH_LEVELS_3D, TIME_SCHEMES, Scene
 
 
@@ -212,10 +217,10 @@ def resolve_cells(
     return levels[name]
 
 
-def check_ranks(ranks: Any) -> int:
-    """MPI ranks: a whole number >= 1 (1: serial)."""
+def check_ranks(ranks: Any, *, key: str = "--np") -> int:
+    """MPI ranks (`key` names them in the error): a whole number >= 1 (1: serial)."""
     if isinstance(ranks, bool) or not isinstance(ranks, int) or ranks < 1:
-        raise OptionError(f"--np = {ranks!r}; allowed: a whole number >= 1 (1: serial)")
+        raise OptionError(f"{key} = {ranks!r}; allowed: a whole number >= 1 (1: serial)")
     return ranks
 
 
@@ -333,8 +338,7 @@ def case_parameters(
         raise OptionError(f"dims = {dims!r}; allowed: 2 (the slice) or 3 (the quarter tank)")
     s, m = scene, scene.mesh
     n = resolve_cells(scene, level, cells_per_half_width, dims=dims)
-    if isinstance(n_subdomains, bool) or not isinstance(n_subdomains, int) or n_subdomains < 1:
-        raise OptionError(f"n_subdomains = {n_subdomains!r}; allowed: a whole number >= 1")
+    check_ranks(n_subdomains, key="n_subdomains")
     steps = m.steps_per_period
     if steps % 4:
         raise OptionError(
@@ -399,24 +403,14 @@ def case_parameters(
     return params
 
 
-def bed_grid(params: dict[str, Any]) -> tuple[Any, Any]:
-    """The 3D case's bed-surface sampling grid: x [m] (nSampleX points along each row) and
-    z [m] (nSampleZ rows), SAMPLE_OFFSET inside the walls, at y = sampleYSurface."""
-    import numpy as np
-
-    x = np.linspace(params["sampleXStart"], params["sampleXEnd"], params["nSampleX"])
-    z = np.linspace(params["sampleZ"], params["sampleZEnd"], params["nSampleZ"])
-    return x, z
-
-
 def bed_grid_text(params: dict[str, Any]) -> str:
     """system/bedGrid: `bedGridPoints (...)`, the points of the `cloud` set `bedGrid`, row by
     row in z (x fastest); controlDict includes it at its top level (a directive inside the
     list of sets is not read as one)."""
-    x, z = bed_grid(params)
+    x, z = grid_axes(params)
     y = params["sampleYSurface"]
     body = "\n".join(f"    ({xi!r} {y!r} {zi!r})" for zi in z.tolist() for xi in x.tolist())
-    head = "// heapfoam: bed-surface sampling points (pipeline.foam.case.bed_grid)"
+    head = "// heapfoam: bed-surface sampling points (pipeline.foam.sampling.grid_axes)"
     return f"{head}\nbedGridPoints\n(\n{body}\n);\n"
 
 
@@ -476,6 +470,11 @@ def case_record(scene: Scene, params: dict[str, Any], *, level: str | None, cell
         "cells": cell_count(params),
         "parameters": params,
     }
+    return record_text(record)
+
+
+def record_text(record: dict[str, Any]) -> str:
+    """case.json's text: stable across regenerations (sorted keys)."""
     return json.dumps(record, indent=2, sort_keys=True) + "\n"
 
 
@@ -569,7 +568,7 @@ def decompose_for(case_dir: Path, ranks: int) -> None:
     params |= decomposition(ranks, dims_of(params))
     record["parameters"] = params
     _write_if_changed(case.path / PARAMETERS, parameters_text(params))
-    _write_if_changed(case.path / CASE_JSON, json.dumps(record, indent=2, sort_keys=True) + "\n")
+    _write_if_changed(case.path / CASE_JSON, record_text(record))
 
 
 def clean_outputs(case_dir: Path) -> None:

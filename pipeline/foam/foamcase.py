@@ -166,15 +166,20 @@ def read_points(path: Path) -> Array:
             if len(data) < found.end() + 24 * n:
                 raise SolverError(f"{path}: cut short, {n} points announced")
             return np.frombuffer(data, "<f8", count=3 * n, offset=found.end()).reshape(n, 3)
-    text = data.decode(errors="replace")
+    return vector_list(data.decode(errors="replace"), path)
+
+
+def vector_list(text: str, where: object) -> Array:
+    """The ascii vector list `N ( (x y z) ... )` that `text` holds (comment lines left out),
+    as an (N, 3) array; `where` names it in errors."""
     body = "\n".join(ln for ln in text.splitlines() if not ln.lstrip().startswith("//"))
     count, _, rest = body.strip().partition("(")
     if not count.strip().isdigit() or ")" not in rest:
-        raise SolverError(f"{path}: not an ascii pointField")
+        raise SolverError(f"{where}: not an ascii pointField")
     n = int(count)
     values = np.array(rest[: rest.rindex(")")].replace("(", " ").replace(")", " ").split(), float)
     if values.size != 3 * n:
-        raise SolverError(f"{path}: {values.size // 3} points read, {n} announced")
+        raise SolverError(f"{where}: {values.size // 3} points read, {n} announced")
     return values.reshape(n, 3)
 
 

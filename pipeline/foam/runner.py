@@ -42,7 +42,7 @@ from tqdm import tqdm
 from pipeline.errors import OptionError, SolverError
 from pipeline.foam import logs
 from pipeline.foam.case import check_ranks, decompose_for
-from pipeline.foam.foamcase import CHUNK_CONTROL, FoamCase
+from pipeline.foam.foamcase import CHUNK_CONTROL, FoamCase, vector_list
 from pipeline.foam.mappedplate import drop_mapped_plate_values, tool_cwd
 from pipeline.foam.sampling import SURFACE, set_points
 from pipeline.foam.tools import run_tool, sigterm_as_interrupt
@@ -309,12 +309,10 @@ def cell_centres(case: FoamCase, stages: dict[str, float]) -> Array:
 
 
 def read_vectors(text: str) -> Array:
-    """The internalField of an ascii volVectorField file, (n, 3)."""
-    _, _, body = text.partition("internalField")
-    count, _, rest = body.partition("(")
-    n = int(count.split()[-1])
-    values = np.array(rest.replace("(", " ").replace(")", " ").split()[: 3 * n], float)
-    return values.reshape(n, 3)
+    """The internalField of an ascii volVectorField file, (n, 3): its `nonuniform
+    List<vector>`, to the line that closes the list (the boundary fields follow)."""
+    listed = text.partition("internalField")[2].partition("List<vector>")[2]
+    return vector_list(listed[: listed.index("\n)") + 2], "internalField")
 
 
 def write_initial_velocity(case: FoamCase, u: Array) -> None:
@@ -352,9 +350,9 @@ def solve(
     """
     case = FoamCase(case_dir)
     check_ranks(ranks)
-    if ranks > 1 and case.record["parameters"]["nSubdomains"] != ranks:
-        decompose_for(case.path, ranks)
     params = recorded_parameters(scene, case)
+    if ranks > 1 and params["nSubdomains"] != ranks:
+        decompose_for(case.path, ranks)
     dt = float(params["deltaT"])
     stages: dict[str, float] = {}
     with sigterm_as_interrupt():

@@ -62,3 +62,11 @@ def set_points(parameters: Mapping[str, Any]) -> dict[str, int]:
     if "nSampleZ" in parameters:
         points[GRID] = parameters["nSampleX"] * parameters["nSampleZ"]
     return points
+
+
+def grid_axes(parameters: Mapping[str, Any]) -> tuple[Array, Array]:
+    """The 3D case's bed-surface grid `GRID`: x [m] (nSampleX points along each row) and z [m]
+    (nSampleZ rows), SAMPLE_OFFSET inside the walls."""
+    x = np.linspace(parameters["sampleXStart"], parameters["sampleXEnd"], parameters["nSampleX"])
+    z = np.linspace(parameters["sampleZ"], parameters["sampleZEnd"], parameters["nSampleZ"])
+    return x, z
