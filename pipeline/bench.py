@@ -339,6 +339,7 @@ def cfd_3d_study(out: Path, *, ranks: int) -> xr.Dataset:
     runs += [(n, "coarse") for n in fidelity.rigid_scenes() if n != "square-15hz"]
     columns: dict[str, list] = {k: [] for k in COLUMNS_3D}
     profiles = []
+    twins: dict[str, tuple[Any, Any]] = {}  # the 2D CFD and potential3d of each scene
     bar = tqdm(total=len(runs), desc="3D CFD", unit="case", disable=None)
     for name, level in runs:
         scene = load_scene(name)
@@ -346,9 +347,11 @@ def cfd_3d_study(out: Path, *, ranks: int) -> xr.Dataset:
         bar.set_postfix_str(f"{name} {level}")
         s3 = foam3d.setting(level, "backward", scene.mesh.steps_per_period)
         m3 = foam3d.measure(scene, s3, out, x=None, ranks=ranks, repeats=1)
-        m2 = foam2d.measure(scene, foam2d.default(scene), out, x=None, ranks=ranks, repeats=1)
-        folder = RunFolder.of(scene)  # the potential flow keeps no case: nothing is written
-        p3 = pot3d.compute(scene, pot3d.default(scene), folder).centreline()
+        if name not in twins:  # once a scene, whatever the 3D level
+            m2 = foam2d.measure(scene, foam2d.default(scene), out, x=None, ranks=ranks, repeats=1)
+            folder = RunFolder.of(scene)  # the potential flow keeps no case: nothing is written
+            twins[name] = (m2, pot3d.compute(scene, pot3d.default(scene), folder).centreline())
+        m2, p3 = twins[name]
         values = {
             "scene": name,
             "level": level,
