@@ -19,8 +19,12 @@ from pipeline.heap.avalanche import Relaxation
 from pipeline.heap.model import make_model
 from pipeline.heap.plan import Extruded, get_plan_scheme, make_plan_model
 from pipeline.heap.plan.solve import evolve_plan, steepest_gradient
+from pipeline.heap.run import run_heap
 from pipeline.heap.schemes import SCHEMES
+from pipeline.heap.slope import steepest_face_slope
 from pipeline.heap.solve import PastRepose, evolve, steepest_slope
+from pipeline.scene import load_scene
+from pipeline.tiers import potential3d
 
 THEORY = ModalField.theory()
 REPOSE = math.tan(math.radians(17.0))
@@ -120,6 +124,24 @@ def test_plan_view_on_a_field_the_same_across_gives_the_slices_final_shape():
     onward = plan.t >= plan.onset
     past_onset = [steepest_gradient(h, dx, dz) for h in plan.h[onward]]
     assert max(past_onset) <= REPOSE * (1 + 1e-3)
+
+
+def test_the_plan_view_archive_slope_stays_at_repose_past_the_onset():
+    """square-15hz on potential3d (8 cells across W), `exner` on 16 x 16 plan cells to
+    t~ = 0.4, past the onset: the archive's slope_max, the face gradient the avalanche holds
+    (`heap/slope.py`), stays within S (1 + 1e-3) past the onset (measured 1 + 6e-7), where
+    the cell-centred differences it replaced read 1.30 S on the same run (the cone's tip)."""
+    scene = load_scene("square-15hz")
+    scene = scene.replace(
+        "heap", model="exner", plan_cells=16, regime="past-repose", t_end=0.4, output_interval=0.05
+    )
+    ds = run_heap(scene, potential3d.bed_pressure(scene, cells_per_half_width=8))
+    after = ds["t"].values >= ds.attrs["t_onset"]
+    assert ds.attrs["regime"] == "past-repose" and after.sum() >= 3
+    assert float(ds["slope_max"][after].max()) <= ds.attrs["repose_slope"] * (1 + 1e-3)
+    dx, dz = (float(ds[a][1] - ds[a][0]) for a in ("x", "z"))
+    last = ds["h"].values[-1].T  # h[z, x]
+    assert float(ds["slope_max"][-1]) == steepest_face_slope(last, (dz, dx))
 
 
 def test_bad_options_are_refused():

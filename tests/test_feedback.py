@@ -1,21 +1,24 @@
-"""The heap's feedback on its bed pressure (issue 13): the potential tier on a grown bed, the
-harmonic field fitted on the grown surface, and the coupled heap run."""
+"""The heap's feedback on its bed pressure (issue 13): the potential tiers on a grown bed (the
+slice and the plan view), the harmonic field fitted on the grown surface, and the coupled heap
+runs."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from pipeline import tiers
-from pipeline.bed import ModalField
+from pipeline.bed import ModalField, PlanField
 from pipeline.errors import OptionError
-from pipeline.heap.feedback import surface_fit
-from pipeline.heap.run import run_heap
+from pipeline.heap.feedback import grown_field, surface_fit
+from pipeline.heap.run import bed_field, run_heap
 from pipeline.scene import load_scene
-from pipeline.tiers import potential
+from pipeline.tiers import potential, potential3d
 
 SCENE = load_scene("square-15hz")
 W, H = SCENE.plate.half_width, SCENE.gap.height
+SLOPE = math.tan(math.radians(17.0))
 
 
 def test_a_bed_of_zero_height_is_the_flat_bed_bitwise():
@@ -45,7 +48,7 @@ def test_surface_fit_on_a_flat_bed_is_the_profile_extension():
     x = np.linspace(0.0, 4.0, 161)
     g = np.cos(np.pi * x / 2) * np.exp(-x / 3)
     like = ModalField.from_profile(x, g, length=4.0, depth=1.3, modes=12)
-    fitted = surface_fit(like, x, np.zeros_like(x), g)
+    fitted = surface_fit(like, (x,), np.zeros_like(x), g)
     np.testing.assert_allclose(fitted.coefficients, like.coefficients, rtol=0, atol=1e-12)
 
 
@@ -55,7 +58,7 @@ def test_surface_fit_recovers_a_harmonic_field_from_its_trace_on_a_heap():
     known = ModalField(4.0, k, np.array([1.0, -0.4, 0.2, 0.1, -0.05, 0.02]), 1.3)
     x = np.linspace(0.0, 4.0, 161)
     h = np.maximum(0.3 * (1 - x / 2), 0.0)
-    fitted = surface_fit(known, x, h, known(x, h))
+    fitted = surface_fit(known, (x,), h, known(x, h))
     np.testing.assert_allclose(fitted.coefficients, known.coefficients, rtol=0, atol=1e-10)
 
 
@@ -82,9 +85,93 @@ def test_feedback_runs_the_heap_on_the_recomputed_pressure():
     assert abs(float(fed["h"].values[-1].sum()) * dx) < 1e-13
 
 
-def test_feedback_needs_the_potential_tier_in_a_slice():
-    """(2.1) is a closed form, not a flow that could be solved again on the grown bed."""
+def test_feedback_is_refused_for_a_tier_that_cannot_be_solved_again():
+    """(2.1) is a closed form, not a flow that could be solved again on the grown bed; the
+    CFD's bed mesh stays flat: both are refused with the key, the value and the allowed."""
     tier = tiers.ladder()[0]
     bed = tier.compute(SCENE, tier.default(SCENE), None)
-    with pytest.raises(OptionError, match=r"feedback = 'on' needs the 'potential' tier"):
+    allowed = r"allowed tiers: potential, potential3d"
+    with pytest.raises(
+        OptionError, match=rf"feedback = 'on' with the bed pressure of 'theory'.*{allowed}"
+    ):
         run_heap(SCENE.replace("heap", feedback="on"), bed)
+    cfd = replace(potential.bed_pressure(SCENE, cells_per_half_width=16), tier="foam")
+    with pytest.raises(OptionError, match=r"'foam' \(2D\).*the CFD tiers' bed mesh stays flat"):
+        run_heap(SCENE.replace("heap", feedback="on"), cfd)
+
+
+# --- plan view: potential3d on the grown bed h(x, z) ---------------------------------------
+
+
+def cone(centre: float):
+    """h = c - S r about the plate centre, r = sqrt(x^2 + z^2) [m] -> [m]."""
+    return lambda x, z: W * np.maximum(centre - SLOPE * np.hypot(x, z) / W, 0.0)
+
+
+def test_potential3d_on_a_bed_of_zero_height_is_the_flat_bed_bitwise():
+    flat = potential3d.solve(SCENE, cells_per_half_width=8)
+    zero = potential3d.solve(SCENE, cells_per_half_width=8, bed_height=lambda x, z: 0 * x * z)
+    np.testing.assert_array_equal(zero.p_s, flat.p_s)
+    assert flat.floor is None and np.all(zero.floor == 0.0)
+
+
+@pytest.mark.parametrize("centre", [0.1, 0.2, 0.3])
+def test_a_grown_cone_raises_the_pressure_under_the_plate_less_than_a_narrowed_gap(centre):
+    """A cone of centre height 0.1, 0.2, 0.3 W in the quarter tank: the centre pressure rises,
+    less than a gap narrowed everywhere would (H / (H - c W)): measured +3.4 %, +11.5 %,
+    +30 % at 16 cells; the floor is within a vertical cell (0.085 W at the bed) of c."""
+    flat = potential3d.solve(SCENE, cells_per_half_width=16)
+    grown = potential3d.solve(SCENE, cells_per_half_width=16, bed_height=cone(centre))
+    ratio = grown.p_s[0, 0] / flat.p_s[0, 0]
+    assert 1.0 < ratio < H / (H - centre * W)
+    first = 2 * grown.centres[1][0]  # the lowest cell's height
+    assert grown.floor[0, 0] == pytest.approx(centre * W, abs=first)
+    assert grown.floor.shape == grown.p_s.shape
+
+
+def test_plan_surface_fit_recovers_a_harmonic_field_from_its_trace_on_a_heap():
+    """A plan field of 8 modes read on a cone h = 0.3 - S r: its coefficients come back."""
+    kx = np.array([1, 2, 0, 1, 3, 2, 0, 1]) * np.pi / 4.0
+    kz = np.array([0, 0, 1, 1, 0, 1, 2, 2]) * np.pi / 3.0
+    c = np.array([1.0, -0.4, 0.3, 0.2, 0.1, -0.05, 0.04, 0.02])
+    known = PlanField(4.0, 3.0, kx, kz, c, 1.3)
+    x, z = np.linspace(0.0, 4.0, 41)[None, :], np.linspace(0.0, 3.0, 31)[:, None]
+    h = np.maximum(0.3 - SLOPE * np.hypot(x, z), 0.0)
+    fitted = surface_fit(known, (x, z), h, known(x, z, h))
+    np.testing.assert_allclose(fitted.coefficients, c, rtol=0, atol=1e-10)
+
+
+@pytest.fixture(scope="module")
+def plan_bed():
+    """potential3d's bed pressure of square-15hz at 8 cells across W, and its plan field."""
+    bed = potential3d.bed_pressure(SCENE, cells_per_half_width=8)
+    return bed, bed_field(SCENE, bed)[0]
+
+
+def test_the_grown_field_on_a_flat_bed_is_the_flat_extension(plan_bed):
+    """The refresh on h = 0 solves the flat bed again (bitwise the archive's p_s) and fits it
+    on the same uniform resampling: the flat bed's plan extension, to the fits' round-off."""
+    bed, like = plan_bed
+    grid = (np.linspace(0.05, 3.95, 40), np.linspace(0.05, 3.95, 40))
+    again = grown_field(SCENE, bed, like, grid)(np.zeros((40, 40)))
+    scale = float(np.max(np.abs(like.coefficients)))
+    np.testing.assert_allclose(again.coefficients, like.coefficients, rtol=0, atol=1e-10 * scale)
+
+
+def test_feedback_in_plan_view_runs_the_heap_on_the_recomputed_pressure(plan_bed):
+    """square-15hz in plan view, `exner` on potential3d (8 cells) to t~ = 0.4, past the onset
+    (t~ = 0.29 at 40 cells): the pressure is recomputed as h changes by 0.02 W, the heap
+    differs from the one on the flat bed's pressure, the volume is kept."""
+    bed, _ = plan_bed
+    scene = SCENE.replace(
+        "heap", model="exner", plan_cells=16, regime="past-repose", t_end=0.4, output_interval=0.1
+    )
+    plain = run_heap(scene, bed)
+    fed = run_heap(scene.replace("heap", feedback="on"), bed)
+    top = float(np.max(np.abs(fed["h"].values[-1])))
+    assert 3 <= fed.attrs["feedback_updates"] <= top / 0.02
+    assert fed.attrs["regime"] == "past-repose"
+    change = np.max(np.abs(fed["h"].values[-1] - plain["h"].values[-1]))
+    assert change > 1e-3
+    cell = float(fed["x"][1] - fed["x"][0]) * float(fed["z"][1] - fed["z"][0])
+    assert abs(float(fed["h"].values[-1].sum()) * cell) < 1e-13

@@ -19,11 +19,10 @@ while the heap grows over tau ~ 10^2 s, so nu is taken huge, `RATE` = 1e6 W^2/ta
 slope past repose it leaves, E ~ q_fluid / nu, is then ~1e-6, far below the 1e-3 S shown.
 
 The discrete form. Cell-centred heights h_i (slice) or h_{j,i} (plan view, rows z, columns x),
-spacings d_a along each axis a. At each interior face normal to axis a the surface gradient is
-g = (g_n, g_t): g_n = (h_R - h_L)/d_a across the face and g_t the mean of the two cells'
-central differences along the other axis (none in a slice). The face flux is nu E_n(g), zero
-through every wall, and the avalanche step after a fluid step (Lie splitting, first order in
-dt) is backward Euler:
+spacings d_a along each axis a; at each interior face the surface gradient g = (g_n, g_t) of
+`slope.py` (g_n across the face, g_t the mean tangential difference). The face flux is
+nu E_n(g), zero through every wall, and the avalanche step after a fluid step (Lie
+splitting, first order in dt) is backward Euler:
 
     h = h* + nu dt sum_a (E_{a,+1/2}(h) - E_{a,-1/2}(h)) / d_a,
 
@@ -53,6 +52,7 @@ from scipy.sparse.linalg import spsolve
 
 from pipeline.errors import OptionError, StabilityError
 from pipeline.heap.field import Array
+from pipeline.heap.slope import face_gradients, steepest_face_slope
 from pipeline.heap.stepper import StepByStep, Wrapped
 
 RATE = 1e6  # nu [W^2/tau]: the avalanche's relaxation rate (module docstring)
@@ -63,37 +63,6 @@ SWEEPS = 200_000  # then explicit sweeps at the explicit limit (`Relaxation._swe
 QUICK_ITERATIONS = 40  # a step whose Newton solve converges in these needs no continuation
 RESIDUAL = 1e-11  # [W]: the Newton solve's tolerance on max|h - h* - nu dt div E(h)|, plus
 # the round-off floor of the residual (`Relaxation._newton`)
-
-
-def _cut(axis: int, start: int | None, stop: int | None, ndim: int) -> tuple[slice, ...]:
-    index = [slice(None)] * ndim
-    index[axis] = slice(start, stop)
-    return tuple(index)
-
-
-def _central(h: Array, axis: int, d: float) -> Array:
-    """Central differences along `axis`, mirrored walls (one-sided half-differences there)."""
-    ghost = np.concatenate([np.take(h, [0], axis), h, np.take(h, [-1], axis)], axis=axis)
-    return (ghost[_cut(axis, 2, None, h.ndim)] - ghost[_cut(axis, None, -2, h.ndim)]) / (2 * d)
-
-
-def face_gradients(h: Array, spacing: tuple[float, ...]) -> list[tuple[Array, Array]]:
-    """For each axis a of h: (g_n, g_t) at its interior faces; g_t is zero in a slice."""
-    out = []
-    for axis, d in enumerate(spacing):
-        normal = np.diff(h, axis=axis) / d
-        tangent = np.zeros_like(normal)
-        for other, e in enumerate(spacing):
-            if other != axis:
-                c = _central(h, other, e)
-                tangent = 0.5 * (c[_cut(axis, 1, None, h.ndim)] + c[_cut(axis, None, -1, h.ndim)])
-        out.append((normal, tangent))
-    return out
-
-
-def steepest_face_slope(h: Array, spacing: tuple[float, ...]) -> float:
-    """max |g| over the interior faces [-]: the slope the avalanche flux holds at S."""
-    return max(float(np.max(np.hypot(n, t))) for n, t in face_gradients(h, spacing))
 
 
 def _divergence(fluxes: list[Array], spacing: tuple[float, ...]) -> Array:

@@ -1,48 +1,80 @@
 """The heap's feedback on the bed pressure (DESIGN section 11): the pressure recomputed on the
 grown bed, quasi-statically (the heap grows over hundreds of cycles, the flow settles in a few).
 
-`Coupled` wraps a grid stepper: before a step from h, if max|h - h_ref| >= `change` [W] since
-the bed pressure was last computed (h_ref, first the flat bed), it recomputes the model on the
-bed grown to h (`refresh`) and steps on with it. The interval is thus set by the change in h,
-not by time; `updates` keeps the t~ of each recomputation.
+`Coupled` wraps a grid stepper (a slice's or the plan view's): before a step from h, if
+max|h - h_ref| >= `change` [W] since the bed pressure was last computed (h_ref, first the flat
+bed), it recomputes the model on the bed grown to h (`refresh`) and steps on with it. The
+interval is thus set by the change in h, not by time; `updates` keeps the t~ of each
+recomputation.
 
-`surface_fit` is the field the heap model reads on a grown bed: the harmonic field
-g = sum_n c_n cos(k_n x~) Y_n(y~) of the flat bed's field (its wavenumbers and depth, Laplace's
-equation in the bed, no flux through its floor) whose trace on the grown surface y~ = h~(x~)
-is the new surface pressure, g(x~, h~(x~)) = p_s(x~)/P0, by least squares; the mean (n = 0,
-Y_0 = 1) is fitted and left out, as `ModalField.from_profile` does on a flat bed, which it
-reproduces exactly there. The CFD tier is not fed back (its bed mesh stays flat).
+`surface_fit` is the field the heap model reads on a grown bed: the harmonic field with the
+flat bed's modes (a slice's g = sum_n c_n cos(k_n x~) Y_n(y~), the plan view's
+sum_q c_q cos(kx_q x~) cos(kz_q z~) Y_q(y~); Laplace's equation in the bed, no flux through
+its floor) whose trace on the grown surface y~ = h~ is the new surface pressure, g = p_s/P0
+there, by least squares; the mean (Y = 1) is fitted and left out, as on a flat bed, which it
+reproduces exactly there.
+
+`grown_field` solves the flow again on the grown bed, for the tiers that can: the potential
+tiers, with the cells below the heap taken out (`potential.solve`, `potential3d.solve` with
+`bed_height`; the eroded bed, h < 0, is held at y = 0, where their grids start). The CFD tiers
+are not fed back: their bed mesh stays flat. (2.1) is a closed form of a flat bed.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy.interpolate import RegularGridInterpolator
 
-from pipeline.bed import ModalField
+from pipeline import theory
+from pipeline.bed import SAMPLES_PER_MODE, BedPressure, ModalField, PlanField
 from pipeline.errors import OptionError
 from pipeline.heap.field import Array
 from pipeline.heap.model import Balance
 from pipeline.heap.stepper import StepByStep, Wrapped
+from pipeline.scene import Scene
+from pipeline.tiers import potential, potential3d
+
+Field = ModalField | PlanField
 
 
-def surface_fit(like: ModalField, x: ArrayLike, height: ArrayLike, g: ArrayLike) -> ModalField:
-    """The field with `like`'s wavenumbers and depth whose values at (x~, height~) fit g."""
-    x, height, g = (np.asarray(v, float) for v in (x, height, g))
-    if not x.shape == height.shape == g.shape:
-        raise OptionError(
-            f"x, height, g: one shape needed; got {x.shape}, {height.shape}, {g.shape}"
-        )
-    modes = [
-        ModalField(like.length, np.array([k]), np.array([1.0]), like.depth)(x, height)
-        for k in like.wavenumbers
+def _single_modes(like: Field) -> list[Field]:
+    """Each of `like`'s modes alone, with coefficient 1."""
+    one = np.ones(1)
+    if isinstance(like, PlanField):
+        return [
+            replace(like, kx=like.kx[q : q + 1], kz=like.kz[q : q + 1], coefficients=one)
+            for q in range(like.kx.size)
+        ]
+    return [
+        replace(like, wavenumbers=like.wavenumbers[q : q + 1], coefficients=one)
+        for q in range(like.wavenumbers.size)
     ]
-    basis = np.column_stack([np.ones_like(x), *modes])
-    coef, *_ = np.linalg.lstsq(basis, g, rcond=None)
-    return ModalField(like.length, like.wavenumbers, coef[1:], like.depth)
+
+
+def surface_fit(
+    like: Field, where: tuple[ArrayLike, ...], height: ArrayLike, g: ArrayLike
+) -> Field:
+    """The field with `like`'s modes and depth whose values at (where, height~) fit g [-]:
+    `where` is (x~,) for a slice's `ModalField`, (x~, z~) for a `PlanField` (a tensor grid
+    (1, n) and (m, 1) is read fastest); they, height and g broadcast to g's shape."""
+    where = tuple(np.asarray(v, float) for v in where)
+    height, g = np.asarray(height, float), np.asarray(g, float)
+    needed = 2 if isinstance(like, PlanField) else 1
+    if len(where) != needed:
+        raise OptionError(
+            f"a {type(like).__name__} is read at {needed} coordinate(s) and the height"
+        )
+    if np.broadcast_shapes(*(v.shape for v in where), height.shape, g.shape) != g.shape:
+        shapes = ", ".join(str(v.shape) for v in (*where, height, g))
+        raise OptionError(f"coordinates, height, g: must broadcast to g's shape; got {shapes}")
+    modes = [np.broadcast_to(m(*where, height), g.shape).ravel() for m in _single_modes(like)]
+    basis = np.column_stack([np.ones(g.size), *modes])
+    coef, *_ = np.linalg.lstsq(basis, g.ravel(), rcond=None)
+    return replace(like, coefficients=coef[1:])
 
 
 @dataclass
@@ -66,3 +98,84 @@ class Coupled(Wrapped):
 
     def _step(self, h: Array, dt: float) -> Array:
         return self.inner._step(h, dt)
+
+
+Grown = Callable[[Array], Field]  # the heap's heights h~ -> the field on the bed grown to them
+
+
+def _on_slice(scene: Scene, bed: BedPressure, like: Field, grid: tuple[Array, ...]) -> Grown:
+    """The 2D potential tier on the grown bed, at its archive's resolution."""
+    W, P0 = scene.plate.half_width, theory.pressure_amplitude(scene)
+    cells = int(bed.attrs["cells_per_half_width"])
+    (x,) = grid
+
+    def grown(h: Array) -> Field:
+        surface = np.maximum(h, 0.0)
+        sol = potential.solve(
+            scene,
+            cells_per_half_width=cells,
+            bed_height=lambda xm: W * np.interp(xm / W, x, surface),
+        )
+        return surface_fit(like, (sol.x / W,), sol.floor / W, _suction(scene, sol.p_s) / P0)
+
+    return grown
+
+
+def _on_plan(scene: Scene, bed: BedPressure, like: Field, grid: tuple[Array, ...]) -> Grown:
+    """The 3D potential tier on the grown bed h~[z, x], at its archive's resolution; its
+    graded surface samples resampled linearly on the uniform grid of SAMPLES_PER_MODE
+    samples per mode before the fit, as a flat bed's extension is (`BedPressure.extension`)."""
+    assert isinstance(like, PlanField) and bed.breadth is not None
+    W, P0 = scene.plate.half_width, theory.pressure_amplitude(scene)
+    cells = int(bed.attrs["cells_per_half_width"])
+    x, z = grid
+    modes = round(float(np.max(like.kx)) * like.length / np.pi)
+    modes_z = round(float(np.max(like.kz)) * like.breadth / np.pi)
+    xu = np.linspace(0.0, bed.length, SAMPLES_PER_MODE * modes + 1)
+    zu = np.linspace(0.0, bed.breadth, SAMPLES_PER_MODE * modes_z + 1)
+
+    def resample(axes: tuple[Array, Array], values: Array, at: tuple[Array, Array]) -> Array:
+        """Bilinear in values[z, x] on the rectilinear `axes` (z, x), held beyond the ends."""
+        inside = [np.clip(a, axis[0], axis[-1]) for a, axis in zip(at, axes, strict=True)]
+        return RegularGridInterpolator(axes, values)(tuple(np.broadcast_arrays(*inside)))
+
+    def grown(h: Array) -> Field:
+        surface = np.maximum(h, 0.0)
+
+        def height(xm: Array, zm: Array) -> Array:
+            return W * resample((z, x), surface, (zm / W, xm / W))
+
+        sol = potential3d.solve(scene, cells_per_half_width=cells, bed_height=height)
+        on = (zu[:, None], xu[None, :])
+        g = resample((sol.z, sol.x), _suction(scene, sol.p_s), on) / P0
+        floor = resample((sol.z, sol.x), sol.floor, on) / W
+        return surface_fit(like, (xu[None, :] / W, zu[:, None] / W), floor, g)
+
+    return grown
+
+
+def _suction(scene: Scene, p_s: Array) -> Array:
+    """The surface pressure the heap's field fits: |p_s| under a bending plate, whose bed
+    fails in each part under its own suction (as `heap.run.bed_field` rectifies it)."""
+    return np.abs(p_s) if scene.plate.kind == "flexible" else p_s
+
+
+# The tiers whose flow is solved again on the grown bed: name -> (dimensions, builder).
+FED_BACK: dict[str, tuple[int, Callable[..., Grown]]] = {
+    potential.Potential.name: (2, _on_slice),
+    potential3d.Potential3D.name: (3, _on_plan),
+}
+
+
+def grown_field(scene: Scene, bed: BedPressure, like: Field, grid: tuple[Array, ...]) -> Grown:
+    """h~ -> the field on the bed grown to h~ (module docstring); `like` is the flat bed's
+    field, `grid` the heap's cell centres (x~,) or (x~, z~) [W]."""
+    dims, build = FED_BACK.get(bed.tier, (0, None))
+    if build is None or dims != bed.dims or not isinstance(like, ModalField | PlanField):
+        allowed = ", ".join(FED_BACK)
+        raise OptionError(
+            f"[heap] feedback = 'on' with the bed pressure of {bed.tier!r} ({bed.dims}D): "
+            f"allowed tiers: {allowed}, the flows solved again on the grown bed; the CFD "
+            "tiers' bed mesh stays flat and (2.1) is a flat bed's closed form"
+        )
+    return build(scene, bed, like, grid)

@@ -12,20 +12,19 @@ from pipeline import archive, theory, tiers
 from pipeline.archive import cf
 from pipeline.bed import BedPressure, ModalField, PlanField, modes_across, modes_for
 from pipeline.errors import OptionError, SceneError
-from pipeline.heap.feedback import Coupled, surface_fit
+from pipeline.heap.feedback import Coupled, grown_field
 from pipeline.heap.field import BedField
 from pipeline.heap.foamfield import SampledField
 from pipeline.heap.model import Balance, make_model
 from pipeline.heap.peaks import heap_count, heap_peaks
-from pipeline.heap.plan.model import make_plan_model
-from pipeline.heap.plan.schemes import get_plan_scheme
+from pipeline.heap.plan.model import PlanBalance, make_plan_model
+from pipeline.heap.plan.schemes import PlanGrid, get_plan_scheme
 from pipeline.heap.plan.solve import evolve_plan, steepest_gradient
 from pipeline.heap.schemes import get_scheme
 from pipeline.heap.solve import Evolution, PastRepose, cell_centres, evolve, steepest_slope
 from pipeline.heap.stepper import StepByStep
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene
-from pipeline.tiers import potential
 
 BED_FIELDS = ("sampled", "extension")
 
@@ -106,7 +105,8 @@ def run_heap(
     g, used = bed_field(scene, bed, field)
     if bed.dims == 3:
         return _run_plan(scene, bed, g, used, progress=progress)
-    model = make_model(h.model, g, mobile_depth=mobile_depth(scene))
+    depth = mobile_depth(scene)
+    model = make_model(h.model, g, mobile_depth=depth)
     scheme = get_scheme(h.scheme)
     repose = math.tan(math.radians(scene.bed.repose_angle))
     W = scene.plate.half_width
@@ -124,50 +124,51 @@ def run_heap(
         cfl=None if math.isnan(h.cfl) else h.cfl,
         progress=progress,
         past_repose=past,
-        coupling=None if h.feedback == "off" else _feedback(scene, bed, g, coupled),
+        coupling=_coupling(
+            scene,
+            bed,
+            g,
+            (cell_centres(g.length, h.cells)[0],),
+            lambda field: make_model(h.model, field, mobile_depth=depth),
+            coupled,
+        ),
     )
     ds = heap_dataset(scene, ev, pressure=bed.tier, bed_field=used, repose_slope=repose)
-    if coupled:
-        ds.attrs.update(
-            feedback="on",
-            feedback_change=float(h.feedback_change),
-            feedback_updates=len(coupled[0].updates),
-            feedback_times=" ".join(f"{t:.5f}" for t in coupled[0].updates),
-        )
+    _feedback_attrs(ds, scene, coupled)
     return ds if past is None else _past_repose_attrs(ds, scene, ev)
 
 
-def _feedback(
-    scene: Scene, bed: BedPressure, g: BedField, made: list[Coupled]
-) -> Callable[[StepByStep], StepByStep]:
-    """The coupling of the heap to its bed pressure (`heap/feedback.py`): the potential tier
-    solved again on the grown bed, at its archive's resolution; the eroded bed (h < 0) is
-    held at y = 0 in the flow (its grid starts there). Appended to `made` when built."""
-    if bed.tier != potential.Potential.name or not isinstance(g, ModalField):
-        raise OptionError(
-            f"[heap] feedback = 'on' needs the {potential.Potential.name!r} tier's bed pressure "
-            f"in a slice (got {bed.tier!r}, {bed.dims}D); the CFD's bed mesh and the plan "
-            "view's 3D tier stay flat"
-        )
-    W, P0 = scene.plate.half_width, theory.pressure_amplitude(scene)
-    cells = int(bed.attrs["cells_per_half_width"])
-    x, _ = cell_centres(g.length, scene.heap.cells)
-
-    def refresh(h: np.ndarray) -> Balance:
-        grown = np.maximum(h, 0.0)
-        sol = potential.solve(
-            scene,
-            cells_per_half_width=cells,
-            bed_height=lambda xm: W * np.interp(xm / W, x, grown),
-        )
-        field = surface_fit(g, sol.x / W, sol.floor / W, sol.p_s / P0)
-        return make_model(scene.heap.model, field, mobile_depth=mobile_depth(scene))
+def _coupling(
+    scene: Scene,
+    bed: BedPressure,
+    like: BedField | PlanField,
+    grid: tuple[np.ndarray, ...],
+    make: Callable[[ModalField | PlanField], Balance | PlanBalance],
+    made: list[Coupled],
+) -> Callable[[StepByStep], StepByStep] | None:
+    """The coupling of the heap to its bed pressure (`heap/feedback.py`) when the scene asks
+    for it: the flow solved again on the grown bed, the model `make`s on its field; None
+    without feedback. Appended to `made` when built."""
+    if scene.heap.feedback == "off":
+        return None
+    grown = grown_field(scene, bed, like, grid)
 
     def couple(stepper: StepByStep) -> StepByStep:
-        made.append(Coupled(stepper, refresh, scene.heap.feedback_change))
+        made.append(Coupled(stepper, lambda h: make(grown(h)), scene.heap.feedback_change))
         return made[-1]
 
     return couple
+
+
+def _feedback_attrs(ds: xr.Dataset, scene: Scene, made: list[Coupled]) -> None:
+    """What the feedback adds to an archive: its interval and the t~ of each recomputation."""
+    if made:
+        ds.attrs.update(
+            feedback="on",
+            feedback_change=float(scene.heap.feedback_change),
+            feedback_updates=len(made[0].updates),
+            feedback_times=" ".join(f"{t:.5f}" for t in made[0].updates),
+        )
 
 
 def past_repose(scene: Scene) -> PastRepose | None:
@@ -217,8 +218,11 @@ def _run_plan(
     repose = math.tan(math.radians(scene.bed.repose_angle))
     cells_x = h.plan_cells  # the spacing across is the same
     cells_z = max(8, round(cells_x * g.breadth / g.length))
+    depth = mobile_depth(scene)
+    grid = PlanGrid.cells(g.length, g.breadth, cells_x, cells_z)
+    coupled: list[Coupled] = []
     ev = evolve_plan(
-        make_plan_model(h.model, g, mobile_depth=mobile_depth(scene)),
+        make_plan_model(h.model, g, mobile_depth=depth),
         get_plan_scheme(h.scheme),
         length=g.length,
         breadth=g.breadth,
@@ -231,6 +235,14 @@ def _run_plan(
         cfl=None if math.isnan(h.cfl) else h.cfl,
         progress=progress,
         past_repose=past_repose(scene),
+        coupling=_coupling(
+            scene,
+            bed,
+            g,
+            (grid.x, grid.z),
+            lambda field: make_plan_model(h.model, field, mobile_depth=depth),
+            coupled,
+        ),
     )
     dx, dz = ev.x[1] - ev.x[0], ev.z[1] - ev.z[0]
     slopes = np.array([steepest_gradient(row, dx, dz) for row in ev.h])
@@ -241,7 +253,7 @@ def _run_plan(
                 np.transpose(ev.h, (0, 2, 1)),
                 cf("1", "bed height above the flat bed, h/W"),
             ),
-            "slope_max": ("t", slopes, cf("1", "steepest slope max|grad h|")),
+            "slope_max": ("t", slopes, cf("1", "steepest face slope max|grad h| (heap/slope.py)")),
             **_in_seconds(scene, ev.t),
         },
         coords={
@@ -259,6 +271,7 @@ def _run_plan(
         cells_z=int(cells_z),
         plate_half_span_w=float(0.5 * scene.plate.span / W),
     )
+    _feedback_attrs(ds, scene, coupled)
     peaks = heap_peaks(ev.x, ev.h[-1, 0, :])  # along the centreline z = 0
     ds.attrs["heap_peaks_x"] = " ".join(f"{p:.4f}" for p in peaks)
     ds.attrs["heap_count"] = heap_count(peaks)
@@ -310,7 +323,7 @@ def heap_dataset(
                 theory.heap_linear(ev.x[None, :], ev.t[:, None]),
                 cf("1", "heap of eq. (2.12) (paper-linear under eq. 2.1), h/W"),
             ),
-            "slope_max": ("t", slopes, cf("1", "steepest slope max|dh/dx|")),
+            "slope_max": ("t", slopes, cf("1", "steepest face slope max|dh/dx| (heap/slope.py)")),
             **_in_seconds(scene, ev.t),
         },
         coords={

@@ -7,10 +7,10 @@ profiles (`watches`; a rule that does not lets a direct stepper jump straight to
 and the reason it gives when the run is given up before it fires (`unmet`).
 
   AtTime(t_end)              t~ = t_end exactly (the steps are shortened to land on it)
-  AtRepose(slope)            max|dh~/dx~| first reaches tan(repose angle); the crossing is
-                             located to round-off by the stepper (brentq on the step); a
-                             `steepness` function measures another slope (the plan view's
-                             max|grad h~|)
+  AtRepose(slope)            the steepest face slope (`slope.py`) first reaches tan(repose
+                             angle); the crossing is located to round-off by the stepper
+                             (brentq on the step); a `steepness` function measures the slope
+                             of another grid (the plan view's faces)
   SteadyShape(tol, interval) max|h(t~) - h(t~ - interval)| < tol [W]: the shape has settled
   AtHeight(height)           max h~ first reaches `height` [W] (the heap fills the gap under
                              the plate), located as AtRepose's crossing
@@ -27,13 +27,15 @@ import numpy as np
 
 from pipeline.errors import OptionError
 from pipeline.heap.field import Array
+from pipeline.heap.slope import steepest_face_slope
 
 T_GIVE_UP = 50.0  # t~ past which a heap that never meets its stop rules is reported
 
 
 def steepest_slope(h: Array, dx: float) -> float:
-    """max |dh/dx| by second-order differences (dimensionless, h and x both in W)."""
-    return float(np.max(np.abs(np.gradient(h, dx, edge_order=2))))
+    """max |h_{i+1} - h_i| / dx over the faces (h and x in W): the slice's surface slope,
+    the measure the avalanche step holds (`slope.py` says why the face)."""
+    return steepest_face_slope(h, (dx,))
 
 
 class Lands(Protocol):
@@ -116,11 +118,11 @@ class AtTime:
 
 @dataclass(frozen=True)
 class AtRepose:
-    """Stop where the steepest slope max|dh~/dx~| first reaches `slope` = tan(repose angle).
+    """Stop where the steepest face slope first reaches `slope` = tan(repose angle).
 
     The slope after a partial step is monotone in its length, so the stepper lands on the
     crossing by brentq to 1e-14 in t~; the slope there equals `slope` to round-off.
-    `steepness` (h -> the steepest slope [-]) replaces max|dh/dx| where given.
+    `steepness` (h -> the steepest slope [-]) replaces the slice's `steepest_slope` where given.
     """
 
     slope: float

@@ -76,8 +76,9 @@ def solve(
     """phi_1 on the scene's geometry and the bed pressure it implies.
 
     `bed_height` (x [m] -> the bed surface's height above the flat bed [m], >= 0), for the
-    heap's feedback: the cells below the grown bed are taken out (a staircase: each column's
-    floor is the first cell face above the surface), the bed surface stays impermeable, and
+    heap's feedback: the cells whose centre lies below the grown bed are taken out (a
+    staircase: each column's floor is the face within half a cell of the surface), the bed
+    surface stays impermeable, and
     p_s is read on each column's floor. None: the flat bed y = 0."""
     if setting not in SETTINGS:
         raise OptionError(f"potential setting {setting!r}; allowed: {', '.join(SETTINGS)}")
@@ -149,27 +150,23 @@ def solve(
         shape=(n, n),
     )
     phi = spsolve(matrix.tocsc(), rhs)
-    if bed_height is None:
-        # phi at y = 0 from the two lowest rows, with d(phi)/dy = 0 there: phi = c0 + c2 y^2
-        p1, p2 = phi[index[:, 0]], phi[index[:, 1]]
-        c2 = (p2 - p1) / (yc[1] ** 2 - yc[0] ** 2)
-        phi_bed = p1 - c2 * yc[0] ** 2
-        floor = None
-    else:
-        phi_bed, floor = _on_floor(phi, index, yf, yc)
+    phi_bed, floor = on_floor(phi, index, yf, yc)
     f = scene.forcing
     p_s = scene.fluid.density * f.amplitude * (2.0 * math.pi * f.frequency) ** 2 * phi_bed
     field = np.full((nx, ny), np.nan)
     field[fluid] = phi
-    return PotentialSolution(xc, phi_bed, p_s, n, setting, h, yc, field, floor)
+    grown = None if bed_height is None else floor
+    return PotentialSolution(xc, phi_bed, p_s, n, setting, h, yc, field, grown)
 
 
-def _on_floor(phi: Array, index: NDArray, yf: Array, yc: Array) -> tuple[Array, Array]:
-    """phi on each column's floor y_f (its lowest fluid cell's lower face) and y_f [m]: the
-    flat bed's quadratic, phi = c0 + c2 (y - y_f)^2 from the two lowest fluid cells."""
+def on_floor(phi: Array, index: NDArray, yf: Array, yc: Array) -> tuple[Array, Array]:
+    """phi on each column's floor y_f (its lowest fluid cell's lower face; y_f = 0 on the flat
+    bed) and y_f [m], for cells indexed (x, y) or (x, y, z): phi = c0 + c2 (y - y_f)^2 from
+    the two lowest fluid cells, d(phi)/dy = 0 on the impermeable bed (second order)."""
     lowest = np.argmax(index >= 0, axis=1)
-    columns = np.arange(index.shape[0])
-    p1, p2 = phi[index[columns, lowest]], phi[index[columns, lowest + 1]]
+    first = np.take_along_axis(index, lowest[:, None], axis=1)[:, 0]
+    second = np.take_along_axis(index, lowest[:, None] + 1, axis=1)[:, 0]
+    p1, p2 = phi[first], phi[second]
     floor = yf[lowest]
     d1, d2 = yc[lowest] - floor, yc[lowest + 1] - floor
     c2 = (p2 - p1) / (d2**2 - d1**2)

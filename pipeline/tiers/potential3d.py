@@ -38,6 +38,7 @@ from __future__ import annotations
 import math
 import numbers
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -56,6 +57,7 @@ from pipeline.foam.sampling import BED_LINE_FRACTIONS
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene
 from pipeline.tiers import GridTier, Measurement, Setting, median_time, register
+from pipeline.tiers.potential import flow_at, on_floor
 
 Array = NDArray[np.float64]
 MIN_CELLS = 4  # cells across W, as the 2D tier: fewer leave the profile under the plate 3 samples
@@ -72,16 +74,31 @@ EDGE_ORDER = 4.0 / 3.0  # 2 lambda, lambda = pi / (3 pi / 2): the plate edge's w
 
 @dataclass(frozen=True)
 class Grid:
-    """Face coordinates along x, y, z [m] and the fluid mask of the cells (x, y, z)."""
+    """Face coordinates along x, y, z [m], the fluid mask of the cells (x, y, z) about the
+    plate, and the cells below a grown bed (`grown`; None: the flat bed)."""
 
     xf: Array
     yf: Array
     zf: Array
     fluid: NDArray[np.bool_]
+    bed: NDArray[np.bool_] | None = None
 
     @staticmethod
     def centres(faces: Array) -> Array:
         return 0.5 * (faces[1:] + faces[:-1])
+
+    @property
+    def open(self) -> NDArray[np.bool_]:
+        """The cells the flow fills: fluid, above the bed."""
+        return self.fluid if self.bed is None else self.fluid & ~self.bed
+
+    def grown(self, bed_height: Callable[[Array, Array], Array]) -> Grid:
+        """The grid with the cells whose centre lies below the bed surface taken out, as the
+        2D tier does (a staircase: each column's floor is the face of its cells within half
+        a cell of the surface). `bed_height`(x (n, 1), z (1, m)) [m] -> the height [m]."""
+        x, y, z = (Grid.centres(f) for f in (self.xf, self.yf, self.zf))
+        height = np.broadcast_to(bed_height(x[:, None], z[None, :]), (x.size, z.size))
+        return replace(self, bed=y[None, :, None] <= np.asarray(height, float)[:, None, :])
 
 
 @dataclass(frozen=True)
@@ -96,6 +113,7 @@ class Potential3DSolution:
     times: dict[str, float]  # wall time of each step [s]
     centres: tuple[Array, Array, Array] | None = None  # the grid's cell centres x, y, z [m]
     phi: Array | None = None  # phi_1 (x, y, z) [m] on them, NaN in the plate
+    floor: Array | None = None  # a grown bed: the surface each p_s is read on [m], (z, x)
 
     @property
     def centreline(self) -> Array:
@@ -209,10 +227,11 @@ def assemble(
     (phi = 0 half a cell above the centre) adds area / (dy / 2) to the diagonal. `velocity`:
     the plate's upward velocity v(x, z) at the cell centres (x, z), else the scene's plate.
     """
-    fluid = g.fluid
+    fluid = g.open
     index = -np.ones(fluid.shape, np.int64)
     n = int(fluid.sum())
     index[fluid] = np.arange(n)
+    plate = ~g.fluid  # a grown bed's cells do not move: only the plate's faces drive the flow
     widths = [np.diff(f) for f in (g.xf, g.yf, g.zf)]
     rows, cols, vals = [], [], []
     diag = np.zeros(n)
@@ -230,7 +249,7 @@ def assemble(
             v = _plate_velocity(scene, g) if velocity is None else velocity
             v = np.broadcast_to(v[:, None, :], trans.shape)
             area = np.broadcast_to(area, trans.shape)
-            below, above = (a >= 0) & (b < 0), (a < 0) & (b >= 0)
+            below, above = (a >= 0) & plate[:, 1:, :], plate[:, :-1, :] & (b >= 0)
             rhs += np.bincount(a[below], (area * v)[below], n)
             rhs -= np.bincount(b[above], (area * v)[above], n)
     lid = index[:, -1, :]
@@ -268,14 +287,6 @@ def _plate_velocity(scene: Scene, g: Grid) -> Array:
     return plate.deflection_xz(scene, x[:, None], z[None, :]) / scene.forcing.amplitude
 
 
-def _bed_value(phi: Array, index: NDArray[np.int64], yc: Array) -> Array:
-    """phi at y = 0, (x, z), from the two lowest rows with d(phi)/dy = 0 there:
-    phi = c0 + c2 y^2 (second order, as in the 2D tier)."""
-    p1, p2 = phi[index[:, 0, :]], phi[index[:, 1, :]]
-    c2 = (p2 - p1) / (yc[1] ** 2 - yc[0] ** 2)
-    return p1 - c2 * yc[0] ** 2
-
-
 def _to_symmetry_plane(c: Array, f: Array, axis: int) -> tuple[Array, Array]:
     """A sample at c = 0 prepended to f along `axis`, from its first two with df/dc = 0 there
     (a symmetry plane): f = c0 + c2 c^2. The centreline is then the plate's own, not half a
@@ -287,9 +298,18 @@ def _to_symmetry_plane(c: Array, f: Array, axis: int) -> tuple[Array, Array]:
 
 
 def solve(
-    scene: Scene, *, cells_per_half_width: int = DEFAULT_CELLS, tolerance: float = TOLERANCE
+    scene: Scene,
+    *,
+    cells_per_half_width: int = DEFAULT_CELLS,
+    tolerance: float = TOLERANCE,
+    bed_height: Callable[[Array, Array], Array] | None = None,
 ) -> Potential3DSolution:
-    """phi_1 in the quarter tank and the bed pressure p_s(x, z) [Pa] it implies."""
+    """phi_1 in the quarter tank and the bed pressure p_s(x, z) [Pa] it implies.
+
+    `bed_height` (x, z [m] -> the bed surface's height above the flat bed [m], >= 0), for the
+    heap's feedback: the cells below the grown bed are taken out (`Grid.grown`), the bed
+    surface stays impermeable, and p_s is read on each column's floor, kept as `floor`.
+    None: the flat bed y = 0."""
     times: dict[str, float] = {}
     clock = time.perf_counter()
 
@@ -300,6 +320,8 @@ def solve(
         clock = now
 
     g = grid(scene, cells_per_half_width)
+    if bed_height is not None:
+        g = g.grown(bed_height)
     matrix, rhs, index = assemble(scene, g)
     lap("assemble")
     ml = pyamg.ruge_stuben_solver(matrix, max_coarse=500, coarse_solver="splu")
@@ -307,13 +329,26 @@ def solve(
     phi, residuals, residual = _multigrid_cg(ml, matrix, rhs, tolerance)
     lap("solve")
     x, y, z = (Grid.centres(f) for f in (g.xf, g.yf, g.zf))
-    x0, phi_bed = _to_symmetry_plane(x, _bed_value(phi, index, y), 0)
+    phi_floor, floor = on_floor(phi, index, g.yf, y)
+    x0, phi_bed = _to_symmetry_plane(x, phi_floor, 0)
     z0, phi_bed = _to_symmetry_plane(z, phi_bed, 1)
     f = scene.forcing
     p_s = scene.fluid.density * f.amplitude * (2.0 * math.pi * f.frequency) ** 2 * phi_bed.T
     field = np.where(index >= 0, phi[index], np.nan)
+    # the floor at the symmetry planes: the first column's, mirrored (a staircase is even)
+    grown = None if bed_height is None else np.pad(floor, ((1, 0), (1, 0)), mode="edge").T
     return Potential3DSolution(
-        x0, z0, phi_bed.T, p_s, n_cells(g), len(residuals) - 1, residual, times, (x, y, z), field
+        x0,
+        z0,
+        phi_bed.T,
+        p_s,
+        n_cells(g),
+        len(residuals) - 1,
+        residual,
+        times,
+        (x, y, z),
+        field,
+        grown,
     )
 
 
@@ -363,15 +398,13 @@ def added_mass(scene: Scene, shapes: Any, *, cells_per_half_width: int = DEFAULT
 def start_velocity(scene: Scene, points: Array) -> Array:
     """The 3D potential flow at t = 0 [m/s] at `points` (n, 3) [m]: the start field of the
     quarter tank's CFD run (`potential.start_velocity` is the slice's)."""
-    from pipeline.tiers.potential import flow_at
-
     sol = solve(scene)
     assert sol.centres is not None and sol.phi is not None
     return flow_at(scene, sol.centres, sol.phi, points)
 
 
 def n_cells(g: Grid) -> int:
-    return int(g.fluid.sum())
+    return int(g.open.sum())
 
 
 def _extra(scene: Scene, x: Array) -> xr.Dataset:

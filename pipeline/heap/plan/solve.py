@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,6 +24,7 @@ from pipeline.heap.avalanche import Relaxation
 from pipeline.heap.field import Array
 from pipeline.heap.plan.model import AXES, PlanBalance
 from pipeline.heap.plan.schemes import PlanGrid, PlanScheme, step
+from pipeline.heap.slope import steepest_face_slope
 from pipeline.heap.solve import PastRepose, check_end_time, grow, integrate, progress_bar
 from pipeline.heap.stepper import StepByStep
 from pipeline.heap.stop import AtRepose, AtTime, StopRule
@@ -31,9 +33,9 @@ MIN_CELLS = 8
 
 
 def steepest_gradient(h: Array, dx: float, dz: float) -> float:
-    """max |grad h~| = max sqrt(h_x^2 + h_z^2) by second-order differences, h[z, x] [W]."""
-    h_z, h_x = np.gradient(h, dz, dx, edge_order=2)
-    return float(np.max(np.hypot(h_x, h_z)))
+    """max |grad h~| over the cell faces of h[z, x] [W]: the face gradient the avalanche step
+    holds, the slice's measure in two directions (`slope.py` says why the face)."""
+    return steepest_face_slope(h, (dz, dx))
 
 
 @dataclass(frozen=True)
@@ -127,10 +129,12 @@ def evolve_plan(
     cfl: float | None = None,
     progress: bool = False,
     past_repose: PastRepose | None = None,
+    coupling: Callable[[StepByStep], StepByStep] | None = None,
 ) -> PlanEvolution:
     """Grow the heap from a flat bed on 0 <= x~ <= length, 0 <= z~ <= breadth [W] to the repose
     slope max|grad h~| = repose_slope, or to t~ = t_end when one is given; with `past_repose`
-    through both regimes (the slice's `grow`, the avalanche step on h[z, x]).
+    through both regimes (the slice's `grow`, the avalanche step on h[z, x]). `coupling`
+    wraps the stepper (the bed pressure's feedback, `feedback.Coupled`), as in the slice.
 
     h_max = (H - A)/W is the height at which the heap would touch the plate: a step reaching it
     raises StabilityError, as in the slice (the slice's advance check by characteristics has no
@@ -147,7 +151,10 @@ def evolve_plan(
     )
     start = time.perf_counter()
     grid = PlanGrid.cells(length, breadth, cells_x, cells_z)
-    stepper = PlanStepper(model, scheme, grid, scheme.cfl if cfl is None else cfl, output_interval)
+    stepper: StepByStep = PlanStepper(
+        model, scheme, grid, scheme.cfl if cfl is None else cfl, output_interval
+    )
+    stepper = stepper if coupling is None else coupling(stepper)
 
     def steepness(h: Array) -> float:
         return steepest_gradient(h, grid.dx, grid.dz)
