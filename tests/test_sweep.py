@@ -15,7 +15,7 @@ from pipeline.bed import BedPressure
 from pipeline.cli import main
 from pipeline.runfolder import RunFolder
 from pipeline.scene import load_scene, with_overrides
-from pipeline.sweep import workflow
+from pipeline.sweep import collect, workflow
 from pipeline.sweep.collect import sweep_folder
 from pipeline.sweep.spec import SpecError, builtin_sweeps, load_spec, spec_from_dict
 
@@ -104,6 +104,45 @@ def test_a_second_sweep_runs_nothing(swept):
     assert outcome.nothing_to_do and outcome.finished == []
     assert "nothing to do" in lines[0]
     assert {p: p.stat().st_mtime_ns for p in files} == before
+
+
+def test_a_sweep_past_the_repose_slope_with_feedback_collects_its_regime(tmp_path):
+    """[set] heap.regime = "past-repose", heap.feedback = "on": each point's
+    heap-<tier>-past-repose-feedback.nc is read, its regime attributes are columns, equal to
+    a single run's archive of the same scene."""
+    fixed = {
+        "heap.cells": 50,
+        "heap.model": "exner",
+        "heap.regime": "past-repose",
+        "heap.feedback": "on",
+        "heap.t_end": 0.3,
+    }
+    lines = "\n".join(f'"{k}" = {v!r}'.replace("'", '"') for k, v in fixed.items())
+    spec = tmp_path / "past.toml"
+    spec.write_text(
+        f'name = "past"\nbase = "{BASE}"\ntiers = ["{TIER}"]\n[set]\n{lines}\n'
+        '[axes]\n"forcing.frequency" = [15.0, 20.0]\n'
+    )
+    workflow.sweep(str(spec), runs=tmp_path / "runs", cores=2, say=lambda _: None)
+    ds = archive.read(sweep_folder(tmp_path / "runs", "past") / "sweep.nc")
+    assert (ds["status"].values == 0).all(), ds["reason"].values
+    for i, f in enumerate([15.0, 20.0]):
+        scene = with_overrides(load_scene(BASE), {**fixed, "forcing.frequency": f})
+        folder = RunFolder(tmp_path / "single", scene.name)
+        stages.extract(scene, folder, tier=TIER)
+        heap = stages.heap(scene, folder, pressure=TIER, progress=False)
+        assert heap.attrs["regime"] == "past-repose" and heap.attrs["feedback_updates"] > 0
+        at = ds.isel(forcing_frequency=i).sel(tier=TIER)
+        onset = int(np.flatnonzero(heap["t"].values == heap.attrs["t_onset"])[0])
+        expected = {
+            "onset_t": heap.attrs["t_onset"],
+            "onset_s": heap.attrs["t_onset_s"],
+            "onset_cycles": heap["cycles"].values[onset],
+            "centre_height": heap.attrs["h_centre_final"],
+            **{key: heap.attrs[key] for key in collect.REGIME},
+        }
+        for key, value in expected.items():
+            assert abs(float(at[key]) - float(value)) <= 1e-12 * max(1.0, abs(value)), key
 
 
 def test_a_bad_point_fails_alone_with_its_reason(tmp_path, capsys):

@@ -6,11 +6,17 @@ One dimension per axis, named after its scene key with dots as underscores
 
     projection_ratio(..., tier)    Pi, the bed pressure's projection on (2.1)'s mode / P0
     onset_t, onset_s, onset_cycles(..., tier)   when the heap reaches the repose slope
-                                   (NaN where it stopped otherwise)
+                                   (NaN where it never did)
     centre_height(..., tier)       h~ at the plate centre when the heap stopped
     heap_count(..., tier)          heaps beneath the plate, heap_peak_x(..., tier, peak)
     wall_time_s(...), extract_wall_time_s / heap_wall_time_s(..., tier)
     status(...)                    0 ok, 1 failed, 2 not run; reason(...) why it failed
+
+A sweep past the repose slope or with feedback ([set] "heap.regime" = "past-repose",
+"heap.feedback" = "on") reads each point's heap-<tier>-past-repose[-feedback].nc, and its
+archives' regime attributes are columns too (NaN for a heap that stops at the onset):
+h_centre_onset, h_centre_final, t_final, t_final_s, cycles_final, avalanche_volume,
+feedback_updates (..., tier); onset_t is the archive's t_onset.
 
 Missing values are NaN (counts too: a float variable), so a failed point leaves a hole.
 """
@@ -32,7 +38,7 @@ from pipeline.bed import BedPressure
 from pipeline.errors import OptionError
 from pipeline.runfolder import RunFolder
 from pipeline.scene import SECTIONS, load_scene, scene_from_dict
-from pipeline.sweep.point import SPEC_FILE, point_folder, read_spec, read_status
+from pipeline.sweep.point import SPEC_FILE, point_folder, point_scene, read_spec, read_status
 
 STATUS = {"ok": 0, "failed": 1, "missing": 2}
 
@@ -53,11 +59,24 @@ def axis_attrs(key: str) -> dict[str, str]:
     }
 
 
-def tier_values(folder: RunFolder, name: str) -> dict[str, Any]:
-    """What one tier left in a point's folder (NaN where it left nothing)."""
+# Past the repose slope (`heap --past-repose`): the archive's regime attributes, one column each.
+REGIME = {
+    "h_centre_onset": cf("1", "past the repose slope: centre height at the onset, h/W"),
+    "h_centre_final": cf("1", "past the repose slope: final centre height, h/W"),
+    "t_final": cf("1", "past the repose slope: time to the final shape, t~ = t/tau"),
+    "t_final_s": cf("s", "past the repose slope: time to the final shape, t~ tau"),
+    "cycles_final": cf("1", "past the repose slope: plate cycles to the final shape"),
+    "avalanche_volume": cf("1", "past the repose slope: volume moved by avalanches, /W^2 or W^3"),
+    "feedback_updates": cf("1", "feedback: recomputations of the bed pressure on the grown bed"),
+}
+
+
+def tier_values(folder: RunFolder, name: str, variant: str = "") -> dict[str, Any]:
+    """What one tier left in a point's folder (NaN where it left nothing); `variant` names
+    a heap past the repose slope or with feedback (`stages.heap_variant` of its scene)."""
     out: dict[str, Any] = {"projection_ratio": math.nan}
     tier = tiers.get(name)
-    heap_file = stages.heap_path(folder, name)
+    heap_file = stages.heap_path(folder, name, variant=variant)
     if not heap_file.is_file():
         return out
     ds = archive.read(heap_file)
@@ -66,17 +85,22 @@ def tier_values(folder: RunFolder, name: str) -> dict[str, Any]:
     else:
         scene = scene_from_dict(json.loads(ds.attrs["scene"]), source=str(heap_file))
         bed = tier.compute(scene, tier.default(scene), folder)
-    onset = ds.attrs["stop"] == "repose"
+    # the onset: where a run to the repose slope stops, or past it the archive's t_onset (an
+    # archived time in both; NaN where never reached)
+    first_stop = ds["t"].values[-1] if ds.attrs["stop"] == "repose" else math.nan
+    onset = float(ds.attrs.get("t_onset", first_stop))
+    at = np.flatnonzero(ds["t"].values == onset)
     peaks = [float(p) for p in str(ds.attrs.get("heap_peaks_x", "")).split()]
     out |= {
         "projection_ratio": bed.projection(),
-        "onset_t": float(ds["t"].values[-1]) if onset else math.nan,
-        "onset_s": float(ds["time_s"].values[-1]) if onset else math.nan,
-        "onset_cycles": float(ds["cycles"].values[-1]) if onset else math.nan,
+        "onset_t": onset,
+        "onset_s": float(ds["time_s"].values[at[0]]) if at.size else math.nan,
+        "onset_cycles": float(ds["cycles"].values[at[0]]) if at.size else math.nan,
         "centre_height": float(ds["h"].values[-1].flat[0]),
         "heap_count": float(ds.attrs["heap_count"]),
         "heap_peak_x": peaks,
         "heap_wall_time_s": float(ds.attrs["wall_time_s"]),
+        **{key: float(ds.attrs.get(key, math.nan)) for key in REGIME},
     }
     return out
 
@@ -90,6 +114,7 @@ PER_TIER = {
     "heap_count": cf("1", "heaps beneath the plate, |x~| <= 1 (NaN: no value)"),
     "heap_wall_time_s": cf("s", "wall time of the heap stage"),
     "extract_wall_time_s": cf("s", "wall time of the bed-pressure stage (prepare, extract)"),
+    **REGIME,
 }
 
 
@@ -117,8 +142,9 @@ def sweep_dataset(sweep_dir: Path) -> xr.Dataset:
         if got["status"] != "ok":
             continue
         folder = point_folder(sweep_dir, point.name)
+        variant = stages.heap_variant(point_scene(spec, point))
         for j, name in enumerate(spec.tiers):
-            values = tier_values(folder, name)
+            values = tier_values(folder, name, variant)
             values["extract_wall_time_s"] = got["stages"].get(f"extract-{name}", math.nan)
             for key in PER_TIER:
                 per_tier[key][(*point.index, j)] = values.get(key, math.nan)
