@@ -17,6 +17,9 @@ bed pressure is
 
     p_s(x, z) = rho A omega^2 phi_1(x, 0, z)   [Pa].
 
+On a grown bed (the heap's feedback, `solve(bed_height=)`) the cells below its surface are
+taken out, as in the 2D tier, and p_s is read on each column's floor instead of y = 0.
+
 Finite volumes, cell-centred (seven-point), on a rectilinear grid graded away from the plate's
 edges: cell size h(d) = h_f (1 + GROWTH d / l) at a distance d from the nearest plate edge
 (l = W along x, b across, min(W, b) up), capped at CAP times the coarser edge size toward the
