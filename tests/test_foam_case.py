@@ -23,7 +23,6 @@ import pytest
 
 from pipeline.errors import HeapfoamError, OptionError, SolverError
 from pipeline.foam.case import (
-    BED_GRID,
     CASE_JSON,
     PARAMETERS,
     case_parameters,
@@ -45,7 +44,8 @@ from pipeline.foam.foamcase import (
     time_name,
 )
 from pipeline.foam.logs import check_mesh_summary, last_time
-from pipeline.foam.sampling import SAMPLE_DIR
+from pipeline.foam.runner import cell_centres
+from pipeline.foam.sampling import PROBE_DIR, PROBE_LOCATIONS, probe_locations, probed_cells
 from pipeline.foam.tools import foam_env
 from pipeline.scene import MESH_LEVELS, Scene, load_scene, scene_from_dict
 from tests.conftest import require_openfoam
@@ -281,8 +281,8 @@ def test_the_quarter_tank_has_its_own_parameters_and_files(tmp_path):
     assert cell_count(p) == 7509  # 15 blocks: 19 x 21 x 19 minus the 6 x 2 x 6 plate hole
     ny = p["nyBed"] + p["nyGap"] + p["nyPlate"] + p["nyAbove"]
     assert (p["nxPlate"] + p["nxOuter"], ny, p["nyPlate"]) == (19, 21, 2)
-    grid = (case / BED_GRID).read_text()
-    assert grid.count("\n    (") == p["nSampleX"] * p["nSampleZ"]
+    probes = (case / PROBE_LOCATIONS).read_text()
+    assert probes.count("\n    (") == len(probed_cells(p))
     # a long plate keeps near-cubic cells: at least half the level's cells across its span
     long = case_parameters(load_scene("rigid-long-30hz"), "coarse", dims=3)
     assert long["nzPlate"] == 3 and long["nxPlate"] == 15
@@ -364,12 +364,11 @@ def test_the_committed_sample_read_as_a_case():
     assert case.cells == 2440  # nCells of the owner header's note
     assert case.clock_time() == 8.0  # the last ClockTime of log.pimpleFoam
     assert case.log_tail("pimpleFoam", lines=1) == "7.90 s wall"
-    times = [t for t, _ in case.sample_times()]
+    surface = case.read_set("bedSurface")  # sampled by `sets`, before the probes
+    times = surface.time.tolist()
     assert len(times) == 30 and times == sorted(times)
     assert times[0] == pytest.approx(1 / 15 + 4 / 900, rel=1e-7) and times[-1] == 0.2
-    surface = case.read_set("bedSurface")
-    assert surface.p.shape == (30, 61) and surface.time.tolist() == times
-    assert surface.coord[0] == 1e-6
+    assert surface.p.shape == (30, 61) and surface.coord[0] == 1e-6
     assert case.times() == [] and not case.mesh_ready  # sampled sets only, no fields
 
 
@@ -429,16 +428,41 @@ def test_time_names_round_trip():
     assert [is_written_time(n) for n in ("0", "0.1", "1e-3", "system")] == [0, 1, 1, 0]
 
 
-def test_a_set_is_sampled_when_every_file_is_whole(tmp_path):
-    folder = tmp_path / SAMPLE_DIR / "0.1"
+def _probe_file(root: Path, start: str, rows: list[str], probes: int = 2) -> None:
+    folder = root / PROBE_DIR / start
     folder.mkdir(parents=True)
-    points = {"bedSurface": 3, "bedDepth": 2}
-    (folder / "bedSurface_p.xy").write_text("0 1\n1 2\n2 3\n")
-    (folder / "bedDepth_p.xy").write_text("0 1\n1 2")  # the last line cut short
-    case = FoamCase(tmp_path)
-    assert not case.sampled_at(0.1, points)
-    (folder / "bedDepth_p.xy").write_text("0 1\n1 2\n")
-    assert case.sampled_at(0.1, points) and not case.sampled_at(0.2, points)
+    head = "".join(f"# Probe {i} ({i} 0 0)\n" for i in range(probes)) + "#  Probe 0 1\n#  Time\n"
+    (folder / "p").write_text(head + "".join(rows))
+
+
+def test_probes_of_restarted_and_interrupted_runs(tmp_path):
+    _probe_file(tmp_path, "0", ["0.1 1 2\n", "0.2 3 4\n", "0.3 5 6\n"])
+    _probe_file(tmp_path, "0.2", ["0.3 7 8\n", "0.4 9 1"])  # restarted at 0.2, then cut short
+    time, values = FoamCase(tmp_path).read_probes()
+    assert time.tolist() == [0.1, 0.2, 0.3] and values.tolist() == [[1, 2], [3, 4], [7, 8]]
+    time, _ = FoamCase(tmp_path).read_probes(since=0.2)
+    assert time.tolist() == [0.2, 0.3]
+    with pytest.raises(HeapfoamError, match="no bed probes"):
+        FoamCase(tmp_path / "elsewhere").read_probes()
+
+
+@pytest.mark.foam
+@pytest.mark.parametrize("dims", [2, 3])
+def test_the_probes_sit_on_the_meshs_cell_centres(tmp_path, dims):
+    """Each probe is the centre of a cell of the bed or of the water's first row above it, so
+    a probe's value is its cell's: the generator's graded layout is blockMesh's."""
+    require_openfoam()
+    case = generate(scene(), tmp_path / "case", cells_per_half_width=4, dims=dims)
+    subprocess.run(
+        ["blockMesh"], cwd=case, env=foam_env(), check=True, capture_output=True, timeout=60
+    )
+    centres = cell_centres(FoamCase(case), {})
+    probes = probe_locations(FoamCase(case).parameters)
+    nearest = np.array([np.min(np.linalg.norm(centres - q, axis=1)) for q in probes])
+    assert nearest.max() < 1e-12  # [m]: round-off of 15 written digits; a cell is > 1e-4 m
+    p = FoamCase(case).parameters
+    assert np.all(probes[:, 1] < p["gapHeight"] / 2)
+    assert np.unique(probes, axis=0).shape == probes.shape
 
 
 @pytest.mark.foam

@@ -173,7 +173,7 @@ def test_failed_write_leaves_the_earlier_archive(tmp_path, sample):
     # A case that cannot be extracted fails before anything is written.
     folder = RunFolder(tmp_path.parent, tmp_path.name)
     folder.case.mkdir()
-    with pytest.raises(HeapfoamError, match="no sampled set 'bedSurface'"):
+    with pytest.raises(HeapfoamError, match="no bed probes"):
         stages.extract(SQUARE, folder, tier="foam")
     assert path.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["case", "pressure.nc"]

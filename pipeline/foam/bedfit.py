@@ -1,8 +1,9 @@
 """Bed pressure of a finished OpenFOAM run, the archive pressure.nc of the CFD tier (DESIGN
 sections 5 and 8; the tier, `pipeline.tiers.foam`, names it and writes it).
 
-The case samples the kinematic pressure on six lines in the bed at every time step
-(`pipeline.foam.sampling`). Over the last whole period(s) each sampled point is fitted as
+The case probes the kinematic pressure in the bed at every time step, read as six lines in
+the bed (`pipeline.foam.sampling`). Over the last whole period(s) each sampled point is fitted
+as
 
     p(t) = p_mean + p_s sin(2 pi f t) + p_c cos(2 pi f t) + residual,
 
@@ -172,9 +173,9 @@ def _on(s: SampledSet, times: Array) -> Array:
 
 def read_bed(case: FoamCase, density: float) -> BedSamples:
     """The bed sampling of a case (pipeline.foam.sampling) in pascals, rho = `density` [kg/m^3]."""
-    surface = case.read_set(SURFACE)
-    column = case.read_set(COLUMN)
-    lines = [case.read_set(name) for name in LINES]
+    sets = case.read_sets()
+    surface, column = sets[SURFACE], sets[COLUMN]
+    lines = [sets[name] for name in LINES]
     for line in lines:
         if not np.allclose(line.coord, lines[0].coord, rtol=0, atol=1e-9):
             raise HeapfoamError(f"{case.path}: the bed lines are not sampled at the same x")

@@ -55,9 +55,11 @@ from pipeline.foam.foamcase import (
 )
 from pipeline.foam.sampling import (
     BED_LINE_FRACTIONS,
+    PROBE_LOCATIONS,
     SAMPLE_OFFSET,
     SAMPLES_PER_HALF_WIDTH,
-    grid_axes,
+    graded_positions,
+    probe_locations_text,
 )
 from pipeline.scene import MESH_LEVELS, MESH_LEVELS_3D, TIME_SCHEMES, Scene
 
@@ -77,7 +79,6 @@ TEMPLATES = {2: TEMPLATE, 3: QUARTER_TEMPLATE}
 # Files that replace a template's own for a flexible plate (same relative paths).
 FLEXIBLE_OVERLAYS = {dims: t.with_name(f"{t.name}-flexible") for dims, t in TEMPLATES.items()}
 BOUNDARY_DATA = Path("constant") / "boundaryData" / "plate"
-BED_GRID = Path("system") / "bedGrid"  # the 3D case's bed-surface sampling points
 PARAVIEW = "case.foam"  # an empty file ParaView opens the case by
 
 # Mesh layout, in units of dx = W / cells_per_half_width (see the module docstring). Changing
@@ -170,7 +171,7 @@ DOC: dict[str, str] = {
     "gradeZOuter": "[-] expansion ratio (last/first cell) over b..Lz",
     "sampleZ": "[m] z of the centreline sets (1e-6)",
     "sampleZEnd": "[m] Lz - 1e-6, last z of the bed-surface grid",
-    "nSampleZ": "[-] rows across z of the bed-surface grid (system/bedGrid)",
+    "nSampleZ": "[-] rows across z of the bed-surface grid `bedGrid`",
     "nSubdomainsZ": "[-] simple decomposition: splits in z",
 }
 # Entries of one geometry only: the slice's one-cell z direction, the quarter tank's z.
@@ -403,17 +404,6 @@ def case_parameters(
     return params
 
 
-def bed_grid_text(params: dict[str, Any]) -> str:
-    """system/bedGrid: `bedGridPoints (...)`, the points of the `cloud` set `bedGrid`, row by
-    row in z (x fastest); controlDict includes it at its top level (a directive inside the
-    list of sets is not read as one)."""
-    x, z = grid_axes(params)
-    y = params["sampleYSurface"]
-    body = "\n".join(f"    ({xi!r} {y!r} {zi!r})" for zi in z.tolist() for xi in x.tolist())
-    head = "// heapfoam: bed-surface sampling points (pipeline.foam.sampling.grid_axes)"
-    return f"{head}\nbedGridPoints\n(\n{body}\n);\n"
-
-
 def solver_controls(controls: Mapping[str, float | int] | None) -> dict[str, float | int]:
     """SOLVER_CONTROLS with `controls` in place of some of them (others refused)."""
     unknown = sorted(set(controls or {}) - set(SOLVER_CONTROLS))
@@ -532,8 +522,7 @@ def generate(
     template = TEMPLATES[dims]
     _copy_tree(template, case_dir, overlay=FLEXIBLE_OVERLAYS[dims] if flexible else None)
     _write_if_changed(case_dir / PARAMETERS, parameters_text(params))
-    if dims == 3:
-        _write_if_changed(case_dir / BED_GRID, bed_grid_text(params))
+    _write_if_changed(case_dir / PROBE_LOCATIONS, probe_locations_text(params))
     if flexible:
         write_plate_motion(scene, params, case_dir)
     elif (case_dir / BOUNDARY_DATA).exists():  # a rigid plate: the table would be stale
@@ -592,7 +581,7 @@ def clean_outputs(case_dir: Path) -> None:
 
 
 def _copy_tree(source: Path, target: Path, *, overlay: Path | None = None) -> None:
-    """Copy the template, skipping its own prototype `parameters` and `system/bedGrid` (each
+    """Copy the template, skipping its own prototype `parameters` and `system/bedProbes` (each
     case writes its own) and files already equal.
 
     A file of `overlay` at the same relative path replaces the template's (the overlay holds
@@ -605,24 +594,13 @@ def _copy_tree(source: Path, target: Path, *, overlay: Path | None = None) -> No
             path = overlay / rel
         if path.is_dir():
             dest.mkdir(parents=True, exist_ok=True)
-        elif rel.as_posix() not in (PARAMETERS, BED_GRID.as_posix()) and not (
+        elif rel.as_posix() not in (PARAMETERS, PROBE_LOCATIONS.as_posix()) and not (
             dest.is_file() and filecmp.cmp(path, dest, shallow=False)
         ):
             shutil.copy2(path, dest)
 
 
 # --- flexible plate: the tabulated plate motion -------------------------------------------
-
-
-def graded_positions(length: float, cells: int, expansion: float) -> list[float]:
-    """Node positions [m] of `cells` cells over 0..`length` [m], last/first cell = `expansion`.
-
-    blockMesh's simpleGrading: cell sizes in geometric progression, r = expansion^(1/(n-1)).
-    """
-    if cells == 1 or expansion == 1.0:
-        return [length * i / cells for i in range(cells + 1)]
-    r = expansion ** (1.0 / (cells - 1))
-    return [length * (1.0 - r**i) / (1.0 - r**cells) for i in range(cells)] + [length]
 
 
 def plate_patch_points(params: dict[str, Any]) -> list[tuple[float, float, float]]:

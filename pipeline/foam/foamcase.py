@@ -2,13 +2,14 @@
 
 Everything heapfoam reads from a case is read here: its written time folders (and whether
 each is complete), its `processor*` folders, the `parameters` file and the `case.json` record
-of the generator (pipeline.foam.case), the cell count, the logs, the sampled sets and the moved
-points. Dictionaries are read with PyFoam's parser; logs with pipeline.foam.logs.
+of the generator (pipeline.foam.case), the cell count, the logs, the bed probes (read as
+sets) and the moved points. Dictionaries are read with PyFoam's parser; logs with
+pipeline.foam.logs.
 
     case = FoamCase("runs/square-15hz/case")
     case.parameters["deltaT"]          # as the generator wrote it
     [t.time for t in case.times()]     # written times > 0, in order
-    case.read_set("bedSurface")        # SampledSet over every sampled time
+    case.read_set("bedSurface")        # SampledSet over every probed time
 
 Nothing is cached: the case changes while a run writes it.
 """
@@ -30,7 +31,15 @@ from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
 
 from pipeline.errors import HeapfoamError, OptionError, SolverError
 from pipeline.foam import logs
-from pipeline.foam.sampling import SAMPLE_DIR, SampledSet, set_file
+from pipeline.foam.sampling import (
+    PROBE_DIR,
+    PROBE_FILE,
+    SAMPLE_DIR,
+    SampledSet,
+    probed_cells,
+    sampled_sets,
+    set_file,
+)
 
 Array = NDArray[np.float64]
 PARAMETERS = "parameters"
@@ -296,45 +305,83 @@ class FoamCase:
         """The solver's last ClockTime [s] (whole seconds), NaN without one."""
         return logs.clock_time(self.log(tool))
 
-    # --- sampled sets -------------------------------------------------------------------
+    # --- the bed sampling ---------------------------------------------------------------
 
-    def sample_times(self) -> list[TimeFolder]:
-        """Sampled time folders (postProcessing/bedSampling/<time>), in time order."""
-        return time_folders(self.path / SAMPLE_DIR, positive=False)
+    def probe_folders(self) -> list[TimeFolder]:
+        """The bed probes' folders (postProcessing/bedProbes/<start time>), one per run."""
+        return time_folders(self.path / PROBE_DIR, positive=False)
+
+    def read_probes(self, *, since: float = -math.inf) -> tuple[Array, Array]:
+        """(time [s], kinematic p (time, probe) [m^2/s^2]) of every probed step from `since`
+        on, over every run's file: a run restarted from time t supersedes the rows after t
+        of the runs before it, and a row cut short by an interruption is left out."""
+        folders = self.probe_folders()
+        times, blocks = [], []
+        for n, (_, folder) in enumerate(folders):
+            path = folder / PROBE_FILE
+            if not path.is_file():
+                continue
+            time, values = _probe_rows(path)
+            until = folders[n + 1].time if n + 1 < len(folders) else math.inf
+            keep = (time >= since) & (time <= until * (1 + 1e-9))
+            times.append(time[keep])
+            blocks.append(values[keep])
+        if not times:
+            raise HeapfoamError(f"{self.path}: no bed probes under {PROBE_DIR}; has it run?")
+        return np.concatenate(times), np.concatenate(blocks)
+
+    def read_sets(self, *, since: float = -math.inf) -> dict[str, SampledSet]:
+        """Every bed set (pipeline.foam.sampling) at every sampled time from `since` [s] on:
+        from the probes, or as sampled in a case sampled by `sets`."""
+        if not (self.path / PROBE_DIR).is_dir() and (self.path / SAMPLE_DIR).is_dir():
+            return {name: self._read_sampled_set(name, since) for name in self._sampled_names()}
+        time, values = self.read_probes(since=since)
+        expected = len(probed_cells(self.parameters))
+        if values.shape[1] != expected:
+            raise HeapfoamError(
+                f"{self.path}: {values.shape[1]} bed probes, its parameters place {expected}"
+            )
+        return sampled_sets(self.parameters, time, values)
 
     def read_set(self, name: str, *, since: float = -math.inf) -> SampledSet:
-        """One set at every sampled time (from `since` [s] on); a time whose file is missing or
-        cut short (an interruption) is left out."""
+        """One bed set at every sampled time (from `since` [s] on)."""
+        sets = self.read_sets(since=since)
+        if name not in sets:
+            raise HeapfoamError(f"{self.path}: no bed set {name!r}; it has {', '.join(sets)}")
+        return sets[name]
+
+    def _sampled_names(self) -> list[str]:
+        suffix = set_file("")
+        return sorted(
+            {f.name[: -len(suffix)] for f in (self.path / SAMPLE_DIR).glob(f"*/*{suffix}")}
+        )
+
+    def _read_sampled_set(self, name: str, since: float) -> SampledSet:
+        """A set of a case sampled by `sets`; a time whose file is missing or cut short (an
+        interruption) is left out."""
         times, rows, coord = [], [], None
-        for t, folder in self.sample_times():
-            if t < since:
-                continue
+        for t, folder in time_folders(self.path / SAMPLE_DIR, positive=False):
             path = folder / set_file(name)
-            if not path.is_file():
+            if t < since or not path.is_file():
                 continue
             data = np.loadtxt(path, ndmin=2)
             if coord is None:
                 coord = data[:, 0]
-            if data.shape[0] != coord.size:
-                continue
-            times.append(t)
-            rows.append(data[:, 1])
+            if data.shape[0] == coord.size:
+                times.append(t)
+                rows.append(data[:, 1])
         if coord is None:
-            raise HeapfoamError(
-                f"{self.path}: no sampled set {name!r} under {SAMPLE_DIR}; has it run?"
-            )
+            raise HeapfoamError(f"{self.path}: no set {name!r} sampled after t = {since} s")
         return SampledSet(name, coord, np.array(times), np.array(rows))
 
-    def sampled_at(self, t: float, points: dict[str, int]) -> bool:
-        """Every set of `points` (name: number of points) was written, whole, at time t [s]."""
-        for when, folder in self.sample_times():
-            if abs(when - t) <= 1e-9 * t:
-                for name, n in points.items():
-                    path = folder / set_file(name)
-                    if not path.is_file():
-                        return False
-                    data = path.read_bytes()
-                    if not data.endswith(b"\n") or data.count(b"\n") != n:
-                        return False
-                return True
-        return False
+
+def _probe_rows(path: Path) -> tuple[Array, Array]:
+    """(time, values) of one `probes` file: its `# Probe i` header lines count the columns;
+    a last row cut short (an interrupted write) is dropped."""
+    text = path.read_text()
+    probes = sum(1 for line in text.splitlines() if line.startswith("# Probe "))
+    rows = [line for line in text.splitlines(keepends=True) if not line.startswith("#")]
+    if rows and (not rows[-1].endswith("\n") or len(rows[-1].split()) != probes + 1):
+        rows.pop()
+    data = np.array(" ".join(rows).split(), dtype=float).reshape(-1, probes + 1)
+    return data[:, 0], data[:, 1:]

@@ -44,7 +44,7 @@ from pipeline.foam import logs
 from pipeline.foam.case import check_ranks, decompose_for
 from pipeline.foam.foamcase import CHUNK_CONTROL, FoamCase, vector_list
 from pipeline.foam.mappedplate import drop_mapped_plate_values, tool_cwd
-from pipeline.foam.sampling import SURFACE, set_points
+from pipeline.foam.sampling import SURFACE
 from pipeline.foam.tools import run_tool, sigterm_as_interrupt
 from pipeline.harmonic import first_harmonic
 from pipeline.scene import Scene
@@ -139,23 +139,27 @@ def restart_time(case: FoamCase, params: dict[str, Any]) -> tuple[float, float]:
     """(latest, latest in the case root) [s]: the furthest complete written time, serial or
     decomposed, and the one the case root holds.
 
-    Time folders cut short by an interruption are dropped, and so is a written time whose
-    bed samples were not all written (OpenFOAM writes them after the fields, and does not
-    sample the time it starts from): a restart from it would leave a hole in the period fit.
-    Samples after the restart time are removed: the run writes them again.
+    Time folders cut short by an interruption are dropped, and so is a written time the bed
+    probes have no row of (OpenFOAM writes it after the fields, and does not sample the time
+    it starts from): a restart from it would leave a hole in the period fit. The probes'
+    folders of runs from the restart time on are removed: the run writes them again.
     """
-    points = set_points(params)
+    probed = None
     while True:
         root = case.drop_broken_times()
         latest = max(root, latest_parallel(case, len(case.processors())) or 0.0)
-        if latest == 0.0 or case.sampled_at(latest, points):
+        if latest == 0.0:
+            break
+        if probed is None:
+            probed = case.read_probes()[0] if case.probe_folders() else np.array([])
+        if np.any(np.abs(probed - latest) <= 1e-9 * latest):
             break
         for folder_root in (case, *case.processors()):
             for folder in folder_root.times():
                 if abs(folder.time - latest) <= 1e-9 * latest:
                     folder.remove()
-    for folder in case.sample_times():
-        if folder.time > latest + 0.5 * float(params["deltaT"]):
+    for folder in case.probe_folders():
+        if folder.time > latest - 0.5 * float(params["deltaT"]):
             folder.remove()
     return latest, root
 

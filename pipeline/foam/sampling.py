@@ -1,22 +1,40 @@
-"""The bed sampling layout, shared by the case writer (`case`) and the fit (`bedfit`).
+"""The bed sampling layout, shared by the case writer (`case`), the reader (`foamcase`) and the
+fit (`bedfit`).
 
-The template's `bedSampling` function object samples six `uniform` sets every time step into
-`postProcessing/bedSampling/<time>/<set>_p.xy`: two columns, the coordinate along the set [m]
-and OpenFOAM's kinematic p [m^2/s^2] (multiply by rho for pascals). The sets:
+The templates' `bedProbes` function object (`probes`, `fixedLocations false`) writes the
+kinematic p [m^2/s^2] (multiply by rho for pascals) of chosen cells at every time step into
+`postProcessing/bedProbes/<start time>/p`, one row per step. The cells (`probed_cells`, their
+centres listed in `system/bedProbes` by the generator) are those the extraction reads:
 
-* `bedSurface`, y = -SAMPLE_OFFSET, from x = SAMPLE_OFFSET to L - SAMPLE_OFFSET;
+* every bed row under the slice's centreline (the 3D case: under its first CENTRE_ROWS rows
+  of cells across z), and
+* over the whole bed, its top row and the first row of water above it.
+
+`sets sampling` re-searched every sampling point for its cell whenever the mesh moved: 40 %
+of the solver's time. A probe with `fixedLocations false` keeps its cell, and these cells
+are the frozen bed's and the row next to it, so the cell values are read as they are.
+
+`sampled_sets` turns the probed cells into the sets the fit reads, at the same points as
+ever (`SETS`, and `GRID` in 3D):
+
+* `bedSurface`, y = -SAMPLE_OFFSET (the bed surface), from x = SAMPLE_OFFSET to L - SAMPLE_OFFSET;
 * `bedDepth`, the column x = SAMPLE_OFFSET from y = -SAMPLE_OFFSET down to -D + SAMPLE_OFFSET;
-* `bedLine1..4`, horizontal lines at y = -D times BED_LINE_FRACTIONS, along the surface's x.
+* `bedLine1..4`, horizontal lines at y = -D times BED_LINE_FRACTIONS, along the surface's x;
+* `bedGrid` (3D), the surface over (x, z): nSampleZ rows of nSampleX points (the first row
+  the centreline z = SAMPLE_OFFSET, where the 3D case also samples the sets above), with
+  `bed.SAMPLES_PER_MODE` points per cosine mode the gap resolves (`bed.modes_for`,
+  `modes_across`), what the harmonic extension reads.
 
-The 3D quarter tank samples these along its centreline z = SAMPLE_OFFSET, and the bed surface
-over (x, z) as one `cloud` set `bedGrid` (nSampleZ rows of nSampleX points, the first row the
-centreline's; its coordinate column is the point's index, `axis distance`). The grid holds
-`bed.SAMPLES_PER_MODE` points per cosine mode the gap resolves (`bed.modes_for`,
-`modes_across`), what the harmonic extension reads and no more: every point is written at
-every time step.
+Values between cell centres are linear, as the solver interpolates them: a cell value is
+second-order accurate at its centre, and a cubic through coarse cells near the plate's edge
+overshoots (the centreline's projection against `sets`: +10.9 % cubic, +3.7 % linear on the
+tiny 3D test mesh, 4 cells across W; +0.52 % and +0.30 % on the 2D default). The surface value is the face value between the bed's top cell
+and the water cell above it (the pressure's gradient jumps at the surface, so neither side
+extrapolates across it). About the symmetry planes, the walls and the bed's floor the
+pressure is even (no flux through any of them): the first centre's value holds out to them.
 
-Points sit SAMPLE_OFFSET inside the boundaries, so that each is found in a cell of the bed.
-Reading the files of a case is `FoamCase.read_set` (pipeline.foam.foamcase).
+Cases sampled before the probes (the template's `sets` in postProcessing/bedSampling/<time>/
+<set>_p.xy, and the committed prototype sample) are read as they are (`FoamCase.read_set`).
 """
 
 from __future__ import annotations
@@ -30,7 +48,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
-SAMPLE_DIR = Path("postProcessing") / "bedSampling"
+PROBES = "bedProbes"
+PROBE_DIR = Path("postProcessing") / PROBES
+PROBE_FILE = "p"
+PROBE_LOCATIONS = Path("system") / PROBES  # the probed cells' centres, for controlDict
+SAMPLE_DIR = Path("postProcessing") / "bedSampling"  # the sets of cases sampled before
 SURFACE = "bedSurface"
 COLUMN = "bedDepth"
 LINES = ("bedLine1", "bedLine2", "bedLine3", "bedLine4")
@@ -40,6 +62,7 @@ GRID = "bedGrid"
 SAMPLE_OFFSET = 1e-6  # [m] sampling points sit this far inside the boundaries
 SAMPLES_PER_HALF_WIDTH = 75  # bed-line sampling density, points per W
 BED_LINE_FRACTIONS = (0.125, 0.25, 0.5, 0.75)  # depths of bedLine1..4 / D
+CENTRE_ROWS = 1  # rows of cells across z probed at every depth: the centreline's stencil
 
 
 @dataclass(frozen=True)
@@ -51,17 +74,8 @@ class SampledSet:
 
 
 def set_file(name: str) -> str:
-    """The file name of set `name` in a sampled time folder."""
+    """The file name of set `name` in a sampled time folder (cases sampled by `sets`)."""
     return f"{name}_p.xy"
-
-
-def set_points(parameters: Mapping[str, Any]) -> dict[str, int]:
-    """Points of every set, from the case's parameters (nSampleX, nSampleDepth, nSampleZ)."""
-    points = {name: parameters["nSampleX"] for name in SETS}
-    points[COLUMN] = parameters["nSampleDepth"]
-    if "nSampleZ" in parameters:
-        points[GRID] = parameters["nSampleX"] * parameters["nSampleZ"]
-    return points
 
 
 def grid_axes(parameters: Mapping[str, Any]) -> tuple[Array, Array]:
@@ -70,3 +84,159 @@ def grid_axes(parameters: Mapping[str, Any]) -> tuple[Array, Array]:
     x = np.linspace(parameters["sampleXStart"], parameters["sampleXEnd"], parameters["nSampleX"])
     z = np.linspace(parameters["sampleZ"], parameters["sampleZEnd"], parameters["nSampleZ"])
     return x, z
+
+
+# --- the probed cells ------------------------------------------------------------------------
+
+
+def graded_positions(length: float, cells: int, expansion: float) -> list[float]:
+    """Node positions [m] of `cells` cells over 0..`length` [m], last/first cell = `expansion`.
+
+    blockMesh's simpleGrading: cell sizes in geometric progression, r = expansion^(1/(n-1)).
+    """
+    if cells == 1 or expansion == 1.0:
+        return [length * i / cells for i in range(cells + 1)]
+    r = expansion ** (1.0 / (cells - 1))
+    return [length * (1.0 - r**i) / (1.0 - r**cells) for i in range(cells)] + [length]
+
+
+def _centres(start: float, blocks: list[tuple[float, int, float]]) -> Array:
+    """Cell centres [m] of consecutive graded blocks (length, cells, expansion) from `start`."""
+    nodes = [start]
+    for length, cells, expansion in blocks:
+        nodes += [nodes[-1] + s for s in graded_positions(length, cells, expansion)[1:]]
+    a = np.array(nodes)
+    return 0.5 * (a[1:] + a[:-1])
+
+
+@dataclass(frozen=True)
+class CellAxes:
+    """Centres of the mesh's cells [m] along x, y (the bed's rows bottom to top, then the
+    water's first row) and z (the slice: its mid-plane), of the block layout `parameters`
+    describes (`case.mesh_layout`, `case.quarter_layout`)."""
+
+    x: Array
+    y: Array
+    z: Array
+
+    @property
+    def bed_rows(self) -> int:
+        return self.y.size - 1
+
+
+def cell_axes(p: Mapping[str, Any]) -> CellAxes:
+    W, L, D = p["plateHalfWidth"], p["tankHalfWidth"], p["bedDepth"]
+    x = _centres(
+        0.0, [(W, p["nxPlate"], p["gradeXPlate"]), (L - W, p["nxOuter"], p["gradeXOuter"])]
+    )
+    bed = _centres(-D, [(D, p["nyBed"], p["gradeYBed"])])
+    # the gap's multi-grading: its lower half (a fraction of the cells over half of H) first
+    (length, cells, expansion), _ = p["gradeYGap"]
+    water = _centres(0.0, [(length * p["gapHeight"], round(cells * p["nyGap"]), expansion)])
+    if "nzPlate" in p:
+        b, Z = p["plateHalfSpan"], p["tankHalfSpan"]
+        z = _centres(
+            0.0, [(b, p["nzPlate"], p["gradeZPlate"]), (Z - b, p["nzOuter"], p["gradeZOuter"])]
+        )
+    else:
+        z = np.array([p["zMid"]])
+    return CellAxes(x, np.append(bed, water[0]), z)
+
+
+def probed_cells(p: Mapping[str, Any]) -> Array:
+    """(k, j, i) of every probed cell (z, y, x indices into `cell_axes`), in probe order:
+    each row of cells across z, rows in y bottom to top, x fastest (module docstring)."""
+    axes = cell_axes(p)
+    nx, ny, nz = axes.x.size, axes.y.size, axes.z.size
+    top = (ny - 2, ny - 1)  # the bed's top row and the water's first
+    cells = [
+        (k, j, i)
+        for k in range(nz)
+        for j in (range(ny) if k < CENTRE_ROWS else top)
+        for i in range(nx)
+    ]
+    return np.array(cells, dtype=int)
+
+
+def probe_locations(p: Mapping[str, Any]) -> Array:
+    """The probed cells' centres [m], (n, 3), in probe order."""
+    axes = cell_axes(p)
+    k, j, i = probed_cells(p).T
+    return np.column_stack([axes.x[i], axes.y[j], axes.z[k]])
+
+
+def probe_locations_text(p: Mapping[str, Any]) -> str:
+    """system/bedProbes: `bedProbeLocations (...)`, which controlDict includes at its top
+    level (its probes read `$bedProbeLocations`)."""
+    rows = "\n".join(f"    ({x!r} {y!r} {z!r})" for x, y, z in probe_locations(p).tolist())
+    head = "// heapfoam: the probed cells' centres (pipeline.foam.sampling.probed_cells)"
+    return f"{head}\nbedProbeLocations\n(\n{rows}\n);\n"
+
+
+# --- from the probed cells to the sets ---------------------------------------------------
+
+
+def linear_weights(
+    nodes: Array, targets: Array, *, mirror: tuple[float | None, float | None] = (None, None)
+) -> Array:
+    """(targets, nodes) weights of linear interpolation between `nodes` (increasing). About
+    a `mirror` end (low, high; None: none) the field is even, so the end node's mirror image
+    stands beyond it; past an end without one, the end node's value holds."""
+    nodes = np.asarray(nodes, float)
+    index = np.arange(nodes.size)
+    positions, owners = nodes, index
+    low, high = mirror
+    if low is not None:
+        positions, owners = np.r_[2.0 * low - nodes[0], positions], np.r_[0, owners]
+    if high is not None:
+        positions, owners = np.r_[positions, 2.0 * high - nodes[-1]], np.r_[owners, index[-1]]
+    picks = (owners[None, :] == index[:, None]).astype(float)  # (node, position)
+    return np.stack([np.interp(targets, positions, pick) for pick in picks], axis=1)
+
+
+def sampled_sets(p: Mapping[str, Any], time: Array, values: Array) -> dict[str, SampledSet]:
+    """The sets (`SETS`, and `GRID` in 3D) from the probed cells' values (time, probe)."""
+    axes = cell_axes(p)
+    nt, bed = len(time), axes.bed_rows
+    cells = np.full((nt, axes.z.size, axes.y.size, axes.x.size), np.nan)
+    k, j, i = probed_cells(p).T
+    cells[:, k, j, i] = values
+    # the surface: the face value between the bed's top cell and the water's first
+    below, above = axes.y[bed - 1], axes.y[bed]
+    surface = cells[:, :, bed - 1] + (cells[:, :, bed] - cells[:, :, bed - 1]) * below / (
+        below - above
+    )
+    column = np.concatenate([cells[:, :, :bed], surface[:, :, None]], axis=2)  # (t, z, y, x)
+    y = np.append(axes.y[:bed], 0.0)
+    L, D = p["tankHalfWidth"], p["bedDepth"]
+    along_x = (0.0, L)
+
+    x = np.linspace(p["sampleXStart"], p["sampleXEnd"], p["nSampleX"])
+    line_y = np.array([p[f"bedLineY{n}"] for n in range(1, len(LINES) + 1)])
+    depth = np.linspace(p["sampleYSurface"], p["sampleYDeep"], p["nSampleDepth"])
+    to_x = linear_weights(axes.x, x, mirror=along_x)
+    to_column_x = linear_weights(axes.x, [p["sampleXStart"]], mirror=along_x)
+    to_lines = linear_weights(y, line_y, mirror=(-D, None))
+    to_depth = linear_weights(y, depth, mirror=(-D, None))
+    if axes.z.size == 1:
+        centre = column[:, 0]
+    else:  # the centreline z = sampleZ: the first row's values hold out to z = 0
+        to_centre = linear_weights(axes.z[:CENTRE_ROWS], [p["sampleZ"]], mirror=(0.0, None))
+        centre = np.einsum("z,tzyx->tyx", to_centre[0], column[:, :CENTRE_ROWS])
+    along = centre @ to_x.T  # (t, y, sample x)
+    sets = {
+        SURFACE: SampledSet(SURFACE, x, time, along[:, -1]),
+        COLUMN: SampledSet(
+            COLUMN, depth, time, np.einsum("dy,ty->td", to_depth, (centre @ to_column_x.T)[..., 0])
+        ),
+    }
+    on_lines = np.einsum("ly,tyx->tlx", to_lines, along)
+    for n, name in enumerate(LINES):
+        sets[name] = SampledSet(name, x, time, on_lines[:, n])
+    if axes.z.size > 1:
+        gx, gz = grid_axes(p)
+        to_gx = linear_weights(axes.x, gx, mirror=along_x)
+        to_gz = linear_weights(axes.z, gz, mirror=(0.0, p["tankHalfSpan"]))
+        grid = np.einsum("az,tzx,bx->tab", to_gz, surface, to_gx).reshape(nt, -1)
+        sets[GRID] = SampledSet(GRID, np.arange(gx.size * gz.size, dtype=float), time, grid)
+    return sets
