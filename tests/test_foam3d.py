@@ -10,6 +10,11 @@ periodic tolerance at the floor, 1e-8, is never reached).
 from __future__ import annotations
 
 import math
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,6 +23,7 @@ from pipeline import archive
 from pipeline.foam import case as foamcase
 from pipeline.foam.bedfit import surface_grid
 from pipeline.foam.foamcase import FoamCase, read_points
+from pipeline.foam.logs import TIME_LINE
 from pipeline.foam.meshcheck import bed_displacement, check_mesh_at_extremes
 from pipeline.foam.runner import solve
 from pipeline.plate import deflection_xz
@@ -30,6 +36,7 @@ pytestmark = pytest.mark.foam
 
 TINY_CELLS = 4
 PERIODS = 2
+REPO = Path(__file__).resolve().parents[1]
 
 
 def tiny_scene() -> Scene:
@@ -98,6 +105,30 @@ def test_the_bed_grid_holds_the_centreline(serial):
     line = scene.fluid.density * last_p_s(case)
     assert grid.fit.p_s.shape == (grid.z.size, grid.x.size)
     assert rel(grid.fit.p_s[0], line) < 1e-4
+
+
+def test_an_interrupted_parallel_run_resumes_exactly(parallel, tmp_path):
+    """Stopped (SIGTERM) in its second period on 2 ranks, after the write at 1.25 T, the run
+    resumes from the processors' last whole time and ends as the run that was not stopped."""
+    case = tiny_case(tmp_path / "case3d", 2)
+    code = (
+        "import sys; from pathlib import Path; from tests.test_foam3d import tiny_scene; "
+        "from pipeline.foam.runner import solve; "
+        "solve(tiny_scene(), Path(sys.argv[1]), ranks=2, progress=False)"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code, str(case)], cwd=REPO)
+    log, deadline = case / "log.pimpleFoam", time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        times = TIME_LINE.findall(log.read_bytes()) if log.is_file() else []
+        if times and float(times[-1]) > 1.3 / 15:
+            break
+        time.sleep(0.005)
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=60) != 0, "the run finished before it could be interrupted"
+    resumed = solve(tiny_scene(), case, ranks=2, progress=False)
+    assert "blockMesh" not in resumed.stage_seconds  # the mesh is not rebuilt
+    assert resumed.periods == PERIODS
+    assert rel(last_p_s(case), last_p_s(parallel[0])) < 1e-6
 
 
 def test_the_tier_is_the_3d_potential_flow_within_the_viscous_share(serial, tmp_path):
