@@ -6,32 +6,34 @@ kinematic p [m^2/s^2] (multiply by rho for pascals) of chosen cells at every tim
 `postProcessing/bedProbes/<start time>/p`, one row per step. The cells (`probed_cells`, their
 centres listed in `system/bedProbes` by the generator) are those the extraction reads:
 
-* every bed row under the slice's centreline (the 3D case: under its first CENTRE_ROWS rows
-  of cells across z), and
+* every bed row under the centreline (the 3D case: under its first row of cells across z,
+  CENTRE_ROWS), and
 * over the whole bed, its top row and the first row of water above it.
 
-`sets sampling` re-searched every sampling point for its cell whenever the mesh moved: 40 %
-of the solver's time. A probe with `fixedLocations false` keeps its cell, and these cells
-are the frozen bed's and the row next to it, so the cell values are read as they are.
+A `sets` sampling searches every point for its cell again whenever the mesh moves, every
+step: it took 39 % of the 2D default's solver time and 43 % of the 3D coarse case's. A probe
+with `fixedLocations false` keeps its cell, and these cells are the frozen bed's and the row
+beside it, so their values are read as they are, at no search.
 
 `sampled_sets` turns the probed cells into the sets the fit reads, at the same points as
 ever (`SETS`, and `GRID` in 3D):
 
-* `bedSurface`, y = -SAMPLE_OFFSET (the bed surface), from x = SAMPLE_OFFSET to L - SAMPLE_OFFSET;
+* `bedSurface`, y = -SAMPLE_OFFSET (the surface), x from SAMPLE_OFFSET to L - SAMPLE_OFFSET;
 * `bedDepth`, the column x = SAMPLE_OFFSET from y = -SAMPLE_OFFSET down to -D + SAMPLE_OFFSET;
 * `bedLine1..4`, horizontal lines at y = -D times BED_LINE_FRACTIONS, along the surface's x;
 * `bedGrid` (3D), the surface over (x, z): nSampleZ rows of nSampleX points (the first row
-  the centreline z = SAMPLE_OFFSET, where the 3D case also samples the sets above), with
+  the centreline z = SAMPLE_OFFSET, where the 3D case's sets above lie), with
   `bed.SAMPLES_PER_MODE` points per cosine mode the gap resolves (`bed.modes_for`,
   `modes_across`), what the harmonic extension reads.
 
+The surface value is the face value between the bed's top cell and the water cell above it
+(the pressure's gradient jumps at the surface, so neither side extrapolates across it).
 Values between cell centres are linear, as the solver interpolates them: a cell value is
 second-order accurate at its centre, and a cubic through coarse cells near the plate's edge
-overshoots (the centreline's projection against `sets`: +10.9 % cubic, +3.7 % linear on the
-tiny 3D test mesh, 4 cells across W; +0.52 % and +0.30 % on the 2D default). The surface value is the face value between the bed's top cell
-and the water cell above it (the pressure's gradient jumps at the surface, so neither side
-extrapolates across it). About the symmetry planes, the walls and the bed's floor the
-pressure is even (no flux through any of them): the first centre's value holds out to them.
+overshoots (the centreline's projection against `sets`' cellPoint: +10.9 % cubic, +3.7 %
+linear on the tiny 3D test mesh, 4 cells across W; +0.52 % and +0.30 % on the 2D default).
+About the symmetry planes, the walls and the bed's floor the pressure is even (no flux
+through any of them): the first centre's value holds out to them.
 
 Cases sampled before the probes (the template's `sets` in postProcessing/bedSampling/<time>/
 <set>_p.xy, and the committed prototype sample) are read as they are (`FoamCase.read_set`).
