@@ -138,7 +138,7 @@ def choose(scene: Scene, accuracy: float, runs: Path) -> Any:
     from pipeline import fidelity
 
     pareto, path = fidelity.load(bench_folder(runs))
-    slices = fidelity.slice_errors(scene)
+    slices = fidelity.slice_errors(scene) + fidelity.cfd_3d_slices(scene, bench_folder(runs))
     return fidelity.choose(scene, accuracy, pareto, source=str(path), slices=slices)
 
 

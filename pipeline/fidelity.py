@@ -35,8 +35,10 @@ from pipeline.tiers import Setting
 
 XW = np.linspace(0.0, 1.0, 121)  # x/W of the compared profiles
 FILE = "pressure-pareto.nc"
+FILE_3D = "foam3d.nc"  # the bench's 3D CFD study (`bench.cfd_3d_study`)
 # Measured by `make bench` and copied here, so `show --accuracy` works in a fresh clone.
 PACKAGED = Path(__file__).parent / "data" / FILE
+PACKAGED_3D = Path(__file__).parent / "data" / FILE_3D
 
 
 def rigid_scenes() -> list[str]:
@@ -70,6 +72,7 @@ class SliceError:
     error: float
     wall_s: float  # the 3D tier's wall time [s]
     projections: tuple[float, float]  # the 2D tier's and the 3D centreline's, / P0
+    grid_error: float = 0.0  # the 3D tier's own error against its finest level, if measured
 
 
 def slice_error(x2: Any, p2: Any, x3: Any, p3: Any, half_width: float) -> float:
@@ -98,6 +101,45 @@ def slice_errors(scene: Scene) -> list[SliceError]:
         projections = (p2.projection(), p3.projection())
         out.append(SliceError(twins[0].name, solid.default(scene), error, wall, projections))
     return out
+
+
+def cfd_3d_slices(scene: Scene, bench: Path | None = None) -> list[SliceError]:
+    """The 3D CFD on `scene` as the bench's 3D study measured it (the full bench's
+    `foam3d.nc` in `bench`, default runs/bench, else the packaged copy): at the default level,
+    its slice error against the 2D CFD, its wall time, and its grid error, max |p - p_finest|
+    / max |p_finest| under the plate, from the one scene the study refines (square-15hz);
+    [] where the study did not run the scene."""
+    local = (bench_folder() if bench is None else Path(bench)) / FILE_3D
+    path = next((p for p in (local, PACKAGED_3D) if p.is_file()), None)
+    if path is None:
+        return []
+    ds = archive.read(path)
+    solid = tiers.cfd(3)
+    level = scene.mesh.level
+    names, levels = ds["scene"].values.tolist(), ds["level"].values.tolist()
+    refined = [i for i, n in enumerate(names) if n == "square-15hz"]
+    here = [
+        i
+        for i, (n, lv) in enumerate(zip(names, levels, strict=True))
+        if n == scene.name and lv == level
+    ]
+    at_level = [i for i in refined if levels[i] == level]
+    if not here or not at_level:
+        return []
+    finest = ds["p_s"].values[refined[-1]]
+    grid = float(np.max(np.abs(ds["p_s"].values[at_level[0]] - finest)) / np.max(np.abs(finest)))
+    v = ds.isel(run=here[0])
+    steps = scene.mesh.steps_per_period
+    return [
+        SliceError(
+            tiers.cfd(2).name,
+            solid.setting(level, "backward", steps),
+            float(v["slice_error"]),
+            float(v["wall_s"]),
+            (float(v["projection_foam"]), float(v["projection"])),
+            grid,
+        )
+    ]
 
 
 def measure(scene: Scene, s: Setting, folder: Path, *, ranks: int, repeats: int) -> dict:
@@ -273,8 +315,9 @@ def choose(
     error against the 2D reference plus the slice's own error, |p - p_true| <= |p - p_ref2D|
     + |p_ref2D - p_true|, the 2D reference's distance from the plate as it is estimated by
     the 2D twin's from its 3D tier. A 3D tier is then a candidate too, credited with its twin's
-    error (the physics both leave out) and its own wall time; where no 2D setting is within
-    the accuracy once the slice counts, the choice climbs to it.
+    error (the physics both leave out; none for the CFD's twin, the reference's tier) plus its
+    own grid error where measured, and its own wall time; where no 2D setting is within the
+    accuracy once the slice counts, the choice climbs to it.
 
     A grid of a tier whose missing physics does not shrink with its grid (`floor_at_finest`:
     the potential tier) is credited with no less error than the tier's finest grid: where a
@@ -317,9 +360,14 @@ def choose(
         error = worst("error", lambda other, s=s: other == s)
         error = max(error, floors.get(s.tier, 0.0)) + cut
         candidates.append((worst("wall_s", lambda other, s=s: other == s), error, s))
+    top = flat_ladder()[-1].name
     for sl in slices:
-        twin = floors.get(sl.flat, worst("error", lambda s, t=sl.flat: s.tier == t))
-        candidates.append((sl.wall_s, twin, sl.solid))
+        twin = (
+            0.0
+            if sl.flat == top
+            else floors.get(sl.flat, worst("error", lambda s, t=sl.flat: s.tier == t))
+        )
+        candidates.append((sl.wall_s, twin + sl.grid_error, sl.solid))
     if slices:
         basis += (
             f"; the 2D slice's own error {cut:.3g} counted on every 2D setting ("

@@ -158,7 +158,7 @@ def test_show_names_the_setting_for_an_accuracy_with_the_slice_counted(tmp_path)
     assert done.returncode == 0, done.stderr
     chosen = json.loads(done.stdout)["fidelity"]
     ds, _ = fidelity.load()
-    slices = fidelity.slice_errors(SQUARE)
+    slices = fidelity.slice_errors(SQUARE) + fidelity.cfd_3d_slices(SQUARE, tmp_path / "none")
     want = fidelity.choose(SQUARE, 0.05, ds, slices=slices)
     assert chosen["setting"] == want.setting.label
     assert chosen["slice_error"] == pytest.approx(max(s.error for s in slices), rel=1e-9)
@@ -222,3 +222,22 @@ def test_the_bench_archives_pass_the_cf_checker(quick):
     assert len(written) >= 5  # heap schemes, gap, 3D convergence, slice error, Pareto
     for path in written:
         assert cf_errors(path) == [], path.name
+
+
+def test_the_choice_climbs_to_the_3d_cfd_where_nothing_cheaper_is_within(tmp_path):
+    """On square-15hz the slice is off by half, so only 3D tiers qualify: potential3d is
+    credited with its twin's error against the CFD (the physics it leaves out), the 3D CFD
+    (the packaged 3D study) with its grid error alone; an accuracy between the two climbs to
+    the 3D CFD, at its measured wall time."""
+    pareto, _ = fidelity.load()
+    slices = fidelity.slice_errors(SQUARE) + fidelity.cfd_3d_slices(SQUARE, tmp_path)
+    (cfd,) = [s for s in slices if s.solid.tier == "foam3d"]
+    assert cfd.grid_error > 0.0 and cfd.error > 0.5  # the slice's error, with the CFD too
+    cheap = fidelity.choose(SQUARE, 0.05, pareto, slices=slices)
+    assert cheap.setting.tier == "potential3d"
+    accuracy = max(cfd.grid_error, reference_change(pareto, "square-15hz")) * 1.01
+    assert accuracy < cheap.error  # the measured errors leave room between the two
+    chosen = fidelity.choose(SQUARE, accuracy, pareto, slices=slices)
+    assert chosen.setting == cfd.solid
+    assert (chosen.error, chosen.wall_s) == (cfd.grid_error, cfd.wall_s)
+    assert fidelity.cfd_3d_slices(load_scene("flexible-60hz"), tmp_path) == []  # not measured
