@@ -21,6 +21,7 @@ import xarray as xr
 from pipeline import __version__, archive, plots, report, tiers
 from pipeline.bed import BedPressure
 from pipeline.errors import OptionError
+from pipeline.heap.feedback import FED_BACK
 from pipeline.heap.run import bed_pressure, run_heap
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene
@@ -55,6 +56,15 @@ def heap_variant(scene: Scene) -> str:
     return ("-past-repose" if h.regime == "past-repose" else "") + (
         "-feedback" if h.feedback == "on" else ""
     )
+
+
+def as_grown(scene: Scene, pressure: str) -> Scene:
+    """The scene a run grows the heap of tier `pressure` with: `[heap] feedback` only where
+    that tier's flow is solved again on the grown bed (`FED_BACK`); on the others (the CFD,
+    (2.1), the paper's forms) without, so that `run --feedback` feeds back what it can."""
+    if scene.heap.feedback == "on" and pressure not in FED_BACK:
+        return scene.replace("heap", feedback="off")
+    return scene
 
 
 def heap(
@@ -132,12 +142,11 @@ def compare(scene: Scene, folder: RunFolder, *, upto: str | None = None) -> Path
         path = folder.pressure(t.archive)
         if (t.cheap or t in rungs) and path.is_file():
             pressures[t.name] = BedPressure.from_dataset(archive.read(path))
-    variant = heap_variant(scene)  # a run past the repose slope compares its own heaps
-    heaps = {
-        t.name: archive.read(path)
-        for t in rungs
-        if (path := heap_path(folder, t.name, variant=variant)).is_file()
-    }
+
+    def grown(pressure: str) -> Path:  # a run past the repose slope compares its own heaps
+        return heap_path(folder, pressure, variant=heap_variant(as_grown(scene, pressure)))
+
+    heaps = {t.name: archive.read(path) for t in rungs if (path := grown(t.name)).is_file()}
     if not pressures or not heaps:
         raise OptionError(
             f"compare needs a pressure archive (pressure*.nc) and heap archives in "
@@ -158,7 +167,7 @@ def compare(scene: Scene, folder: RunFolder, *, upto: str | None = None) -> Path
         forms = {
             t.name: archive.read(path)
             for t in tiers.paper_forms()
-            if (path := heap_path(folder, t.name, variant=variant)).is_file()
+            if (path := grown(t.name)).is_file()
         }
         text += "\n" + report.paper_forms_table(scene, {**heaps, **forms}) + "\n"
     with archive.replacing(folder.summary) as tmp:  # a temporary of its own, then a rename
@@ -215,8 +224,8 @@ def run(
             t.prepare(scene, chosen, folder, ranks=ranks, progress=progress)
             extract(scene, folder, tier=t.name, setting=chosen)
     for t in rungs:
-        heap(scene, folder, pressure=t.name, progress=progress)
+        heap(as_grown(scene, t.name), folder, pressure=t.name, progress=progress)
     if scene.plate.kind == "flexible":
         for t in tiers.paper_forms():
-            heap(scene, folder, pressure=t.name, progress=False)
+            heap(as_grown(scene, t.name), folder, pressure=t.name, progress=False)
     return compare(scene, folder, upto=top.name)

@@ -8,11 +8,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from pipeline import tiers
+from pipeline import archive, stages, tiers
 from pipeline.bed import ModalField, PlanField
 from pipeline.errors import OptionError
 from pipeline.heap.feedback import grown_field, surface_fit
 from pipeline.heap.run import bed_field, run_heap
+from pipeline.runfolder import RunFolder
 from pipeline.scene import load_scene
 from pipeline.tiers import potential, potential3d
 
@@ -175,3 +176,14 @@ def test_feedback_in_plan_view_runs_the_heap_on_the_recomputed_pressure(plan_bed
     assert change > 1e-3
     cell = float(fed["x"][1] - fed["x"][0]) * float(fed["z"][1] - fed["z"][0])
     assert abs(float(fed["h"].values[-1].sum()) * cell) < 1e-13
+
+
+def test_a_run_with_feedback_feeds_back_the_tiers_it_can(tmp_path):
+    """`run --feedback` grows the potential tier's heap on its recomputed pressure and (2.1)'s,
+    a flat bed's closed form, without; the comparison reads each."""
+    scene = load_scene("square-15hz").replace("heap", feedback="on")
+    folder = RunFolder(tmp_path, scene.name)
+    assert stages.run(scene, folder, tier="potential", progress=False).is_file()
+    fed = archive.read(stages.heap_path(folder, "potential", variant="-feedback"))
+    flat = archive.read(stages.heap_path(folder, "theory"))
+    assert fed.attrs["feedback_updates"] >= 1 and "feedback_updates" not in flat.attrs
