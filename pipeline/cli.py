@@ -28,6 +28,7 @@ from pipeline.scene import (
     with_overrides,
 )
 
+NP_DEFAULT = "default: 1 for the slice, 2 for the quarter tank, as tiers.foam.DEFAULT_RANKS"
 ACCURACY_HELP = (
     "bed-pressure error allowed (0.02 = 2 %%): the cheapest tier and mesh that meets it in the "
     "measured Pareto data (make bench)"
@@ -383,13 +384,13 @@ def generate_options(generate: argparse.ArgumentParser) -> None:
     generate.add_argument("--level", choices=list(MESH_LEVELS), help="mesh level (default: scene)")
     cfd = cfd_tiers()
     generate.add_argument("--tier", choices=cfd, default=cfd[0], help="the slice or the 3D tank")
-    generate.add_argument("--np", type=ranks, default=2, help="MPI ranks to decompose for")
+    generate.add_argument("--np", type=ranks, help=f"MPI ranks to decompose for ({NP_DEFAULT})")
 
 
 def solve_options(cmd: argparse.ArgumentParser) -> None:
     cmd.add_argument("scene")
     with_set(cmd)
-    cmd.add_argument("--np", type=ranks, default=2, help="MPI ranks (1: serial; default 2)")
+    cmd.add_argument("--np", type=ranks, help=f"MPI ranks (1: serial; {NP_DEFAULT})")
     with_json(cmd)
     cfd = cfd_tiers()
     cmd.add_argument("--tier", choices=cfd, default=cfd[0], help="the case to run")
@@ -400,7 +401,7 @@ def run_options(cmd: argparse.ArgumentParser) -> None:
 
     cmd.add_argument("scene")
     with_set(cmd)
-    cmd.add_argument("--np", type=ranks, default=2, help="MPI ranks (1: serial; default 2)")
+    cmd.add_argument("--np", type=ranks, help=f"MPI ranks (1: serial; {NP_DEFAULT})")
     with_json(cmd)
     cmd.add_argument("--accuracy", type=float, help=ACCURACY_HELP)
     cmd.add_argument("--level", choices=list(MESH_LEVELS), help="CFD mesh level")

@@ -201,7 +201,7 @@ def run(
     scene: Scene,
     folder: RunFolder,
     *,
-    ranks: int = 2,
+    ranks: int | None = None,
     progress: bool = True,
     setting: Setting | None = None,
     tier: str | None = None,

@@ -108,9 +108,16 @@ class Tier:
         """Raise OptionError if this tier cannot compute `scene`; most can."""
 
     def prepare(
-        self, scene: Scene, setting: Setting, folder: RunFolder, *, ranks: int, progress: bool
+        self,
+        scene: Scene,
+        setting: Setting,
+        folder: RunFolder,
+        *,
+        ranks: int | None,
+        progress: bool,
     ) -> None:
-        """Work that leaves files for `compute` to read (the CFD's case and run); none here."""
+        """Work that leaves files for `compute` to read (the CFD's case and run, on `ranks`,
+        None: the tier's default); none here."""
 
     def compute(self, scene: Scene, setting: Setting, folder: RunFolder) -> BedPressure:
         raise NotImplementedError

@@ -26,6 +26,9 @@ QUICK_GRID = {"coarse": (40, 60)}
 GRID_3D = {"coarse": (60,), "medium": (60,), "fine": (60,)}
 QUICK_GRID_3D = {"coarse": (60,)}
 CASES = {2: "case", 3: "case3d"}  # the case folder under runs/<scene> of each geometry
+# MPI ranks when none are asked for: the slice runs faster serial (its cells are too few for
+# two ranks to pay their messages: README, "A faster periodic state"), the quarter tank on 2.
+DEFAULT_RANKS = {2: 1, 3: 2}
 
 
 def case_dir(folder: RunFolder, dims: int) -> Path:
@@ -49,12 +52,18 @@ def start_field(scene: Scene, dims: int) -> Any:
 
 
 def generate(
-    scene: Scene, folder: RunFolder, *, level: str | None = None, ranks: int = 2, dims: int = 2
+    scene: Scene,
+    folder: RunFolder,
+    *,
+    level: str | None = None,
+    ranks: int | None = None,
+    dims: int = 2,
 ) -> Path:
     """runs/<scene>/case (the slice) or case3d (the quarter tank): the case of `scene`,
-    decomposed for `ranks` (an unchanged case is left untouched)."""
+    decomposed for `ranks` (default DEFAULT_RANKS; an unchanged case is left untouched)."""
     from pipeline.foam import case
 
+    ranks = DEFAULT_RANKS[dims] if ranks is None else ranks
     start = time.perf_counter()
     path = case.generate(
         scene, case_dir(folder, dims), level=level, n_subdomains=case.check_ranks(ranks), dims=dims
@@ -66,11 +75,18 @@ def generate(
 
 
 def solve(
-    scene: Scene, folder: RunFolder, *, ranks: int = 2, progress: bool = True, dims: int = 2
+    scene: Scene,
+    folder: RunFolder,
+    *,
+    ranks: int | None = None,
+    progress: bool = True,
+    dims: int = 2,
 ) -> dict[str, Any]:
-    """Run the generated case until periodic (a periodic case returns at once)."""
+    """Run the generated case until periodic (a periodic case returns at once), on `ranks`
+    (default DEFAULT_RANKS)."""
     from pipeline.foam import case, runner
 
+    ranks = DEFAULT_RANKS[dims] if ranks is None else ranks
     where = case_dir(folder, dims)
     if not (where / case.CASE_JSON).is_file():
         tier = " --tier foam3d" if dims == 3 else ""
@@ -136,7 +152,13 @@ class Foam(Tier):
         )
 
     def prepare(
-        self, scene: Scene, setting: Setting, folder: RunFolder, *, ranks: int, progress: bool
+        self,
+        scene: Scene,
+        setting: Setting,
+        folder: RunFolder,
+        *,
+        ranks: int | None,
+        progress: bool,
     ) -> None:
         generate(scene, folder, ranks=ranks, dims=self.dims)
         solve(scene, folder, ranks=ranks, progress=progress, dims=self.dims)
