@@ -132,6 +132,20 @@ def _cosine_derivative(arg: Array, k: Array, order: int) -> Array:
     return turn(arg) * k**order
 
 
+def uniform_samples(extent: float, modes: int) -> Array:
+    """SAMPLES_PER_MODE uniform samples per cosine mode over 0..extent, both ends included."""
+    return np.linspace(0.0, extent, SAMPLES_PER_MODE * modes + 1)
+
+
+def bilinear(axes: tuple[Array, Array], values: Array, at: tuple[Array, Array]) -> Array:
+    """values[z, x] on the rectilinear grid `axes` (z, x), bilinear at the points `at`
+    (z, x; broadcast together), held beyond the grid's ends."""
+    from scipy.interpolate import RegularGridInterpolator
+
+    inside = [np.clip(a, axis[0], axis[-1]) for a, axis in zip(at, axes, strict=True)]
+    return RegularGridInterpolator(axes, values)(tuple(np.broadcast_arrays(*inside)))
+
+
 @dataclass(frozen=True)
 class ModalField:
     """A harmonic bed field: g = sum_n c_n cos(k_n x~) Y_n(y~), k_n = n pi / length.
@@ -460,10 +474,8 @@ class BedPressure:
             # on them alone is ill-posed for the higher modes (coefficients of 1e20 were seen
             # on potential3d's default grid). Its linear interpolant, sampled uniformly
             # SAMPLES_PER_MODE times per mode, is fitted instead.
-            x = np.linspace(0.0, self.length, SAMPLES_PER_MODE * modes + 1)
-            z = np.linspace(0.0, self.breadth, SAMPLES_PER_MODE * modes_z + 1)
-            along = np.array([np.interp(x, self.x, row) for row in g])
-            g = np.array([np.interp(z, self.z, column) for column in along.T]).T
+            x, z = uniform_samples(self.length, modes), uniform_samples(self.breadth, modes_z)
+            g = bilinear((self.z, self.x), g, (z[:, None], x[None, :]))
         return PlanField.from_profile(
             x / W,
             z / W,

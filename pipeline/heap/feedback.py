@@ -27,10 +27,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.interpolate import RegularGridInterpolator
 
 from pipeline import theory
-from pipeline.bed import SAMPLES_PER_MODE, BedPressure, ModalField, PlanField
+from pipeline.bed import BedPressure, ModalField, PlanField, bilinear, uniform_samples
 from pipeline.errors import OptionError
 from pipeline.heap.field import Array
 from pipeline.heap.model import Balance
@@ -131,24 +130,18 @@ def _on_plan(scene: Scene, bed: BedPressure, like: Field, grid: tuple[Array, ...
     x, z = grid
     modes = round(float(np.max(like.kx)) * like.length / np.pi)
     modes_z = round(float(np.max(like.kz)) * like.breadth / np.pi)
-    xu = np.linspace(0.0, bed.length, SAMPLES_PER_MODE * modes + 1)
-    zu = np.linspace(0.0, bed.breadth, SAMPLES_PER_MODE * modes_z + 1)
-
-    def resample(axes: tuple[Array, Array], values: Array, at: tuple[Array, Array]) -> Array:
-        """Bilinear in values[z, x] on the rectilinear `axes` (z, x), held beyond the ends."""
-        inside = [np.clip(a, axis[0], axis[-1]) for a, axis in zip(at, axes, strict=True)]
-        return RegularGridInterpolator(axes, values)(tuple(np.broadcast_arrays(*inside)))
+    xu, zu = uniform_samples(bed.length, modes), uniform_samples(bed.breadth, modes_z)
 
     def grown(h: Array) -> Field:
         surface = np.maximum(h, 0.0)
 
         def height(xm: Array, zm: Array) -> Array:
-            return W * resample((z, x), surface, (zm / W, xm / W))
+            return W * bilinear((z, x), surface, (zm / W, xm / W))
 
         sol = potential3d.solve(scene, cells_per_half_width=cells, bed_height=height)
         on = (zu[:, None], xu[None, :])
-        g = resample((sol.z, sol.x), _suction(scene, sol.p_s), on) / P0
-        floor = resample((sol.z, sol.x), sol.floor, on) / W
+        g = bilinear((sol.z, sol.x), _suction(scene, sol.p_s), on) / P0
+        floor = bilinear((sol.z, sol.x), sol.floor, on) / W
         return surface_fit(like, (xu[None, :] / W, zu[:, None] / W), floor, g)
 
     return grown
