@@ -531,3 +531,16 @@ def test_the_mpi_launcher_for_one_case_across_machines(monkeypatch):
     monkeypatch.setenv(MPIRUN_ENV, "mpirun --hostfile hosts -np {ranks}")
     assert launcher(8) == ["mpirun", "--hostfile", "hosts", "-np", "8"]
     assert tool_command(["pimpleFoam"], ranks=1) == ["pimpleFoam"]  # serial: no launcher
+
+
+@pytest.mark.parametrize("dims", [2, 3])
+def test_each_template_lists_the_probes_of_its_own_parameters(dims):
+    """A template runs by itself on its prototype `parameters`: its `system/bedProbes` is the
+    one the generator writes for them."""
+    from pipeline.foam.case import TEMPLATES
+    from pipeline.foam.foamcase import read_dictionary
+    from pipeline.foam.sampling import probe_locations_text
+
+    root = TEMPLATES[dims]
+    own = probe_locations_text(read_dictionary(root / PARAMETERS))
+    assert (root / PROBE_LOCATIONS).read_text() == own
