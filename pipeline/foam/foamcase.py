@@ -336,12 +336,13 @@ class FoamCase:
         if not (self.path / PROBE_DIR).is_dir() and (self.path / SAMPLE_DIR).is_dir():
             return {name: self._read_sampled_set(name, since) for name in self._sampled_names()}
         time, values = self.read_probes(since=since)
-        expected = len(probed_cells(self.parameters))
+        params = self.parameters  # parsed once: a PyFoam read
+        expected = len(probed_cells(params))
         if values.shape[1] != expected:
             raise HeapfoamError(
                 f"{self.path}: {values.shape[1]} bed probes, its parameters place {expected}"
             )
-        return sampled_sets(self.parameters, time, values)
+        return sampled_sets(params, time, values)
 
     def read_set(self, name: str, *, since: float = -math.inf) -> SampledSet:
         """One bed set at every sampled time (from `since` [s] on)."""

@@ -7,7 +7,7 @@ kinematic p [m^2/s^2] (multiply by rho for pascals) of chosen cells at every tim
 centres listed in `system/bedProbes` by the generator) are those the extraction reads:
 
 * every bed row under the centreline (the 3D case: under its first row of cells across z,
-  CENTRE_ROWS), and
+  whose values hold out to the symmetry plane z = 0), and
 * over the whole bed, its top row and the first row of water above it.
 
 A `sets` sampling searches every point for its cell again whenever the mesh moves, every
@@ -64,7 +64,6 @@ GRID = "bedGrid"
 SAMPLE_OFFSET = 1e-6  # [m] sampling points sit this far inside the boundaries
 SAMPLES_PER_HALF_WIDTH = 75  # bed-line sampling density, points per W
 BED_LINE_FRACTIONS = (0.125, 0.25, 0.5, 0.75)  # depths of bedLine1..4 / D
-CENTRE_ROWS = 1  # rows of cells across z probed at every depth: the centreline's stencil
 
 
 @dataclass(frozen=True)
@@ -152,10 +151,7 @@ def probed_cells(p: Mapping[str, Any]) -> Array:
     nx, ny, nz = axes.x.size, axes.y.size, axes.z.size
     top = (ny - 2, ny - 1)  # the bed's top row and the water's first
     cells = [
-        (k, j, i)
-        for k in range(nz)
-        for j in (range(ny) if k < CENTRE_ROWS else top)
-        for i in range(nx)
+        (k, j, i) for k in range(nz) for j in (range(ny) if k == 0 else top) for i in range(nx)
     ]
     return np.array(cells, dtype=int)
 
@@ -217,20 +213,14 @@ def sampled_sets(p: Mapping[str, Any], time: Array, values: Array) -> dict[str, 
     line_y = np.array([p[f"bedLineY{n}"] for n in range(1, len(LINES) + 1)])
     depth = np.linspace(p["sampleYSurface"], p["sampleYDeep"], p["nSampleDepth"])
     to_x = linear_weights(axes.x, x, mirror=along_x)
-    to_column_x = linear_weights(axes.x, [p["sampleXStart"]], mirror=along_x)
     to_lines = linear_weights(y, line_y, mirror=(-D, None))
     to_depth = linear_weights(y, depth, mirror=(-D, None))
-    if axes.z.size == 1:
-        centre = column[:, 0]
-    else:  # the centreline z = sampleZ: the first row's values hold out to z = 0
-        to_centre = linear_weights(axes.z[:CENTRE_ROWS], [p["sampleZ"]], mirror=(0.0, None))
-        centre = np.einsum("z,tzyx->tyx", to_centre[0], column[:, :CENTRE_ROWS])
-    along = centre @ to_x.T  # (t, y, sample x)
+    # the centreline: the slice's one row across z, or the 3D case's first, which holds out to
+    # its symmetry plane (z = sampleZ lies between that row and its mirror image)
+    along = column[:, 0] @ to_x.T  # (t, y, sample x); x[0] is the column's x, sampleXStart
     sets = {
         SURFACE: SampledSet(SURFACE, x, time, along[:, -1]),
-        COLUMN: SampledSet(
-            COLUMN, depth, time, np.einsum("dy,ty->td", to_depth, (centre @ to_column_x.T)[..., 0])
-        ),
+        COLUMN: SampledSet(COLUMN, depth, time, np.einsum("dy,ty->td", to_depth, along[..., 0])),
     }
     on_lines = np.einsum("ly,tyx->tlx", to_lines, along)
     for n, name in enumerate(LINES):
