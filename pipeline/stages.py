@@ -22,7 +22,7 @@ from pipeline import __version__, archive, plots, report, tiers
 from pipeline.bed import BedPressure
 from pipeline.errors import OptionError
 from pipeline.heap.feedback import FED_BACK
-from pipeline.heap.run import bed_pressure, run_heap
+from pipeline.heap.run import bed_pressure, heap_field, run_heap
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene
 from pipeline.tiers import Setting
@@ -60,8 +60,8 @@ def heap_variant(scene: Scene) -> str:
 
 def as_grown(scene: Scene, pressure: str) -> Scene:
     """The scene a run grows the heap of tier `pressure` with: `[heap] feedback` only where
-    that tier's flow is solved again on the grown bed (`FED_BACK`); on the others (the CFD,
-    (2.1), the paper's forms) without, so that `run --feedback` feeds back what it can."""
+    that tier's flow is solved again on the grown bed (`FED_BACK`); on the others ((2.1), the
+    paper's forms) without, so that `run --feedback` feeds back what it can."""
     if scene.heap.feedback == "on" and pressure not in FED_BACK:
         return scene.replace("heap", feedback="off")
     return scene
@@ -84,6 +84,7 @@ def heap(
     if out is not None and Path(out).suffix != ".nc":
         raise OptionError(f"--out {out}: the archive must end in .nc")
     bed = bed_pressure(scene, pressure, folder)
+    field = heap_field(scene, field)
     variant = heap_variant(scene)
     path = heap_path(folder, pressure, field, variant) if out is None else Path(out)
     key = inputs_digest(scene, bed, field)
@@ -91,7 +92,7 @@ def heap(
         kept = archive.read(path)
         if kept.attrs.get("inputs_sha256") == key:
             return kept
-    ds = run_heap(scene, bed, field=field, progress=progress)
+    ds = run_heap(scene, bed, field=field, progress=progress, folder=folder)
     ds.attrs["inputs_sha256"] = key
     archive.write(ds, path)
     plan = "z" in ds["h"].dims

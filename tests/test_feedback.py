@@ -3,7 +3,6 @@ slice and the plan view), the harmonic field fitted on the grown surface, and th
 runs."""
 
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -87,18 +86,15 @@ def test_feedback_runs_the_heap_on_the_recomputed_pressure():
 
 
 def test_feedback_is_refused_for_a_tier_that_cannot_be_solved_again():
-    """(2.1) is a closed form, not a flow that could be solved again on the grown bed; the
-    CFD's bed mesh stays flat: both are refused with the key, the value and the allowed."""
+    """(2.1) is a closed form, not a flow that could be solved again on the grown bed: it is
+    refused with the key, the value and the allowed tiers."""
     tier = tiers.ladder()[0]
     bed = tier.compute(SCENE, tier.default(SCENE), None)
-    allowed = r"allowed tiers: potential, potential3d"
+    allowed = r"allowed tiers: potential, potential3d, foam, foam3d"
     with pytest.raises(
         OptionError, match=rf"feedback = 'on' with the bed pressure of 'theory'.*{allowed}"
     ):
         run_heap(SCENE.replace("heap", feedback="on"), bed)
-    cfd = replace(potential.bed_pressure(SCENE, cells_per_half_width=16), tier="foam")
-    with pytest.raises(OptionError, match=r"'foam' \(2D\).*the CFD tiers' bed mesh stays flat"):
-        run_heap(SCENE.replace("heap", feedback="on"), cfd)
 
 
 # --- plan view: potential3d on the grown bed h(x, z) ---------------------------------------

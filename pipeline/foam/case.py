@@ -36,10 +36,11 @@ import importlib.util
 import json
 import math
 import shutil
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from PyFoam.Basics.DataStructures import DictProxy
 from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
 
@@ -54,11 +55,13 @@ from pipeline.foam.foamcase import (
     time_name,
 )
 from pipeline.foam.sampling import (
+    BED_HEIGHT,
     BED_LINE_FRACTIONS,
     PROBE_LOCATIONS,
     SAMPLE_OFFSET,
     SAMPLES_PER_HALF_WIDTH,
     graded_positions,
+    node_axes,
     probe_locations_text,
 )
 from pipeline.scene import MESH_LEVELS, MESH_LEVELS_3D, TIME_SCHEMES, Scene
@@ -173,7 +176,10 @@ DOC: dict[str, str] = {
     "sampleZEnd": "[m] Lz - 1e-6, last z of the bed-surface grid",
     "nSampleZ": "[-] rows across z of the bed-surface grid `bedGrid`",
     "nSubdomainsZ": "[-] simple decomposition: splits in z",
+    # a grown bed only (the heap's feedback): blockMesh's points lifted onto it (bedmesh.py)
+    BED_HEIGHT: "[m] grown bed: surface height above y = 0 at each node column (z-major)",
 }
+GROWN_ONLY = frozenset({BED_HEIGHT})  # present only in a grown bed's case
 # Entries of one geometry only: the slice's one-cell z direction, the quarter tank's z.
 SLICE_ONLY = frozenset({"zThickness", "zMid"})
 QUARTER_ONLY = frozenset(
@@ -326,6 +332,7 @@ def case_parameters(
     n_subdomains: int = 2,
     dims: int = 2,
     controls: Mapping[str, float | int] | None = None,
+    bed_height: Callable[..., Any] | None = None,
 ) -> dict[str, Any]:
     """Every entry of the template's `parameters` file, computed from the scene.
 
@@ -334,6 +341,9 @@ def case_parameters(
     writes every quarter period (so T/4 and 3T/4, the extreme plate positions, are written).
     `dims` = 2: the slice (template plate-bed); 3: the quarter tank (quarter-tank).
     `controls` replaces entries of SOLVER_CONTROLS (the bench's solver study).
+    `bed_height` (x [m] -> h [m] in the slice; x, z [m] -> h [m] in the quarter tank, as the
+    potential tiers take it) grows the bed: its heights at the node columns go to `bedHeight`
+    (`grown_heights`). None: the flat bed, the case as ever.
     """
     if dims not in TEMPLATES:
         raise OptionError(f"dims = {dims!r}; allowed: 2 (the slice) or 3 (the quarter tank)")
@@ -400,8 +410,28 @@ def case_parameters(
             "sampleZEnd": s.tank.half_span - SAMPLE_OFFSET,
             "nSampleZ": SAMPLES_PER_MODE * modes_across(s) + 1,
         }
+    if bed_height is not None:
+        params[BED_HEIGHT] = grown_heights(scene, params, bed_height)
     _validate(params)
     return params
+
+
+def grown_heights(scene: Scene, params: dict[str, Any], bed_height: Callable[..., Any]) -> list:
+    """`bed_height` at the mesh's node columns [m], z-major (`sampling.node_heights`); refused
+    unless finite, above the bed's floor and below the plate's lowest position H - A, where
+    the moving mesh would have no gap left."""
+    x, z = node_axes(params)
+    h = np.asarray(bed_height(x) if dims_of(params) == 2 else bed_height(x[None, :], z[:, None]))
+    D, lowest = params["bedDepth"], params["gapHeight"] - params["amplitude"]
+    if not np.all(np.isfinite(h)) or np.min(h) <= -D or np.max(h) >= lowest:
+        raise OptionError(
+            f"bed_height of scene {scene.name!r}: from {np.min(h):.4g} to {np.max(h):.4g} m; "
+            f"allowed: finite, above the bed's floor -D = {-D:.4g} m and below the plate's "
+            f"lowest position H - A = {lowest:.4g} m"
+        )
+    return (
+        np.broadcast_to(h, (z.size, x.size) if dims_of(params) == 3 else x.shape).ravel().tolist()
+    )
 
 
 def solver_controls(controls: Mapping[str, float | int] | None) -> dict[str, float | int]:
@@ -415,7 +445,7 @@ def solver_controls(controls: Mapping[str, float | int] | None) -> dict[str, flo
 def _validate(params: dict[str, Any]) -> None:
     """Refuse anything but finite numbers and fixed words: these reach OpenFOAM dictionaries."""
     own = set(DOC) - (QUARTER_ONLY if dims_of(params) == 2 else SLICE_ONLY)
-    unknown = sorted(set(params) ^ own)
+    unknown = sorted((set(params) ^ own) - GROWN_ONLY)
     if unknown:
         raise OptionError(f"parameters {unknown} are not documented template entries")
 
@@ -483,6 +513,7 @@ def generate(
     n_subdomains: int = 2,
     dims: int = 2,
     controls: Mapping[str, float | int] | None = None,
+    bed_height: Callable[..., Any] | None = None,
 ) -> Path:
     """Write the case of `scene` into `case_dir` (the CLI passes runs/<scene>/case, or
     runs/<scene>/case3d for `dims` = 3, the quarter tank).
@@ -502,6 +533,7 @@ def generate(
         n_subdomains=n_subdomains,
         dims=dims,
         controls=controls,
+        bed_height=bed_height,
     )
     cells = resolve_cells(scene, level, cells_per_half_width, dims=dims)
     shown_level = None if cells_per_half_width is not None else (level or scene.mesh.level)
@@ -648,8 +680,6 @@ def write_plate_motion(scene: Scene, params: dict[str, Any], case_dir: Path) -> 
     Sampling every time step makes the table's linear interpolation in time exact at the
     solver's times. Folders of another table (a changed deltaT or endTime) are removed.
     """
-    import numpy as np
-
     from pipeline.plate import deflection, deflection_xz
 
     points = plate_patch_points(params)

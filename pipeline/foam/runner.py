@@ -40,7 +40,7 @@ from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
 from tqdm import tqdm
 
 from pipeline.errors import OptionError, SolverError
-from pipeline.foam import logs
+from pipeline.foam import bedmesh, logs
 from pipeline.foam.case import check_ranks, decompose_for
 from pipeline.foam.foamcase import CHUNK_CONTROL, FoamCase, vector_list
 from pipeline.foam.mappedplate import drop_mapped_plate_values, tool_cwd
@@ -193,12 +193,14 @@ def reconstruct(case: FoamCase, *, cwd: Path | None) -> float:
 
 
 def build_mesh(case: FoamCase, stages: dict[str, float]) -> None:
-    """blockMesh, topoSet, checkMesh; SolverError if the bed zone is missing or the mesh
-    fails its checks."""
+    """blockMesh (a grown bed's points then lifted onto it, `bedmesh`), topoSet, checkMesh;
+    SolverError if the bed zone is missing or the mesh fails its checks."""
     for stale in case.processors():  # decomposed from another mesh
         shutil.rmtree(stale.path, ignore_errors=True)
     for tool in MESH_TOOLS:
         stages[tool] = run_tool(case.path, [tool], log=f"log.{tool}")
+        if tool == "blockMesh":
+            bedmesh.deform(case)  # a grown bed: its points lifted onto it
         # v1912 silently ignores a missing frozenPointsZone, and the bed then moves.
         if tool == "topoSet" and not case.has_bed_points:
             zones = case.path / "constant" / "polyMesh" / "pointZones"

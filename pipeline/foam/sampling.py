@@ -35,6 +35,12 @@ linear on the tiny 3D test mesh, 4 cells across W; +0.52 % and +0.30 % on the 2D
 About the symmetry planes, the walls and the bed's floor the pressure is even (no flux
 through any of them): the first centre's value holds out to them.
 
+A grown bed (the heap's feedback on the CFD; `parameters` entry `bedHeight`, the surface's
+height h at every node column) is the flat mesh with each column's bed stretched to -D..h and
+its gap squeezed to h..H (`lift`; `pipeline.foam.bedmesh` moves blockMesh's points so). The
+probes sit at the lifted centres, the surface value is read on the grown surface, and the
+column and the bed lines follow the bed at the same fractions of its local depth.
+
 Cases sampled before the probes (the template's `sets` in postProcessing/bedSampling/<time>/
 <set>_p.xy, and the committed prototype sample) are read as they are (`FoamCase.read_set`).
 """
@@ -101,13 +107,35 @@ def graded_positions(length: float, cells: int, expansion: float) -> list[float]
     return [length * (1.0 - r**i) / (1.0 - r**cells) for i in range(cells)] + [length]
 
 
-def _centres(start: float, blocks: list[tuple[float, int, float]]) -> Array:
-    """Cell centres [m] of consecutive graded blocks (length, cells, expansion) from `start`."""
+def _nodes(start: float, blocks: list[tuple[float, int, float]]) -> Array:
+    """Node positions [m] of consecutive graded blocks (length, cells, expansion) from `start`."""
     nodes = [start]
     for length, cells, expansion in blocks:
         nodes += [nodes[-1] + s for s in graded_positions(length, cells, expansion)[1:]]
-    a = np.array(nodes)
+    return np.array(nodes)
+
+
+def _centres(start: float, blocks: list[tuple[float, int, float]]) -> Array:
+    """Cell centres [m] of consecutive graded blocks (length, cells, expansion) from `start`."""
+    a = _nodes(start, blocks)
     return 0.5 * (a[1:] + a[:-1])
+
+
+def _x_blocks(p: Mapping[str, Any]) -> list[tuple[float, int, float]]:
+    W, L = p["plateHalfWidth"], p["tankHalfWidth"]
+    return [(W, p["nxPlate"], p["gradeXPlate"]), (L - W, p["nxOuter"], p["gradeXOuter"])]
+
+
+def _z_blocks(p: Mapping[str, Any]) -> list[tuple[float, int, float]]:
+    b, Z = p["plateHalfSpan"], p["tankHalfSpan"]
+    return [(b, p["nzPlate"], p["gradeZPlate"]), (Z - b, p["nzOuter"], p["gradeZOuter"])]
+
+
+def node_axes(p: Mapping[str, Any]) -> tuple[Array, Array]:
+    """The mesh's node positions [m] along x and z (the slice: its one cell, 0 and zThickness)."""
+    if "nzPlate" in p:
+        return _nodes(0.0, _x_blocks(p)), _nodes(0.0, _z_blocks(p))
+    return _nodes(0.0, _x_blocks(p)), np.array([0.0, p["zThickness"]])
 
 
 @dataclass(frozen=True)
@@ -126,22 +154,52 @@ class CellAxes:
 
 
 def cell_axes(p: Mapping[str, Any]) -> CellAxes:
-    W, L, D = p["plateHalfWidth"], p["tankHalfWidth"], p["bedDepth"]
-    x = _centres(
-        0.0, [(W, p["nxPlate"], p["gradeXPlate"]), (L - W, p["nxOuter"], p["gradeXOuter"])]
-    )
+    D = p["bedDepth"]
+    x = _centres(0.0, _x_blocks(p))
     bed = _centres(-D, [(D, p["nyBed"], p["gradeYBed"])])
     # the gap's multi-grading: its lower half (a fraction of the cells over half of H) first
     (length, cells, expansion), _ = p["gradeYGap"]
     water = _centres(0.0, [(length * p["gapHeight"], round(cells * p["nyGap"]), expansion)])
     if "nzPlate" in p:
-        b, Z = p["plateHalfSpan"], p["tankHalfSpan"]
-        z = _centres(
-            0.0, [(b, p["nzPlate"], p["gradeZPlate"]), (Z - b, p["nzOuter"], p["gradeZOuter"])]
-        )
+        z = _centres(0.0, _z_blocks(p))
     else:
         z = np.array([p["zMid"]])
     return CellAxes(x, np.append(bed, water[0]), z)
+
+
+# --- a grown bed ------------------------------------------------------------------------------
+
+BED_HEIGHT = "bedHeight"  # a grown bed's `parameters` entry: its heights at the node columns
+
+
+def node_heights(p: Mapping[str, Any]) -> Array:
+    """A grown bed's surface height above y = 0 [m] at the mesh's node columns, (z nodes, x
+    nodes), z-major in `parameters`; the slice has one row, its two z planes alike. Zeros: a
+    flat bed."""
+    x, z = node_axes(p)
+    rows = z.size if "nzPlate" in p else 1
+    if BED_HEIGHT not in p:
+        return np.zeros((rows, x.size))
+    return np.asarray(p[BED_HEIGHT], float).reshape(rows, x.size)
+
+
+def column_heights(p: Mapping[str, Any]) -> Array:
+    """The grown bed's height [m] at the cell columns' centres, (z cells, x cells): the mean of
+    each column's corners, the bilinear map's value at its centre."""
+    h = node_heights(p)
+    along_x = 0.5 * (h[:, 1:] + h[:, :-1])
+    return along_x if h.shape[0] == 1 else 0.5 * (along_x[1:] + along_x[:-1])
+
+
+def lift(p: Mapping[str, Any], y: Any, height: Any) -> Array:
+    """How far up [m] a grown bed of surface height `height` [m] moves the flat mesh's y [m]:
+    the bed -D..0 is stretched to -D..h and the gap 0..H squeezed to h..H, each linearly in
+    y, so the bed cells stay the bed's (the porous zone is a list of cells) and nothing at or
+    above the plate's underside moves."""
+    D, H = p["bedDepth"], p["gapHeight"]
+    y = np.asarray(y, float)
+    share = np.where(y <= 0.0, (y + D) / D, np.clip((H - y) / H, 0.0, 1.0))
+    return height * share
 
 
 def probed_cells(p: Mapping[str, Any]) -> Array:
@@ -160,7 +218,8 @@ def probe_locations(p: Mapping[str, Any]) -> Array:
     """The probed cells' centres [m], (n, 3), in probe order."""
     axes = cell_axes(p)
     k, j, i = probed_cells(p).T
-    return np.column_stack([axes.x[i], axes.y[j], axes.z[k]])
+    y = axes.y[j]
+    return np.column_stack([axes.x[i], y + lift(p, y, column_heights(p)[k, i]), axes.z[k]])
 
 
 def probe_locations_text(p: Mapping[str, Any]) -> str:
@@ -199,8 +258,10 @@ def sampled_sets(p: Mapping[str, Any], time: Array, values: Array) -> dict[str, 
     cells = np.full((nt, axes.z.size, axes.y.size, axes.x.size), np.nan)
     k, j, i = probed_cells(p).T
     cells[:, k, j, i] = values
-    # the surface: the face value between the bed's top cell and the water's first
-    below, above = axes.y[bed - 1], axes.y[bed]
+    # the surface: the face value between the bed's top cell and the water's first (their
+    # centres' heights above the surface, on a grown bed each column's own)
+    heights = column_heights(p)
+    below, above = (axes.y[r] + lift(p, axes.y[r], heights) - heights for r in (bed - 1, bed))
     surface = cells[:, :, bed - 1] + (cells[:, :, bed] - cells[:, :, bed - 1]) * below / (
         below - above
     )

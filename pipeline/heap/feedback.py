@@ -16,8 +16,10 @@ reproduces exactly there.
 
 `grown_field` solves the flow again on the grown bed, for the tiers that can: the potential
 tiers, with the cells below the heap taken out (`potential.solve`, `potential3d.solve` with
-`bed_height`; the eroded bed, h < 0, is held at y = 0, where their grids start). The CFD tiers
-are not fed back: their bed mesh stays flat. (2.1) is a closed form of a flat bed.
+`bed_height`; the eroded bed, h < 0, is held at y = 0, where their grids start), and the CFD
+on its flat mesh with the points lifted onto the grown bed, eroded parts too
+(`tiers.foam.on_grown_bed`, `foam.bedmesh`), up to GAP_KEPT of the plate's lowest position.
+(2.1) and the paper's forms are closed forms of a flat bed.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from pipeline.errors import OptionError
 from pipeline.heap.field import Array
 from pipeline.heap.model import Balance
 from pipeline.heap.stepper import StepByStep, Wrapped
+from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene
 from pipeline.tiers import potential, potential3d
 
@@ -81,7 +84,7 @@ class Coupled(Wrapped):
     """The inner grid stepper with its model recomputed on the grown bed (module docstring)."""
 
     inner: StepByStep
-    refresh: Callable[[Array], Balance]
+    refresh: Callable[[Array], Balance | None]
     change: float  # [W]
     reference: Array | None = None
     updates: list[float] = field(default_factory=list)
@@ -90,19 +93,25 @@ class Coupled(Wrapped):
         if self.reference is None:
             self.reference = h
         elif float(np.max(np.abs(h - self.reference))) >= self.change:
-            self.inner.model = self.refresh(h)
-            self.reference = h
-            self.updates.append(t)
+            model = self.refresh(h)
+            if model is not None:  # None: the last field holds (`_on_cfd`)
+                self.inner.model = model
+                self.reference = h
+                self.updates.append(t)
         return self.inner.advance(t, h, dt)
 
     def _step(self, h: Array, dt: float) -> Array:
         return self.inner._step(h, dt)
 
 
-Grown = Callable[[Array], Field]  # the heap's heights h~ -> the field on the bed grown to them
+# the heap's heights h~ -> the field on the bed grown to them (None: the last one holds)
+Grown = Callable[[Array], Field | None]
+GAP_KEPT = 0.85  # the largest share of H - A, the plate's lowest, a grown bed's CFD ran to
 
 
-def _on_slice(scene: Scene, bed: BedPressure, like: Field, grid: tuple[Array, ...]) -> Grown:
+def _on_slice(
+    scene: Scene, bed: BedPressure, like: Field, grid: tuple[Array, ...], folder: RunFolder
+) -> Grown:
     """The 2D potential tier on the grown bed, at its archive's resolution."""
     W, P0 = scene.plate.half_width, theory.pressure_amplitude(scene)
     cells = int(bed.attrs["cells_per_half_width"])
@@ -120,7 +129,9 @@ def _on_slice(scene: Scene, bed: BedPressure, like: Field, grid: tuple[Array, ..
     return grown
 
 
-def _on_plan(scene: Scene, bed: BedPressure, like: Field, grid: tuple[Array, ...]) -> Grown:
+def _on_plan(
+    scene: Scene, bed: BedPressure, like: Field, grid: tuple[Array, ...], folder: RunFolder
+) -> Grown:
     """The 3D potential tier on the grown bed h~[z, x], at its archive's resolution; its
     graded surface samples resampled linearly on the uniform grid of SAMPLES_PER_MODE
     samples per mode before the fit, as a flat bed's extension is (`BedPressure.extension`)."""
@@ -147,28 +158,78 @@ def _on_plan(scene: Scene, bed: BedPressure, like: Field, grid: tuple[Array, ...
     return grown
 
 
+def _on_cfd(
+    scene: Scene, bed: BedPressure, like: Field, grid: tuple[Array, ...], folder: RunFolder
+) -> Grown:
+    """The CFD of `bed`'s tier on the grown bed (`tiers.foam.on_grown_bed`: its case in the
+    run folder, the flat mesh's points lifted onto the heap), at the scene's mesh level; its
+    p_s fitted on the grown surface where it was read. Past GAP_KEPT of the plate's lowest
+    position the last field holds (None): the moving mesh would close the gap."""
+    from pipeline.tiers import foam
+
+    W, P0 = scene.plate.half_width, theory.pressure_amplitude(scene)
+    lowest = (scene.gap.height - scene.forcing.amplitude) / W
+
+    def grown(h: Array) -> Field | None:
+        if float(np.max(h)) > GAP_KEPT * lowest:
+            return None
+        if bed.dims == 2:
+            (x,) = grid
+
+            def height(xm: Array) -> Array:
+                return W * np.interp(xm / W, x, h)
+
+            run = foam.on_grown_bed(scene, folder, height, dims=2)
+            where: tuple[Array, ...] = (run.x / W,)
+            under = height(run.x)
+        else:
+            x, z = grid
+
+            def height(xm: Array, zm: Array) -> Array:
+                return W * bilinear((z, x), h, (zm / W, xm / W))
+
+            run = foam.on_grown_bed(scene, folder, height, dims=3)
+            assert run.z is not None
+            where = (run.x[None, :] / W, run.z[:, None] / W)
+            under = height(run.x[None, :], run.z[:, None])
+        return surface_fit(like, where, under / W, _suction(scene, run.p_s) / P0)
+
+    return grown
+
+
 def _suction(scene: Scene, p_s: Array) -> Array:
     """The surface pressure the heap's field fits: |p_s| under a bending plate, whose bed
     fails in each part under its own suction (as `heap.run.bed_field` rectifies it)."""
     return np.abs(p_s) if scene.plate.kind == "flexible" else p_s
 
 
-# The tiers whose flow is solved again on the grown bed: name -> (dimensions, builder).
+# The tiers whose flow is solved again on the grown bed: name -> (dimensions, builder); a
+# builder takes (scene, bed, like, grid, run folder), the folder the CFD keeps its case in.
 FED_BACK: dict[str, tuple[int, Callable[..., Grown]]] = {
     potential.Potential.name: (2, _on_slice),
     potential3d.Potential3D.name: (3, _on_plan),
+    "foam": (2, _on_cfd),
+    "foam3d": (3, _on_cfd),
 }
 
 
-def grown_field(scene: Scene, bed: BedPressure, like: Field, grid: tuple[Array, ...]) -> Grown:
+def grown_field(
+    scene: Scene,
+    bed: BedPressure,
+    like: Field,
+    grid: tuple[Array, ...],
+    folder: RunFolder | None = None,
+) -> Grown:
     """h~ -> the field on the bed grown to h~ (module docstring); `like` is the flat bed's
-    field, `grid` the heap's cell centres (x~,) or (x~, z~) [W]."""
+    field, `grid` the heap's cell centres (x~,) or (x~, z~) [W], `folder` the run folder the
+    CFD keeps its grown case in (the scene's under ./runs if None)."""
+    folder = RunFolder.of(scene) if folder is None else folder
     dims, build = FED_BACK.get(bed.tier, (0, None))
     if build is None or dims != bed.dims or not isinstance(like, ModalField | PlanField):
         allowed = ", ".join(FED_BACK)
         raise OptionError(
             f"[heap] feedback = 'on' with the bed pressure of {bed.tier!r} ({bed.dims}D): "
-            f"allowed tiers: {allowed}, the flows solved again on the grown bed; the CFD "
-            "tiers' bed mesh stays flat and (2.1) is a flat bed's closed form"
+            f"allowed tiers: {allowed}, the flows solved again on the grown bed ((2.1) and "
+            "the paper's forms are a flat bed's closed forms)"
         )
-    return build(scene, bed, like, grid)
+    return build(scene, bed, like, grid, folder)

@@ -47,6 +47,12 @@ def bed_pressure(scene: Scene, pressure: str, folder: RunFolder) -> BedPressure:
     return bed
 
 
+def heap_field(scene: Scene, field: str) -> str:
+    """The field asked for, but the harmonic extension with feedback: the field on a grown bed
+    is harmonic (`feedback.surface_fit`), so the flat bed's is too, from the start."""
+    return "extension" if scene.heap.feedback == "on" else field
+
+
 def bed_field(scene: Scene, bed: BedPressure, field: str = "sampled") -> tuple[BedField, str]:
     """The dimensionless field the heap model reads, and what it is: the tier's exact field
     if it has one; for a bending plate the harmonic extension of |p_s|; else the sampled
@@ -70,7 +76,7 @@ def bed_field(scene: Scene, bed: BedPressure, field: str = "sampled") -> tuple[B
         # field is |p_s| (the construction behind (4.1) and (4.3)), extended harmonically.
         rectified = np.abs(bed.centreline().p_s)
         return bed.extension(modes=modes, p_s=rectified), "rectified extension"
-    if field == "sampled" and bed.interior is not None:
+    if heap_field(scene, field) == "sampled" and bed.interior is not None:
         return SampledField.from_bed(bed, intervals=modes), "sampled"
     return bed.extension(modes=modes), "extension"
 
@@ -98,13 +104,15 @@ def run_heap(
     *,
     field: str = "sampled",
     progress: bool = False,
+    folder: RunFolder | None = None,
 ) -> xr.Dataset:
     """Grow the heap of `scene` on a bed pressure; return its archive. A 3D bed pressure
-    grows the heap in plan view on the quarter domain."""
+    grows the heap in plan view on the quarter domain. `folder`: where the CFD's feedback
+    keeps its case on the grown bed (`feedback.grown_field`)."""
     h = scene.heap
     g, used = bed_field(scene, bed, field)
     if bed.dims == 3:
-        return _run_plan(scene, bed, g, used, progress=progress)
+        return _run_plan(scene, bed, g, used, progress=progress, folder=folder)
     depth = mobile_depth(scene)
     model = make_model(h.model, g, mobile_depth=depth)
     scheme = get_scheme(h.scheme)
@@ -131,6 +139,7 @@ def run_heap(
             (cell_centres(g.length, h.cells)[0],),
             lambda field: make_model(h.model, field, mobile_depth=depth),
             coupled,
+            folder,
         ),
     )
     ds = heap_dataset(scene, ev, pressure=bed.tier, bed_field=used, repose_slope=repose)
@@ -145,16 +154,21 @@ def _coupling(
     grid: tuple[np.ndarray, ...],
     make: Callable[[ModalField | PlanField], Balance | PlanBalance],
     made: list[Coupled],
+    folder: RunFolder | None,
 ) -> Callable[[StepByStep], StepByStep] | None:
     """The coupling of the heap to its bed pressure (`heap/feedback.py`) when the scene asks
     for it: the flow solved again on the grown bed, the model `make`s on its field; None
     without feedback. Appended to `made` when built."""
     if scene.heap.feedback == "off":
         return None
-    grown = grown_field(scene, bed, like, grid)
+    grown = grown_field(scene, bed, like, grid, folder)
+
+    def refresh(h: np.ndarray) -> Balance | PlanBalance | None:
+        field = grown(h)
+        return None if field is None else make(field)
 
     def couple(stepper: StepByStep) -> StepByStep:
-        made.append(Coupled(stepper, lambda h: make(grown(h)), scene.heap.feedback_change))
+        made.append(Coupled(stepper, refresh, scene.heap.feedback_change))
         return made[-1]
 
     return couple
@@ -210,7 +224,13 @@ def _past_repose_attrs(ds: xr.Dataset, scene: Scene, ev) -> xr.Dataset:
 
 
 def _run_plan(
-    scene: Scene, bed: BedPressure, g: PlanField, used: str, *, progress: bool
+    scene: Scene,
+    bed: BedPressure,
+    g: PlanField,
+    used: str,
+    *,
+    progress: bool,
+    folder: RunFolder | None,
 ) -> xr.Dataset:
     """The heap in plan view, h~(t~, x~, z~), on the 3D bed field `g`."""
     h = scene.heap
@@ -242,6 +262,7 @@ def _run_plan(
             (grid.x, grid.z),
             lambda field: make_plan_model(h.model, field, mobile_depth=depth),
             coupled,
+            folder,
         ),
     )
     dx, dz = ev.x[1] - ev.x[0], ev.z[1] - ev.z[0]

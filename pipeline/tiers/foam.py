@@ -31,8 +31,9 @@ CASES = {2: "case", 3: "case3d"}  # the case folder under runs/<scene> of each g
 DEFAULT_RANKS = {2: 1, 3: 2}
 
 
-def case_dir(folder: RunFolder, dims: int) -> Path:
-    return folder.root / CASES[dims]
+def case_dir(folder: RunFolder, dims: int, *, grown: bool = False) -> Path:
+    """The case folder of a geometry; `grown`: the heap's feedback's, on the grown bed."""
+    return folder.root / f"{CASES[dims]}{'-grown' if grown else ''}"
 
 
 def _suffix(dims: int) -> str:
@@ -112,6 +113,32 @@ def solve(
     return entry
 
 
+def on_grown_bed(
+    scene: Scene, folder: RunFolder, bed_height: Any, *, dims: int, ranks: int | None = None
+) -> BedPressure:
+    """The bed pressure of the CFD on a grown bed (`bed_height` as `case.generate` takes it),
+    in runs/<scene>/case-grown (case3d-grown): the case generated again on that bed and run
+    until periodic. The mesh of a grown bed has the flat one's cells (`foam.bedmesh` moves
+    only its points), so a run starts from the velocity the last one ended with, a whole
+    period's phase, and settles in fewer periods than from rest."""
+    from pipeline.foam import case, runner
+    from pipeline.foam.foamcase import FoamCase
+
+    ranks = DEFAULT_RANKS[dims] if ranks is None else ranks
+    where = case_dir(folder, dims, grown=True)
+    last = FoamCase(where).times() if (where / case.CASE_JSON).is_file() else []
+    previous = runner.read_vectors((last[-1].path / "U").read_text()) if last else None
+    case.generate(scene, where, n_subdomains=ranks, dims=dims, bed_height=bed_height)
+
+    def initial(centres: Any) -> Any:
+        return previous if len(previous) == len(centres) else start_field(scene, dims)(centres)
+
+    start = initial if previous is not None else start_field(scene, dims)
+    with folder.solving(where):
+        runner.solve(scene, where, ranks=ranks, progress=False, initial=start)
+    return (Foam() if dims == 2 else Foam3D()).read(scene, where)
+
+
 class Foam(Tier):
     name = "foam"
     rung = 3
@@ -163,17 +190,18 @@ class Foam(Tier):
         generate(scene, folder, ranks=ranks, dims=self.dims)
         solve(scene, folder, ranks=ranks, progress=progress, dims=self.dims)
 
-    def fitted(self, scene: Scene, folder: RunFolder) -> Any:
-        """pressure.nc's dataset of the solved case (the centreline's, in the quarter tank)."""
-        from pipeline.foam import bedfit
-
-        solved = folder.recorded().get(f"solve{_suffix(self.dims)}", {})
-        cfd = sum(solved.get("stage_seconds", {}).values()) or None
-        return bedfit.extract(scene, case_dir(folder, self.dims), cfd_wall_s=cfd)
-
     def compute(self, scene: Scene, setting: Setting, folder: RunFolder) -> BedPressure:
         """The bed pressure of the solved case in runs/<scene>/case (wall time: the CFD's)."""
-        return BedPressure.from_dataset(self.fitted(scene, folder), tier=self.name)
+        solved = folder.recorded().get(f"solve{_suffix(self.dims)}", {})
+        cfd = sum(solved.get("stage_seconds", {}).values()) or None
+        return self.read(scene, case_dir(folder, self.dims), cfd_wall_s=cfd)
+
+    def read(self, scene: Scene, where: Path, *, cfd_wall_s: float | None = None) -> BedPressure:
+        """The bed pressure of the solved case in `where`."""
+        from pipeline.foam import bedfit
+
+        ds = bedfit.extract(scene, where, cfd_wall_s=cfd_wall_s)
+        return BedPressure.from_dataset(ds, tier=self.name)
 
     def measure(
         self, scene: Scene, setting: Setting, workdir: Any, *, x: Any, ranks: int, repeats: int
@@ -250,20 +278,19 @@ class Foam3D(Foam):
     heap_label = "OpenFOAM in 3D: heap model"
     grid, quick_grid, levels = GRID_3D, QUICK_GRID_3D, MESH_LEVELS_3D
 
-    def compute(self, scene: Scene, setting: Setting, folder: RunFolder) -> BedPressure:
+    def read(self, scene: Scene, where: Path, *, cfd_wall_s: float | None = None) -> BedPressure:
         """p_s(z, x) on the bed-surface grid, fitted over the centreline's window; the
         centreline's time series, column and bed rows as in pressure.nc."""
         from pipeline.archive import cf
         from pipeline.foam import bedfit
 
-        ds = self.fitted(scene, folder)
+        line = super().read(scene, where, cfd_wall_s=cfd_wall_s)
         grid = bedfit.surface_grid(
             scene,
-            case_dir(folder, self.dims),
-            fit_t1=float(ds.attrs["fit_t1_s"]),
-            periods=int(ds.attrs["fit_periods"]),
+            where,
+            fit_t1=float(line.attrs["fit_t1_s"]),
+            periods=int(line.attrs["fit_periods"]),
         )
-        line = BedPressure.from_dataset(ds, tier=self.name)
         pa = "Pa"
         extra = line.extra.drop_vars(["p_mean", "residual"]).assign(
             p_mean=(("z", "x"), grid.fit.mean, cf(pa, "mean bed-surface pressure over the fit")),
