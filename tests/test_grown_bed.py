@@ -103,18 +103,17 @@ def test_a_bed_at_the_plates_lowest_position_is_refused(tmp_path):
 
 @pytest.mark.foam
 def test_the_cfd_on_a_grown_bed_feels_the_narrowed_gap(tmp_path):
-    """A cone of 0.3 W under the plate: the centre pressure rises (measured at the default
-    level: +17.7 %, the potential tier +20 %), less than a gap narrowed everywhere by 0.3 W
+    """A cone of 0.3 W under the plate, the scene's default mesh: the centre pressure rises
+    (measured +17.7 %, the potential tier +20 %), less than a gap narrowed everywhere by 0.3 W
     would raise it (H / (H - 0.3 W), the thin-gap scaling of (2.1))."""
     require_openfoam()
     centre = {}
     for c in (0.0, 0.3):
-        where = case.generate(
-            SCENE, tmp_path / f"c{c}", cells_per_half_width=6, n_subdomains=1, bed_height=cone(c)
-        )
+        where = case.generate(SCENE, tmp_path / f"c{c}", n_subdomains=1, bed_height=cone(c))
         runner.solve(SCENE, where, ranks=1, progress=False)
         centre[c] = float(bedfit.extract(SCENE, where)["p_s"].values[0])
     ratio = centre[0.3] / centre[0.0]
+    print(f"centre pressure on the cone / flat: {ratio:.4f}")
     assert 1.0 < ratio < H / (H - 0.3 * W)
 
 

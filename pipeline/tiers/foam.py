@@ -96,6 +96,11 @@ def solve(
         result = runner.solve(
             scene, where, ranks=ranks, progress=progress, initial=start_field(scene, dims)
         )
+    return _record_solve(folder, f"solve{_suffix(dims)}", result, ranks)
+
+
+def _record_solve(folder: RunFolder, name: str, result: Any, ranks: int) -> dict[str, Any]:
+    """stages.json's entry `name` of a runner.solve result."""
     entry = {
         "periods": result.periods,
         "converged": result.converged,
@@ -104,7 +109,6 @@ def solve(
         "cells": result.cells,
         "ranks": ranks,
     }
-    name = f"solve{_suffix(dims)}"
     if result.stage_seconds:  # a finished case returns at once: keep the times of the real run
         entry["stage_seconds"] = result.stage_seconds
     else:
@@ -129,13 +133,11 @@ def on_grown_bed(
     last = FoamCase(where).times() if (where / case.CASE_JSON).is_file() else []
     previous = runner.read_vectors((last[-1].path / "U").read_text()) if last else None
     case.generate(scene, where, n_subdomains=ranks, dims=dims, bed_height=bed_height)
-
-    def initial(centres: Any) -> Any:
-        return previous if len(previous) == len(centres) else start_field(scene, dims)(centres)
-
-    start = initial if previous is not None else start_field(scene, dims)
+    same_cells = previous is not None and len(previous) == case.read_record(where)["cells"]
+    start = (lambda centres: previous) if same_cells else start_field(scene, dims)
     with folder.solving(where):
-        runner.solve(scene, where, ranks=ranks, progress=False, initial=start)
+        result = runner.solve(scene, where, ranks=ranks, progress=False, initial=start)
+    _record_solve(folder, f"solve{_suffix(dims)}-grown", result, ranks)  # the last one
     return (Foam() if dims == 2 else Foam3D()).read(scene, where)
 
 
