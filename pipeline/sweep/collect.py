@@ -36,8 +36,9 @@ from pipeline import archive, plots, stages, tiers
 from pipeline.archive import cf
 from pipeline.bed import BedPressure
 from pipeline.errors import OptionError
+from pipeline.heap.run import heap_field
 from pipeline.runfolder import RunFolder
-from pipeline.scene import SECTIONS, load_scene, scene_from_dict
+from pipeline.scene import SECTIONS, Scene, load_scene, scene_from_dict
 from pipeline.sweep.point import SPEC_FILE, point_folder, point_scene, read_spec, read_status
 
 STATUS = {"ok": 0, "failed": 1, "missing": 2}
@@ -71,12 +72,13 @@ REGIME = {
 }
 
 
-def tier_values(folder: RunFolder, name: str, variant: str = "") -> dict[str, Any]:
-    """What one tier left in a point's folder (NaN where it left nothing); `variant` names
-    a heap past the repose slope or with feedback (`stages.heap_variant` of its scene)."""
+def tier_values(folder: RunFolder, name: str, scene: Scene) -> dict[str, Any]:
+    """What one tier left in the folder of a point of `scene` (NaN where it left nothing): its
+    heap past the repose slope or with feedback where the scene asks for one."""
     out: dict[str, Any] = {"projection_ratio": math.nan}
     tier = tiers.get(name)
-    heap_file = stages.heap_path(folder, name, variant=variant)
+    field, variant = heap_field(scene, "sampled"), stages.heap_variant(scene)
+    heap_file = stages.heap_path(folder, name, field, variant)
     if not heap_file.is_file():
         return out
     ds = archive.read(heap_file)
@@ -142,9 +144,9 @@ def sweep_dataset(sweep_dir: Path) -> xr.Dataset:
         if got["status"] != "ok":
             continue
         folder = point_folder(sweep_dir, point.name)
-        variant = stages.heap_variant(point_scene(spec, point))
+        scene = point_scene(spec, point)
         for j, name in enumerate(spec.tiers):
-            values = tier_values(folder, name, variant)
+            values = tier_values(folder, name, scene)
             values["extract_wall_time_s"] = got["stages"].get(f"extract-{name}", math.nan)
             for key in PER_TIER:
                 per_tier[key][(*point.index, j)] = values.get(key, math.nan)
