@@ -38,7 +38,7 @@ from pipeline.heap.model import Balance
 from pipeline.heap.stepper import StepByStep, Wrapped
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene
-from pipeline.tiers import potential, potential3d
+from pipeline.tiers import foam, potential, potential3d
 
 Field = ModalField | PlanField
 
@@ -165,8 +165,6 @@ def _on_cfd(
     run folder, the flat mesh's points lifted onto the heap), at the scene's mesh level; its
     p_s fitted on the grown surface where it was read. Past GAP_KEPT of the plate's lowest
     position the last field holds (None): the moving mesh would close the gap."""
-    from pipeline.tiers import foam
-
     W, P0 = scene.plate.half_width, theory.pressure_amplitude(scene)
     lowest = (scene.gap.height - scene.forcing.amplitude) / W
 
@@ -208,8 +206,8 @@ def _suction(scene: Scene, p_s: Array) -> Array:
 FED_BACK: dict[str, tuple[int, Callable[..., Grown]]] = {
     potential.Potential.name: (2, _on_slice),
     potential3d.Potential3D.name: (3, _on_plan),
-    "foam": (2, _on_cfd),
-    "foam3d": (3, _on_cfd),
+    foam.Foam.name: (2, _on_cfd),
+    foam.Foam3D.name: (3, _on_cfd),
 }
 
 
