@@ -13,7 +13,8 @@ One dimension per axis, named after its scene key with dots as underscores
     status(...)                    0 ok, 1 failed, 2 not run; reason(...) why it failed
 
 A sweep past the repose slope or with feedback ([set] "heap.regime" = "past-repose",
-"heap.feedback" = "on") reads each point's heap-<tier>-past-repose[-feedback].nc, and its
+"heap.feedback" = "on") reads each point's heap-<tier>[-extension]-past-repose[-feedback].nc
+(a CFD heap with feedback reads the harmonic extension: `heap.run.heap_field`), and its
 archives' regime attributes are columns too (NaN for a heap that stops at the onset):
 h_centre_onset, h_centre_final, t_final, t_final_s, cycles_final, avalanche_volume,
 feedback_updates (..., tier); onset_t is the archive's t_onset.
