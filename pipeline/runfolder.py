@@ -1,6 +1,7 @@
 """The run folder of a scene, runs/<scene>: every path under it comes from here.
 
-runs/<scene>/case/                  the OpenFOAM case
+runs/<scene>/case/                  the OpenFOAM case (case3d/: the quarter tank's)
+runs/<scene>/case-grown/            the CFD on the grown bed, the heap's feedback (case3d-grown/)
 runs/<scene>/pressure*.nc           a tier's bed pressure (the tier names its file)
 runs/<scene>/heap-<pressure>.nc     a heap archive, with its .png and .xdmf (ParaView) beside it
 runs/<scene>/stages.json            the wall time and outcome of every stage
