@@ -115,15 +115,64 @@ def test_potential3d_on_a_bed_of_zero_height_is_the_flat_bed_bitwise():
 @pytest.mark.parametrize("centre", [0.1, 0.2, 0.3])
 def test_a_grown_cone_raises_the_pressure_under_the_plate_less_than_a_narrowed_gap(centre):
     """A cone of centre height 0.1, 0.2, 0.3 W in the quarter tank: the centre pressure rises,
-    less than a gap narrowed everywhere would (H / (H - c W)): measured +3.4 %, +11.5 %,
-    +30 % at 16 cells; the floor is within a vertical cell (0.085 W at the bed) of c."""
+    less than a gap narrowed everywhere would (H / (H - c W)): measured +2.0 %, +9.5 %,
+    +24 % at 16 cells; p_s is read on the bed's own height, c at the centre."""
     flat = potential3d.solve(SCENE, cells_per_half_width=16)
     grown = potential3d.solve(SCENE, cells_per_half_width=16, bed_height=cone(centre))
     ratio = grown.p_s[0, 0] / flat.p_s[0, 0]
     assert 1.0 < ratio < H / (H - centre * W)
-    first = 2 * grown.centres[1][0]  # the lowest cell's height
-    assert grown.floor[0, 0] == pytest.approx(centre * W, abs=first)
+    assert grown.floor[0, 0] == centre * W
     assert grown.floor.shape == grown.p_s.shape
+
+
+def test_the_floor_follows_the_bed_through_the_cells():
+    """A level bed raised in 8 steps through the two lowest vertical cells (8 cells across W,
+    0.17 and 0.13 W): the centre pressure rises at every step, and each rise is within 1.5
+    times the one before (measured 1.10-1.26, the gap narrowing). Cells taken out whole
+    would leave it unchanged within a cell and jump at its face by about 4 steps' worth."""
+    g = potential3d.grid(SCENE, 8)
+    flat = potential3d.solve(SCENE, cells_per_half_width=8).p_s[0, 0]
+    heights = np.linspace(0.0, g.yf[2], 9)[1:]
+    p = [
+        potential3d.solve(SCENE, cells_per_half_width=8, bed_height=lambda x, z, c=c: c + 0 * x * z)
+        for c in heights
+    ]
+    rises = np.diff([flat, *(sol.p_s[0, 0] for sol in p)])
+    assert np.all(rises > 0.0)
+    assert np.all(rises[1:] / rises[:-1] < 1.5)
+    assert all(np.all(sol.floor == c) for sol, c in zip(p, heights, strict=True))
+
+
+def test_a_grown_bump_converges_at_second_order():
+    """The centre pressure on a Gaussian bump 0.2 W exp(-(r / 0.5 W)^2), relative to the flat
+    bed's, on the nested grids of 6, 12, 24 cells: observed order within 10 % of 2 (the faces
+    cut at the linear bed; flat-floored columns give 1.0-1.3), and the extrapolation within
+    its own error estimate (p_24 - p_inf) of the 64-cell value 1.13252 (measured). A cone's
+    tip is a singular point of the bed, where the centre converges more slowly."""
+
+    def bump(x, z):
+        return W * 0.2 * np.exp(-((np.hypot(x, z) / (0.5 * W)) ** 2))
+
+    grids = (6, 12, 24)
+    ratio = np.array(
+        [
+            potential3d.solve(SCENE, cells_per_half_width=n, bed_height=bump).p_s[0, 0]
+            / potential3d.solve(SCENE, cells_per_half_width=n).p_s[0, 0]
+            for n in grids
+        ]
+    )
+    h = W / np.asarray(grids, float)
+    order = potential3d.observed_order(h, ratio)
+    assert order == pytest.approx(2.0, rel=0.1)
+    limit = ratio[-1] + (ratio[-1] - ratio[-2]) / ((h[-2] / h[-1]) ** order - 1.0)
+    assert abs(limit - 1.13252) < abs(ratio[-1] - limit)
+
+
+def test_a_bed_above_the_last_cells_under_the_plate_is_refused():
+    with pytest.raises(OptionError, match=r"potential3d bed_height: .* allowed: 0 <= height <"):
+        potential3d.solve(SCENE, cells_per_half_width=8, bed_height=lambda x, z: H + 0 * x * z)
+    with pytest.raises(OptionError, match=r"potential3d bed_height: -0.001 to"):
+        potential3d.solve(SCENE, cells_per_half_width=8, bed_height=lambda x, z: -1e-3 + 0 * x)
 
 
 def test_plan_surface_fit_recovers_a_harmonic_field_from_its_trace_on_a_heap():

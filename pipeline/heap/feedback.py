@@ -134,7 +134,9 @@ def _on_plan(
 ) -> Grown:
     """The 3D potential tier on the grown bed h~[z, x], at its archive's resolution; its
     graded surface samples resampled linearly on the uniform grid of SAMPLES_PER_MODE
-    samples per mode before the fit, as a flat bed's extension is (`BedPressure.extension`)."""
+    samples per mode before the fit, as a flat bed's extension is (`BedPressure.extension`),
+    and fitted at the bed's own height there (the resampled p_s is the bed's pressure at
+    the sample, where the bed's height is known, not interpolated)."""
     assert isinstance(like, PlanField) and bed.breadth is not None
     W, P0 = scene.plate.half_width, theory.pressure_amplitude(scene)
     cells = int(bed.attrs["cells_per_half_width"])
@@ -152,7 +154,7 @@ def _on_plan(
         sol = potential3d.solve(scene, cells_per_half_width=cells, bed_height=height)
         on = (zu[:, None], xu[None, :])
         g = bilinear((sol.z, sol.x), _suction(scene, sol.p_s), on) / P0
-        floor = bilinear((sol.z, sol.x), sol.floor, on) / W
+        floor = height(xu[None, :], zu[:, None]) / W
         return surface_fit(like, (xu[None, :] / W, zu[:, None] / W), floor, g)
 
     return grown

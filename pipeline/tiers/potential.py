@@ -159,16 +159,23 @@ def solve(
     return PotentialSolution(xc, phi_bed, p_s, n, setting, h, yc, field, grown)
 
 
-def on_floor(phi: Array, index: NDArray, yf: Array, yc: Array) -> tuple[Array, Array]:
-    """phi on each column's floor y_f (its lowest fluid cell's lower face; y_f = 0 on the flat
-    bed) and y_f [m], for cells indexed (x, y) or (x, y, z): phi = c0 + c2 (y - y_f)^2 from
-    the two lowest fluid cells, d(phi)/dy = 0 on the impermeable bed (second order)."""
+def on_floor(
+    phi: Array, index: NDArray, yf: Array, yc: Array, floor: Array | None = None
+) -> tuple[Array, Array]:
+    """phi on each column's floor y_f and y_f [m], for cells indexed (x, y) or (x, y, z):
+    phi = c0 + c2 (y - y_f)^2 from the two lowest fluid cells, d(phi)/dy = 0 on the
+    impermeable bed (second order). y_f is the lowest fluid cell's lower face (y_f = 0 on the
+    flat bed), or `floor` where the bed cuts that cell at its own height (its fluid part
+    from y_f to its upper face, centred between them)."""
     lowest = np.argmax(index >= 0, axis=1)
     first = np.take_along_axis(index, lowest[:, None], axis=1)[:, 0]
     second = np.take_along_axis(index, lowest[:, None] + 1, axis=1)[:, 0]
     p1, p2 = phi[first], phi[second]
-    floor = yf[lowest]
-    d1, d2 = yc[lowest] - floor, yc[lowest + 1] - floor
+    if floor is None:
+        floor, centre = yf[lowest], yc[lowest]
+    else:
+        centre = 0.5 * (floor + yf[lowest + 1])
+    d1, d2 = centre - floor, yc[lowest + 1] - floor
     c2 = (p2 - p1) / (d2**2 - d1**2)
     return p1 - c2 * d1**2, floor
 

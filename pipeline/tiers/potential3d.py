@@ -17,8 +17,24 @@ bed pressure is
 
     p_s(x, z) = rho A omega^2 phi_1(x, 0, z)   [Pa].
 
-On a grown bed (the heap's feedback, `solve(bed_height=)`) the cells below its surface are
-taken out, as in the 2D tier, and p_s is read on each column's floor instead of y = 0.
+On a grown bed (the heap's feedback, `solve(bed_height=)`) the grid stays the flat bed's and
+the bed cuts it at its own height (shaved cells, Adcroft, Hill & Marshall 1997, Mon. Weather
+Rev. 125, 2293): each column's floor lies at the bed's height f at the column's centre; the cell
+f falls in keeps its part above f (its centre halfway up that part), the cells below it are
+taken out, and a face between two columns is open from the bed's height at the face (linear
+between their centres) up; p_s is read on the floor at f (`potential.on_floor`). f = 0 is the
+flat bed bit for bit. Why this rather than the alternatives: taking out whole cells (the
+staircase used before) moved each floor in jumps of a vertical cell (0.085 W at the bed at 16
+cells) while the heap grew by 0.02 W between updates, so the feedback's onset shift scattered
+with the grid (+6.5 % to -0.7 %); refining y over the heap would make the jumps smaller but
+keep them, and change the grid between the flat and the grown bed; a terrain-following y needs
+the cross terms of a non-orthogonal mapping (a 19-point stencil). Here the floor moves with h
+continuously and only the coefficients change. Flat-floored columns with a step at every face
+(partial cells) are first order on a slope (measured on a Gaussian bump 0.2 W exp(-(r/0.5 W)^2):
+the centre pressure's ratio to the flat bed's converges at order 1.0-1.3); cutting the faces at
+the linear bed makes it second order (orders 2.1 and 2.3 on 6, 12, 24, 48 cells, the ratio
+1.1325 at 64 cells within 1e-4 of the extrapolation). A cone's tip is a singular point: its
+centre pressure converges more slowly (`tests/test_feedback.py`).
 
 Finite volumes, cell-centred (seven-point), on a rectilinear grid graded away from the plate's
 edges: cell size h(d) = h_f (1 + GROWTH d / l) at a distance d from the nearest plate edge
@@ -78,13 +94,14 @@ EDGE_ORDER = 4.0 / 3.0  # 2 lambda, lambda = pi / (3 pi / 2): the plate edge's w
 @dataclass(frozen=True)
 class Grid:
     """Face coordinates along x, y, z [m], the fluid mask of the cells (x, y, z) about the
-    plate, and the cells below a grown bed (`grown`; None: the flat bed)."""
+    plate, and the bed's height at each column's centre (x, z) [m]: 0 on the flat bed, the
+    heap's on a grown one (`grown`; module docstring)."""
 
     xf: Array
     yf: Array
     zf: Array
     fluid: NDArray[np.bool_]
-    bed: NDArray[np.bool_] | None = None
+    floor: Array
 
     @staticmethod
     def centres(faces: Array) -> Array:
@@ -92,16 +109,41 @@ class Grid:
 
     @property
     def open(self) -> NDArray[np.bool_]:
-        """The cells the flow fills: fluid, above the bed."""
-        return self.fluid if self.bed is None else self.fluid & ~self.bed
+        """The cells the flow fills: fluid, with part of their height above the bed."""
+        return self.fluid & (self.yf[None, 1:, None] > self.floor[:, None, :])
+
+    @property
+    def heights(self) -> Array:
+        """Each cell's fluid height (x, y, z) [m]: its width along y, from the floor up in
+        the cell the floor cuts (negative below it, where no cell is open)."""
+        return self.yf[None, 1:, None] - np.maximum(
+            self.yf[None, :-1, None], self.floor[:, None, :]
+        )
+
+    def side_heights(self, axis: int) -> Array:
+        """The open height [m] of each face across x (axis 0) or z (axis 2) between the
+        cells of one level: their full height, but in the cell of the higher of the two
+        floors from the bed's height at the face up, the bed linear between the columns'
+        centres. (x - 1, y, z) or (x, y, z - 1)."""
+        widths = np.diff(self.xf if axis == 0 else self.zf)
+        lo, hi = [slice(None)] * 3, [slice(None)] * 3
+        lo[axis], hi[axis] = slice(None, -1), slice(1, None)
+        shape = [1, 1, 1]
+        shape[axis] = -1
+        w_lo, w_hi = widths[:-1].reshape(shape), widths[1:].reshape(shape)
+        f_lo, f_hi = self.floor[:, None, :][tuple(lo)], self.floor[:, None, :][tuple(hi)]
+        at_face = (w_hi * f_lo + w_lo * f_hi) / (w_lo + w_hi)
+        level = np.searchsorted(self.yf, np.maximum(f_lo, f_hi), side="right") - 1
+        rows = np.arange(self.yf.size - 1)[None, :, None]
+        bottom = np.where(rows == level, at_face, self.yf[None, :-1, None])
+        return self.yf[None, 1:, None] - bottom
 
     def grown(self, bed_height: Callable[[Array, Array], Array]) -> Grid:
-        """The grid with the cells whose centre lies below the bed surface taken out, as the
-        2D tier does (a staircase: each column's floor is the face of its cells within half
-        a cell of the surface). `bed_height`(x (n, 1), z (1, m)) [m] -> the height [m]."""
-        x, y, z = (Grid.centres(f) for f in (self.xf, self.yf, self.zf))
-        height = np.broadcast_to(bed_height(x[:, None], z[None, :]), (x.size, z.size))
-        return replace(self, bed=y[None, :, None] <= np.asarray(height, float)[:, None, :])
+        """The grid on the bed grown to `bed_height`(x (n, 1), z (1, m)) [m] -> [m] at the
+        columns' centres."""
+        x, z = Grid.centres(self.xf), Grid.centres(self.zf)
+        floor = np.broadcast_to(bed_height(x[:, None], z[None, :]), (x.size, z.size))
+        return replace(self, floor=np.asarray(floor, float))
 
 
 @dataclass(frozen=True)
@@ -185,7 +227,8 @@ def grid(scene: Scene, cells_per_half_width: int) -> Grid:
         )
     n0, k = base_cells(int(cells_per_half_width))
     xf, yf, zf = (_bisect(f, k) for f in _graded(scene, n0))
-    return Grid(xf, yf, zf, _plate_hole(scene, xf, yf, zf))
+    flat = np.zeros((xf.size - 1, zf.size - 1))
+    return Grid(xf, yf, zf, _plate_hole(scene, xf, yf, zf), flat)
 
 
 def _graded(scene: Scene, cells_per_half_width: int) -> tuple[Array, Array, Array]:
@@ -240,7 +283,7 @@ def assemble(
     diag = np.zeros(n)
     rhs = np.zeros(n)
     for axis in range(3):
-        a, b, area, spacing = _neighbours(index, widths, axis)
+        a, b, area, spacing = _neighbours(index, g, axis)
         trans = area / spacing
         both = (a >= 0) & (b >= 0)
         ia, ib, tab = a[both], b[both], trans[both]
@@ -268,17 +311,28 @@ def assemble(
 
 
 def _neighbours(
-    index: NDArray[np.int64], widths: list[Array], axis: int
+    index: NDArray[np.int64], g: Grid, axis: int
 ) -> tuple[NDArray[np.int64], NDArray[np.int64], Array, Array]:
-    """Cells on either side of each interior face normal to `axis`, the face's area [m^2] and
-    the distance between the two centres [m], broadcastable to the faces' shape."""
+    """Cells on either side of each interior face normal to `axis`, the face's open area
+    [m^2] and the distance between the two centres [m], broadcastable to the faces' shape;
+    along y the cells' fluid heights are their widths (`Grid.heights`, `Grid.side_heights`)."""
     lo, hi = [slice(None)] * 3, [slice(None)] * 3
     lo[axis], hi[axis] = slice(None, -1), slice(1, None)
+    dx, dz = np.diff(g.xf)[:, None, None], np.diff(g.zf)[None, None, :]
+    if axis == 1:
+        heights = g.heights
+        return (
+            index[tuple(lo)],
+            index[tuple(hi)],
+            dx * dz,
+            0.5 * (heights[tuple(lo)] + heights[tuple(hi)]),
+        )
     shape = [1, 1, 1]
     shape[axis] = -1
-    spacing = (0.5 * (widths[axis][:-1] + widths[axis][1:])).reshape(shape)
-    others = [w for k, w in enumerate(widths) if k != axis]
-    area = np.expand_dims(np.multiply.outer(others[0], others[1]), axis)
+    widths = (dx if axis == 0 else dz).reshape(-1)
+    spacing = (0.5 * (widths[:-1] + widths[1:])).reshape(shape)
+    sides = g.side_heights(axis)
+    area = sides * dz if axis == 0 else dx * sides
     return index[tuple(lo)], index[tuple(hi)], area, spacing
 
 
@@ -325,6 +379,7 @@ def solve(
     g = grid(scene, cells_per_half_width)
     if bed_height is not None:
         g = g.grown(bed_height)
+        _check_floor(scene, g)
     matrix, rhs, index = assemble(scene, g)
     lap("assemble")
     ml = pyamg.ruge_stuben_solver(matrix, max_coarse=500, coarse_solver="splu")
@@ -332,14 +387,15 @@ def solve(
     phi, residuals, residual = _multigrid_cg(ml, matrix, rhs, tolerance)
     lap("solve")
     x, y, z = (Grid.centres(f) for f in (g.xf, g.yf, g.zf))
-    phi_floor, floor = on_floor(phi, index, g.yf, y)
+    phi_floor, _ = on_floor(phi, index, g.yf, y, g.floor)
     x0, phi_bed = _to_symmetry_plane(x, phi_floor, 0)
     z0, phi_bed = _to_symmetry_plane(z, phi_bed, 1)
     f = scene.forcing
     p_s = scene.fluid.density * f.amplitude * (2.0 * math.pi * f.frequency) ** 2 * phi_bed.T
     field = np.where(index >= 0, phi[index], np.nan)
-    # the floor at the symmetry planes: the first column's, mirrored (a staircase is even)
-    grown = None if bed_height is None else np.pad(floor, ((1, 0), (1, 0)), mode="edge").T
+    grown = None
+    if bed_height is not None:  # the floor where p_s is read: the bed's own height there
+        grown = np.broadcast_to(bed_height(x0[None, :], z0[:, None]), p_s.shape).astype(float)
     return Potential3DSolution(
         x0,
         z0,
@@ -353,6 +409,18 @@ def solve(
         field,
         grown,
     )
+
+
+def _check_floor(scene: Scene, g: Grid) -> None:
+    """A grown bed lies on the flat bed or above it, below the lower face of the last cell
+    under the plate: its floor is read from two cells (`on_floor`)."""
+    top = g.yf[np.searchsorted(g.yf, scene.gap.height) - 1]
+    if not (np.all(g.floor >= 0.0) and np.all(g.floor < top)):
+        raise OptionError(
+            f"potential3d bed_height: {float(np.min(g.floor)):.4g} to "
+            f"{float(np.max(g.floor)):.4g} m; allowed: 0 <= height < {top:.4g} m (the flat bed "
+            "to the lower face of the last cell under the plate)"
+        )
 
 
 def _multigrid_cg(
