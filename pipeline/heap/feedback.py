@@ -15,8 +15,9 @@ there, by least squares; the mean (Y = 1) is fitted and left out, as on a flat b
 reproduces exactly there.
 
 `grown_field` solves the flow again on the grown bed, for the tiers that can: the potential
-tiers, with the cells below the heap taken out (`potential.solve`, `potential3d.solve` with
-`bed_height`; the eroded bed, h < 0, is held at y = 0, where their grids start), and the CFD
+tiers (`potential.solve` with the cells below the heap taken out, `potential3d.solve` with its
+cells shaved at the bed's height, both with `bed_height`; the eroded bed, h < 0, is held at
+y = 0, where their grids start), and the CFD
 on its flat mesh with the points lifted onto the grown bed, eroded parts too
 (`tiers.foam.on_grown_bed`, `foam.bedmesh`), up to GAP_KEPT of the plate's lowest position.
 (2.1) and the paper's forms are closed forms of a flat bed.
