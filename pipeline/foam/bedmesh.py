@@ -20,14 +20,10 @@ import numpy as np
 
 from pipeline.bed import bilinear
 from pipeline.errors import SolverError
-from pipeline.foam.foamcase import POLY_MESH, FoamCase
+from pipeline.foam.foamcase import POLY_MESH, FoamCase, vector_list_text
 from pipeline.foam.sampling import BED_HEIGHT, lift, node_axes, node_heights
 
 POINTS = POLY_MESH / "points"
-
-
-def is_grown(parameters: dict) -> bool:
-    return BED_HEIGHT in parameters
 
 
 def lifted(parameters: dict, points: np.ndarray) -> np.ndarray:
@@ -47,7 +43,7 @@ def lifted(parameters: dict, points: np.ndarray) -> np.ndarray:
 def deform(case: FoamCase) -> bool:
     """Lift the case's blockMesh points onto its grown bed (atomically); False for a flat bed."""
     parameters = case.parameters
-    if not is_grown(parameters):
+    if BED_HEIGHT not in parameters:
         return False
     path = case.path / POINTS
     text = path.read_text(errors="replace")
@@ -55,9 +51,8 @@ def deform(case: FoamCase) -> bool:
         raise SolverError(f"{path}: no FoamFile header; is it blockMesh's?")
     header = text[: text.index("}", text.index("FoamFile")) + 1]  # ascii: controlDict's
     moved = lifted(parameters, case.points())
-    body = "\n".join(f"({a!r} {b!r} {c!r})" for a, b, c in moved.tolist())
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(f"{header}\n\n{len(moved)}\n(\n{body}\n)\n")
+    tmp.write_text(f"{header}\n\n{vector_list_text(moved.tolist())}")
     tmp.replace(path)
     return True
 

@@ -53,6 +53,7 @@ from pipeline.foam.foamcase import (
     FoamCase,
     is_written_time,
     time_name,
+    vector_list_text,
 )
 from pipeline.foam.sampling import (
     BED_HEIGHT,
@@ -666,12 +667,6 @@ def plate_motion_times(params: dict[str, Any]) -> list[float]:
     return [n * dt for n in range(steps + 1)]
 
 
-def _vector_list(rows: Any) -> str:
-    """An OpenFOAM ascii vector list (no header: the table is read as a raw list)."""
-    body = "\n".join(f"({x!r} {y!r} {z!r})" for x, y, z in rows)
-    return f"{len(rows)}\n(\n{body}\n)\n"
-
-
 def write_plate_motion(scene: Scene, params: dict[str, Any], case_dir: Path) -> None:
     """`constant/boundaryData/plate`: the patch points and, at every time step t_n,
     pointDisplacement = (0, w sin(omega t_n), 0) [m], w = w(x) in the slice
@@ -689,7 +684,7 @@ def write_plate_motion(scene: Scene, params: dict[str, Any], case_dir: Path) -> 
         raise OptionError(f"scene {scene.name!r}: the plate deflection is not finite")
     root = Path(case_dir) / BOUNDARY_DATA
     root.mkdir(parents=True, exist_ok=True)
-    _write_if_changed(root / "points", _vector_list(points))
+    _write_if_changed(root / "points", vector_list_text(points))  # no header: a raw list
     omega = params["omega"]
     names = set()
     for t in plate_motion_times(params):
@@ -699,7 +694,7 @@ def write_plate_motion(scene: Scene, params: dict[str, Any], case_dir: Path) -> 
         folder.mkdir(exist_ok=True)
         y = w * math.sin(omega * t)
         _write_if_changed(
-            folder / "pointDisplacement", _vector_list([(0.0, float(v), 0.0) for v in y])
+            folder / "pointDisplacement", vector_list_text([(0.0, float(v), 0.0) for v in y])
         )
     for stale in root.iterdir():
         if stale.is_dir() and stale.name not in names:

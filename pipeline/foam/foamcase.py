@@ -192,6 +192,13 @@ def vector_list(text: str, where: object) -> Array:
     return values.reshape(n, 3)
 
 
+def vector_list_text(rows: Any) -> str:
+    """The ascii vector list `N ( (x y z) ... )` of `rows` [(x, y, z)], at full precision, as
+    `vector_list` reads it."""
+    body = "\n".join(f"({x!r} {y!r} {z!r})" for x, y, z in rows)
+    return f"{len(rows)}\n(\n{body}\n)\n"
+
+
 class FoamCase:
     """The OpenFOAM case in folder `path` (a generated heapfoam case, or a processor* folder)."""
 

@@ -42,7 +42,7 @@ from tqdm import tqdm
 from pipeline.errors import OptionError, SolverError
 from pipeline.foam import bedmesh, logs
 from pipeline.foam.case import check_ranks, decompose_for
-from pipeline.foam.foamcase import CHUNK_CONTROL, FoamCase, vector_list
+from pipeline.foam.foamcase import CHUNK_CONTROL, FoamCase, vector_list, vector_list_text
 from pipeline.foam.mappedplate import drop_mapped_plate_values, tool_cwd
 from pipeline.foam.sampling import SURFACE
 from pipeline.foam.tools import run_tool, sigterm_as_interrupt
@@ -323,8 +323,8 @@ def read_vectors(text: str) -> Array:
 
 def write_initial_velocity(case: FoamCase, u: Array) -> None:
     """0/U.initial: the internalField the run starts from, (n, 3) [m/s]."""
-    body = "\n".join(f"({a!r} {b!r} {c!r})" for a, b, c in np.asarray(u, float).tolist())
-    text = f"internalField   nonuniform List<vector>\n{len(u)}\n(\n{body}\n);\n"
+    listed = vector_list_text(np.asarray(u, float).tolist()).removesuffix("\n")
+    text = f"internalField   nonuniform List<vector>\n{listed};\n"
     (case.path / INITIAL_U).write_text(text)
 
 
