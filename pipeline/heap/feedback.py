@@ -110,21 +110,26 @@ Grown = Callable[[Array], Field | None]
 GAP_KEPT = 0.85  # the largest share of H - A, the plate's lowest, a grown bed's CFD ran to
 
 
+def _bed_height(grid: tuple[Array, ...], h: Array, W: float) -> Callable[..., Array]:
+    """The heap's heights h~ on its cell centres `grid` [W] as a tier's `bed_height` [m]: x ->
+    h in a slice (linear), (x, z) -> h in plan view (bilinear, h~ indexed [z, x])."""
+    if len(grid) == 1:
+        (x,) = grid
+        return lambda xm: W * np.interp(xm / W, x, h)
+    x, z = grid
+    return lambda xm, zm: W * bilinear((z, x), h, (zm / W, xm / W))
+
+
 def _on_slice(
     scene: Scene, bed: BedPressure, like: Field, grid: tuple[Array, ...], folder: RunFolder
 ) -> Grown:
     """The 2D potential tier on the grown bed, at its archive's resolution."""
     W, P0 = scene.plate.half_width, theory.pressure_amplitude(scene)
     cells = int(bed.attrs["cells_per_half_width"])
-    (x,) = grid
 
     def grown(h: Array) -> Field:
-        surface = np.maximum(h, 0.0)
-        sol = potential.solve(
-            scene,
-            cells_per_half_width=cells,
-            bed_height=lambda xm: W * np.interp(xm / W, x, surface),
-        )
+        height = _bed_height(grid, np.maximum(h, 0.0), W)
+        sol = potential.solve(scene, cells_per_half_width=cells, bed_height=height)
         return surface_fit(like, (sol.x / W,), sol.floor / W, _suction(scene, sol.p_s) / P0)
 
     return grown
@@ -141,17 +146,12 @@ def _on_plan(
     assert isinstance(like, PlanField) and bed.breadth is not None
     W, P0 = scene.plate.half_width, theory.pressure_amplitude(scene)
     cells = int(bed.attrs["cells_per_half_width"])
-    x, z = grid
     modes = round(float(np.max(like.kx)) * like.length / np.pi)
     modes_z = round(float(np.max(like.kz)) * like.breadth / np.pi)
     xu, zu = uniform_samples(bed.length, modes), uniform_samples(bed.breadth, modes_z)
 
     def grown(h: Array) -> Field:
-        surface = np.maximum(h, 0.0)
-
-        def height(xm: Array, zm: Array) -> Array:
-            return W * bilinear((z, x), surface, (zm / W, xm / W))
-
+        height = _bed_height(grid, np.maximum(h, 0.0), W)
         sol = potential3d.solve(scene, cells_per_half_width=cells, bed_height=height)
         on = (zu[:, None], xu[None, :])
         g = bilinear((sol.z, sol.x), _suction(scene, sol.p_s), on) / P0
@@ -174,26 +174,12 @@ def _on_cfd(
     def grown(h: Array) -> Field | None:
         if float(np.max(h)) > GAP_KEPT * lowest:
             return None
-        if bed.dims == 2:
-            (x,) = grid
-
-            def height(xm: Array) -> Array:
-                return W * np.interp(xm / W, x, h)
-
-            run = foam.on_grown_bed(scene, folder, height, dims=2)
-            where: tuple[Array, ...] = (run.x / W,)
-            under = height(run.x)
-        else:
-            x, z = grid
-
-            def height(xm: Array, zm: Array) -> Array:
-                return W * bilinear((z, x), h, (zm / W, xm / W))
-
-            run = foam.on_grown_bed(scene, folder, height, dims=3)
-            assert run.z is not None
-            where = (run.x[None, :] / W, run.z[:, None] / W)
-            under = height(run.x[None, :], run.z[:, None])
-        return surface_fit(like, where, under / W, _suction(scene, run.p_s) / P0)
+        height = _bed_height(grid, h, W)
+        run = foam.on_grown_bed(scene, folder, height, dims=bed.dims)
+        # where p_s was read [m]: the surface line (x,), or the grid (x (1, n), z (m, 1))
+        at = (run.x,) if run.z is None else (run.x[None, :], run.z[:, None])
+        where = tuple(v / W for v in at)
+        return surface_fit(like, where, height(*at) / W, _suction(scene, run.p_s) / P0)
 
     return grown
 

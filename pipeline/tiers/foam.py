@@ -31,6 +31,11 @@ CASES = {2: "case", 3: "case3d"}  # the case folder under runs/<scene> of each g
 DEFAULT_RANKS = {2: 1, 3: 2}
 
 
+def ranks_for(dims: int, ranks: int | None) -> int:
+    """`ranks`, or DEFAULT_RANKS for the geometry when none are asked for."""
+    return DEFAULT_RANKS[dims] if ranks is None else ranks
+
+
 def case_dir(folder: RunFolder, dims: int, *, grown: bool = False) -> Path:
     """The case folder of a geometry; `grown`: the heap's feedback's, on the grown bed."""
     return folder.root / f"{CASES[dims]}{'-grown' if grown else ''}"
@@ -64,7 +69,7 @@ def generate(
     decomposed for `ranks` (default DEFAULT_RANKS; an unchanged case is left untouched)."""
     from pipeline.foam import case
 
-    ranks = DEFAULT_RANKS[dims] if ranks is None else ranks
+    ranks = ranks_for(dims, ranks)
     start = time.perf_counter()
     path = case.generate(
         scene, case_dir(folder, dims), level=level, n_subdomains=case.check_ranks(ranks), dims=dims
@@ -87,7 +92,7 @@ def solve(
     (default DEFAULT_RANKS)."""
     from pipeline.foam import case, runner
 
-    ranks = DEFAULT_RANKS[dims] if ranks is None else ranks
+    ranks = ranks_for(dims, ranks)
     where = case_dir(folder, dims)
     if not (where / case.CASE_JSON).is_file():
         tier = " --tier foam3d" if dims == 3 else ""
@@ -128,7 +133,7 @@ def on_grown_bed(
     from pipeline.foam import case, runner
     from pipeline.foam.foamcase import FoamCase
 
-    ranks = DEFAULT_RANKS[dims] if ranks is None else ranks
+    ranks = ranks_for(dims, ranks)
     where = case_dir(folder, dims, grown=True)
     last = FoamCase(where).times() if (where / case.CASE_JSON).is_file() else []
     previous = runner.read_vectors((last[-1].path / "U").read_text()) if last else None
