@@ -55,3 +55,22 @@ def scene_file(folder: Path, builtin: str, name: str, mesh: str) -> Path:
     path = folder / "scene.toml"
     path.write_text(f"{text}\n[mesh]\n{mesh}\n")
     return path
+
+
+@pytest.fixture
+def reliability(request):
+    """`reliability(tried, status, kept)`: note a fault a test drives through the CLI for
+    docs/reliability.md. `make reliability` runs the suite with HEAPFOAM_RELIABILITY set to a
+    JSON-lines file and renders the page from it; otherwise the call only checks its inputs."""
+    import json
+
+    log = os.environ.get("HEAPFOAM_RELIABILITY")
+
+    def record(tried: str, status: int, kept: str) -> None:
+        assert tried and kept and isinstance(status, int)
+        if log:
+            entry = {"test": request.node.nodeid, "tried": tried, "status": status, "kept": kept}
+            with open(log, "a") as out:
+                out.write(json.dumps(entry) + "\n")
+
+    return record
