@@ -14,16 +14,20 @@
 
 The points are the full product of the axes (the first axis slowest), or with `zip = true`
 the i-th values of every axis together. Each point is the base scene with its overrides
-(`scene.with_overrides`); its scene is validated only when its job runs, so a point with an
-out-of-range value fails alone and says why.
+(`scene.with_overrides`), and `load_spec` validates every point's scene (keys and ranges)
+before anything runs, naming the point. A point is named after its swept values
+(`forcing_frequency-10.0__gap_height-0.018`); a name past MAX_NAME bytes is cut to a readable
+prefix and a digest of the whole, so no folder name reaches the filesystem's limit.
 """
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 import json
 import math
 import re
+import reprlib
 import tomllib
 from dataclasses import dataclass
 from importlib import resources
@@ -31,13 +35,30 @@ from pathlib import Path
 from typing import Any
 
 from pipeline import tiers
-from pipeline.errors import OptionError
-from pipeline.scene import NAME_PATTERN, SECTIONS, builtin_names, packaged_names
+from pipeline.errors import OptionError, SceneError
+from pipeline.scene import (
+    NAME_PATTERN,
+    SECTIONS,
+    builtin_names,
+    load_scene,
+    packaged_names,
+    with_overrides,
+)
 
 KEYS = {"name", "base", "tiers", "axes", "set", "zip", "compare", "ranks", "description"}
 RANGE_KEYS = ({"start", "stop", "num"}, {"start", "stop", "step"})
 MAX_POINTS = 100000
 VALUE_TEXT = re.compile(r"[^A-Za-z0-9_.+-]")
+MAX_NAME = 80  # bytes of a point's (and the sweep's) folder name; the filesystem allows 255
+DIGEST = 12  # hex digits of the digest that ends a shortened point name
+
+# A value as an error message shows it: short, however long or deep the value.
+_SHOW = reprlib.Repr()
+_SHOW.maxlevel, _SHOW.maxstring, _SHOW.maxother, _SHOW.maxlist, _SHOW.maxdict = 3, 60, 60, 6, 4
+
+
+def show(value: Any) -> str:
+    return _SHOW.repr(value)
 
 
 class SpecError(OptionError):
@@ -91,7 +112,7 @@ class SweepSpec:
         for idx, values in combos:
             swept = {a.key: v for a, v in zip(self.axes, values, strict=True)}
             name = "__".join(f"{k.replace('.', '_')}-{value_text(v)}" for k, v in swept.items())
-            out.append(Point(name, idx, {**self.fixed, **swept}))
+            out.append(Point(point_name(name), idx, {**self.fixed, **swept}))
         return out
 
     def to_dict(self) -> dict[str, Any]:
@@ -120,29 +141,90 @@ def value_text(value: Any) -> str:
     return VALUE_TEXT.sub("_", str(value))
 
 
+def point_name(full: str) -> str:
+    """`full` if it fits in MAX_NAME bytes, else its readable start, '-' and a digest of all
+    of it (distinct points keep distinct names)."""
+    raw = full.encode()
+    if len(raw) <= MAX_NAME:
+        return full
+    digest = hashlib.sha256(raw).hexdigest()[:DIGEST]
+    prefix = raw[: MAX_NAME - DIGEST - 1].decode(errors="ignore").rstrip("_-.")
+    return f"{prefix}-{digest}"
+
+
 def builtin_sweeps() -> list[str]:
     return packaged_names("sweeps")
 
 
 def load_spec(spec: str | Path) -> SweepSpec:
-    """A built-in sweep by name, or a spec file by path, validated."""
+    """A built-in sweep by name, or a spec file by path, validated: the spec, then every
+    point's scene (`check_points`)."""
     text_spec = str(spec)
     if text_spec in builtin_sweeps():
-        text = (resources.files("pipeline") / "sweeps" / f"{text_spec}.toml").read_text()
+        raw = (resources.files("pipeline") / "sweeps" / f"{text_spec}.toml").read_bytes()
         source, here = f"built-in sweep {text_spec!r}", None
     else:
         path = Path(text_spec)
         if not path.is_file():
             raise SpecError(
-                f"sweep {text_spec!r}: no such file, and not a built-in sweep "
+                f"sweep {show(text_spec)}: no such file, and not a built-in sweep "
                 f"(built-in: {', '.join(builtin_sweeps())})"
             )
-        text, source, here = path.read_text(), str(path), path.resolve().parent
+        try:
+            raw = path.read_bytes()
+        except OSError as exc:
+            raise SpecError(f"{path}: cannot be read: {exc.strerror or exc}") from None
+        source, here = str(path), path.resolve().parent
+    spec = spec_from_dict(parse_toml(raw, source, SpecError), source=source, here=here)
+    check_points(spec, source)
+    return spec
+
+
+def parse_toml(raw: bytes, source: str, error: type[Exception]) -> dict[str, Any]:
+    """TOML from the bytes of a file: UTF-8 (a leading byte-order mark is dropped); whatever
+    else the bytes hold is `error` with one line naming `source`."""
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
+        raise error(f"{source}: not UTF-8 text (a UTF-16 byte-order mark); save it as UTF-8")
     try:
-        data = tomllib.loads(text)
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise error(
+            f"{source}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}); "
+            "allowed: a TOML file in UTF-8"
+        ) from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise SpecError(f"{source}: not valid TOML: {exc}") from None
-    return spec_from_dict(data, source=source, here=here)
+        raise error(f"{source}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise error(f"{source}: not valid TOML: arrays or tables nested too deeply") from None
+    except ValueError as exc:  # an integer of more digits than Python converts
+        raise error(f"{source}: not valid TOML: {exc}") from None
+
+
+def base_scene(spec: SweepSpec, source: str):
+    """The spec's base scene; a scene file that cannot be read is a SpecError naming it."""
+    if spec.base in builtin_names():
+        return load_scene(spec.base)
+    try:
+        raw = Path(spec.base).read_bytes()
+    except OSError as exc:
+        raise SpecError(f"{source}: base {spec.base}: cannot be read: {exc}") from None
+    parse_toml(raw, f"{source}: base {spec.base}", SpecError)  # what load_scene cannot say
+    return load_scene(spec.base)
+
+
+def check_points(spec: SweepSpec, source: str) -> None:
+    """Every point's scene (the base with its overrides) validated as a scene file is; the
+    first that is not is a SpecError naming the point, the key and what is allowed."""
+    base = base_scene(spec, source)
+    for point in spec.points():
+        try:
+            with_overrides(base, point.overrides)
+        except SceneError as exc:
+            # with_overrides names the scene and every override; the point's name says it
+            text = str(exc).removeprefix(f"{base.name} with --set {point.overrides}: ")
+            raise SpecError(f"{source}: point {point.name}: {text}") from None
 
 
 def spec_from_dict(
@@ -152,34 +234,38 @@ def spec_from_dict(
     taken from `here` (the spec file's folder)."""
     unknown = sorted(set(data) - KEYS)
     if unknown:
-        raise SpecError(f"{source}: unknown key {unknown[0]!r}; allowed: {', '.join(sorted(KEYS))}")
-    name = data.get("name")
-    if not isinstance(name, str) or not NAME_PATTERN.match(name):
         raise SpecError(
-            f"{source}: name = {name!r}; allowed: a string of letters, digits, '_' and '-' "
-            "(it becomes the folder runs/sweeps/<name>)"
+            f"{source}: unknown key {show(unknown[0])}; allowed: {', '.join(sorted(KEYS))}"
+        )
+    name = data.get("name")
+    if not isinstance(name, str) or not NAME_PATTERN.match(name) or len(name) > MAX_NAME:
+        raise SpecError(
+            f"{source}: name = {show(name)}; allowed: a string of letters, digits, '_' and '-', "
+            f"at most {MAX_NAME} (it becomes the folder runs/sweeps/<name>)"
         )
     base = data.get("base")
     if not isinstance(base, str) or not base:
-        raise SpecError(f"{source}: base = {base!r}; allowed: a built-in scene or a scene file")
+        raise SpecError(f"{source}: base = {show(base)}; allowed: a built-in scene or a scene file")
     if base not in builtin_names():
         path = Path(base) if here is None else here / base
         if not path.is_file():
             raise SpecError(
-                f"{source}: base = {base!r}: no such file, and not a built-in scene "
+                f"{source}: base = {show(base)}: no such file, and not a built-in scene "
                 f"(built-in: {', '.join(builtin_names())})"
             )
         base = str(path.resolve())
     names = data.get("tiers")
     if not isinstance(names, list) or not names or not all(isinstance(t, str) for t in names):
-        raise SpecError(f"{source}: tiers = {names!r}; allowed: a list of {', '.join(tiers.TIERS)}")
+        raise SpecError(
+            f"{source}: tiers = {show(names)}; allowed: a list of {', '.join(tiers.TIERS)}"
+        )
     for t in names:
         if t not in tiers.TIERS:
             raise SpecError(
-                f"{source}: tiers: unknown tier {t!r}; allowed: {', '.join(tiers.TIERS)}"
+                f"{source}: tiers: unknown tier {show(t)}; allowed: {', '.join(tiers.TIERS)}"
             )
     if len(set(names)) != len(names):
-        raise SpecError(f"{source}: tiers = {names!r} names a tier twice")
+        raise SpecError(f"{source}: tiers = {show(names)} names a tier twice")
     raw_axes = data.get("axes")
     if not isinstance(raw_axes, dict) or not raw_axes:
         raise SpecError(
@@ -189,26 +275,26 @@ def spec_from_dict(
     axes = tuple(_axis(source, key, value) for key, value in raw_axes.items())
     fixed = data.get("set", {})
     if not isinstance(fixed, dict):
-        raise SpecError(f'{source}: set = {fixed!r}; allowed: a table of "section.key" = value')
+        raise SpecError(f'{source}: set = {show(fixed)}; allowed: a table of "section.key" = value')
     for key, value in fixed.items():
         _check_key(source, "set", key)
-        _check_value(source, f"set: {key!r}", value)
+        _check_value(source, f"set: {show(key)}", value)
         if key in raw_axes:
             raise SpecError(
-                f"{source}: {key!r} is both swept ([axes]) and set ([set]); allowed: one"
+                f"{source}: {show(key)} is both swept ([axes]) and set ([set]); allowed: one"
             )
     flags = {}
     for flag in ("zip", "compare"):
         value = data.get(flag, False)
         if not isinstance(value, bool):
-            raise SpecError(f"{source}: {flag} = {value!r}; allowed: true or false")
+            raise SpecError(f"{source}: {flag} = {show(value)}; allowed: true or false")
         flags[flag] = value
     ranks = data.get("ranks", 1)
     if isinstance(ranks, bool) or not isinstance(ranks, int) or not 1 <= ranks <= 4096:
-        raise SpecError(f"{source}: ranks = {ranks!r}; allowed: an integer from 1 to 4096")
+        raise SpecError(f"{source}: ranks = {show(ranks)}; allowed: an integer from 1 to 4096")
     description = data.get("description", "")
     if not isinstance(description, str):
-        raise SpecError(f"{source}: description = {description!r}; allowed: a string")
+        raise SpecError(f"{source}: description = {show(description)}; allowed: a string")
     spec = SweepSpec(
         name=name,
         base=base,
@@ -234,7 +320,7 @@ def _check_key(source: str, where: str, key: Any) -> None:
     section, _, name = str(key).partition(".")
     if section not in SECTIONS or not name:
         raise SpecError(
-            f'{source}: {where}: key {key!r}; allowed: "section.key" with section one of '
+            f'{source}: {where}: key {show(key)}; allowed: "section.key" with section one of '
             f"{', '.join(SECTIONS)}"
         )
 
@@ -244,12 +330,14 @@ def _check_value(source: str, where: str, value: Any) -> None:
         isinstance(value, float) and not math.isfinite(value)
     )
     if not ok:
-        raise SpecError(f"{source}: {where} = {value!r}; allowed: a finite number, string or bool")
+        raise SpecError(
+            f"{source}: {where} = {show(value)}; allowed: a finite number, string or bool"
+        )
 
 
 def _axis(source: str, key: str, raw: Any) -> Axis:
     _check_key(source, "axes", key)
-    where = f"axes: {key!r}"
+    where = f"axes: {show(key)}"
     if isinstance(raw, list):
         if not raw:
             raise SpecError(f"{source}: {where} = []; allowed: at least one value")
@@ -258,7 +346,7 @@ def _axis(source: str, key: str, raw: Any) -> Axis:
         return Axis(key, tuple(raw))
     if not isinstance(raw, dict) or set(raw) not in RANGE_KEYS:
         raise SpecError(
-            f"{source}: {where} = {raw!r}; allowed: a list of values, {{start, stop, num}} or "
+            f"{source}: {where} = {show(raw)}; allowed: a list of values, {{start, stop, num}} or "
             "{start, stop, step}"
         )
     for part in ("start", "stop"):
@@ -268,22 +356,25 @@ def _axis(source: str, key: str, raw: Any) -> Axis:
             or not isinstance(value, int | float)
             or not math.isfinite(value)
         ):
-            raise SpecError(f"{source}: {where}: {part} = {value!r}; allowed: a finite number")
+            raise SpecError(f"{source}: {where}: {part} = {show(value)}; allowed: a finite number")
     start, stop = float(raw["start"]), float(raw["stop"])
     if "num" in raw:
         num = raw["num"]
-        if isinstance(num, bool) or not isinstance(num, int) or num < 1:
-            raise SpecError(f"{source}: {where}: num = {num!r}; allowed: an integer >= 1")
+        if isinstance(num, bool) or not isinstance(num, int) or not 1 <= num <= MAX_POINTS:
+            raise SpecError(
+                f"{source}: {where}: num = {show(num)}; allowed: an integer from 1 to {MAX_POINTS}"
+            )
         if num == 1:
             return Axis(key, (start,))
         values = (start + (stop - start) * i / (num - 1) for i in range(num))
         return Axis(key, tuple(float(f"{v:.12g}") for v in values))
     step = raw["step"]
     if isinstance(step, bool) or not isinstance(step, int | float) or not step > 0:
-        raise SpecError(f"{source}: {where}: step = {step!r}; allowed: a number > 0")
+        raise SpecError(f"{source}: {where}: step = {show(step)}; allowed: a number > 0")
     if stop < start:
         raise SpecError(
-            f"{source}: {where}: stop = {stop!r} < start = {start!r}; allowed: stop >= start"
+            f"{source}: {where}: stop = {show(stop)} < start = {show(start)}; "
+            "allowed: stop >= start"
         )
     count = math.floor((stop - start) / step * (1 + 1e-12) + 1e-9) + 1
     if count > MAX_POINTS:
