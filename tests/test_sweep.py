@@ -145,19 +145,31 @@ def test_a_sweep_past_the_repose_slope_with_feedback_collects_its_regime(tmp_pat
             assert abs(float(at[key]) - float(value)) <= 1e-12 * max(1.0, abs(value)), key
 
 
-def test_a_bad_point_fails_alone_with_its_reason(tmp_path, capsys):
-    spec = write_spec(tmp_path / "bad.toml", "bad-f", '"forcing.frequency" = [15.0, 5000.0]')
-    assert main(["sweep", str(spec), "--runs", str(tmp_path / "runs"), "--cores", "2"]) == 0
-    out = capsys.readouterr().out
-    assert "FAILED" in out and "1 of 2 failed" in out
-    ds = archive.read(sweep_folder(tmp_path / "runs", "bad-f") / "sweep.nc")
-    status = ds["status"].values.tolist()
-    assert status == [0, 1]
-    reason = str(ds["reason"].values[1])
-    assert "frequency" in reason and "5000" in reason, reason
-    assert math.isnan(float(ds["heap_count"].sel(tier=TIER).values[1]))
-    assert float(ds["heap_count"].sel(tier=TIER).values[0]) >= 1
-    assert main(["collect", "bad-f", "--runs", str(tmp_path / "runs")]) == 0
+def test_a_bad_point_fails_alone_and_the_sweep_exits_1(tmp_path, reliability):
+    """t~ = 100 passes the scene's checks, but the heap would reach the plate first: that
+    point fails when it runs, the other completes, sweep.nc is collected, then exit 1."""
+    from tests.conftest import heapfoam
+
+    write_spec(tmp_path / "bad.toml", "bad-t", '"heap.t_end" = [0.05, 100.0]')
+    done = heapfoam("sweep", "bad.toml", "--cores", "2", cwd=tmp_path)
+    assert done.returncode == 1, done.stdout + done.stderr
+    assert "FAILED" in done.stdout and "1 of 2 failed" in done.stdout
+    (line,) = done.stderr.splitlines()
+    assert line.startswith("heapfoam: error: sweep bad-t: 1 of 2 points failed"), line
+    assert "heap_t_end-100.0: t_end = 100: the heap would reach the plate" in line, line
+    assert "rerun them: heapfoam sweep bad.toml --retry" in line, line
+    ds = archive.read(sweep_folder(tmp_path / "runs", "bad-t") / "sweep.nc")
+    assert ds["status"].values.tolist() == [0, 1]
+    assert "would reach the plate" in str(ds["reason"].values[1])
+    height = ds["centre_height"].sel(tier=TIER).values
+    assert math.isfinite(height[0]) and math.isnan(height[1])
+    reliability(
+        tried="a sweep with one point whose heap would reach the plate before its t_end",
+        status=done.returncode,
+        kept="the other point's results, collected into sweep.nc; the failure's reason",
+    )
+    again = heapfoam("collect", "bad-t", cwd=tmp_path)
+    assert again.returncode == 0, again.stderr
 
 
 def test_dry_run_lists_the_jobs_and_runs_none(tmp_path, capsys):
@@ -228,8 +240,13 @@ GOOD = {"name": "g", "base": BASE, "tiers": [TIER], "axes": {"forcing.frequency"
         ({"axes": {"forcing.frequency": {"start": 1.0}}}, r"allowed: a list of values, \{start"),
         (
             {"axes": {"forcing.frequency": {"start": 1.0, "stop": 2.0, "num": 0}}},
-            r"num = 0; allowed: an integer >= 1",
+            r"num = 0; allowed: an integer from 1 to 100000",
         ),
+        (
+            {"axes": {"forcing.frequency": {"start": 1.0, "stop": 2.0, "num": 100001}}},
+            r"num = 100001; allowed: an integer from 1 to 100000",
+        ),
+        ({"name": "n" * 81}, r"name = 'nnnnn.*nnnn'; allowed: .* at most 80"),
         (
             {"axes": {"forcing.frequency": {"start": 1.0, "stop": 2.0, "step": -1.0}}},
             r"step = -1.0; allowed: a number > 0",

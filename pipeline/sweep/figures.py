@@ -15,6 +15,11 @@ def _axes(ds: xr.Dataset) -> list[str]:
     return [d for d in ds["status"].dims]
 
 
+def _shown(ds: xr.Dataset, field: xr.DataArray) -> xr.DataArray:
+    """`field` with the failed points' cells NaN: a failure has no value to draw."""
+    return field.where(ds["status"] == 0)
+
+
 def _label(ds: xr.Dataset, name: str) -> str:
     a = ds[name].attrs
     return f"{a.get('scene_key', name)} [{a.get('units', '1')}]"
@@ -28,7 +33,7 @@ def phase_diagram(ds: xr.Dataset, variable: str, *, tier: str | None = None) -> 
     fig = Figure(figsize=(5.2 * len(names), 4.2), layout="constrained")  # no pyplot: no backend
     axes = fig.subplots(1, len(names), squeeze=False)
     for ax, name in zip(axes[0], names, strict=True):
-        field = ds[variable].sel(tier=name).transpose(y_dim, x_dim)
+        field = _shown(ds, ds[variable].sel(tier=name)).transpose(y_dim, x_dim)
         xs, ys = np.arange(ds.sizes[x_dim]), np.arange(ds.sizes[y_dim])
         counts = variable == "heap_count"
         mesh = ax.pcolormesh(
@@ -50,15 +55,17 @@ def phase_diagram(ds: xr.Dataset, variable: str, *, tier: str | None = None) -> 
 
 
 def along_axis(ds: xr.Dataset, variable: str) -> Figure:
-    """`variable` against the sweep's one axis, a line per tier; failed points as x."""
+    """`variable` against the sweep's one axis, a line per tier; a failed point has no value
+    on it, a dotted red line across the axes where it is."""
     (dim,) = _axes(ds)
     fig = Figure(figsize=(6, 4), layout="constrained")
     ax = fig.subplots()
     for name in ds["tier"].values:
-        ax.plot(ds[dim].values, ds[variable].sel(tier=name).values, "o-", label=str(name))
+        values = _shown(ds, ds[variable].sel(tier=name)).values
+        ax.plot(ds[dim].values, values, "o-", label=str(name))
     failed = ds["status"].values != 0
-    if failed.any():
-        ax.plot(ds[dim].values[failed], np.zeros(failed.sum()), "rx", label="failed")
+    for i, x in enumerate(ds[dim].values[failed]):
+        ax.axvline(x, color="r", ls=":", label="failed" if i == 0 else None)
     ax.set_xlabel(_label(ds, dim))
     ax.set_ylabel(ds[variable].attrs["long_name"])
     ax.set_title(f"{ds.attrs.get('sweep_name', '')}: {variable}", fontsize=9)

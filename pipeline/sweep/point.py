@@ -5,7 +5,9 @@ needs a case) and the heap on it, and compare where asked for.
 Whatever happens the job writes points/<point>/status.json and exits 0: `status` "ok", or
 "failed" with the `reason` (an invalid swept value, a solver that died), so one bad point
 never stops the others and Snakemake sees its output. `heapfoam sweep --retry` reruns the
-failed points.
+failed points: it first copies each one's status.json to status.previous.json (`set_aside`),
+which `read_status` reads while status.json is missing (Snakemake removes a job's output as
+the job starts), so a failure's reason holds until the point's new run replaces it.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from pipeline.sweep.spec import Point, SweepSpec, spec_from_dict
 
 SPEC_FILE = "spec.json"
 STATUS_FILE = "status.json"
+PREVIOUS_FILE = "status.previous.json"
 
 
 def read_spec(sweep_dir: Path) -> SweepSpec:
@@ -43,9 +46,30 @@ def status_path(sweep_dir: Path, name: str) -> Path:
     return point_folder(sweep_dir, name).root / STATUS_FILE
 
 
+def previous_path(sweep_dir: Path, name: str) -> Path:
+    return point_folder(sweep_dir, name).root / PREVIOUS_FILE
+
+
 def read_status(sweep_dir: Path, name: str) -> dict[str, Any] | None:
+    """The point's status.json; while a rerun has yet to write it, the status it replaces."""
+    for path in (status_path(sweep_dir, name), previous_path(sweep_dir, name)):
+        if path.is_file():
+            return json.loads(path.read_text())
+    return None
+
+
+def set_aside(sweep_dir: Path, name: str) -> None:
+    """Before a rerun: the point's status.json copied (atomically) to status.previous.json."""
     path = status_path(sweep_dir, name)
-    return json.loads(path.read_text()) if path.is_file() else None
+    if path.is_file():
+        _write_atomic(previous_path(sweep_dir, name), path.read_text())
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
 
 
 def find_point(spec: SweepSpec, name: str) -> Point:
@@ -104,9 +128,6 @@ def run_point(sweep_dir: Path, name: str) -> dict[str, Any]:
         traceback.print_exc()
         status |= {"status": "failed", "reason": f"{type(exc).__name__}: {exc}"}
     status["wall_s"] = time.perf_counter() - start
-    path = status_path(sweep_dir, name)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(status, indent=2, sort_keys=True) + "\n")
-    tmp.replace(path)
+    _write_atomic(status_path(sweep_dir, name), json.dumps(status, indent=2, sort_keys=True) + "\n")
+    previous_path(sweep_dir, name).unlink(missing_ok=True)  # replaced by the new status
     return status

@@ -10,7 +10,8 @@
 The Snakefile is generated from the package, not shipped beside it, so an installed wheel
 works; its jobs call this interpreter (`python -m pipeline.sweep`). Snakemake runs only the
 jobs whose output is missing, or whose inputs (the point's overrides, the base scene, the
-tiers) changed since (its `params` rerun trigger). Locally it runs on `cores`; with a profile
+tiers) changed since (its `params` rerun trigger); `--retry` forces the failed points' jobs
+(`--forcerun`), and so the collect after them. Locally it runs on `cores`; with a profile
 (`--profile DIR`, e.g. pipeline/sweeps/slurm-profile) on its executor, each point's OpenFOAM
 ranks asked for as Slurm tasks (resources `tasks`, `ranks`).
 """
@@ -27,9 +28,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from pipeline.errors import OptionError, SolverError
+from pipeline.errors import HeapfoamError, OptionError, SolverError
+from pipeline.runfolder import DEFAULT_RUNS
 from pipeline.scene import load_scene
-from pipeline.sweep.point import SPEC_FILE, read_status
+from pipeline.sweep.point import SPEC_FILE, read_status, set_aside
 from pipeline.sweep.spec import SweepSpec
 
 SNAKEFILE = """\
@@ -68,6 +70,12 @@ rule point:
 """
 # Minutes a point may take on a cluster: the cheap tiers take seconds, the CFD hours.
 RUNTIME_CHEAP, RUNTIME_CFD = 30, 24 * 60
+
+
+class PointsFailed(HeapfoamError):
+    """A sweep ran to its end, sweep.nc collected, but some of its points failed."""
+
+    exit_status = 1
 
 
 @dataclass(frozen=True)
@@ -120,7 +128,10 @@ def command(
     cores: int | None,
     profile: Path | None,
     dry_run: bool,
+    forcerun: list[str] = (),
 ) -> list[str]:
+    """Snakemake's command line; `forcerun`: point names whose jobs rerun whatever their
+    output says."""
     cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(snakefile)]
     cmd += ["--directory", str(snakefile.parent), "--keep-going", "--rerun-incomplete"]
     if profile is not None:
@@ -133,6 +144,8 @@ def command(
         cmd += ["--cores", "all"]
     if dry_run:
         cmd += ["--dry-run", "--printshellcmds"]
+    if forcerun:  # last: the option takes every argument after it
+        cmd += ["--forcerun", *(f"points/{name}/status.json" for name in forcerun)]
     return cmd
 
 
@@ -149,19 +162,25 @@ def run(
 ) -> Outcome:
     """Run (or with `dry_run` list) the sweep's jobs through Snakemake in `folder`.
     `on_point` hears of each point as its job finishes; `echo` gets Snakemake's output in a
-    dry run. `retry`: the failed points' status.json are removed first, so they run again."""
+    dry run. `retry`: the failed (or never run) points' jobs are forced to run again, each
+    one's status set aside first so its reason holds until its new run replaces it."""
     if cores is not None and cores < 1:
         raise OptionError(f"--cores {cores}; allowed: an integer >= 1")
     folder = Path(folder).resolve()  # Snakemake runs in it: a relative --runs must still hold
     snakefile = write_workflow(spec, folder)
     names = [p.name for p in spec.points()]
+    again = [n for n in names if (read_status(folder, n) or {}).get("status") != "ok"]
     if retry and not dry_run:
-        for name in names:
-            got = read_status(folder, name)
-            if got is not None and got["status"] != "ok":
-                (folder / "points" / name / "status.json").unlink()
+        for name in again:
+            set_aside(folder, name)
     before = {n: _mtime(folder, n) for n in names}
-    cmd = command(snakefile, cores=cores, profile=profile, dry_run=dry_run)
+    cmd = command(
+        snakefile,
+        cores=cores,
+        profile=profile,
+        dry_run=dry_run,
+        forcerun=again if retry else [],
+    )
     log = folder / ("snakemake-dry-run.log" if dry_run else "snakemake.log")
     finished: list[str] = []
     with log.open("w") as out:
@@ -257,7 +276,22 @@ def sweep(
             f"sweep {spec.name}: {len(outcome.finished)} points run, "
             f"{len(failed)} of {total} failed"
         )
-    for name in failed:
-        say(f"  failed: {name}: {(read_status(folder, name) or {}).get('reason', 'not run')}")
+    reasons = {n: (read_status(folder, n) or {}).get("reason", "not run") for n in failed}
+    for name, reason in reasons.items():
+        say(f"  failed: {name}: {reason}")
     say(str(folder / "sweep.nc"))
+    if failed:
+        first = failed[0]
+        where = "" if Path(runs) == Path(DEFAULT_RUNS) else f" --runs {runs}"
+        where += "" if profile is None else f" --profile {profile}"
+        raise PointsFailed(
+            f"sweep {spec.name}: {len(failed)} of {total} points failed, the rest are in "
+            f"{folder / 'sweep.nc'}; first: {first}: {_clip(reasons[first])}; rerun them: "
+            f"heapfoam sweep {spec_name} --retry{where}"
+        )
     return outcome
+
+
+def _clip(text: str, most: int = 300) -> str:
+    text = " ".join(str(text).split())
+    return text if len(text) <= most else text[: most - 3] + "..."
