@@ -155,6 +155,17 @@ def read(path: Path) -> xr.Dataset:
         return ds.load()
 
 
+def read_sound(path: Path) -> xr.Dataset | None:
+    """The archive at `path`, or None if there is none or it cannot be read (truncated,
+    empty, not netCDF): a stage then writes it again rather than fail on its own output."""
+    if not Path(path).is_file():
+        return None
+    try:
+        return read(path)
+    except (OSError, ValueError, RuntimeError, KeyError):
+        return None
+
+
 def write_heap_surface(ds: xr.Dataset, path: Path) -> Path:
     """The heap as ParaView opens it: a time series (XDMF, `path` with the suffix .xdmf, data
     inline, via meshio) of the bed at rest, points (x~, z~, 0) joined by quads, or for a slice

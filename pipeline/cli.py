@@ -160,7 +160,14 @@ def scene_of(args: argparse.Namespace) -> Scene:
 
 
 def folder_of(scene: Scene, args: argparse.Namespace) -> RunFolder:
-    return RunFolder.of(scene, Path(args.runs))
+    return RunFolder.of(scene, runs_of(args))
+
+
+def runs_of(args: argparse.Namespace) -> Path:
+    """--runs: a folder name; '' would write into the current folder unseen."""
+    if not str(args.runs).strip():
+        raise OptionError("--runs ''; allowed: a folder path (default: runs)")
+    return Path(args.runs)
 
 
 def cmd_show(args: argparse.Namespace) -> None:
@@ -169,7 +176,7 @@ def cmd_show(args: argparse.Namespace) -> None:
     if args.accuracy is not None:
         data["fidelity"] = {
             "accuracy": args.accuracy,
-            **fidelity_data(choose(scene, args.accuracy, Path(args.runs))),
+            **fidelity_data(choose(scene, args.accuracy, runs_of(args))),
         }
     if args.plate_figure:
         from pipeline import plate, plots
@@ -224,8 +231,11 @@ def cmd_generate(args: argparse.Namespace) -> None:
     from pipeline.tiers import foam
 
     scene = scene_of(args)
+    if args.level is not None:  # another mesh is another scene, in a folder of its own
+        scene = scene.replace("mesh", level=args.level)
     dims = tiers.get(args.tier).dims
-    print(foam.generate(scene, folder_of(scene, args), level=args.level, ranks=args.np, dims=dims))
+    folder = folder_of(scene, args)
+    print(foam.generate(scene, folder, ranks=args.np, dims=dims, replace=args.replace))
 
 
 def cmd_solve(args: argparse.Namespace) -> None:
@@ -271,7 +281,7 @@ def cmd_run(args: argparse.Namespace) -> None:
             raise OptionError("--level and --accuracy both given; allowed: one of them")
         scene = scene.replace("mesh", level=args.level)
     if args.accuracy is not None:
-        choice = choose(scene, args.accuracy, Path(args.runs))
+        choice = choose(scene, args.accuracy, runs_of(args))
         setting = choice.setting
         chosen = {"accuracy": args.accuracy, **fidelity_data(choice)}
         if not args.json:
@@ -279,14 +289,16 @@ def cmd_run(args: argparse.Namespace) -> None:
                 f"--accuracy {args.accuracy:g}: {setting.label} (measured error "
                 f"{choice.error:.2%} on {choice.basis}, {choice.wall_s:.3g} s)"
             )
-    folder = folder_of(scene, args)
     if args.past_repose or args.feedback:
         regime = "past-repose" if args.past_repose else scene.heap.regime
         feedback = "on" if args.feedback else scene.heap.feedback
         scene = scene.replace("heap", regime=regime, feedback=feedback)
-        folder = folder_of(scene, args)
-    summary = stages.run(scene, folder, ranks=args.np, setting=setting, tier=args.tier)
+    runs = runs_of(args)
+    summary = stages.run(
+        scene, runs, ranks=args.np, setting=setting, tier=args.tier, replace=args.replace
+    )
     if args.json:
+        folder = RunFolder.of(setting.apply(scene) if setting else scene, runs)
         data = {"scene": scene.name, "summary": str(summary), "stages": folder.recorded()}
         print(json.dumps(data | ({"fidelity": chosen} if chosen else {}), indent=2, sort_keys=True))
     else:
@@ -296,7 +308,7 @@ def cmd_run(args: argparse.Namespace) -> None:
 def cmd_bench(args: argparse.Namespace) -> None:
     from pipeline import bench  # matplotlib-heavy studies load only when asked for
 
-    path = bench.run(bench_folder(Path(args.runs)), quick=args.quick, ranks=args.np)
+    path = bench.run(bench_folder(runs_of(args)), quick=args.quick, ranks=args.np)
     print(path.read_text())
 
 
@@ -305,7 +317,7 @@ def cmd_sweep(args: argparse.Namespace) -> None:
 
     workflow.sweep(
         args.spec,
-        runs=Path(args.runs),
+        runs=runs_of(args),
         cores=args.cores,
         profile=None if args.profile is None else Path(args.profile),
         dry_run=args.dry_run,
@@ -317,7 +329,7 @@ def cmd_sweep(args: argparse.Namespace) -> None:
 def cmd_collect(args: argparse.Namespace) -> None:
     from pipeline.sweep import collect
 
-    print(collect.collect_named(Path(args.runs), args.name))
+    print(collect.collect_named(runs_of(args), args.name))
 
 
 def with_set(cmd: argparse.ArgumentParser) -> None:
@@ -385,6 +397,16 @@ def generate_options(generate: argparse.ArgumentParser) -> None:
     cfd = cfd_tiers()
     generate.add_argument("--tier", choices=cfd, default=cfd[0], help="the slice or the 3D tank")
     generate.add_argument("--np", type=ranks, help=f"MPI ranks to decompose for ({NP_DEFAULT})")
+    with_replace(generate)
+
+
+def with_replace(cmd: argparse.ArgumentParser) -> None:
+    cmd.add_argument(
+        "--replace",
+        action="store_true",
+        help="a solved case made from other inputs is moved aside (<case>.replaced-<digest>) "
+        "instead of refused; nothing is deleted",
+    )
 
 
 def solve_options(cmd: argparse.ArgumentParser) -> None:
@@ -415,6 +437,7 @@ def run_options(cmd: argparse.ArgumentParser) -> None:
     cmd.add_argument(
         "--feedback", action="store_true", help="the heaps' bed pressure on the grown bed"
     )
+    with_replace(cmd)
 
 
 def extract_options(extract: argparse.ArgumentParser) -> None:
@@ -516,9 +539,12 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from pipeline.foam.tools import sigterm_as_interrupt
+
     args = parser().parse_args(argv)  # bad usage: argparse exits with status 2
     try:
-        args.func(args)
+        with sigterm_as_interrupt():  # SIGTERM, SIGHUP: stop the tools, release the locks
+            args.func(args)
     except HeapfoamError as exc:
         return fail(str(exc), exc.exit_status, keep_lines=exc.keeps_lines)
     except OSError as exc:  # I/O at run time: a folder that cannot be written, a full disk

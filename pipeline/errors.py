@@ -37,3 +37,10 @@ class LockError(HeapfoamError, RuntimeError):
     """A case or run folder is held by another process; the message names it."""
 
     exit_status = 1
+
+
+class RecordError(HeapfoamError, RuntimeError):
+    """A result of an earlier run is damaged, or was made from other inputs than today's and
+    is too costly to replace unasked; the message names it, what differs and the way on."""
+
+    exit_status = 1

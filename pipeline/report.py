@@ -239,3 +239,17 @@ def slice_table(
             lines.append(f"| {tier} across the plate | 2 | | {centre:.4f} | | | | | |")
         notes.append(across_notes(pressures, across))
     return "\n".join(lines) + "\n\n" + " ".join(notes)
+
+
+def made_from_table(scene: Scene, made_from: dict[str, str]) -> str:
+    """What the summary was made from: the scene's digests and every archive's (SHA-256 of
+    its bytes), so that any number above traces back to the files it came from."""
+    lines = [
+        f"Made from the flow values `{scene.flow_sha256[:16]}` and the heap values "
+        f"`{scene.heap_sha256[:16]}` of scene {scene.name!r}, and:",
+        "",
+        "| archive | SHA-256 |",
+        "|---|---|",
+    ]
+    lines += [f"| {name} | `{digest[:16]}` |" for name, digest in sorted(made_from.items())]
+    return "\n".join(lines)

@@ -188,6 +188,10 @@ SECTIONS: dict[str, type] = {
     "heap": Heap,
 }
 OPTIONAL_SECTIONS = ("mesh", "heap")
+# What the flow, and so every bed pressure and CFD case, is made from: all but the heap model,
+# whose settings never invalidate a pressure (docs/design.md, "Records").
+FLOW_SECTIONS = tuple(s for s in SECTIONS if s != "heap")
+NAME_MAX = 64  # a scene name becomes a folder name, with a digest beside it
 
 
 @dataclass(frozen=True)
@@ -206,6 +210,7 @@ class Scene:
     heap: Heap
     assumptions: dict[str, str]
     overrides: dict[str, Any] = field(default_factory=dict)  # "section.key" -> value (`--set`)
+    origin: str = field(default="", compare=False)  # the name or file it came from (`again`)
 
     @property
     def omega(self) -> float:
@@ -230,11 +235,35 @@ class Scene:
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True)
 
+    @property
+    def flow_sha256(self) -> str:
+        """The digest of the values the flow is made from (FLOW_SECTIONS), however spelt:
+        15 and 15.0, a `--set` equal to the base, a file equal to a built-in."""
+        return values_sha256(self.to_dict(), FLOW_SECTIONS)
+
+    @property
+    def heap_sha256(self) -> str:
+        """The digest of the heap model's values ([heap])."""
+        return values_sha256(self.to_dict(), ("heap",))
+
     def replace(self, section: str, **changes: Any) -> Scene:
         """A copy with some values of one section changed, validated again."""
         data = self.to_dict()
         data[section] = {**data[section], **changes}
-        return scene_from_dict(data, source=f"{self.name} with {section} {changes}")
+        changed = scene_from_dict(data, source=f"{self.name} with {section} {changes}")
+        return dataclasses.replace(changed, origin=self.origin)
+
+    def again(self, command: str, *options: str, runs: Path | None = None) -> str:
+        """The command line that names this scene again, as a hint in a message: its file or
+        built-in name, its `--set` overrides and the runs folder (`runs`, unless the default)."""
+        import shlex
+
+        words = ["heapfoam", command, self.origin or self.name]
+        for key, value in self.overrides.items():
+            words += ["--set", f"{key}={json.dumps(value)}"]
+        if runs is not None and Path(runs) != Path("runs"):
+            words += ["--runs", str(runs)]
+        return " ".join(shlex.quote(w) for w in [*words, *options])
 
     def turned(self) -> Scene:
         """The rigid scene seen across the plate (named `<name>-across`): the plate's half-width
@@ -250,6 +279,13 @@ class Scene:
         data["plate"] |= {"half_width": 0.5 * self.plate.span, "span": 2 * self.plate.half_width}
         data["tank"] |= {"half_width": self.tank.half_span, "half_span": self.tank.half_width}
         return scene_from_dict(data, source=f"{self.name} turned across the plate")
+
+
+def values_sha256(data: dict[str, Any], sections: tuple[str, ...]) -> str:
+    """SHA-256 of the canonical JSON of `sections` of a resolved scene's `to_dict()` (names,
+    descriptions, assumptions and the record of overrides are labels, not values)."""
+    values = {s: data.get(s, {}) for s in sections}
+    return hashlib.sha256(json.dumps(values, sort_keys=True).encode()).hexdigest()
 
 
 def parse_overrides(texts: list[str] | tuple[str, ...]) -> dict[str, Any]:
@@ -270,8 +306,9 @@ def parse_overrides(texts: list[str] | tuple[str, ...]) -> dict[str, Any]:
 
 def with_overrides(scene: Scene, overrides: dict[str, Any]) -> Scene:
     """`scene` with values changed ("section.key" -> value), validated exactly as a scene
-    file is. The result records its overrides and is named `<name>-<8 hex>` after them, so
-    two variants never share a run folder; no overrides: the scene itself."""
+    file is. The result keeps the scene's name and records its overrides; its run folder
+    follows from its values (`RunFolder.of`), so an override equal to the base changes
+    nothing; no overrides: the scene itself."""
     if not overrides:
         return scene
     data = scene.to_dict()
@@ -292,11 +329,9 @@ def with_overrides(scene: Scene, overrides: dict[str, Any]) -> Scene:
         if key == "forcing.amplitude_diameters":
             data["forcing"].pop("amplitude", None)  # the amplitude follows from it
         data[section][name] = value
-    recorded = {**scene.overrides, **overrides}
-    digest = hashlib.sha256(json.dumps(overrides, sort_keys=True).encode()).hexdigest()[:8]
-    data["name"] = f"{scene.name}-{digest}"
-    data["overrides"] = recorded
-    return scene_from_dict(data, source=f"{scene.name} with --set {overrides}")
+    data["overrides"] = {**scene.overrides, **overrides}
+    changed = scene_from_dict(data, source=f"{scene.name} with --set {overrides}")
+    return dataclasses.replace(changed, origin=scene.origin)
 
 
 def packaged_names(folder: str) -> list[str]:
@@ -328,7 +363,7 @@ def load_scene(spec: str | Path) -> Scene:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{source}: not valid TOML: {exc}") from None
-    return scene_from_dict(data, source=source)
+    return dataclasses.replace(scene_from_dict(data, source=source), origin=spec)
 
 
 def scene_from_dict(data: dict[str, Any], *, source: str = "scene") -> Scene:
@@ -338,10 +373,10 @@ def scene_from_dict(data: dict[str, Any], *, source: str = "scene") -> Scene:
     name = data.get("name")
     if not isinstance(name, str):
         raise SceneError(f"{source}: key 'name' is missing or not a string")
-    if not NAME_PATTERN.match(name):
+    if not NAME_PATTERN.match(name) or len(name) > NAME_MAX:
         raise SceneError(
-            f"{source}: name = {name!r} may hold only letters, digits, '_' and '-' "
-            "(it becomes a folder and reaches OpenFOAM dictionaries)"
+            f"{source}: name = {name[:80]!r} may hold only letters, digits, '_' and '-', at "
+            f"most {NAME_MAX} (it becomes a folder and reaches OpenFOAM dictionaries)"
         )
     data = dict(data)
     data.setdefault("description", "")

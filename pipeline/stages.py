@@ -1,17 +1,21 @@
-"""The stages of a run, each a function of a scene and its run folder (DESIGN section 1).
+"""The stages of a run, each a function of a scene and its run folder (docs/design.md).
 
     prepare (the CFD: generate, solve) -> extract (each archived tier) -> heap (each tier)
     -> compare
 
-Every stage records its wall time in runs/<scene>/stages.json, which `compare` reports.
-Stages are cheap to repeat: an unchanged case is not rewritten and a periodic run is not
-rerun, so a repeated `run` runs no OpenFOAM. Which tiers there are comes from the registry
-(`pipeline.tiers`); nothing here knows one by name.
+Every stage records its wall time in stages.json, which `compare` reports, and every artifact
+the digests of what it was made from (docs/design.md, "Records"): a pressure archive the
+flow's values (`flow_sha256`), a heap archive those, the heap's values and the content of the
+pressure it read (`inputs_sha256`), the summary the digests of every archive in it. Stages are
+cheap to repeat: an unchanged case is not rewritten, a periodic run is not rerun and a heap
+grown from the same inputs is kept, so a repeated `run` runs no OpenFOAM. Which tiers there
+are comes from the registry (`pipeline.tiers`); nothing here knows one by name.
 """
 
 from __future__ import annotations
 
 import hashlib
+import sys
 import time
 from pathlib import Path
 
@@ -20,7 +24,7 @@ import xarray as xr
 
 from pipeline import __version__, archive, plots, report, tiers
 from pipeline.bed import BedPressure
-from pipeline.errors import OptionError
+from pipeline.errors import OptionError, RecordError
 from pipeline.heap.feedback import FED_BACK
 from pipeline.heap.run import bed_pressure, heap_field, run_heap
 from pipeline.runfolder import RunFolder
@@ -37,25 +41,28 @@ def extract(scene: Scene, folder: RunFolder, *, tier: str, setting: Setting | No
     t.check(scene)
     start = time.perf_counter()
     bed = t.compute(scene, setting or t.default(scene), folder)
-    out = archive.write(bed.to_dataset(), folder.pressure(t.archive))
-    folder.record(f"extract-{tier}", {"wall_s": time.perf_counter() - start})
+    ds = bed.to_dataset()
+    ds.attrs["flow_sha256"] = scene.flow_sha256
+    out = archive.write(ds, folder.pressure(t.archive))
+    folder.record(
+        f"extract-{tier}",
+        {"wall_s": time.perf_counter() - start, "pressure_sha256": pressure_digest(bed)},
+    )
+    if ds.attrs.get("periodic") == "no":  # a partial or unsettled run: said where it is read
+        print(
+            f"heapfoam: warning: {out} is fitted from a run that is not periodic (change "
+            f"{ds.attrs['periodic_change']:.3g} > tolerance {ds.attrs['periodic_tolerance']:g}): "
+            f"resume it with `{scene.again('solve', runs=folder.runs)}`",
+            file=sys.stderr,
+        )
     return out
 
 
-def heap_path(folder: RunFolder, pressure: str, field: str = "sampled", variant: str = "") -> Path:
-    """Where `heap` archives the heap of tier `pressure` on bed field `field`; `variant` (of
-    `heap_variant`) names a heap past the repose slope or with feedback apart."""
+def heap_path(folder: RunFolder, pressure: str, field: str = "sampled") -> Path:
+    """Where `heap` archives the heap of tier `pressure` on bed field `field` (in the heap
+    setting's folder: its regime and feedback are the folder's)."""
     extension = field == "extension" and tiers.get(pressure).samples_interior
-    path = folder.heap(pressure, extension=extension)
-    return path.with_name(f"{path.stem}{variant}{path.suffix}")
-
-
-def heap_variant(scene: Scene) -> str:
-    """'' for a heap to the repose slope; '-past-repose' and/or '-feedback' otherwise."""
-    h = scene.heap
-    return ("-past-repose" if h.regime == "past-repose" else "") + (
-        "-feedback" if h.feedback == "on" else ""
-    )
+    return folder.heap(pressure, extension=extension)
 
 
 def as_grown(scene: Scene, pressure: str) -> Scene:
@@ -79,80 +86,108 @@ def heap(
     """Grow the heap on a tier's bed pressure; archive it with its figure and its surface (XDMF).
 
     With `out`, the archive goes there and nothing is written under the run folder. An archive
-    already grown from the same inputs (the scene, the bed pressure's values, the field, the
-    package version: `inputs_sha256`) is kept and returned: a repeated run grows nothing."""
+    already grown from the same inputs (`inputs_sha256`: the flow's and the heap's values, the
+    bed pressure's content, the field, the package version) is kept and returned: a repeated
+    run grows nothing; one of other inputs, or damaged, is grown again."""
     if out is not None and Path(out).suffix != ".nc":
         raise OptionError(f"--out {out}: the archive must end in .nc")
     bed = bed_pressure(scene, pressure, folder)
     field = heap_field(scene, field)
-    variant = heap_variant(scene)
-    path = heap_path(folder, pressure, field, variant) if out is None else Path(out)
+    path = heap_path(folder, pressure, field) if out is None else Path(out)
     key = inputs_digest(scene, bed, field)
-    if path.is_file() and path.with_suffix(".png").is_file():
-        kept = archive.read(path)
-        if kept.attrs.get("inputs_sha256") == key:
+    if path.with_suffix(".png").is_file():
+        kept = archive.read_sound(path)
+        if kept is not None and kept.attrs.get("inputs_sha256") == key:
             return kept
     ds = run_heap(scene, bed, field=field, progress=progress, folder=folder)
-    ds.attrs["inputs_sha256"] = key
+    ds.attrs |= {
+        "inputs_sha256": key,
+        "flow_sha256": scene.flow_sha256,
+        "heap_sha256": scene.heap_sha256,
+        "pressure_sha256": pressure_digest(bed),
+    }
     archive.write(ds, path)
     plan = "z" in ds["h"].dims
     plots.save((plots.plan_view if plan else plots.heap_profiles)(ds), path.with_suffix(".png"))
     archive.write_heap_surface(ds, path.with_suffix(".xdmf"))
     if "t_onset" in ds.attrs:  # figure 7a: this heap and its twin with(out) feedback, if grown
-        _regimes_figure(folder, path, pressure, field, ds, out is None)
+        _regimes_figure(scene, folder, path, pressure, field, ds, out is None)
     if out is None:
         folder.record(f"heap-{pressure}", {"wall_s": ds.attrs["wall_time_s"], "path": str(path)})
     return ds
 
 
 def _regimes_figure(
-    folder: RunFolder, path: Path, pressure: str, field: str, ds: xr.Dataset, in_folder: bool
+    scene: Scene,
+    folder: RunFolder,
+    path: Path,
+    pressure: str,
+    field: str,
+    ds: xr.Dataset,
+    in_folder: bool,
 ) -> None:
     """regimes-<pressure>.png beside the archive: the centre height through both regimes,
-    with the run folder's heaps past the repose slope with and without feedback."""
+    with the heaps past the repose slope with and without feedback of the same flow (each
+    in its heap setting's folder)."""
     heaps = {}
-    variants = {"-past-repose": "no feedback", "-past-repose-feedback": "feedback"}
-    for variant, label in variants.items() if in_folder else ():
-        twin = heap_path(folder, pressure, field, variant)
-        if twin.is_file():
-            heaps[label] = ds if twin == path else archive.read(twin)
+    for feedback, label in {"off": "no feedback", "on": "feedback"}.items() if in_folder else ():
+        twin_scene = scene.replace("heap", regime="past-repose", feedback=feedback)
+        twin = heap_path(folder.for_heap(twin_scene), pressure, field)
+        kept = ds if twin == path else archive.read_sound(twin)
+        if kept is not None and kept.attrs.get("feedback", feedback) == feedback:
+            heaps[label] = kept
     heaps = heaps or {"past the repose slope": ds}
     plots.save(plots.regimes(heaps), path.with_name(f"regimes-{pressure}.png"))
 
 
-def inputs_digest(scene: Scene, bed: BedPressure, field: str) -> str:
-    """What a heap archive is grown from, as one SHA-256: the scene, the bed pressure's tier,
-    coordinates and values, the bed field asked for and the package version."""
-    digest = hashlib.sha256()
-    for text in (scene.to_json(), bed.tier, field, __version__):
-        digest.update(text.encode())
+def pressure_digest(bed: BedPressure) -> str:
+    """The content of a bed pressure as one SHA-256: its tier, coordinates and values."""
+    digest = hashlib.sha256(bed.tier.encode())
     for values in (bed.x, bed.z, bed.p_s, bed.interior.p_s if bed.interior else None):
         if values is not None:
             digest.update(np.ascontiguousarray(values, dtype=float).tobytes())
     return digest.hexdigest()
 
 
+def inputs_digest(scene: Scene, bed: BedPressure, field: str) -> str:
+    """What a heap archive is grown from, as one SHA-256: the flow's and the heap's values
+    (the scales P0 and tau come from the first), the bed pressure's content, the bed field
+    asked for and the package version."""
+    parts = (scene.flow_sha256, scene.heap_sha256, pressure_digest(bed), field, __version__)
+    return hashlib.sha256("\n".join(parts).encode()).hexdigest()
+
+
 def compare(scene: Scene, folder: RunFolder, *, upto: str | None = None) -> Path:
     """compare.png, centre-height.png (flexible.png) and summary.md from the archives the
     other stages wrote: the bed pressures of the cheap tiers and of the ladder up to `upto`
-    (default: its top), and the heaps on them."""
+    (default: its top), and the heaps on them. Archives of other inputs than the scene's
+    (`check_made_from`) are refused, never summarised together; the summary ends with the
+    digest of every archive it read."""
     start = time.perf_counter()
     rungs = _rungs(upto)
     pressures: dict[str, BedPressure] = {}
+    read: dict[Path, xr.Dataset] = {}
     for t in tiers.archived():
         path = folder.pressure(t.archive)
         if (t.cheap or t in rungs) and path.is_file():
-            pressures[t.name] = BedPressure.from_dataset(archive.read(path))
+            read[path] = _sound(path, scene.again("extract", "--tier", t.name, runs=folder.runs))
+            pressures[t.name] = BedPressure.from_dataset(read[path])
 
     def grown(pressure: str) -> Path:  # a run past the repose slope compares its own heaps
-        return heap_path(folder, pressure, variant=heap_variant(as_grown(scene, pressure)))
+        return heap_path(folder, pressure, heap_field(as_grown(scene, pressure), "sampled"))
 
-    heaps = {t.name: archive.read(path) for t in rungs if (path := grown(t.name)).is_file()}
+    heaps = {}
+    for t in [*rungs, *(tiers.paper_forms() if scene.plate.kind == "flexible" else ())]:
+        if (path := grown(t.name)).is_file():
+            again = scene.again("heap", "--pressure", t.name, runs=folder.runs)
+            heaps[t.name] = read[path] = _sound(path, again)
     if not pressures or not heaps:
         raise OptionError(
             f"compare needs a pressure archive (pressure*.nc) and heap archives in "
-            f"{folder.root}; run `heapfoam run {scene.name}`"
+            f"{folder.heaps}; run `{scene.again('run', runs=folder.runs)}`"
         )
+    check_made_from(scene, folder, pressures, heaps)
+    forms = {t.name: heaps.pop(t.name) for t in tiers.paper_forms() if t.name in heaps}
     theory = tiers.ladder()[0]
     reference = theory.compute(scene, theory.default(scene), folder)
     plots.save(plots.comparison(reference, pressures, heaps, scene=scene), folder.figure("compare"))
@@ -161,19 +196,53 @@ def compare(scene: Scene, folder: RunFolder, *, upto: str | None = None) -> Path
     if flexible and any("w_plate" in bed.extra for bed in pressures.values()):
         driven = heaps[list(heaps)[-1]]  # the highest tier run
         plots.save(plots.flexible_plate(pressures, driven, scene=scene), folder.figure("flexible"))
-    folder.record("compare", {"wall_s": time.perf_counter() - start})
+    made_from = {str(p.relative_to(folder.root)): _content_sha256(p) for p in read}
+    folder.record("compare", {"wall_s": time.perf_counter() - start, "made_from": made_from})
     across = across_slices(scene, pressures, folder)
     text = report.summary(scene, reference, pressures, heaps, folder.recorded(), across)
     if flexible:
-        forms = {
-            t.name: archive.read(path)
-            for t in tiers.paper_forms()
-            if (path := grown(t.name)).is_file()
-        }
         text += "\n" + report.paper_forms_table(scene, {**heaps, **forms}) + "\n"
+    text += "\n" + report.made_from_table(scene, made_from) + "\n"
     with archive.replacing(folder.summary) as tmp:  # a temporary of its own, then a rename
         tmp.write_text(text)
     return folder.summary
+
+
+def _sound(path: Path, again: str) -> xr.Dataset:
+    """The archive at `path`, or a RecordError naming it and the command that writes it."""
+    ds = archive.read_sound(path)
+    if ds is None:
+        raise RecordError(f"{path} is damaged (not a readable netCDF archive); `{again}` writes it")
+    return ds
+
+
+def _content_sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def check_made_from(
+    scene: Scene,
+    folder: RunFolder,
+    pressures: dict[str, BedPressure],
+    heaps: dict[str, xr.Dataset],
+) -> None:
+    """Refuse (RecordError) a heap archive grown from other inputs than the scene's today:
+    other flow or heap values, or another content of the pressure archive it read."""
+    for name, ds in heaps.items():
+        grown = as_grown(scene, name)
+        path = heap_path(folder, name, heap_field(grown, "sampled"))
+        again = f"`{grown.again('heap', '--pressure', name, runs=folder.runs)}`"
+        a = ds.attrs
+        if a.get("flow_sha256") != scene.flow_sha256 or a.get("heap_sha256") != grown.heap_sha256:
+            raise RecordError(
+                f"{path} was grown from other scene values than {scene.name!r} has now; "
+                f"grow it again: {again}"
+            )
+        if name in pressures and a.get("pressure_sha256") != pressure_digest(pressures[name]):
+            raise RecordError(
+                f"{path} was grown from another {name} pressure than the archive holds now "
+                f"(extracted again since); grow it again: {again}"
+            )
 
 
 def across_slices(
@@ -200,29 +269,33 @@ def _rungs(upto: str | None) -> list[tiers.Tier]:
 
 def run(
     scene: Scene,
-    folder: RunFolder,
+    runs: Path,
     *,
     ranks: int | None = None,
     progress: bool = True,
     setting: Setting | None = None,
     tier: str | None = None,
+    replace: bool = False,
 ) -> Path:
     """Every stage, in order, up the ladder to `tier` (default `tiers.top()`, all but what
-    runs on request); returns summary.md. A fidelity setting (`run --accuracy`) climbs
-    the ladder only to its tier, with its resolution: the CFD runs only for a CFD setting.
-    The cheap tiers' pressures are always extracted, for the comparison; for a bending plate
-    the heaps on the paper's forms are grown too, for its table."""
+    runs on request), in the run folder of the scene under `runs`; returns summary.md. A
+    fidelity setting (`run --accuracy`) climbs the ladder only to its tier, with its
+    resolution (so in the folder of the scene at that resolution): the CFD runs only for a
+    CFD setting. The cheap tiers' pressures are always extracted, for the comparison; for a
+    bending plate the heaps on the paper's forms are grown too, for its table. `replace`:
+    a solved case of other inputs is kept aside, not refused."""
     if setting and tier and setting.tier != tier:
         raise OptionError(f"--tier {tier} and a setting of {setting.tier}; allowed: one tier")
     name = setting.tier if setting else tier
     top = tiers.get(name) if name else tiers.top()
     scene = setting.apply(scene) if setting else scene
+    folder = RunFolder.of(scene, runs)
     folder.record("run", {"setting": setting.label if setting else None})
     rungs = _rungs(top.name)
     for t in tiers.archived():
         if t in rungs or t.cheap:
             chosen = setting if t is top and setting else t.default(scene)
-            t.prepare(scene, chosen, folder, ranks=ranks, progress=progress)
+            t.prepare(scene, chosen, folder, ranks=ranks, progress=progress, replace=replace)
             extract(scene, folder, tier=t.name, setting=chosen)
     for t in rungs:
         heap(as_grown(scene, t.name), folder, pressure=t.name, progress=progress)

@@ -5,7 +5,8 @@ import re
 import pytest
 
 from pipeline import archive
-from pipeline.scene import builtin_names
+from pipeline.runfolder import RunFolder
+from pipeline.scene import builtin_names, load_scene
 from tests.conftest import builtin_toml, heapfoam
 
 
@@ -88,7 +89,8 @@ def test_heap_writes_archive_and_plot(tmp_path):
 def test_heap_default_archive_path_and_t_end(tmp_path):
     out = heapfoam("heap", "square-15hz", "--t-end", "0.05", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
-    ds = archive.read(tmp_path / "runs" / "square-15hz" / "heap-theory.nc")
+    scene = load_scene("square-15hz").replace("heap", t_end=0.05)
+    ds = archive.read(RunFolder.of(scene, tmp_path / "runs").heap("theory"))
     assert ds.attrs["stop"] == "t_end" and ds["t"].values[-1] == pytest.approx(0.05)
 
 
@@ -100,8 +102,10 @@ def test_heap_past_repose_archives_both_regimes_and_figure_7a(tmp_path):
     )
     assert out.returncode == 0, out.stderr
     assert re.search(r"onset t~ = 0\.219\d\d \(111\.\d s\)", out.stdout), out.stdout
-    folder = tmp_path / "runs" / "square-15hz"
-    ds = archive.read(folder / "heap-theory-past-repose.nc")
+    scene = load_scene("square-15hz")
+    scene = scene.replace("heap", model="exner", cells=50, regime="past-repose")
+    folder = RunFolder.of(scene, tmp_path / "runs").heaps
+    ds = archive.read(folder / "heap-theory.nc")
     a = ds.attrs
     assert (a["regime"], a["stop"]) == ("past-repose", "steady")
     assert a["h_centre_final"] == pytest.approx(math.tan(math.radians(17)) * 0.98, abs=1e-6)
@@ -116,9 +120,11 @@ def test_run_past_repose_compares_the_heaps_past_the_repose_slope(tmp_path):
         "--set", "heap.cells=50", cwd=tmp_path,
     )  # fmt: skip
     assert out.returncode == 0, out.stderr
-    (folder,) = (tmp_path / "runs").iterdir()
+    (flow,) = (tmp_path / "runs").iterdir()
+    (folder,) = flow.glob("heap-*/")  # the one heap setting run
     assert (folder / "summary.md").is_file() and (folder / "regimes-potential.png").is_file()
-    ds = archive.read(folder / "heap-potential-past-repose.nc")
+    ds = archive.read(folder / "heap-potential.nc")
+    assert ds.attrs["regime"] == "past-repose" and ds.attrs["model"] == "exner"
     assert ds.attrs["stop"] == "plate"  # in the tank the heap fills the gap before it settles
 
 
@@ -158,7 +164,7 @@ def test_set_changes_the_scene_of_every_command_and_its_run_folder(tmp_path):
     assert done.returncode == 0, done.stderr
     (folder,) = (tmp_path / "runs").iterdir()
     assert folder.name.startswith("square-15hz-")
-    ds = archive.read(folder / "heap-theory.nc")
+    (ds,) = [archive.read(p) for p in folder.glob("heap-*/heap-theory.nc")]
     scene = json.loads(ds.attrs["scene"])
     assert scene["forcing"]["frequency"] == 20.0 and ds.sizes["x"] == 40
     assert scene["overrides"] == {"forcing.frequency": 20, "heap.cells": 40}

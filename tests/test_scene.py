@@ -207,7 +207,7 @@ def test_builtin_scenes_state_the_tank_half_span(name):
     assert scene.tank.half_span > 0.5 * scene.plate.span
 
 
-def test_overrides_change_a_scene_as_its_file_would_and_name_it_apart():
+def test_overrides_change_a_scene_as_its_file_would_and_its_values_tell_it_apart():
     from pipeline.scene import parse_overrides, with_overrides
 
     base = load_scene("square-15hz")
@@ -217,8 +217,8 @@ def test_overrides_change_a_scene_as_its_file_would_and_name_it_apart():
     assert (scene.forcing.frequency, scene.mesh.level, scene.gap.height) == (20.0, "fine", 0.018)
     assert scene.to_dict()["overrides"] == changes and "overrides" not in base.to_dict()
     other = with_overrides(base, {"forcing.frequency": 25})
-    assert len({base.name, scene.name, other.name}) == 3
-    assert scene.name.startswith("square-15hz-") and scene == with_overrides(base, changes)
+    assert len({base.flow_sha256, scene.flow_sha256, other.flow_sha256}) == 3
+    assert scene.name == base.name and scene == with_overrides(base, changes)
     assert with_overrides(base, {}) is base
     # given in particle diameters, as the scene files may give it
     dp = with_overrides(base, {"forcing.amplitude_diameters": 1.5})

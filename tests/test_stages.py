@@ -32,8 +32,8 @@ def runs(tmp_path_factory) -> RunFolder:
 def test_compare_writes_figures_and_a_summary_of_the_archives(runs):
     root = runs.root
     for name in ("compare.png", "centre-height.png", "heap-foam.png", "heap-theory.png"):
-        assert (root / name).read_bytes().startswith(b"\x89PNG"), name
-    summary = (root / "summary.md").read_text()
+        assert (runs.heaps / name).read_bytes().startswith(b"\x89PNG"), name
+    summary = runs.summary.read_text()
     foam = archive.read(root / "pressure.nc")
     potential = archive.read(root / "pressure-potential.nc")
     assert f"| foam | {foam.attrs['projection_ratio']:.4f} |" in summary
@@ -66,7 +66,7 @@ def test_heap_on_a_missing_pressure_archive_says_how_to_make_it(tmp_path):
     empty = RunFolder.of(SQUARE, tmp_path)
     with pytest.raises(OptionError, match=r"--pressure foam needs .*pressure.nc; make it with"):
         stages.heap(SQUARE, empty, pressure="foam", progress=False)
-    with pytest.raises(OptionError, match=r"heapfoam extract square-15hz --tier potential"):
+    with pytest.raises(OptionError, match=r"heapfoam extract square-15hz --runs \S+ --tier potential"):
         stages.heap(SQUARE, empty, pressure="potential", progress=False)
     with pytest.raises(OptionError, match=r"compare needs a pressure archive .*heapfoam run"):
         stages.compare(SQUARE, empty)
@@ -74,10 +74,10 @@ def test_heap_on_a_missing_pressure_archive_says_how_to_make_it(tmp_path):
 
 def test_heap_out_writes_nothing_under_the_run_folder(tmp_path, runs):
     out = tmp_path / "elsewhere" / "mine.nc"
-    before = runs.stages_file.read_bytes()
+    before = runs.stages_file("heap").read_bytes()
     stages.heap(SQUARE, runs, pressure="theory", out=out, progress=False)
     assert out.is_file() and out.with_suffix(".png").is_file()
-    assert runs.stages_file.read_bytes() == before
+    assert runs.stages_file("heap").read_bytes() == before
     lone = RunFolder.of(SQUARE, tmp_path / "runs")
     stages.heap(SQUARE, lone, pressure="theory", out=tmp_path / "alone.nc", progress=False)
     assert not lone.runs.exists()

@@ -45,7 +45,7 @@ from PyFoam.Basics.DataStructures import DictProxy
 from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
 
 from pipeline.bed import SAMPLES_PER_MODE, modes_across, modes_for
-from pipeline.errors import OptionError
+from pipeline.errors import OptionError, RecordError
 from pipeline.foam.foamcase import (
     CASE_JSON,
     CHUNK_CONTROL,
@@ -65,7 +65,7 @@ from pipeline.foam.sampling import (
     node_axes,
     probe_locations_text,
 )
-from pipeline.scene import MESH_LEVELS, MESH_LEVELS_3D, TIME_SCHEMES, Scene
+from pipeline.scene import FLOW_SECTIONS, MESH_LEVELS, MESH_LEVELS_3D, TIME_SCHEMES, Scene
 
 
 def _templates() -> Path:
@@ -485,7 +485,9 @@ def case_record(scene: Scene, params: dict[str, Any], *, level: str | None, cell
     """`case.json`: what the case was generated from, stable across regenerations."""
     record = {
         "template": TEMPLATES[dims_of(params)].name,
-        "scene": scene.to_dict(),
+        # the flow's values alone: a heap setting is not an input of the case
+        "scene": {k: v for k, v in scene.to_dict().items() if k == "name" or k in FLOW_SECTIONS},
+        "inputs_sha256": scene.flow_sha256,
         "level": level,
         "cells_per_half_width": cells,
         "cells": cell_count(params),
@@ -505,6 +507,9 @@ def read_record(case_dir: Path) -> dict[str, Any]:
     return FoamCase(case_dir).record
 
 
+ON_OTHER_INPUTS = ("refuse", "aside", "discard")  # a case on disk made from other inputs
+
+
 def generate(
     scene: Scene,
     case_dir: Path,
@@ -515,16 +520,19 @@ def generate(
     dims: int = 2,
     controls: Mapping[str, float | int] | None = None,
     bed_height: Callable[..., Any] | None = None,
+    on_other: str = "refuse",
 ) -> Path:
     """Write the case of `scene` into `case_dir` (the CLI passes runs/<scene>/case, or
     runs/<scene>/case3d for `dims` = 3, the quarter tank).
 
     Files whose content would not change are left alone (bytes and modification times), so a
-    regeneration with the same inputs is a no-op for Make. If `case.json` changes (a changed
-    scene, level or option), the outputs of an earlier run in the case (mesh, time folders,
-    samples, logs) are removed: they no longer belong to it; another decomposition alone (a
-    changed `n_subdomains`) keeps them (the runner decomposes the latest time again). A
-    non-empty folder that is not a generated case is refused rather than overwritten.
+    regeneration with the same inputs is a no-op for Make; another decomposition alone (a
+    changed `n_subdomains`) keeps what ran (the runner decomposes the latest time again).
+    A case made from other inputs (its `case.json` differs, or cannot be read) that holds
+    what a run computed is, by `on_other`: refused with a RecordError naming what differs
+    ("refuse"), moved aside to `<case>.replaced-<its digest>` ("aside", `--replace`), or
+    cleaned ("discard": the scratch case of a grown bed or a benchmark). A non-empty folder
+    that is not a generated case is refused rather than overwritten.
     """
     case_dir = Path(case_dir)
     params = case_parameters(
@@ -548,8 +556,10 @@ def generate(
                 f"case folder {case_dir} is not empty and holds no {CASE_JSON}: "
                 "refusing to overwrite something that is not a heapfoam case"
             )
-        if record_path.is_file() and not _same_case(record_path.read_text(), record):
-            clean_outputs(case_dir)
+        if record_path.is_file():
+            old = record_path.read_bytes().decode(errors="replace")
+            if not _same_case(old, record):
+                _make_way(case_dir, old, record, on_other)
     case_dir.mkdir(parents=True, exist_ok=True)
     flexible = scene.plate.kind == "flexible"
     template = TEMPLATES[dims]
@@ -567,17 +577,81 @@ def generate(
     return case_dir
 
 
+def _make_way(case_dir: Path, old: str, new: str, on_other: str) -> None:
+    """Clear `case_dir`, generated from other inputs (`old` case.json), for the case `new`."""
+    if on_other not in ON_OTHER_INPUTS:
+        raise OptionError(f"on_other = {on_other!r}; allowed: {', '.join(ON_OTHER_INPUTS)}")
+    if on_other == "discard" or not has_run(case_dir):
+        clean_outputs(case_dir)
+        return
+    try:
+        digest = str(json.loads(old).get("inputs_sha256", ""))[:8] or "old"
+    except (json.JSONDecodeError, AttributeError):
+        digest = "unreadable"
+    if on_other == "aside":
+        aside = case_dir.with_name(f"{case_dir.name}.replaced-{digest}")
+        n = 1
+        while aside.exists():
+            n += 1
+            aside = case_dir.with_name(f"{case_dir.name}.replaced-{digest}-{n}")
+        case_dir.rename(aside)
+        return
+    raise RecordError(
+        f"{case_dir} holds a run of other inputs than today's ({record_changes(old, new)}); "
+        "nothing was changed: `--replace` keeps it aside and generates the case anew"
+    )
+
+
+def has_run(case_dir: Path) -> bool:
+    """Whether a case holds what a run computed: a time folder past 0, samples, processors."""
+    return any(
+        p.name == "postProcessing"
+        or p.name.startswith("processor")
+        or (is_written_time(p.name) and float(p.name) > 0.0)
+        for p in Path(case_dir).iterdir()
+    )
+
+
+def record_changes(old: str, new: str, most: int = 4) -> str:
+    """What differs between two case.json texts, as `key: old -> new` (the first `most`)."""
+    try:
+        a = json.loads(old)
+    except json.JSONDecodeError:
+        return "its case.json cannot be read"
+    b = json.loads(new)
+    if not isinstance(a, dict):
+        return "its case.json cannot be read"
+
+    def flat(data: Any, prefix: str = "") -> dict[str, Any]:
+        if not isinstance(data, dict):
+            return {prefix: data}
+        return {k: v for key, val in data.items() for k, v in flat(val, f"{prefix}{key}.").items()}
+
+    fa = flat(a.get("scene", {})) | flat(a.get("parameters", {}), "parameters.")
+    fb = flat(b["scene"]) | flat(b["parameters"], "parameters.")
+    keys = [k for k in sorted(fa.keys() | fb.keys()) if fa.get(k) != fb.get(k)]
+    shown = [f"{k.rstrip('.')}: {fa.get(k, '-')} -> {fb.get(k, '-')}" for k in keys[:most]]
+    more = f", and {len(keys) - most} more" if len(keys) > most else ""
+    return ", ".join(shown) + more if shown else "its record differs"
+
+
 def _same_case(old: str, new: str) -> bool:
-    """Whether two case.json texts describe one case: equal but for the decomposition."""
+    """Whether two case.json texts describe one case: equal but for the decomposition and
+    the scene's labels (a record of an older version kept the whole scene: its heap too)."""
     if old == new:
         return True
     try:
         a, b = json.loads(old), json.loads(new)
     except json.JSONDecodeError:
         return False
+    if not isinstance(a, dict):
+        return False
     for record in (a, b):
         for key in DECOMPOSITION:
             record.get("parameters", {}).pop(key, None)
+        scene = record.get("scene", {})
+        record["scene"] = {k: v for k, v in scene.items() if k in FLOW_SECTIONS}
+        record.pop("inputs_sha256", None)
     return a == b
 
 

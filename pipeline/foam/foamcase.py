@@ -29,7 +29,7 @@ from PyFoam.Basics.DataStructures import DictProxy
 from PyFoam.Error import PyFoamException
 from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
 
-from pipeline.errors import HeapfoamError, OptionError, SolverError
+from pipeline.errors import HeapfoamError, OptionError, RecordError, SolverError
 from pipeline.foam import logs
 from pipeline.foam.sampling import (
     PROBE_DIR,
@@ -228,7 +228,16 @@ class FoamCase:
         path = self.path / CASE_JSON
         if not path.is_file():
             raise OptionError(f"{self.path}: no {CASE_JSON}; generate the case first")
-        return json.loads(path.read_text())
+        try:
+            record = json.loads(path.read_text())
+        except (UnicodeDecodeError, json.JSONDecodeError):
+            record = None
+        if not isinstance(record, dict) or not isinstance(record.get("parameters"), dict):
+            raise RecordError(
+                f"{path} is damaged (not the record `generate` writes): the case cannot be "
+                "trusted; `heapfoam generate --replace` keeps it aside and writes it anew"
+            )
+        return record
 
     # --- the mesh -----------------------------------------------------------------------
 

@@ -15,7 +15,7 @@ is below `scene.mesh.periodic_tolerance`, or gives up (converged = False) after
 
 A run interrupted by a signal or a killed process resumes from its last complete written time
 (fields are written every quarter period) on the next `solve`; the mesh is not rebuilt once it
-exists. A case generated from another scene than the one passed is refused (OptionError):
+exists. A case generated from another scene than the one passed is refused (RecordError):
 regenerate it. A failing tool raises `SolverError` with the tail of its log. Nothing outside
 the case folder is touched.
 
@@ -25,7 +25,6 @@ the moved mesh pipeline.foam.meshcheck.
 
 from __future__ import annotations
 
-import json
 import math
 import shutil
 from collections.abc import Callable
@@ -39,7 +38,7 @@ from PyFoam.Basics.DataStructures import DictProxy
 from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
 from tqdm import tqdm
 
-from pipeline.errors import OptionError, SolverError
+from pipeline.errors import RecordError, SolverError
 from pipeline.foam import bedmesh, logs
 from pipeline.foam.case import check_ranks, decompose_for
 from pipeline.foam.foamcase import CHUNK_CONTROL, FoamCase, vector_list, vector_list_text
@@ -47,7 +46,7 @@ from pipeline.foam.mappedplate import drop_mapped_plate_values, tool_cwd
 from pipeline.foam.sampling import SURFACE
 from pipeline.foam.tools import run_tool, sigterm_as_interrupt
 from pipeline.harmonic import first_harmonic
-from pipeline.scene import Scene
+from pipeline.scene import FLOW_SECTIONS, Scene, values_sha256
 
 Array = NDArray[np.float64]
 MESH_TOOLS = ("blockMesh", "topoSet", "checkMesh")
@@ -231,10 +230,10 @@ def write_chunk_control(case: FoamCase, end_time: float) -> None:
 def recorded_parameters(scene: Scene, case: FoamCase) -> dict[str, Any]:
     """The recorded parameters of a case generated from `scene`."""
     record = case.record
-    if record["scene"] != json.loads(json.dumps(scene.to_dict())):
-        raise OptionError(
-            f"{case.path} was generated from another scene than {scene.name!r} as given now; "
-            "generate the case again"
+    if values_sha256(record.get("scene", {}), FLOW_SECTIONS) != scene.flow_sha256:
+        raise RecordError(
+            f"{case.path} was generated from other values than scene {scene.name!r} has now; "
+            "generate the case again (`--replace` keeps a solved one aside)"
         )
     return record["parameters"]
 

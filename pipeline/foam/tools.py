@@ -1,13 +1,16 @@
 """Running an OpenFOAM tool in a case: its environment, its log, stopping it cleanly.
 
 Every tool runs in its own process group with its output in `<case>/log.<tool>` (or another
-log name); an interruption of Python (KeyboardInterrupt, or SIGTERM turned into one by
-`sigterm_as_interrupt`) stops exactly that group, mpirun and its ranks included. A failing tool
-raises `SolverError` with the tail of its log.
+log name); an interruption of Python (KeyboardInterrupt, or SIGTERM and SIGHUP turned into one
+by `sigterm_as_interrupt`) stops exactly that group, mpirun and its ranks included. A tool never
+outlives heapfoam unseen: it is sent SIGTERM when heapfoam dies (even of `kill -9`), and it
+inherits the locks heapfoam holds (`pipeline.locks`), so a case stays locked while any process
+of it runs. A failing tool raises `SolverError` with the tail of its log.
 """
 
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import subprocess
@@ -18,6 +21,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from pipeline import locks
 from pipeline.errors import SolverError
 from pipeline.foam.logs import log_tail
 
@@ -115,9 +119,22 @@ def _start(cmd: list[str], out: Any, where: Path, *, tool: str) -> subprocess.Po
             stdin=subprocess.DEVNULL,
             env=env,
             start_new_session=True,
+            pass_fds=locks.held_descriptors(),
+            preexec_fn=_die_with_parent,
         )
     except FileNotFoundError:
         raise SolverError(f"{tool}: not found; is OpenFOAM installed (PATH)?") from None
+
+
+PR_SET_PDEATHSIG = 1  # prctl(2): the signal a process gets when its parent thread ends
+
+
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM when heapfoam ends, however it ends (Linux)."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):  # not Linux: the inherited lock still covers the run
+        pass
 
 
 def _follow(
@@ -159,7 +176,8 @@ def stop_process_group(proc: subprocess.Popen) -> None:
 
 @contextmanager
 def sigterm_as_interrupt() -> Iterator[None]:
-    """Turn SIGTERM into KeyboardInterrupt meanwhile, so a running tool is stopped cleanly."""
+    """Turn SIGTERM and SIGHUP (a closed terminal) into KeyboardInterrupt meanwhile, so a
+    running tool is stopped cleanly and its lock released after it."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -167,8 +185,9 @@ def sigterm_as_interrupt() -> Iterator[None]:
     def handler(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt(f"signal {signum}")
 
-    previous = signal.signal(signal.SIGTERM, handler)
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGTERM, signal.SIGHUP)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, old in previous.items():
+            signal.signal(sig, old)

@@ -11,7 +11,7 @@ import xarray as xr
 from pipeline import archive, theory, tiers
 from pipeline.archive import cf
 from pipeline.bed import BedPressure, ModalField, PlanField, modes_across, modes_for
-from pipeline.errors import OptionError, SceneError
+from pipeline.errors import OptionError, RecordError, SceneError
 from pipeline.heap.feedback import Coupled, grown_field
 from pipeline.heap.field import BedField
 from pipeline.heap.foamfield import SampledField
@@ -31,18 +31,26 @@ BED_FIELDS = ("sampled", "extension")
 
 def bed_pressure(scene: Scene, pressure: str, folder: RunFolder) -> BedPressure:
     """The bed pressure of tier `pressure`: read from its archive in the run folder, or
-    computed at its default resolution by a tier that keeps none (eq. 2.1, the paper's forms)."""
+    computed at its default resolution by a tier that keeps none (eq. 2.1, the paper's forms).
+    An archive of other flow values than the scene's (`flow_sha256`), or damaged, is refused
+    with the command that extracts it again."""
     tier = tiers.get(pressure)
     tier.check(scene)
     if tier.archive is None:
         return tier.compute(scene, tier.default(scene), folder)
     path = folder.pressure(tier.archive)
+    again = f"`{scene.again('extract', '--tier', pressure, runs=folder.runs)}`"
     if not path.is_file():
-        raise OptionError(
-            f"--pressure {pressure} needs {path}; make it with "
-            f"`heapfoam extract {scene.name} --tier {pressure}`"
+        raise OptionError(f"--pressure {pressure} needs {path}; make it with {again}")
+    ds = archive.read_sound(path)
+    if ds is None:
+        raise RecordError(f"{path} is damaged (not a readable netCDF archive); {again} writes it")
+    if ds.attrs.get("flow_sha256") != scene.flow_sha256:
+        raise RecordError(
+            f"{path} was made from other values than scene {scene.name!r} has now; "
+            f"extract it again: {again}"
         )
-    bed = BedPressure.from_dataset(archive.read(path))
+    bed = BedPressure.from_dataset(ds)
     bed.check(scene)
     return bed
 

@@ -78,8 +78,7 @@ def tier_values(folder: RunFolder, name: str, scene: Scene) -> dict[str, Any]:
     heap past the repose slope or with feedback where the scene asks for one."""
     out: dict[str, Any] = {"projection_ratio": math.nan}
     tier = tiers.get(name)
-    field, variant = heap_field(scene, "sampled"), stages.heap_variant(scene)
-    heap_file = stages.heap_path(folder, name, field, variant)
+    heap_file = stages.heap_path(folder, name, heap_field(scene, "sampled"))
     if not heap_file.is_file():
         return out
     ds = archive.read(heap_file)

@@ -115,9 +115,11 @@ class Tier:
         *,
         ranks: int | None,
         progress: bool,
+        replace: bool = False,
     ) -> None:
         """Work that leaves files for `compute` to read (the CFD's case and run, on `ranks`,
-        None: the tier's default); none here."""
+        None: the tier's default; `replace`: a solved case of other inputs kept aside, not
+        refused); none here."""
 
     def compute(self, scene: Scene, setting: Setting, folder: RunFolder) -> BedPressure:
         raise NotImplementedError

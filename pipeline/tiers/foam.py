@@ -8,6 +8,7 @@ case and runs it; `compute` extracts.
 from __future__ import annotations
 
 import json
+import re
 import time
 from pathlib import Path
 from typing import Any
@@ -37,8 +38,24 @@ def ranks_for(dims: int, ranks: int | None) -> int:
 
 
 def case_dir(folder: RunFolder, dims: int, *, grown: bool = False) -> Path:
-    """The case folder of a geometry; `grown`: the heap's feedback's, on the grown bed."""
-    return folder.root / f"{CASES[dims]}{'-grown' if grown else ''}"
+    """The case folder of a geometry; `grown`: the heap's feedback's, on the grown bed (in
+    the heap setting's folder: the bed it grows depends on the heap)."""
+    return folder.heaps / f"{CASES[dims]}-grown" if grown else folder.root / CASES[dims]
+
+
+# OpenFOAM's fileName::stripInvalid drops these from a case path, and its tools then fail.
+UNSAFE_PATH = re.compile(r"[\s\"'\\;$]")
+
+
+def check_case_path(where: Path) -> None:
+    """Refuse a case path OpenFOAM's tools would mangle, before anything is written."""
+    full = str(Path(where).resolve())
+    if bad := UNSAFE_PATH.search(full):
+        raise OptionError(
+            f"--runs: the case path {full!r} holds {bad.group()!r}, which OpenFOAM strips from "
+            "file names (its tools then fail); allowed: a runs folder whose full path has no "
+            "spaces, quotes, backslashes, ';' or '$'"
+        )
 
 
 def _suffix(dims: int) -> str:
@@ -61,19 +78,28 @@ def generate(
     scene: Scene,
     folder: RunFolder,
     *,
-    level: str | None = None,
     ranks: int | None = None,
     dims: int = 2,
+    replace: bool = False,
 ) -> Path:
     """runs/<scene>/case (the slice) or case3d (the quarter tank): the case of `scene`,
-    decomposed for `ranks` (default DEFAULT_RANKS; an unchanged case is left untouched)."""
+    decomposed for `ranks` (default DEFAULT_RANKS; an unchanged case is left untouched),
+    under the case's lock. A solved case of other inputs is refused, or with `replace` kept
+    aside (`case.generate`)."""
     from pipeline.foam import case
 
     ranks = ranks_for(dims, ranks)
+    where = case_dir(folder, dims)
+    check_case_path(where)
     start = time.perf_counter()
-    path = case.generate(
-        scene, case_dir(folder, dims), level=level, n_subdomains=case.check_ranks(ranks), dims=dims
-    )
+    with folder.solving(where):  # never rewritten under a running solver
+        path = case.generate(
+            scene,
+            where,
+            n_subdomains=case.check_ranks(ranks),
+            dims=dims,
+            on_other="aside" if replace else "refuse",
+        )
     cells = case.read_record(path)["cells"]
     entry = {"wall_s": time.perf_counter() - start, "cells": cells}
     folder.record(f"generate{_suffix(dims)}", entry)
@@ -135,12 +161,14 @@ def on_grown_bed(
 
     ranks = ranks_for(dims, ranks)
     where = case_dir(folder, dims, grown=True)
-    last = FoamCase(where).times() if (where / case.CASE_JSON).is_file() else []
-    previous = runner.read_vectors((last[-1].path / "U").read_text()) if last else None
-    case.generate(scene, where, n_subdomains=ranks, dims=dims, bed_height=bed_height)
-    same_cells = previous is not None and len(previous) == case.read_record(where)["cells"]
-    start = (lambda centres: previous) if same_cells else start_field(scene, dims)
-    with folder.solving(where):
+    with folder.solving(where):  # the scratch case of each update: regenerated, then run
+        last = FoamCase(where).times() if (where / case.CASE_JSON).is_file() else []
+        previous = runner.read_vectors((last[-1].path / "U").read_text()) if last else None
+        case.generate(
+            scene, where, n_subdomains=ranks, dims=dims, bed_height=bed_height, on_other="discard"
+        )
+        same_cells = previous is not None and len(previous) == case.read_record(where)["cells"]
+        start = (lambda centres: previous) if same_cells else start_field(scene, dims)
         result = runner.solve(scene, where, ranks=ranks, progress=False, initial=start)
     _record_solve(folder, f"solve{_suffix(dims)}-grown", result, ranks)  # the last one
     return (Foam() if dims == 2 else Foam3D()).read(scene, where)
@@ -193,15 +221,19 @@ class Foam(Tier):
         *,
         ranks: int | None,
         progress: bool,
+        replace: bool = False,
     ) -> None:
-        generate(scene, folder, ranks=ranks, dims=self.dims)
+        generate(scene, folder, ranks=ranks, dims=self.dims, replace=replace)
         solve(scene, folder, ranks=ranks, progress=progress, dims=self.dims)
 
     def compute(self, scene: Scene, setting: Setting, folder: RunFolder) -> BedPressure:
-        """The bed pressure of the solved case in runs/<scene>/case (wall time: the CFD's)."""
+        """The bed pressure of the solved case in runs/<scene>/case (wall time: the CFD's),
+        read under the case's shared lock: refused while a process writes the case."""
         solved = folder.recorded().get(f"solve{_suffix(self.dims)}", {})
         cfd = sum(solved.get("stage_seconds", {}).values()) or None
-        return self.read(scene, case_dir(folder, self.dims), cfd_wall_s=cfd)
+        where = case_dir(folder, self.dims)
+        with folder.reading(where):
+            return self.read(scene, where, cfd_wall_s=cfd)
 
     def read(self, scene: Scene, where: Path, *, cfd_wall_s: float | None = None) -> BedPressure:
         """The bed pressure of the solved case in `where`."""
@@ -220,7 +252,9 @@ class Foam(Tier):
 
         folder = Path(workdir) / scene.name / self.label(setting).replace(" ", "-")
         scene = self.apply(scene, setting)
-        where = case.generate(scene, folder / "case", n_subdomains=ranks, dims=self.dims)
+        where = case.generate(
+            scene, folder / "case", n_subdomains=ranks, dims=self.dims, on_other="discard"
+        )
         record = (where / case.CASE_JSON).read_text()
         kept = folder / "result.json"
         result = json.loads(kept.read_text()) if kept.is_file() else {}
