@@ -163,9 +163,59 @@ def folder_of(scene: Scene, args: argparse.Namespace) -> RunFolder:
     return RunFolder.of(scene, Path(args.runs))
 
 
+def json_text(data: Any) -> str:
+    """`data` as strict JSON for --json: a NaN or infinite number (a value that does not
+    exist, such as the failure phase of a bed that does not fail) is null."""
+
+    def finite(value: Any) -> Any:
+        if isinstance(value, float) and not math.isfinite(value):
+            return None
+        if isinstance(value, dict):
+            return {k: finite(v) for k, v in value.items()}
+        if isinstance(value, list | tuple):
+            return [finite(v) for v in value]
+        return value
+
+    return json.dumps(finite(data), indent=2, sort_keys=True, allow_nan=False)
+
+
+def figure_suffixes() -> list[str]:
+    """The image suffixes matplotlib writes (its Agg canvas's file types)."""
+    from matplotlib.figure import Figure
+
+    return sorted(Figure().canvas.get_supported_filetypes())
+
+
+def check_plate_figure(scene: Scene, path: str) -> None:
+    """Refuse --plate-figure before any computation: a plate without the FEM's material, an
+    image type matplotlib cannot write, or a folder that does not exist."""
+    if scene.plate.kind != "flexible" or not scene.plate.has_material:
+        raise OptionError(
+            f"--plate-figure {path}: scene {scene.name!r} has a {scene.plate.kind} plate"
+            + ("" if scene.plate.kind != "flexible" else " without its material")
+            + "; the plate figure needs a flexible plate with youngs_modulus, poisson_ratio and "
+            "density (e.g. flexible-60hz)"
+        )
+    suffix = Path(path).suffix.lower().removeprefix(".")
+    allowed = figure_suffixes()
+    if suffix not in allowed:
+        raise OptionError(
+            f"--plate-figure {path}: image type {suffix or '(no suffix)'!r} unknown; allowed "
+            f"suffixes: {', '.join('.' + s for s in allowed)}"
+        )
+    folder = Path(path).parent
+    if not folder.is_dir():
+        raise OptionError(f"--plate-figure {path}: no folder {str(folder)!r} to write it in")
+
+
 def cmd_show(args: argparse.Namespace) -> None:
     scene = scene_of(args)
+    if args.plate_figure:
+        check_plate_figure(scene, args.plate_figure)
     data = show_data(scene)
+    from pipeline import theory  # derived() clips the depth at the bed: say whether it did
+
+    data["derived"]["failure"]["depth_clipped_at_bed"] = theory.failure(scene).depth_clipped_at_bed
     if args.accuracy is not None:
         data["fidelity"] = {
             "accuracy": args.accuracy,
@@ -176,7 +226,7 @@ def cmd_show(args: argparse.Namespace) -> None:
 
         plots.save(plots.plate_shapes(plate.fem_shapes(scene)), args.plate_figure)
     if args.json:
-        print(json.dumps(data, indent=2, sort_keys=True))
+        print(json_text(data))
     else:
         _print_tree(data)
 
@@ -236,7 +286,7 @@ def cmd_solve(args: argparse.Namespace) -> None:
     dims = tiers.get(args.tier).dims
     entry = foam.solve(scene, folder_of(scene, args), ranks=args.np, dims=dims)
     if args.json:
-        print(json.dumps(entry, indent=2, sort_keys=True))
+        print(json_text(entry))
         return
     state = "periodic" if entry["converged"] else "NOT periodic"
     print(
@@ -288,7 +338,7 @@ def cmd_run(args: argparse.Namespace) -> None:
     summary = stages.run(scene, folder, ranks=args.np, setting=setting, tier=args.tier)
     if args.json:
         data = {"scene": scene.name, "summary": str(summary), "stages": folder.recorded()}
-        print(json.dumps(data | ({"fidelity": chosen} if chosen else {}), indent=2, sort_keys=True))
+        print(json_text(data | ({"fidelity": chosen} if chosen else {})))
     else:
         print(summary.read_text())
 

@@ -37,3 +37,10 @@ class LockError(HeapfoamError, RuntimeError):
     """A case or run folder is held by another process; the message names it."""
 
     exit_status = 1
+
+
+class DataError(HeapfoamError, RuntimeError):
+    """A run's files are missing or damaged (a sample cut short, a case's `parameters`
+    gone); the message names the file and how to make it again."""
+
+    exit_status = 1

@@ -264,8 +264,33 @@ def parse_overrides(texts: list[str] | tuple[str, ...]) -> dict[str, Any]:
             value = tomllib.loads(f"v = {raw.strip()}")["v"]
         except tomllib.TOMLDecodeError:
             value = raw.strip()
+        except RecursionError:
+            raise SceneError(f"--set {key}=...: the value is nested too deeply") from None
+        if not _plain_value(value):
+            raise SceneError(
+                f"--set {text!r}: a TOML {_toml_kind(value)}; allowed: a number, a boolean, a "
+                "string or an array of numbers (as the key's type allows)"
+            )
         out[key.strip()] = value
     return out
+
+
+def _plain_value(value: Any) -> bool:
+    """A value a scene key can take: a number, a boolean, a string or an array of numbers."""
+    if isinstance(value, list):
+        return all(_is_number(v) for v in value)
+    return isinstance(value, bool | int | float | str)
+
+
+def _toml_kind(value: Any) -> str:
+    """What a TOML value is, as the error messages name it."""
+    if isinstance(value, dict):
+        return "table"
+    if isinstance(value, list):
+        return "array holding other than numbers"
+    return {"datetime": "date-time", "date": "date", "time": "time"}.get(
+        type(value).__name__, type(value).__name__
+    )
 
 
 def with_overrides(scene: Scene, overrides: dict[str, Any]) -> Scene:
@@ -313,7 +338,7 @@ def load_scene(spec: str | Path) -> Scene:
     """Load a built-in scene by name, or a scene file by path."""
     spec = str(spec)
     if spec in builtin_names():
-        text = (resources.files("pipeline") / "scenes" / f"{spec}.toml").read_text()
+        raw = (resources.files("pipeline") / "scenes" / f"{spec}.toml").read_bytes()
         source = f"built-in scene {spec!r}"
     else:
         path = Path(spec)
@@ -322,13 +347,69 @@ def load_scene(spec: str | Path) -> Scene:
                 f"scene {spec!r}: no such file, and not a built-in scene "
                 f"(built-in: {', '.join(builtin_names())})"
             )
-        text = path.read_text()
+        try:
+            raw = path.read_bytes()
+        except OSError as exc:
+            raise SceneError(f"{path}: cannot be read ({exc.strerror})") from None
         source = str(path)
+    text = _scene_text(raw, source)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{source}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise SceneError(
+            f"{source}: not valid TOML: arrays or tables nested too deeply; allowed: the "
+            "scene's sections of plain values"
+        ) from None
+    _check_file_overrides(source, data.get("overrides"))
     return scene_from_dict(data, source=source)
+
+
+def _scene_text(raw: bytes, source: str) -> str:
+    """A scene file's bytes as text: UTF-8, a leading UTF-8 byte-order mark dropped (editors
+    on Windows write one); anything else is refused on one line."""
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
+        raise SceneError(
+            f"{source}: is UTF-16 (it starts with a UTF-16 byte-order mark); allowed: UTF-8 "
+            "text; save the file as UTF-8"
+        )
+    try:
+        return raw.removeprefix(b"\xef\xbb\xbf").decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SceneError(
+            f"{source}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}); "
+            "allowed: a TOML file in UTF-8"
+        ) from None
+
+
+def _check_file_overrides(source: str, overrides: Any) -> None:
+    """A scene file's [overrides] (what `show --json` records of `--set`): keys and values
+    as `--set` allows them; the values themselves are checked where the scene holds them."""
+    if overrides is None:
+        return
+    if not isinstance(overrides, dict):
+        raise SceneError(f"{source}: 'overrides' must map 'section.key' to a value")
+    for key, value in overrides.items():
+        section, _, name = key.partition(".")
+        if section not in SECTIONS:
+            raise SceneError(
+                f"{source}: [overrides] {key!r}: no section [{section}]; allowed: 'section.key' "
+                f"with a section of {', '.join(SECTIONS)}"
+            )
+        names = [f.name for f in dataclasses.fields(SECTIONS[section])]
+        if section == "forcing":
+            names.append("amplitude_diameters")
+        if name not in names:
+            raise SceneError(
+                f"{source}: [overrides] {key!r}: no key {name!r} in [{section}]; allowed: "
+                f"{', '.join(names)}"
+            )
+        if not _plain_value(value):
+            raise SceneError(
+                f"{source}: [overrides] {key} = {value!r} is a TOML {_toml_kind(value)}; "
+                "allowed: a number, a boolean, a string or an array of numbers"
+            )
 
 
 def scene_from_dict(data: dict[str, Any], *, source: str = "scene") -> Scene:

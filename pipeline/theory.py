@@ -152,6 +152,7 @@ class Failure:
     depth: float  # depth of the failed region at the centre [m]
     phase_start: float  # failure window at the centre, as a fraction of the period
     phase_end: float
+    depth_clipped_at_bed: bool = False  # (2W/pi) ln(1/Gamma) reaches below the bed's floor
 
     @property
     def fails(self) -> bool:
@@ -165,6 +166,8 @@ def failure(scene: Scene) -> Failure:
     Gamma = c (rho_p - rho_f) g 2W / (pi P0): the failed region is cos(pi x/2W) > Gamma
     at the surface, reaches the depth (2W/pi) ln(1/Gamma) at the centre, and lasts while
     -sin(2 pi f t) > Gamma, i.e. f t in [1/2 + asin(Gamma)/2pi, 1 - asin(Gamma)/2pi].
+    The bed ends at its depth D: a deeper failure is clipped there (`depth_clipped_at_bed`),
+    the whole bed failing at the centre.
     """
     s = scene
     W = s.plate.half_width
@@ -173,12 +176,14 @@ def failure(scene: Scene) -> Failure:
     if gamma >= 1.0:
         return Failure(gamma, 0.0, 0.0, math.nan, math.nan)
     half = math.asin(gamma) / (2.0 * math.pi)
+    depth = 2.0 * W / math.pi * math.log(1.0 / gamma)
     return Failure(
         weight_ratio=gamma,
         half_extent=2.0 * W / math.pi * math.acos(gamma),
-        depth=2.0 * W / math.pi * math.log(1.0 / gamma),
+        depth=min(depth, s.tank.bed_depth),
         phase_start=0.5 + half,
         phase_end=1.0 - half,
+        depth_clipped_at_bed=depth > s.tank.bed_depth,
     )
 
 

@@ -232,6 +232,36 @@ def check_ranks(ranks: Any, *, key: str = "--np") -> int:
     return ranks
 
 
+# The fewest cells a rank may hold: fewer, and the ranks exchange more than they compute (or
+# decomposePar leaves a rank without a cell and the parallel run fails).
+MIN_CELLS_PER_RANK = 20
+
+
+def _fits(ranks: int, params: dict[str, Any]) -> bool:
+    """Whether `decomposition(ranks)` leaves every rank MIN_CELLS_PER_RANK cells and at least
+    one column of cells along each split direction."""
+    split = decomposition(ranks, dims_of(params))
+    return (
+        ranks * MIN_CELLS_PER_RANK <= cell_count(params)
+        and split["nSubdomainsX"] <= params["nxPlate"] + params["nxOuter"]
+        and split.get("nSubdomainsZ", 1) <= params.get("nzPlate", 0) + params.get("nzOuter", 1)
+    )
+
+
+def check_ranks_fit(ranks: int, params: dict[str, Any]) -> None:
+    """Refuse more MPI ranks than the case's cells can be split into (`_fits`), naming the
+    cell count and the most ranks allowed."""
+    if ranks == 1 or _fits(ranks, params):
+        return
+    top = next(
+        r for r in range(cell_count(params) // MIN_CELLS_PER_RANK, 0, -1) if _fits(r, params)
+    )
+    raise OptionError(
+        f"--np {ranks}: the case has {cell_count(params)} cells; allowed: 1..{top} ranks (at "
+        f"least {MIN_CELLS_PER_RANK} cells and one column of cells across each split per rank)"
+    )
+
+
 def decomposition(ranks: int, dims: int) -> dict[str, int]:
     """decomposePar's `simple` split of `ranks` subdomains: along x in the slice; in the
     quarter tank across z first (the plate's rows of cells stay whole: (1 1 2) measured ~20 %
@@ -411,6 +441,7 @@ def case_parameters(
             "sampleZEnd": s.tank.half_span - SAMPLE_OFFSET,
             "nSampleZ": SAMPLES_PER_MODE * modes_across(s) + 1,
         }
+    check_ranks_fit(n_subdomains, params)
     if bed_height is not None:
         params[BED_HEIGHT] = grown_heights(scene, params, bed_height)
     _validate(params)
@@ -587,6 +618,7 @@ def decompose_for(case_dir: Path, ranks: int) -> None:
     case = FoamCase(case_dir)
     record = case.record
     params = dict(record["parameters"])
+    check_ranks_fit(ranks, params)
     params |= decomposition(ranks, dims_of(params))
     record["parameters"] = params
     _write_if_changed(case.path / PARAMETERS, parameters_text(params))

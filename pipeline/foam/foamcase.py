@@ -20,6 +20,7 @@ import json
 import math
 import re
 import shutil
+import warnings
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -29,7 +30,7 @@ from PyFoam.Basics.DataStructures import DictProxy
 from PyFoam.Error import PyFoamException
 from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
 
-from pipeline.errors import HeapfoamError, OptionError, SolverError
+from pipeline.errors import DataError, HeapfoamError, OptionError, SolverError
 from pipeline.foam import logs
 from pipeline.foam.sampling import (
     PROBE_DIR,
@@ -222,6 +223,16 @@ class FoamCase:
         path = self.path / PARAMETERS
         return read_dictionary(path) if path.is_file() else {}
 
+    def required_parameters(self) -> dict[str, Any]:
+        """`parameters`, which the reading of a run needs: missing, it is damaged data."""
+        path = self.path / PARAMETERS
+        if not path.is_file():
+            raise DataError(
+                f"{path}: missing; the case's mesh layout is written there: run `heapfoam "
+                "generate` for its scene again (it writes the file and keeps what the case ran)"
+            )
+        return read_dictionary(path)
+
     @property
     def record(self) -> dict[str, Any]:
         """`case.json` (raises OptionError if the folder is not a generated case)."""
@@ -321,21 +332,49 @@ class FoamCase:
     def read_probes(self, *, since: float = -math.inf) -> tuple[Array, Array]:
         """(time [s], kinematic p (time, probe) [m^2/s^2]) of every probed step from `since`
         on, over every run's file: a run restarted from time t supersedes the rows after t
-        of the runs before it, and a row cut short by an interruption is left out."""
+        of the runs before it, and a row cut short by an interruption is left out. A run's
+        file missing or cut short before the last run's, or steps missing between the rows,
+        is damaged data (DataError, naming the file)."""
         folders = self.probe_folders()
-        times, blocks = [], []
+        times, blocks, files = [], [], []
         for n, (_, folder) in enumerate(folders):
             path = folder / PROBE_FILE
+            last = n + 1 == len(folders)
             if not path.is_file():
-                continue
-            time, values = _probe_rows(path)
-            until = folders[n + 1].time if n + 1 < len(folders) else math.inf
+                if last:
+                    continue  # the last run stopped before its first step
+                raise DataError(f"{path}: missing, and later runs follow it; {self._remake}")
+            time, values = _probe_rows(path, remake=self._remake)
+            if not time.size:
+                if last:
+                    continue
+                raise DataError(f"{path}: holds no step, and later runs follow it; {self._remake}")
+            until = folders[n + 1].time if not last else math.inf
             keep = (time >= since) & (time <= until * (1 + 1e-9))
             times.append(time[keep])
             blocks.append(values[keep])
-        if not times:
+            files += [path] * int(keep.sum())
+        if not times or not sum(t.size for t in times):
             raise HeapfoamError(f"{self.path}: no bed probes under {PROBE_DIR}; has it run?")
-        return np.concatenate(times), np.concatenate(blocks)
+        time = np.concatenate(times)
+        if time.size > 2:
+            steps = np.diff(time)
+            gaps = np.flatnonzero(steps > 1.5 * float(np.median(steps)))
+            if gaps.size:
+                i = int(gaps[0])
+                raise DataError(
+                    f"{files[i]}: steps missing after t = {time[i]:.8g} s (the next probed "
+                    f"step is t = {time[i + 1]:.8g} s): the file is cut short; {self._remake}"
+                )
+        return time, np.concatenate(blocks)
+
+    @property
+    def _remake(self) -> str:
+        """How to make a case's damaged samples again."""
+        return (
+            f"the case's samples are damaged: remove {self.path} and run `heapfoam generate` "
+            "and `heapfoam solve` for its scene again"
+        )
 
     def read_sets(self, *, since: float = -math.inf) -> dict[str, SampledSet]:
         """Every bed set (pipeline.foam.sampling) at every sampled time from `since` [s] on:
@@ -343,7 +382,7 @@ class FoamCase:
         if not (self.path / PROBE_DIR).is_dir() and (self.path / SAMPLE_DIR).is_dir():
             return {name: self._read_sampled_set(name, since) for name in self._sampled_names()}
         time, values = self.read_probes(since=since)
-        params = self.parameters  # parsed once: a PyFoam read
+        params = self.required_parameters()  # parsed once: a PyFoam read
         expected = len(probed_cells(params))
         if values.shape[1] != expected:
             raise HeapfoamError(
@@ -365,31 +404,63 @@ class FoamCase:
         )
 
     def _read_sampled_set(self, name: str, since: float) -> SampledSet:
-        """A set of a case sampled by `sets`; a time whose file is missing or cut short (an
-        interruption) is left out."""
-        times, rows, coord = [], [], None
-        for t, folder in time_folders(self.path / SAMPLE_DIR, positive=False):
-            path = folder / set_file(name)
-            if t < since or not path.is_file():
-                continue
-            data = np.loadtxt(path, ndmin=2)
+        """A set of a case sampled by `sets`; the last time's file missing or cut short (an
+        interruption) is left out, an earlier time's is damaged data (DataError)."""
+        found = [
+            (t, folder / set_file(name))
+            for t, folder in time_folders(self.path / SAMPLE_DIR, positive=False)
+            if t >= since
+        ]
+        read = [(t, path, _set_rows(path)) for t, path in found]
+        sizes = [data.shape[0] for _, _, data in read if data is not None]
+        if not sizes:
+            raise HeapfoamError(f"{self.path}: no set {name!r} sampled after t = {since} s")
+        rows = max(set(sizes), key=sizes.count)  # the points of the set, as most times hold
+        times, values, coord = [], [], None
+        for n, (t, path, data) in enumerate(read):
+            if data is None or data.shape[0] != rows:
+                if n + 1 == len(read):
+                    continue
+                how = "missing" if not path.is_file() else f"cut short (not {rows} points)"
+                raise DataError(f"{path}: {how}, and later times follow it; {self._remake}")
             if coord is None:
                 coord = data[:, 0]
-            if data.shape[0] == coord.size:
-                times.append(t)
-                rows.append(data[:, 1])
-        if coord is None:
-            raise HeapfoamError(f"{self.path}: no set {name!r} sampled after t = {since} s")
-        return SampledSet(name, coord, np.array(times), np.array(rows))
+            times.append(t)
+            values.append(data[:, 1])
+        return SampledSet(name, coord, np.array(times), np.array(values))
 
 
-def _probe_rows(path: Path) -> tuple[Array, Array]:
+def _set_rows(path: Path) -> Array | None:
+    """The (point, value) rows of a sampled set's file; None if it is missing or unreadable
+    (cut short in a row)."""
+    if not path.is_file():
+        return None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # an empty file: "input contained no data"
+            data = np.loadtxt(path, ndmin=2)
+    except ValueError:
+        return None
+    return data if data.ndim == 2 and data.shape[0] and data.shape[1] >= 2 else None
+
+
+def _probe_rows(path: Path, *, remake: str = "") -> tuple[Array, Array]:
     """(time, values) of one `probes` file: its `# Probe i` header lines count the columns;
-    a last row cut short (an interrupted write) is dropped."""
-    text = path.read_text()
+    a last row cut short (an interrupted write) is dropped; a file otherwise unreadable is
+    damaged data (DataError, `remake` saying how to make it again)."""
+    text = path.read_text(errors="replace")
     probes = sum(1 for line in text.splitlines() if line.startswith("# Probe "))
     rows = [line for line in text.splitlines(keepends=True) if not line.startswith("#")]
     if rows and (not rows[-1].endswith("\n") or len(rows[-1].split()) != probes + 1):
         rows.pop()
-    data = np.array(" ".join(rows).split(), dtype=float).reshape(-1, probes + 1)
+    if not text.strip():
+        return np.empty(0), np.empty((0, 0))  # created, nothing written yet
+    try:
+        if not probes:
+            raise ValueError("no '# Probe' header")
+        data = np.array(" ".join(rows).split(), dtype=float).reshape(-1, probes + 1)
+    except ValueError:
+        raise DataError(
+            f"{path}: not a probes file of {probes} probes (cut short or damaged); {remake}"
+        ) from None
     return data[:, 0], data[:, 1:]

@@ -117,6 +117,14 @@ def _start(cmd: list[str], out: Any, where: Path, *, tool: str) -> subprocess.Po
             start_new_session=True,
         )
     except FileNotFoundError:
+        if cmd[0] != tool:  # the MPI launcher (tool_command) is what could not be started
+            given = os.environ.get(MPIRUN_ENV)
+            how = f"{MPIRUN_ENV} = {given!r}" if given else f"the default; {MPIRUN_ENV} unset"
+            raise SolverError(
+                f"{cmd[0]}: not found, the MPI launcher to run {tool} in parallel ({how}); "
+                f"install Open MPI, set {MPIRUN_ENV} to a launcher on PATH, or run serially "
+                "with --np 1"
+            ) from None
         raise SolverError(f"{tool}: not found; is OpenFOAM installed (PATH)?") from None
 
 
