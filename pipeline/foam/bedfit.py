@@ -451,7 +451,7 @@ def surface_grid(scene: Scene, case_dir: Path, *, fit_t1: float, periods: int) -
     """The `bedGrid` set of a 3D case (pipeline.foam.sampling), fitted over the `periods`
     whole periods ending at `fit_t1` [s] (the centreline fit's window, `extract`)."""
     case = FoamCase(case_dir)
-    params = case.parameters
+    params = case.required_parameters()
     nx, nz = int(params["nSampleX"]), int(params["nSampleZ"])
     s = case.read_set(GRID)
     if s.coord.size != nx * nz:
