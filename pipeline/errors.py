@@ -40,7 +40,8 @@ class LockError(HeapfoamError, RuntimeError):
 
 
 class RecordError(HeapfoamError, RuntimeError):
-    """A result of an earlier run is damaged, or was made from other inputs than today's and
-    is too costly to replace unasked; the message names it, what differs and the way on."""
+    """A file of a run is missing or damaged (a sample cut short, a case's `parameters` gone,
+    an unreadable record), or was made from other inputs than today's and is too costly to
+    replace unasked; the message names it, what differs and how to make it again."""
 
     exit_status = 1

@@ -66,7 +66,9 @@ def test_heap_on_a_missing_pressure_archive_says_how_to_make_it(tmp_path):
     empty = RunFolder.of(SQUARE, tmp_path)
     with pytest.raises(OptionError, match=r"--pressure foam needs .*pressure.nc; make it with"):
         stages.heap(SQUARE, empty, pressure="foam", progress=False)
-    with pytest.raises(OptionError, match=r"heapfoam extract square-15hz --runs \S+ --tier potential"):
+    with pytest.raises(
+        OptionError, match=r"heapfoam extract square-15hz --runs \S+ --tier potential"
+    ):
         stages.heap(SQUARE, empty, pressure="potential", progress=False)
     with pytest.raises(OptionError, match=r"compare needs a pressure archive .*heapfoam run"):
         stages.compare(SQUARE, empty)
