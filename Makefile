@@ -4,7 +4,7 @@ VENV := .venv
 HEAPFOAM := $(VENV)/bin/heapfoam
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo case solve extract heap compare test lint bench
+.PHONY: setup demo case solve extract heap compare test lint bench reliability
 
 setup: $(STAMP)
 
@@ -46,3 +46,13 @@ test: lint
 bench: setup
 	$(HEAPFOAM) bench
 	$(VENV)/bin/python -m pytest -q -m slow
+
+# docs/reliability.md: every bad input and injected fault the tests drive, as they saw it.
+RELIABILITY_LOG := $(CURDIR)/runs/reliability.jsonl
+PAREN := (
+RELIABILITY_TESTS = $(shell grep -l "reliability$(PAREN)" tests/test_*.py)
+reliability: setup
+	mkdir -p runs && rm -f $(RELIABILITY_LOG)
+	HEAPFOAM_RELIABILITY=$(RELIABILITY_LOG) $(VENV)/bin/python -m pytest -q \
+		$(RELIABILITY_TESTS)
+	$(VENV)/bin/python scripts/reliability_page.py $(RELIABILITY_LOG) docs/reliability.md

@@ -329,6 +329,20 @@ def _toml_kind(value: Any) -> str:
     )
 
 
+def override_key(where: str, key: str) -> tuple[str, str]:
+    """The (section, key) of an override's "section.key"; a SceneError starting `where` if
+    the scene has no such key."""
+    section, _, name = key.partition(".")
+    if section not in SECTIONS:
+        raise SceneError(f"{where}: no section [{section}]; allowed: {', '.join(SECTIONS)}")
+    names = [f.name for f in dataclasses.fields(SECTIONS[section])]
+    if section == "forcing":
+        names.append("amplitude_diameters")
+    if name not in names:
+        raise SceneError(f"{where}: no key {name!r} in [{section}]; allowed: {', '.join(names)}")
+    return section, name
+
+
 def with_overrides(scene: Scene, overrides: dict[str, Any]) -> Scene:
     """`scene` with values changed ("section.key" -> value), validated exactly as a scene
     file is. The result keeps the scene's name and records its overrides; its run folder
@@ -338,19 +352,7 @@ def with_overrides(scene: Scene, overrides: dict[str, Any]) -> Scene:
         return scene
     data = scene.to_dict()
     for key, value in overrides.items():
-        section, _, name = key.partition(".")
-        if section not in SECTIONS:
-            raise SceneError(
-                f"--set {key}={value!r}: no section [{section}]; allowed: {', '.join(SECTIONS)}"
-            )
-        names = [f.name for f in dataclasses.fields(SECTIONS[section])]
-        if section == "forcing":
-            names.append("amplitude_diameters")
-        if name not in names:
-            raise SceneError(
-                f"--set {key}={value!r}: no key {name!r} in [{section}]; allowed: "
-                f"{', '.join(names)}"
-            )
+        section, name = override_key(f"--set {key}={value!r}", key)
         if key == "forcing.amplitude_diameters":
             data["forcing"].pop("amplitude", None)  # the amplitude follows from it
         data[section][name] = value
@@ -387,35 +389,30 @@ def load_scene(spec: str | Path) -> Scene:
         except OSError as exc:
             raise SceneError(f"{path}: cannot be read ({exc.strerror})") from None
         source = str(path)
-    text = _scene_text(raw, source)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SceneError(f"{source}: not valid TOML: {exc}") from None
-    except RecursionError:
-        raise SceneError(
-            f"{source}: not valid TOML: arrays or tables nested too deeply; allowed: the "
-            "scene's sections of plain values"
-        ) from None
+    data = parse_toml(raw, source)
     _check_file_overrides(source, data.get("overrides"))
     return dataclasses.replace(scene_from_dict(data, source=source), origin=spec)
 
 
-def _scene_text(raw: bytes, source: str) -> str:
-    """A scene file's bytes as text: UTF-8, a leading UTF-8 byte-order mark dropped (editors
-    on Windows write one); anything else is refused on one line."""
+def parse_toml(raw: bytes, source: str, error: type[Exception] = SceneError) -> dict[str, Any]:
+    """TOML from the bytes of a file (a scene, a sweep spec): UTF-8, a leading byte-order mark
+    dropped (editors on Windows write one); whatever else the bytes hold is `error` with one
+    line naming `source`."""
     if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
-        raise SceneError(
-            f"{source}: is UTF-16 (it starts with a UTF-16 byte-order mark); allowed: UTF-8 "
-            "text; save the file as UTF-8"
-        )
+        raise error(f"{source}: not UTF-8 text (a UTF-16 byte-order mark); allowed: UTF-8")
     try:
-        return raw.removeprefix(b"\xef\xbb\xbf").decode("utf-8")
+        text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        raise SceneError(
+        raise error(
             f"{source}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}); "
             "allowed: a TOML file in UTF-8"
         ) from None
+    try:
+        return tomllib.loads(text)
+    except RecursionError:
+        raise error(f"{source}: not valid TOML: arrays or tables nested too deeply") from None
+    except ValueError as exc:  # TOMLDecodeError, or an integer of more digits than Python takes
+        raise error(f"{source}: not valid TOML: {exc}") from None
 
 
 def _check_file_overrides(source: str, overrides: Any) -> None:
@@ -426,20 +423,7 @@ def _check_file_overrides(source: str, overrides: Any) -> None:
     if not isinstance(overrides, dict):
         raise SceneError(f"{source}: 'overrides' must map 'section.key' to a value")
     for key, value in overrides.items():
-        section, _, name = key.partition(".")
-        if section not in SECTIONS:
-            raise SceneError(
-                f"{source}: [overrides] {key!r}: no section [{section}]; allowed: 'section.key' "
-                f"with a section of {', '.join(SECTIONS)}"
-            )
-        names = [f.name for f in dataclasses.fields(SECTIONS[section])]
-        if section == "forcing":
-            names.append("amplitude_diameters")
-        if name not in names:
-            raise SceneError(
-                f"{source}: [overrides] {key!r}: no key {name!r} in [{section}]; allowed: "
-                f"{', '.join(names)}"
-            )
+        override_key(f"{source}: [overrides] {key!r}", key)
         if not _plain_value(value):
             raise SceneError(
                 f"{source}: [overrides] {key} = {value!r} is a TOML {_toml_kind(value)}; "

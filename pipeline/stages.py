@@ -49,13 +49,18 @@ def extract(scene: Scene, folder: RunFolder, *, tier: str, setting: Setting | No
         {"wall_s": time.perf_counter() - start, "pressure_sha256": pressure_digest(bed)},
     )
     if ds.attrs.get("periodic") == "no":  # a partial or unsettled run: said where it is read
-        print(
-            f"heapfoam: warning: {out} is fitted from a run that is not periodic (change "
-            f"{ds.attrs['periodic_change']:.3g} > tolerance {ds.attrs['periodic_tolerance']:g}): "
-            f"resume it with `{scene.again('solve', runs=folder.runs)}`",
-            file=sys.stderr,
-        )
+        _not_periodic(scene, folder, out)
     return out
+
+
+def _not_periodic(scene: Scene, folder: RunFolder, path: Path) -> None:
+    """Say on the console that `path` comes from a CFD run that is not periodic."""
+    print(
+        f"heapfoam: warning: {path} is fitted from a CFD run that is not periodic (partial, or "
+        f"unsettled in [mesh] max_periods): resume it with "
+        f"`{scene.again('solve', runs=folder.runs)}`, then extract again",
+        file=sys.stderr,
+    )
 
 
 def heap_path(folder: RunFolder, pressure: str, field: str = "sampled") -> Path:
@@ -92,6 +97,8 @@ def heap(
     if out is not None and Path(out).suffix != ".nc":
         raise OptionError(f"--out {out}: the archive must end in .nc")
     bed = bed_pressure(scene, pressure, folder)
+    if bed.attrs.get("periodic") == "no":
+        _not_periodic(scene, folder, folder.pressure(tiers.get(pressure).archive or ""))
     field = heap_field(scene, field)
     path = heap_path(folder, pressure, field) if out is None else Path(out)
     key = inputs_digest(scene, bed, field)

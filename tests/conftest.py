@@ -74,3 +74,14 @@ def reliability(request):
                 out.write(json.dumps(entry) + "\n")
 
     return record
+
+
+def the_run_folder(runs: Path):
+    """The one run folder under `runs`, with its one heap folder (a test that ran one scene
+    at one heap setting): a RunFolder whose paths say where each file went."""
+    from pipeline.runfolder import RunFolder
+
+    (root,) = [p for p in Path(runs).iterdir() if p.is_dir()]
+    heaps = [p.name for p in root.glob("heap-*/")]
+    assert len(heaps) <= 1, heaps
+    return RunFolder(Path(runs), root.name, heaps[0] if heaps else "")

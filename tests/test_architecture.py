@@ -18,7 +18,8 @@ from pipeline import tiers
 
 PACKAGE = Path(__file__).resolve().parents[1] / "pipeline"
 LAYERS: list[tuple[str, ...]] = [
-    ("errors", "scene", "archive", "harmonic", "theory", "plate", "platefem", "runfolder", "bed"),
+    ("errors", "scene", "archive", "locks", "harmonic", "theory", "plate", "platefem", "runfolder"),
+    ("bed",),
     ("foam",),
     ("tiers",),
     ("heap",),

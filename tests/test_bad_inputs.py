@@ -42,7 +42,7 @@ def test_a_scene_file_not_in_utf8_is_one_line(tmp_path, reliability):
     text = builtin_toml("square-15hz")
     (tmp_path / "utf16.toml").write_bytes(text.encode("utf-16"))
     (tmp_path / "binary.toml").write_bytes(bytes(range(256)))
-    for name, says in (("utf16.toml", "UTF-16"), ("binary.toml", "not UTF-8")):
+    for name, says in (("utf16.toml", "UTF-16 byte-order mark"), ("binary.toml", "not UTF-8")):
         line = one_line(heapfoam("show", name, cwd=tmp_path), 2)
         assert name in line and says in line and "UTF-8" in line, line
     reliability(
@@ -214,7 +214,10 @@ def test_more_ranks_than_the_cells_allow_are_refused(tmp_path, reliability):
 
 def sample_case(tmp_path: Path) -> tuple[list[str], Path]:
     """The committed solved sample in a runs folder as square-15hz's case."""
-    case = tmp_path / "runs" / "square-15hz" / "case"
+    from pipeline.runfolder import RunFolder
+    from pipeline.scene import load_scene
+
+    case = RunFolder.of(load_scene("square-15hz"), tmp_path / "runs").case
     shutil.copytree(SAMPLE, case)
     return ["--runs", str(tmp_path / "runs"), "--tier", "foam"], case
 

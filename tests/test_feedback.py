@@ -227,8 +227,8 @@ def test_a_run_with_feedback_feeds_back_the_tiers_it_can(tmp_path):
     """`run --feedback` grows the potential tier's heap on its recomputed pressure and (2.1)'s,
     a flat bed's closed form, without; the comparison reads each."""
     scene = load_scene("square-15hz").replace("heap", feedback="on")
-    folder = RunFolder(tmp_path, scene.name)
-    assert stages.run(scene, folder, tier="potential", progress=False).is_file()
-    fed = archive.read(stages.heap_path(folder, "potential", variant="-feedback"))
+    folder = RunFolder.of(scene, tmp_path)
+    assert stages.run(scene, tmp_path, tier="potential", progress=False) == folder.summary
+    fed = archive.read(stages.heap_path(folder, "potential", "extension"))
     flat = archive.read(stages.heap_path(folder, "theory"))
     assert fed.attrs["feedback_updates"] >= 1 and "feedback_updates" not in flat.attrs

@@ -12,7 +12,7 @@ import pytest
 from pipeline import archive, fidelity
 from pipeline.errors import OptionError
 from pipeline.scene import load_scene
-from tests.conftest import heapfoam, require_openfoam
+from tests.conftest import heapfoam, require_openfoam, the_run_folder
 
 SQUARE = load_scene("square-15hz")
 # The coarse CFD's projection is read off its surface to this much: its two second-order
@@ -178,11 +178,12 @@ def test_run_with_an_accuracy_a_potential_tier_meets_runs_no_openfoam(tmp_path):
     done = heapfoam("run", "square-15hz", "--accuracy", f"{accuracy:.6f}", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert "potential3d" in done.stdout.splitlines()[0]
-    root = tmp_path / "runs" / "square-15hz"
+    folder = the_run_folder(tmp_path / "runs")
+    root = folder.root
     assert not (root / "case").exists() and not (root / "pressure.nc").exists()
-    assert (root / "heap-potential3d.nc").is_file() and (root / "summary.md").is_file()
-    assert not (root / "heap-foam.nc").exists()
-    summary = (root / "summary.md").read_text()
+    assert folder.heap("potential3d").is_file() and folder.summary.is_file()
+    assert not folder.heap("foam").exists()
+    summary = folder.summary.read_text()
     assert "Run with the setting `--accuracy` chose: potential3d" in summary
 
 

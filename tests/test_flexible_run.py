@@ -8,7 +8,7 @@ from matplotlib.image import imread
 
 from pipeline import archive
 from pipeline.heap.peaks import heap_count, heap_peaks
-from tests.conftest import heapfoam, require_openfoam, scene_file
+from tests.conftest import heapfoam, require_openfoam, scene_file, the_run_folder
 
 HEAPS = ("theory", "potential", "foam", "two-plates", "three-plates")
 
@@ -20,13 +20,14 @@ def test_a_bending_plate_runs_end_to_end_and_counts_its_heaps(tmp_path):
     scene_file(tmp_path, "flexible-60hz", "flexible-e2e", mesh)
     done = heapfoam("run", "scene.toml", "--np", "1", cwd=tmp_path)
     assert done.returncode == 0, done.stderr[-3000:]
-    root = tmp_path / "runs" / "flexible-e2e"
+    folder = the_run_folder(tmp_path / "runs")
+    root, heaps = folder.root, folder.heaps
 
     foam = archive.read(root / "pressure.nc")
     assert foam.attrs["tier"] == "foam" and foam.attrs["cells"] == 669
-    summary = (root / "summary.md").read_text()
+    summary = folder.summary.read_text()
     for tier in HEAPS:
-        ds = archive.read(root / f"heap-{tier}.nc")
+        ds = archive.read(heaps / f"heap-{tier}.nc")
         assert ds.attrs["pressure"] == tier
         # the archived counts are those of the archived final profile
         peaks = heap_peaks(ds["x"].values, ds["h"].values[-1])
@@ -36,13 +37,13 @@ def test_a_bending_plate_runs_end_to_end_and_counts_its_heaps(tmp_path):
             f"| {ds.attrs['heap_count']} | {ds.attrs['heap_peaks_x']} | {ds.attrs['t_stop']:.4f} |"
         )
         assert row in summary, (tier, row)
-    assert archive.read(root / "heap-foam.nc").attrs["bed_field"] == "rectified extension"
+    assert archive.read(heaps / "heap-foam.nc").attrs["bed_field"] == "rectified extension"
     # the paper's two-plate form grows two heaps, its three-plate form three
-    assert archive.read(root / "heap-two-plates.nc").attrs["heap_count"] == 2
-    assert archive.read(root / "heap-three-plates.nc").attrs["heap_count"] == 3
+    assert archive.read(heaps / "heap-two-plates.nc").attrs["heap_count"] == 2
+    assert archive.read(heaps / "heap-three-plates.nc").attrs["heap_count"] == 3
     assert "| paper, observed at 60 Hz | 2 | | |" in summary
 
-    figure = root / "flexible.png"
+    figure = heaps / "flexible.png"
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     pixels = imread(figure)
     assert pixels.shape[0] > pixels.shape[1] > 400  # three panels stacked, 7 x 9 in at 120 dpi

@@ -30,7 +30,7 @@ from pipeline.plate import deflection_xz
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene, load_scene
 from pipeline.tiers import get
-from tests.conftest import heapfoam, last_period_p_s, rel, require_openfoam
+from tests.conftest import heapfoam, last_period_p_s, rel, require_openfoam, the_run_folder
 
 pytestmark = pytest.mark.foam
 
@@ -169,12 +169,12 @@ def test_the_3d_chain_through_the_command_line(tmp_path):
     ):
         done = heapfoam(*args, *runs)
         assert done.returncode == 0, (args, done.stderr[-2000:])
-    (folder,) = tmp_path.iterdir()  # the scene with its overrides: one run folder
-    pressure = archive.read(folder / "pressure-foam3d.nc")
+    folder = the_run_folder(tmp_path)  # the scene with its overrides: one run folder
+    pressure = archive.read(folder.pressure("pressure-foam3d.nc"))
     assert pressure["p_s"].dims == ("z", "x") and pressure.attrs["tier"] == "foam3d"
-    heap = archive.read(folder / "heap-foam3d.nc")
+    heap = archive.read(folder.heap("foam3d"))
     assert "z" in heap["h"].dims
-    assert (folder / "case3d" / "case.foam").is_file()
+    assert (folder.root / "case3d" / "case.foam").is_file()
 
 
 def test_np_below_one_is_a_usage_error(tmp_path):

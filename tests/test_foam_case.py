@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.errors import HeapfoamError, OptionError, SolverError
+from pipeline.errors import HeapfoamError, OptionError, RecordError, SolverError
 from pipeline.foam.case import (
     CASE_JSON,
     PARAMETERS,
@@ -179,12 +179,22 @@ def test_regeneration_is_byte_identical_and_a_change_is_detected(tmp_path):
     assert {k: v for k, v in files_of(case).items() if k in first} == first  # bytes and mtimes
     assert (case / "0.1").is_dir(), "same inputs: the run's results stay"
 
-    generate(scene(steps_per_period=120), case)
+    # another scene's values: a case that ran is refused, naming what differs; nothing moves
+    with pytest.raises(RecordError, match=r"mesh.steps_per_period: 60 -> 120.*--replace"):
+        generate(scene(steps_per_period=120), case)
+    assert (case / "0.1").is_dir()
+    assert {k: v for k, v in files_of(case).items() if k in first} == first
+    assert json.loads((case / CASE_JSON).read_text())["scene"]["mesh"]["steps_per_period"] == 60
+    generate(scene(steps_per_period=120), case, on_other="aside")  # --replace
     record = json.loads((case / CASE_JSON).read_text())
     assert record["scene"]["mesh"]["steps_per_period"] == 120
     assert record["parameters"]["deltaT"] == 1.0 / 1800.0
-    assert not (case / "0.1").exists(), "a changed scene invalidates the earlier run"
-    assert not (case / "log.pimpleFoam").exists()
+    assert not (case / "0.1").exists() and not (case / "log.pimpleFoam").exists()
+    (aside,) = tmp_path.glob("case.replaced-*")
+    assert (aside / "0.1").is_dir() and (aside / "log.pimpleFoam").read_text() == "ran\n"
+    (case / "0.2").mkdir()  # a scratch case (a grown bed's) is cleaned instead
+    generate(scene(), case, on_other="discard")
+    assert not (case / "0.2").exists() and len(list(tmp_path.glob("case.replaced-*"))) == 1
 
 
 def test_a_folder_that_is_not_a_case_is_not_overwritten(tmp_path):

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.errors import OptionError, SolverError
+from pipeline.errors import RecordError, SolverError
 from pipeline.foam.case import cell_count, generate, read_record
 from pipeline.foam.foamcase import FoamCase
 from pipeline.foam.logs import TIME_LINE
@@ -181,7 +181,7 @@ def _processes_in(case: Path) -> list[int]:
 def test_a_case_from_another_scene_is_refused(tmp_path):
     case = tiny_case(tmp_path / "case")
     other = tiny_scene().replace("forcing", frequency=20.0)
-    with pytest.raises(OptionError, match="generated from another scene"):
+    with pytest.raises(RecordError, match="generated from other values than scene"):
         solve(other, case, ranks=1, progress=False)
     assert not (case / "log.blockMesh").exists()  # refused before anything ran
 

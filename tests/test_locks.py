@@ -180,6 +180,9 @@ def test_writers_and_readers_of_a_case_being_solved_are_refused_and_sighup_exits
     assert "warning: " in partial.stderr and "not periodic" in partial.stderr
     assert "heapfoam solve square-15hz --set" in partial.stderr  # the way on, as it was spelt
     reliability("`extract` of an interrupted, partial run", 0, "the archive, with a warning")
+    grown = heapfoam("heap", "square-15hz", "--runs", str(runs), *LONG, "--pressure", "foam")
+    assert grown.returncode == 0 and "not periodic" in grown.stderr, grown.stderr
+    reliability("`heap` on the pressure of a partial run", 0, "the heap, with a warning")
 
 
 def test_no_solver_outlives_the_lock_of_a_killed_heapfoam(tmp_path, reliability):

@@ -176,7 +176,7 @@ def test_failed_write_leaves_the_earlier_archive(tmp_path, sample):
     with pytest.raises(HeapfoamError, match="no bed probes"):
         stages.extract(SQUARE, folder, tier="foam")
     assert path.read_bytes() == before
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["case", "pressure.nc"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["case", "case.lock", "pressure.nc"]
 
 
 # --- the harmonic fit ------------------------------------------------------------------------

@@ -109,5 +109,6 @@ def test_the_installed_wheel_generates_the_case_and_runs_it(tmp_path, wheel):
     done = heapfoam(bin_dir / "heapfoam", "run", "square-15hz", "--runs", str(runs), *TINY)
     assert done.returncode == 0, done.stderr
     root = cases["wheel"].parent
-    assert (root / "pressure.nc").is_file() and (root / "heap-foam.nc").is_file()
-    assert "OpenFOAM" in (root / "summary.md").read_text()
+    (heaps,) = root.glob("heap-*/")
+    assert (root / "pressure.nc").is_file() and (heaps / "heap-foam.nc").is_file()
+    assert "OpenFOAM" in (heaps / "summary.md").read_text()

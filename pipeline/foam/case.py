@@ -31,6 +31,7 @@ OpenFOAM dictionary can run code (`#codeStream`), so nothing a user types is cop
 
 from __future__ import annotations
 
+import contextlib
 import filecmp
 import importlib.util
 import json
@@ -552,6 +553,7 @@ def generate(
     controls: Mapping[str, float | int] | None = None,
     bed_height: Callable[..., Any] | None = None,
     on_other: str = "refuse",
+    lock: contextlib.AbstractContextManager[Any] | None = None,
 ) -> Path:
     """Write the case of `scene` into `case_dir` (the CLI passes runs/<scene>/case, or
     runs/<scene>/case3d for `dims` = 3, the quarter tank).
@@ -563,7 +565,8 @@ def generate(
     what a run computed is, by `on_other`: refused with a RecordError naming what differs
     ("refuse"), moved aside to `<case>.replaced-<its digest>` ("aside", `--replace`), or
     cleaned ("discard": the scratch case of a grown bed or a benchmark). A non-empty folder
-    that is not a generated case is refused rather than overwritten.
+    that is not a generated case is refused rather than overwritten. `lock` (the case's) is
+    held from the first file touched, once the inputs are known to be good.
     """
     case_dir = Path(case_dir)
     params = case_parameters(
@@ -578,6 +581,14 @@ def generate(
     cells = resolve_cells(scene, level, cells_per_half_width, dims=dims)
     shown_level = None if cells_per_half_width is not None else (level or scene.mesh.level)
     record = case_record(scene, params, level=shown_level, cells=cells)
+    with contextlib.nullcontext() if lock is None else lock:
+        _write_case(scene, case_dir, params, record, dims=dims, on_other=on_other)
+    return case_dir
+
+
+def _write_case(
+    scene: Scene, case_dir: Path, params: dict[str, Any], record: str, *, dims: int, on_other: str
+) -> None:
     record_path = case_dir / CASE_JSON
     if case_dir.exists():
         if not case_dir.is_dir():
@@ -605,7 +616,6 @@ def generate(
             (case_dir / BOUNDARY_DATA.parent).rmdir()
     _write_if_changed(case_dir / PARAVIEW, "")
     _write_if_changed(record_path, record)
-    return case_dir
 
 
 def _make_way(case_dir: Path, old: str, new: str, on_other: str) -> None:

@@ -28,7 +28,6 @@ import json
 import math
 import re
 import reprlib
-import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -39,9 +38,11 @@ from pipeline.errors import OptionError, SceneError
 from pipeline.scene import (
     NAME_PATTERN,
     SECTIONS,
+    Scene,
     builtin_names,
     load_scene,
     packaged_names,
+    parse_toml,
     with_overrides,
 )
 
@@ -180,38 +181,12 @@ def load_spec(spec: str | Path) -> SweepSpec:
     return spec
 
 
-def parse_toml(raw: bytes, source: str, error: type[Exception]) -> dict[str, Any]:
-    """TOML from the bytes of a file: UTF-8 (a leading byte-order mark is dropped); whatever
-    else the bytes hold is `error` with one line naming `source`."""
-    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
-        raise error(f"{source}: not UTF-8 text (a UTF-16 byte-order mark); save it as UTF-8")
+def base_scene(spec: SweepSpec, source: str) -> Scene:
+    """The spec's base scene; one that cannot be loaded is a SpecError naming it."""
     try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise error(
-            f"{source}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}); "
-            "allowed: a TOML file in UTF-8"
-        ) from None
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise error(f"{source}: not valid TOML: {exc}") from None
-    except RecursionError:
-        raise error(f"{source}: not valid TOML: arrays or tables nested too deeply") from None
-    except ValueError as exc:  # an integer of more digits than Python converts
-        raise error(f"{source}: not valid TOML: {exc}") from None
-
-
-def base_scene(spec: SweepSpec, source: str):
-    """The spec's base scene; a scene file that cannot be read is a SpecError naming it."""
-    if spec.base in builtin_names():
         return load_scene(spec.base)
-    try:
-        raw = Path(spec.base).read_bytes()
-    except OSError as exc:
-        raise SpecError(f"{source}: base {spec.base}: cannot be read: {exc}") from None
-    parse_toml(raw, f"{source}: base {spec.base}", SpecError)  # what load_scene cannot say
-    return load_scene(spec.base)
+    except SceneError as exc:
+        raise SpecError(f"{source}: base {spec.base}: {exc}") from None
 
 
 def check_points(spec: SweepSpec, source: str) -> None:

@@ -92,14 +92,14 @@ def generate(
     where = case_dir(folder, dims)
     check_case_path(where)
     start = time.perf_counter()
-    with folder.solving(where):  # never rewritten under a running solver
-        path = case.generate(
-            scene,
-            where,
-            n_subdomains=case.check_ranks(ranks),
-            dims=dims,
-            on_other="aside" if replace else "refuse",
-        )
+    path = case.generate(
+        scene,
+        where,
+        n_subdomains=case.check_ranks(ranks),
+        dims=dims,
+        on_other="aside" if replace else "refuse",
+        lock=folder.solving(where),  # never rewritten under a running solver
+    )
     cells = case.read_record(path)["cells"]
     entry = {"wall_s": time.perf_counter() - start, "cells": cells}
     folder.record(f"generate{_suffix(dims)}", entry)
