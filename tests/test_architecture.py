@@ -18,8 +18,8 @@ from pipeline import tiers
 
 PACKAGE = Path(__file__).resolve().parents[1] / "pipeline"
 LAYERS: list[tuple[str, ...]] = [
-    ("errors", "registry", "scene", "archive", "locks", "harmonic", "theory", "plate"),
-    ("platefem", "runfolder"),
+    ("errors", "registry", "scene", "archive", "locks", "harmonic", "theory"),
+    ("plate", "platefem", "runfolder"),
     ("bed",),
     ("foam",),
     ("tiers",),
