@@ -658,3 +658,86 @@ def _check_consistency(source: str, scene: Scene) -> None:
             f"[mesh] level = {scene.mesh.level!r} gives cells of {dx:.3g} m, too coarse to hold a "
             f"plate of thickness {p.thickness:g} m; choose a finer level"
         )
+
+
+# --- the scene format as a table (README "Scene format", checked by tests/test_docs.py) -------
+
+# What a field left out means where its default is "not given" (NaN or an empty list).
+_NOT_GIVEN = {
+    "plate.youngs_modulus": "not given (a flexible plate needs it)",
+    "plate.poisson_ratio": "not given (a flexible plate needs it)",
+    "plate.density": "not given (a flexible plate needs it)",
+    "plate.deflection_x": "not given (the plate model's shape)",
+    "plate.deflection_w": "not given (the plate model's shape)",
+    "tank.half_span": "= half_width (a square tank)",
+    "heap.t_end": "not given (stop at the repose slope)",
+    "heap.cfl": "not given (the scheme's own)",
+}
+_REQUIRED_OR = {"forcing.amplitude": " (or `amplitude_diameters`)"}
+# Keys outside the sections' dataclasses, as scene_from_dict reads them.
+_OTHER_KEYS = (
+    ("`name`", "", "letters, digits, `_`, `-`; at most 64", "required", "the scene's name"),
+    ("`description`", "", "text", '`""`', "one line about the scene"),
+    (
+        "`[forcing] amplitude_diameters`",
+        "d_p",
+        "a number",
+        "not given",
+        "A in particle diameters, A = n d_p (instead of `amplitude`)",
+    ),
+    (
+        "`[assumptions]`",
+        "",
+        '`"section.key" = "reason"`',
+        "none",
+        "values the paper does not give, each with its reason (labels, not values)",
+    ),
+    (
+        "`[overrides]`",
+        "",
+        '`"section.key" = value`',
+        "none",
+        "the `--set` changes a scene records (written by `show --json`)",
+    ),
+)
+
+
+def _shown(value: float) -> str:
+    """A number as the table shows it: 1e6 rather than 1e+06."""
+    text = f"{value:g}"
+    return re.sub(r"e([+-])0*(\d)", lambda m: "e" + m[1].replace("+", "") + m[2], text)
+
+
+def reference_table() -> str:
+    """The scene format as a markdown table, from the sections' field metadata: every key,
+    its unit, the values allowed, its default and what it means. README.md holds this table
+    between its scene-reference markers; tests/test_docs.py fails when the two differ."""
+    rows = ["| key | unit | allowed | default | meaning |", "|---|---|---|---|---|"]
+    rows += [f"| {' | '.join(row)} |" for row in _OTHER_KEYS[:2]]
+    for section, cls in SECTIONS.items():
+        for f in dataclasses.fields(cls):
+            meta = f.metadata
+            unit = meta.get("unit", "")
+            unit = "-" if unit == "1" else unit
+            if "choices" in meta:
+                allowed = ", ".join(f"`{c}`" for c in meta["choices"])
+            elif meta.get("table"):
+                allowed = "a list of numbers"
+            else:
+                lo, hi = meta["range"]
+                allowed = f"{_shown(lo)} .. {_shown(hi)}" + (" (whole)" if f.type == "int" else "")
+            if f.default is dataclasses.MISSING:
+                default = "required" + _REQUIRED_OR.get(f"{section}.{f.name}", "")
+            elif f.default == () or (isinstance(f.default, float) and math.isnan(f.default)):
+                default = _NOT_GIVEN.get(f"{section}.{f.name}", "not given")
+            elif isinstance(f.default, str):
+                default = f"`{f.default}`"
+            else:
+                default = _shown(f.default)
+            doc = re.sub(r"\s*\[(m|Pa|Hz|m\^2|kg/m\^3|m\^2/s|-|degrees)\]$", "", meta["doc"])
+            doc = doc.replace("|", "\\|")  # a bar would end the markdown cell
+            rows.append(f"| `[{section}] {f.name}` | {unit} | {allowed} | {default} | {doc} |")
+        if section == "forcing":
+            rows.append(f"| {' | '.join(_OTHER_KEYS[2])} |")
+    rows += [f"| {' | '.join(row)} |" for row in _OTHER_KEYS[3:]]
+    return "\n".join(rows) + "\n"
