@@ -1,4 +1,5 @@
-"""The bed pressure every tier produces and every consumer reads (DESIGN sections 5, 6 and 9).
+"""The bed pressure every tier produces and every consumer reads (docs/design.md, "Bed pressure
+analysis", "Heap model" and "Three dimensions").
 
 A `BedPressure` is the in-phase amplitude p_s of the pressure the bed feels, coefficient of
 sin(2 pi f t) with the plate displacement A sin(2 pi f t) (the largest suction is -p_s, at the

@@ -1,4 +1,4 @@
-"""The `heapfoam` command line (DESIGN section 8).
+"""The `heapfoam` command line (docs/design.md, "Contracts and the command line").
 
 Exit status: 0 success, 1 a failure at run time (a solver, I/O, a held lock), 2 bad usage or a
 bad scene, 130 interrupted. An error prints one line; a solver's keeps its log tail's lines.

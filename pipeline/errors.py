@@ -1,6 +1,7 @@
 """The package's exceptions: every error a user can cause or meet derives from HeapfoamError.
 
-Each class carries the CLI's exit status (DESIGN section 8): 2 for bad usage and bad scenes,
+Each class carries the CLI's exit status (docs/design.md, "Exit statuses"): 2 for bad usage and
+bad scenes,
 1 for failures at run time (a solver, I/O, a held lock)."""
 
 

@@ -1,4 +1,5 @@
-"""The fidelity ladder, measured (DESIGN section 2): wall time against the error of the bed
+"""The fidelity ladder, measured (docs/design.md, "The fidelity ladder"): wall time against the
+error of the bed
 pressure for every tier and setting, and the cheapest setting that meets a requested accuracy.
 
 A setting is a tier with its resolution (`pipeline.tiers.Setting`): each rung of the ladder

@@ -1,4 +1,4 @@
-"""First-harmonic fit of a periodic signal (DESIGN section 5).
+"""First-harmonic fit of a periodic signal (docs/design.md, "Bed pressure analysis").
 
 p(x, t) ~ p_mean(x) + p_s(x) sin(2 pi f t) + p_c(x) cos(2 pi f t) over whole periods; p_s is in
 phase with the plate displacement A sin(2 pi f t), so the largest suction is -p_s.

@@ -183,7 +183,7 @@ def deflection_xz(scene: Scene, x, z, *, frequency: float | None = None):
     return np.broadcast_to(w, np.broadcast_shapes(x.shape, z.shape)).copy()
 
 
-# --- the whole plate by finite elements, in water (DESIGN section 10) --------------------------
+# --- the whole plate by finite elements, in water (docs/design.md, "The plate as a plate") ----
 
 FEM_MODES = 6  # the plate's modes symmetric about x = 0 and z = 0 in the modal basis
 # The water's added mass on plate shapes, Callable(scene, shapes) -> matrix [kg]: the 3D

@@ -1,4 +1,5 @@
-"""The whole flexible plate as a Kirchhoff plate, by finite elements (DESIGN section 10).
+"""The whole flexible plate as a Kirchhoff plate, by finite elements (docs/design.md, "The plate
+as a plate").
 
 Kirchhoff's equation for the deflection w(x, z, t) [m] of a plate of flexural rigidity
 D = E h^3 / (12 (1 - nu^2)) [N m] and areal mass rho h [kg/m^2],

@@ -76,3 +76,20 @@ def test_every_results_table_says_where_its_numbers_come_from():
             if starts:
                 assert sourced, f"{page.name}:{number}: a table with no 'Measured by' line"
                 sourced = False
+
+
+def test_every_design_citation_in_the_code_names_a_section():
+    """`docs/design.md, "Title"` in pipeline/ (docstrings, comments, help) names a section
+    that docs/design.md has; a title may wrap across lines."""
+    design = (ROOT / "docs" / "design.md").read_text()
+    titles = {m[1].strip() for m in re.finditer(r"^##+ (.+)$", design, re.M)}
+    cited = re.compile(r'docs/design\.md,((?:\s*(?:and|,)?\s*"[^"]+")+)')
+    seen = 0
+    for path in sorted((ROOT / "pipeline").rglob("*.py")):
+        text = path.read_text()
+        for m in cited.finditer(text):
+            for title in re.findall(r'"([^"]+)"', m[1]):
+                seen += 1
+                title = re.sub(r"\s+", " ", title)
+                assert title in titles, f"{path.relative_to(ROOT)} cites {title!r}"
+    assert seen

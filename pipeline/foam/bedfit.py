@@ -1,5 +1,6 @@
-"""Bed pressure of a finished OpenFOAM run, the archive pressure.nc of the CFD tier (DESIGN
-sections 5 and 8; the tier, `pipeline.tiers.foam`, names it and writes it).
+"""Bed pressure of a finished OpenFOAM run, the archive pressure.nc of the CFD tier
+(docs/design.md, "Bed pressure analysis" and "Contracts and the command line"; the tier,
+`pipeline.tiers.foam`, names it and writes it).
 
 The case probes the kinematic pressure in the bed at every time step, read as six lines in
 the bed (`pipeline.foam.sampling`). Over the last whole period(s) each sampled point is fitted
@@ -354,7 +355,8 @@ def bed_dataset(
 def fit_attributes(
     scene: Scene, bed: BedSamples, fitted: BedFit, *, x_column: float
 ) -> dict[str, object]:
-    """The global attributes of pressure.nc that describe the fit (DESIGN section 8)."""
+    """The global attributes of pressure.nc that describe the fit (docs/design.md,
+    "Contracts and the command line")."""
     W, L, D = scene.plate.half_width, scene.tank.half_width, scene.tank.bed_depth
     f = scene.forcing.frequency
     P0 = theory.pressure_amplitude(scene)
@@ -396,7 +398,8 @@ def extract(
     cells: int | None = None,
     periods: int | None = None,
 ) -> xr.Dataset:
-    """Build pressure.nc (DESIGN sections 5 and 8) from the bed sampling of a finished case.
+    """Build pressure.nc (docs/design.md, "Bed pressure analysis" and "Contracts and the
+    command line") from the bed sampling of a finished case.
 
     The first harmonic is fitted over the last `periods` whole periods; by default the last
     one, or the last UNSETTLED_FIT_PERIODS if the run never became periodic, so that its

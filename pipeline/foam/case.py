@@ -266,7 +266,8 @@ def check_ranks_fit(ranks: int, params: dict[str, Any]) -> None:
 def decomposition(ranks: int, dims: int) -> dict[str, int]:
     """decomposePar's `simple` split of `ranks` subdomains: along x in the slice; in the
     quarter tank across z first (the plate's rows of cells stay whole: (1 1 2) measured ~20 %
-    faster than (2 1 1) on 2 ranks, DESIGN section 9), then x, as evenly as the factors allow;
+    faster than (2 1 1) on 2 ranks, docs/design.md, "Three dimensions"), then x, as evenly as
+    the factors allow;
     never in y, the thin direction."""
     check_ranks(ranks)
     if dims == 2:

@@ -5,7 +5,8 @@ checkMesh, [decomposePar], pimpleFoam (serial, or `mpirun -np N pimpleFoam -para
 one-period chunk appends to `log.pimpleFoam`), [reconstructPar].
 
 After each period k the first harmonic of the bed-surface pressure over that period is fitted
-(DESIGN section 5), p ~ mean + p_s sin(2 pi f t) + p_c cos(2 pi f t), and the run stops once the
+(docs/design.md, "Bed pressure analysis"), p ~ mean + p_s sin(2 pi f t) + p_c cos(2 pi f t), and
+the run stops once the
 cycle-to-cycle change
 
     c_k = max_x |p_s^k - p_s^(k-1)| / max_x |p_s^k|

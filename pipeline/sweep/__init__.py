@@ -1,3 +1,3 @@
-"""Parameter sweeps (DESIGN section 12): a spec (`spec`), its Snakemake workflow
-(`workflow`) whose jobs run one point each (`point`), the points stacked into sweep.nc
+"""Parameter sweeps (docs/design.md, "Sweeps and scale-out"): a spec (`spec`), its Snakemake
+workflow (`workflow`) whose jobs run one point each (`point`), the points stacked into sweep.nc
 (`collect`) and its phase diagrams (`figures`)."""

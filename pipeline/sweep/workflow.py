@@ -1,4 +1,5 @@
-"""A sweep as a Snakemake workflow (DESIGN section 12), written into its folder and run there.
+"""A sweep as a Snakemake workflow (docs/design.md, "Sweeps and scale-out"), written into its
+folder and run there.
 
     runs/sweeps/<name>/spec.json        the resolved spec the jobs read
     runs/sweeps/<name>/Snakefile        generated: rule `point` (one job a point), `collect`

@@ -1,4 +1,4 @@
-"""The registry of bed-pressure tiers (DESIGN section 2, the fidelity ladder).
+"""The registry of bed-pressure tiers (docs/design.md, "The fidelity ladder").
 
 A tier is one object: its name, its place on the ladder, its dimensions, the resolutions it
 offers (as `Setting`s), a check of a scene, and `compute`, which returns the `BedPressure` of

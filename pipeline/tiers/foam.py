@@ -1,5 +1,6 @@
 """Tiers `foam` and `foam3d`: OpenFOAM's pimpleFoam, laminar, dynamic mesh, Darcy porous bed
-(DESIGN sections 2, 4 and 9), run until the bed pressure is periodic, then fitted
+(docs/design.md, "The fidelity ladder", "The OpenFOAM case" and "Three dimensions"), run until
+the bed pressure is periodic, then fitted
 (`pipeline.foam.bedfit`): `foam` in the 2D slice (runs/<scene>/case), `foam3d` in the
 quarter tank (runs/<scene>/case3d, symmetry at x = 0 and z = 0). `prepare` generates the
 case and runs it; `compute` extracts.
@@ -305,7 +306,8 @@ class Foam(Tier):
 
 
 class Foam3D(Foam):
-    """The quarter tank: the plate as it is, a box hole W x b x t_p (DESIGN section 9). Run
+    """The quarter tank: the plate as it is, a box hole W x b x t_p (docs/design.md, "Three
+    dimensions"). Run
     only when asked for (`--tier foam3d`, the bench): a run takes minutes on 2 cores."""
 
     name = "foam3d"

@@ -1,4 +1,5 @@
-"""Tier `potential`: linear inviscid flow in the scene's real geometry (DESIGN section 2).
+"""Tier `potential`: linear inviscid flow in the scene's real geometry (docs/design.md, "The
+fidelity ladder").
 
 Laplace's equation for the velocity potential of a unit upward plate velocity, phi_1 (for a
 flexible plate: its bending shape w(x)/A from `plate.deflection`), on the

@@ -6,7 +6,8 @@ Laplace's equation for the velocity potential phi_1 [m] of a unit upward plate v
 
 on the quarter domain 0 <= x <= L (tank.half_width), 0 <= z <= B (tank.half_span),
 0 <= y <= H_water (tank.water_depth), with the plate, the box 0 <= x <= W, 0 <= z <= b =
-span/2, H <= y <= H + t_p, cut out (DESIGN section 9). Boundary conditions: d(phi)/dn =
+span/2, H <= y <= H + t_p, cut out (docs/design.md, "Three dimensions"). Boundary conditions:
+d(phi)/dn =
 n_y v(x, z) on the plate's faces (v = 1 for a rigid plate; for a flexible one its shape
 w(x, z)/A from `plate.deflection_xz`: the beam's or a measured one extruded across the span,
 the plate FEM's over the plate, `added_mass` its water), phi = 0 on the pressure-release

@@ -1,5 +1,6 @@
 """Tier `theory`: eq. (2.1), the lowest Fourier mode of squeeze flow under a periodic plate
-array, p_s = P0 e^{pi y/2W} cos(pi x/2W) on 0 <= x <= 2W (DESIGN section 2). Instant."""
+array, p_s = P0 e^{pi y/2W} cos(pi x/2W) on 0 <= x <= 2W (docs/design.md, "The fidelity
+ladder"). Instant."""
 
 from __future__ import annotations
 
