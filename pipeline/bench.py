@@ -53,7 +53,7 @@ def heap_schemes(*, quick: bool = False) -> xr.Dataset:
                 start = time.perf_counter()
                 ev = evolve(
                     model,
-                    SCHEMES[name],
+                    SCHEMES.get(name),
                     length=2.0,
                     cells=n,
                     repose_slope=math.inf,
@@ -101,7 +101,7 @@ def models_at_repose(*, cells: int = 400) -> list[dict[str, float | str]]:
     for name in MODELS:
         ev = evolve(
             make_model(name, field),
-            SCHEMES["characteristics"],
+            SCHEMES.get("characteristics"),
             length=2.0,
             cells=cells,
             repose_slope=slope,
@@ -121,7 +121,7 @@ def models_at_repose(*, cells: int = 400) -> list[dict[str, float | str]]:
     for name in MODELS:
         ev = evolve(
             make_model(name, field),
-            SCHEMES["characteristics"],
+            SCHEMES.get("characteristics"),
             length=2.0,
             cells=cells,
             repose_slope=math.inf,

@@ -22,6 +22,8 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.errors import SceneError
+from pipeline.heap.model import MODELS
+from pipeline.heap.schemes import SCHEMES
 
 GRAVITY = 9.81  # [m/s^2]
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9_-]+$")
@@ -32,8 +34,10 @@ MESH_LEVELS = {"coarse": 12, "medium": 24, "fine": 48}
 MESH_LEVELS_3D = {"coarse": 6, "medium": 9, "fine": 12}
 TIME_SCHEMES = ("backward", "Euler")  # OpenFOAM ddtSchemes: 2nd and 1st order implicit
 CFD_STARTS = ("rest", "potential-flow")  # the CFD's initial field: still water, or potential flow
-HEAP_MODELS = ("paper-linear", "paper", "exner")
-HEAP_SCHEMES = ("upwind", "muscl", "weno5", "characteristics")
+# named by the heap's registries (one place to add a model or scheme); their modules import
+# nothing that imports the scene
+HEAP_MODELS = MODELS.choices()
+HEAP_SCHEMES = SCHEMES.choices()
 MOBILE_DEPTHS = ("half-width", "failure", "bed")
 HEAP_REGIMES = ("linear", "past-repose")
 PLATE_KINDS = ("rigid", "flexible")

@@ -16,9 +16,8 @@ import pytest
 from pipeline.bed import ModalField
 from pipeline.errors import OptionError, StabilityError
 from pipeline.heap.avalanche import Relaxation
+from pipeline.heap.field import Extruded
 from pipeline.heap.model import make_model
-from pipeline.heap.plan import Extruded, get_plan_scheme, make_plan_model
-from pipeline.heap.plan.solve import evolve_plan, steepest_gradient
 from pipeline.heap.run import run_heap
 from pipeline.heap.schemes import SCHEMES
 from pipeline.heap.slope import steepest_face_slope
@@ -38,7 +37,7 @@ GRIDS = (25, 50, 100)
 def past(cells: int, *, field=THEORY, slope: float = REPOSE, scheme="weno5", **options):
     return evolve(
         make_model("exner", field),
-        SCHEMES[scheme],
+        SCHEMES.get(scheme),
         length=field.length,
         cells=cells,
         repose_slope=slope,
@@ -88,7 +87,7 @@ def test_the_first_regime_is_unchanged():
     ev = past(50)
     first = evolve(
         make_model("exner", THEORY),
-        SCHEMES["weno5"],
+        SCHEMES.get("weno5"),
         length=2.0,
         cells=50,
         repose_slope=REPOSE,
@@ -107,13 +106,11 @@ def test_end_time_before_and_after_the_onset():
 
 def test_plan_view_on_a_field_the_same_across_gives_the_slices_final_shape():
     """Extruded (2.1): every row of the plan view's final shape is the slice's cone."""
-    plan = evolve_plan(
-        make_plan_model("exner", Extruded(THEORY, 0.5)),
-        get_plan_scheme("weno5"),
-        length=2.0,
-        breadth=0.5,
-        cells_x=25,
-        cells_z=8,
+    plan = evolve(
+        make_model("exner", Extruded(THEORY, 0.5)),
+        SCHEMES.get("weno5"),
+        length=(2.0, 0.5),
+        cells=(25, 8),
         repose_slope=REPOSE,
         output_interval=0.05,
         past_repose=STEADY,
@@ -122,7 +119,7 @@ def test_plan_view_on_a_field_the_same_across_gives_the_slices_final_shape():
     assert np.max(np.abs(plan.h[-1] - REPOSE * (1 - plan.x)[None, :])) < CONE
     dx, dz = plan.x[1] - plan.x[0], plan.z[1] - plan.z[0]
     onward = plan.t >= plan.onset
-    past_onset = [steepest_gradient(h, dx, dz) for h in plan.h[onward]]
+    past_onset = [steepest_face_slope(h, (dz, dx)) for h in plan.h[onward]]
     assert max(past_onset) <= REPOSE * (1 + 1e-3)
 
 
@@ -158,7 +155,7 @@ def test_a_steady_shape_never_reached_is_given_up_with_the_reason():
     with pytest.raises(StabilityError, match=r"did not settle to max\|dh~\| < 0.0001 over"):
         evolve(
             make_model("paper-linear", THEORY),
-            SCHEMES["upwind"],
+            SCHEMES.get("upwind"),
             length=2.0,
             cells=25,
             repose_slope=REPOSE,

@@ -82,7 +82,7 @@ def coefficients(field: BedField) -> dict[str, dict[str, np.ndarray]]:
     for name in MODELS:
         model = make_model(name, field)
         a, b = model.rates(X, HEAP)
-        out[name] = {"a": a, "b": b, "F": model.flux(X, HEAP), "S": model.source(X, HEAP)}
+        out[name] = {"a": a, "b": b, "F": model.flux(0, (X,), HEAP), "S": model.source((X,), HEAP)}
     return out
 
 
@@ -172,10 +172,10 @@ def test_conservation_and_characteristic_forms_agree_on_the_sampled_field(fields
     d = 1e-6
     a, b = model.rates(x, h)
     np.testing.assert_allclose(
-        a, (model.flux(x, h + d) - model.flux(x, h - d)) / (2 * d), atol=1e-7
+        a, (model.flux(0, (x,), h + d) - model.flux(0, (x,), h - d)) / (2 * d), atol=1e-7
     )
-    flux_x = (model.flux(x + d, h) - model.flux(x - d, h)) / (2 * d)
-    np.testing.assert_allclose(b, model.source(x, h) - flux_x, atol=1e-7)
+    flux_x = (model.flux(0, (x + d,), h) - model.flux(0, (x - d,), h)) / (2 * d)
+    np.testing.assert_allclose(b, model.source((x,), h) - flux_x, atol=1e-7)
 
 
 def test_sampled_field_is_nearly_harmonic(fields, sample):
@@ -256,7 +256,7 @@ def test_printed_2_1_gives_the_coefficients_of_2_10(sample):
     np.testing.assert_allclose(b, np.cos(0.5 * np.pi * X), atol=1e-3)
     floor = 1.0 - math.exp(-0.5 * np.pi * DEPTH)
     np.testing.assert_allclose(a, -2 / np.pi * floor * np.sin(0.5 * np.pi * X), atol=6e-3)
-    speed = make_model("exner", spline).speed(X, HEAP)
+    speed = make_model("exner", spline).speed(0, (X,), HEAP)
     grow = np.exp(0.5 * np.pi * HEAP)
     np.testing.assert_allclose(speed, -grow * np.sin(0.5 * np.pi * X), atol=1e-3)
 
@@ -324,7 +324,7 @@ def test_heap_runs_on_the_two_fields_agree(fields, name):
     for kind, field in fields.items():
         ev = evolve(
             make_model(name, field),
-            SCHEMES["weno5"],
+            SCHEMES.get("weno5"),
             length=field.length,
             cells=100,
             repose_slope=REPOSE,

@@ -14,7 +14,7 @@ from pipeline.heap.schemes import SCHEMES
 from pipeline.heap.solve import PastRepose, evolve, steepest_slope
 
 REPOSE = math.tan(math.radians(17.0))
-GRID = [name for name, s in SCHEMES.items() if s.operator is not None]
+GRID = [s.name for s in SCHEMES.values() if s.faces is not None]
 
 
 def kinked_field(modes: int = 12) -> ModalField:
@@ -27,7 +27,7 @@ def kinked_field(modes: int = 12) -> ModalField:
 def run(field, scheme: str, cells: int, t_end: float, model: str = "paper-linear"):
     return evolve(
         make_model(model, field),
-        SCHEMES[scheme],
+        SCHEMES.get(scheme),
         length=field.length,
         cells=cells,
         repose_slope=np.inf,
@@ -63,7 +63,7 @@ def test_noisy_pressure_changes_the_heap_by_a_few_percent():
     runs = [
         evolve(
             make_model("paper", ModalField.from_profile(x, g, length=2.0, depth=math.inf, modes=8)),
-            SCHEMES["weno5"],
+            SCHEMES.get("weno5"),
             length=2.0,
             cells=200,
             repose_slope=REPOSE,
@@ -89,7 +89,7 @@ def past_repose(field, degrees: float, cells: int = 50):
     slope = math.tan(math.radians(degrees))
     ev = evolve(
         make_model("exner", field),
-        SCHEMES["weno5"],
+        SCHEMES.get("weno5"),
         length=2.0,
         cells=cells,
         repose_slope=slope,

@@ -11,7 +11,7 @@ from pipeline.heap.schemes import SCHEMES
 from pipeline.heap.solve import cell_centres, evolve
 
 THEORY = ModalField.theory()
-GRID_SCHEMES = [name for name, s in SCHEMES.items() if s.operator is not None]
+GRID_SCHEMES = [s.name for s in SCHEMES.values() if s.faces is not None]
 # Grids for the order test: each scheme in its asymptotic range on (2.12) at t~ = 0.2.
 GRIDS = {"upwind": (50, 100, 200, 400), "muscl": (50, 100, 200, 400), "weno5": (25, 50, 100, 200)}
 
@@ -20,7 +20,7 @@ def max_error(scheme: str, cells: int, *, t_end: float = 0.2, cfl: float | None 
     model = make_model("paper-linear", THEORY)
     ev = evolve(
         model,
-        SCHEMES[scheme],
+        SCHEMES.get(scheme),
         length=2.0,
         cells=cells,
         repose_slope=np.inf,
@@ -43,7 +43,7 @@ def test_observed_order_matches_design_order(name):
     dt shrinks as dx^(p/q) (p the spatial order, q the stepper's) so that the time error
     never hides the spatial order.
     """
-    scheme = SCHEMES[name]
+    scheme = SCHEMES.get(name)
     stepper_order = len(scheme.stages)
     grids = np.array(GRIDS[name])
     errors = []
@@ -90,10 +90,10 @@ def test_conservation_and_characteristic_forms_agree(name):
     d = 1e-6
     a, b = model.rates(x, h)
     np.testing.assert_allclose(
-        a, (model.flux(x, h + d) - model.flux(x, h - d)) / (2 * d), atol=1e-8
+        a, (model.flux(0, (x,), h + d) - model.flux(0, (x,), h - d)) / (2 * d), atol=1e-8
     )
-    flux_x = (model.flux(x + d, h) - model.flux(x - d, h)) / (2 * d)
-    np.testing.assert_allclose(b, model.source(x, h) - flux_x, atol=1e-8)
+    flux_x = (model.flux(0, (x + d,), h) - model.flux(0, (x - d,), h)) / (2 * d)
+    np.testing.assert_allclose(b, model.source((x,), h) - flux_x, atol=1e-8)
 
 
 def test_exner_coefficients_match_its_docstring():
@@ -118,7 +118,7 @@ def test_exner_conserves_volume_to_round_off(name):
     model = make_model("exner", field, mobile_depth=1.0)
     ev = evolve(
         model,
-        SCHEMES[name],
+        SCHEMES.get(name),
         length=2.0,
         cells=400,
         repose_slope=np.inf,
@@ -136,7 +136,7 @@ def test_paper_models_do_not_conserve_volume():
     """The contrast that makes the exner test meaningful: (2.10) changes the bed volume."""
     ev = evolve(
         make_model("paper", THEORY),
-        SCHEMES["weno5"],
+        SCHEMES.get("weno5"),
         length=2.0,
         cells=96,
         repose_slope=np.inf,
@@ -151,7 +151,7 @@ def test_repose_stop_lands_on_the_onset(name):
     """paper-linear stops where the steepest slope of (2.12) reaches tan 17 degrees."""
     ev = evolve(
         make_model("paper-linear", THEORY),
-        SCHEMES[name],
+        SCHEMES.get(name),
         length=2.0,
         cells=400,
         repose_slope=math.tan(math.radians(17)),
@@ -170,7 +170,7 @@ def test_heap_reaching_the_plate_is_refused_before_it_runs():
     with pytest.raises(StabilityError, match=r"would reach the plate .* at t~ = 0.3597") as info:
         evolve(
             make_model("paper", THEORY),
-            SCHEMES["weno5"],
+            SCHEMES.get("weno5"),
             length=2.0,
             cells=64,
             repose_slope=np.inf,
@@ -181,7 +181,7 @@ def test_heap_reaching_the_plate_is_refused_before_it_runs():
     # paper-linear grows like t at the centre and runs to t~ = 3
     ev = evolve(
         make_model("paper-linear", THEORY),
-        SCHEMES["characteristics"],
+        SCHEMES.get("characteristics"),
         length=2.0,
         cells=64,
         repose_slope=np.inf,
@@ -194,7 +194,7 @@ def test_heap_reaching_the_plate_is_refused_before_it_runs():
 
 @pytest.mark.parametrize("name", GRID_SCHEMES)
 def test_time_step_past_the_stability_limit_is_refused(name):
-    scheme = SCHEMES[name]
+    scheme = SCHEMES.get(name)
     model = make_model("paper-linear", THEORY)
     with pytest.raises(OptionError, match=rf"cfl = {1.2 * scheme.cfl_max:g} is past the stab"):
         evolve(
@@ -222,9 +222,9 @@ def test_time_step_past_the_stability_limit_is_refused(name):
 def test_bad_options():
     model = make_model("paper", THEORY)
     with pytest.raises(OptionError, match=r"cells = 4: need at least 8"):
-        evolve(model, SCHEMES["weno5"], length=2.0, cells=4, repose_slope=0.3)
+        evolve(model, SCHEMES.get("weno5"), length=2.0, cells=4, repose_slope=0.3)
     with pytest.raises(OptionError, match=r"t_end = -1.0: must be a positive number"):
-        evolve(model, SCHEMES["weno5"], length=2.0, cells=64, repose_slope=0.3, t_end=-1.0)
+        evolve(model, SCHEMES.get("weno5"), length=2.0, cells=64, repose_slope=0.3, t_end=-1.0)
     with pytest.raises(OptionError, match=r"unknown heap model 'linear'; allowed: paper-linear"):
         make_model("linear", THEORY)
     with pytest.raises(OptionError, match=r"modes = 60: need 1 <= modes <= 50"):

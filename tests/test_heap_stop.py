@@ -13,14 +13,15 @@ import pytest
 from pipeline import theory
 from pipeline.bed import Array, ModalField
 from pipeline.errors import OptionError, StabilityError
+from pipeline.heap.grid import Grid
 from pipeline.heap.model import MODELS, Balance, make_model
 from pipeline.heap.schemes import SCHEMES
-from pipeline.heap.solve import cell_centres, evolve, integrate, steepest_slope
+from pipeline.heap.solve import evolve, integrate, steepest_slope
 from pipeline.heap.stepper import make_stepper
 from pipeline.heap.stop import AtRepose, AtTime, SteadyShape
 
 THEORY = ModalField.theory()
-GRID_SCHEMES = [name for name, s in SCHEMES.items() if s.operator is not None]
+GRID_SCHEMES = [s.name for s in SCHEMES.values() if s.faces is not None]
 BEFORE = json.loads((Path(__file__).parent / "golden" / "heap_schemes.json").read_text())
 # the reference runs of tests/golden/heap_schemes.json ("about" there)
 FIELD = ModalField(2.0, np.pi / 2 * np.array([1.0, 3.0]), np.array([0.5, 0.1]), depth=1.5)
@@ -31,8 +32,10 @@ CASES = {
 
 
 def run_to(rules, scheme: str, field=THEORY, *, model: str = "paper-linear", cells: int = 64):
-    x, dx = cell_centres(field.length, cells)
-    stepper = make_stepper(make_model(model, field), SCHEMES[scheme], x, dx, output_interval=0.05)
+    grid = Grid.cells(field.length, cells)
+    stepper = make_stepper(
+        make_model(model, field), SCHEMES.get(scheme), grid, output_interval=0.05
+    )
     return integrate(stepper, rules, output_interval=0.05)
 
 
@@ -47,7 +50,7 @@ def test_every_scheme_and_model_as_before_the_split(key):
     want = BEFORE["runs"][key]
     ev = evolve(
         make_model(model, FIELD, mobile_depth=0.8),
-        SCHEMES[scheme],
+        SCHEMES.get(scheme),
         length=2.0,
         cells=128,
         h_max=2.0,
@@ -107,8 +110,9 @@ def test_steady_rule_finds_the_steady_shape_of_a_stationary_forcing():
     tolerance from t* = ln(A (e^{rT} - 1)/tol)/r on; the profile there is A cos(kx) to within
     tol/(e^{rT} - 1), plus the scheme's O(dx^2) error in the steady shape itself."""
     model, tol, interval = Diffusion(), 1e-6, 0.5
-    x, dx = cell_centres(2.0, 32)
-    stepper = make_stepper(model, SCHEMES["upwind"], x, dx, output_interval=0.5)
+    grid = Grid.cells(2.0, 32)
+    x, dx = grid.x, grid.dx
+    stepper = make_stepper(model, SCHEMES.get("upwind"), grid, output_interval=0.5)
     ev = integrate(stepper, [SteadyShape(tol, interval), AtTime(20.0)], output_interval=0.5)
     rate = model.D * model.k**2
     amplitude = model.c / rate
@@ -123,23 +127,25 @@ def test_steady_rule_finds_the_steady_shape_of_a_stationary_forcing():
 @pytest.mark.parametrize("name", list(SCHEMES))
 def test_runs_that_never_stop_are_given_up_with_the_reason(name):
     still = ModalField(2.0, np.array([np.pi / 2]), np.array([0.0]))
-    x, dx = cell_centres(2.0, 16)
-    stepper = make_stepper(make_model("paper", still), SCHEMES[name], x, dx, output_interval=0.05)
+    grid = Grid.cells(2.0, 16)
+    stepper = make_stepper(
+        make_model("paper", still), SCHEMES.get(name), grid, output_interval=0.05
+    )
     seen = "" if name == "characteristics" else r" \(steepest slope 0\)"
     with pytest.raises(
         StabilityError,
         match=rf"never reached the repose slope 0.3 by t~ = 0.2{seen}; give an end time",
     ):
         integrate(stepper, [AtRepose(0.3)], output_interval=0.05, give_up=0.2)
-    x, dx = cell_centres(2.0, 16)
-    stepper = make_stepper(make_model("paper-linear", THEORY), SCHEMES[name], x, dx)
+    grid = Grid.cells(2.0, 16)
+    stepper = make_stepper(make_model("paper-linear", THEORY), SCHEMES.get(name), grid)
     with pytest.raises(StabilityError, match=r"did not settle to max\|dh~\| < 1e-09 over t~ = 0.1"):
         integrate(stepper, [SteadyShape(1e-9, 0.1)], output_interval=0.05, give_up=0.4)
 
 
 def test_bad_rules():
-    x, dx = cell_centres(2.0, 16)
-    stepper = make_stepper(make_model("paper", THEORY), SCHEMES["upwind"], x, dx)
+    grid = Grid.cells(2.0, 16)
+    stepper = make_stepper(make_model("paper", THEORY), SCHEMES.get("upwind"), grid)
     with pytest.raises(OptionError, match=r"needs at least one stop rule"):
         integrate(stepper, [], output_interval=0.05)
     with pytest.raises(OptionError, match=r"t_end = -1: must be a positive number"):
@@ -157,19 +163,19 @@ class Diffusion(Balance):
     k: float = np.pi / 2
     uses_slope: ClassVar[bool] = True
 
-    def flux(self, x: Array, h: Array, h_x: Array | None = None) -> Array:
+    def flux(self, axis: int, at: tuple, h: Array, h_x: Array | None = None) -> Array:
         if h_x is None:
             raise AssertionError("the scheme did not pass the slope to a model that uses it")
         return -self.D * h_x
 
-    def speed(self, x: Array, h: Array, h_x: Array | None = None) -> Array:
+    def speed(self, axis: int, at: tuple, h: Array, h_x: Array | None = None) -> Array:
         return np.zeros_like(h)
 
-    def diffusivity(self, x: Array, h: Array, h_x: Array | None = None) -> Array:
+    def diffusivity(self, axis: int, at: tuple, h: Array, h_x: Array | None = None) -> Array:
         return np.full_like(h, self.D)
 
-    def source(self, x: Array, h: Array) -> Array:
-        return self.c * np.cos(self.k * x)
+    def source(self, at: tuple, h: Array) -> Array:
+        return self.c * np.cos(self.k * at[0])
 
     def rates(self, x: Array, h: Array) -> tuple[Array, Array]:
         raise AssertionError("a slope-dependent flux has no characteristic form")
@@ -183,7 +189,7 @@ class Diffusion(Balance):
 def diffuse(scheme: str, cells: int, t_end: float = 0.2):
     return evolve(
         Diffusion(),
-        SCHEMES[scheme],
+        SCHEMES.get(scheme),
         length=2.0,
         cells=cells,
         repose_slope=math.inf,

@@ -1,6 +1,7 @@
-"""The heap in plan view: it is the slice's heap on a field the same across, `exner` keeps its
-volume, the quarter domain's symmetry is exact, the schemes converge at their design orders to
-an exact solution, the repose stop lands on |grad h| = tan(angle), and bad options are refused."""
+"""The heap in plan view, the one solver on a grid of two axes: it is the slice's heap on a
+field the same across, a constant state stays constant, `exner` keeps its volume, the quarter
+domain's symmetry is exact, the schemes converge at their design orders to an exact solution,
+the repose stop lands on |grad h| = tan(angle), and bad options are refused."""
 
 from __future__ import annotations
 
@@ -12,20 +13,14 @@ import pytest
 from pipeline import theory
 from pipeline.bed import BedPressure, ModalField, PlanField
 from pipeline.errors import OptionError
+from pipeline.heap.field import Extruded
+from pipeline.heap.grid import Grid
 from pipeline.heap.model import MODELS, make_model
-from pipeline.heap.plan import (
-    PLAN_MODELS,
-    PLAN_SCHEMES,
-    Extruded,
-    PlanGrid,
-    evolve_plan,
-    get_plan_scheme,
-    make_plan_model,
-    steepest_gradient,
-)
 from pipeline.heap.schemes import SCHEMES
+from pipeline.heap.slope import steepest_face_slope
 from pipeline.heap.solve import evolve
 
+GRID_SCHEMES = [s.name for s in SCHEMES.values() if s.faces is not None]
 REPOSE = math.tan(math.radians(17.0))
 THEORY = ModalField.theory()
 
@@ -49,35 +44,26 @@ def plate_field(*, length: float = 4.0, breadth: float = 3.0, modes: int = 8) ->
 
 
 def plan_run(model: str, scheme: str, field, *, cells_x: int, cells_z: int, **options):
-    return evolve_plan(
-        make_plan_model(model, field),
-        PLAN_SCHEMES[scheme],
-        length=field.length,
-        breadth=field.breadth,
-        cells_x=cells_x,
-        cells_z=cells_z,
+    return evolve(
+        make_model(model, field),
+        SCHEMES.get(scheme),
+        length=(field.length, field.breadth),
+        cells=(cells_x, cells_z),
         **{"repose_slope": REPOSE, "output_interval": 0.02, **options},
     )
-
-
-def test_registries_name_the_slice_models_and_schemes():
-    assert set(PLAN_MODELS) == set(MODELS)
-    assert set(PLAN_SCHEMES) <= set(SCHEMES)
-    for name, scheme in PLAN_SCHEMES.items():
-        assert (scheme.order, scheme.stages) == (SCHEMES[name].order, SCHEMES[name].stages)
 
 
 # --- the slice as a special case ------------------------------------------------------------
 
 
-@pytest.mark.parametrize("scheme", sorted(PLAN_SCHEMES))
-@pytest.mark.parametrize("model", sorted(PLAN_MODELS))
+@pytest.mark.parametrize("scheme", GRID_SCHEMES)
+@pytest.mark.parametrize("model", list(MODELS))
 def test_a_field_the_same_across_gives_the_slices_heap(model, scheme):
     """(2.1) taken across: every row of the plan-view heap is the slice's heap, every output
     time and the repose stop (1e-8 asked; the terms are the same, so it holds exactly)."""
     line = evolve(
         make_model(model, THEORY),
-        SCHEMES[scheme],
+        SCHEMES.get(scheme),
         length=2.0,
         cells=40,
         repose_slope=REPOSE,
@@ -102,7 +88,7 @@ def test_a_3d_extension_of_a_profile_the_same_across_gives_the_slices_heap():
     flat, plan = bed.extension(modes=15), bed.extension(modes=15, modes_z=5)
     line = evolve(
         make_model("exner", flat),
-        SCHEMES["weno5"],
+        SCHEMES.get("weno5"),
         length=flat.length,
         cells=48,
         repose_slope=REPOSE,
@@ -115,10 +101,37 @@ def test_a_3d_extension_of_a_profile_the_same_across_gives_the_slices_heap():
     )
 
 
+class Level:
+    """g = e^{y~}, the same everywhere across the bed: no horizontal flux, a uniform source."""
+
+    length, breadth = 4.0, 3.0
+
+    def __call__(self, x, z, y, *, dx: int = 0, dz: int = 0, dy: int = 0) -> np.ndarray:
+        x, z, y = np.broadcast_arrays(*(np.asarray(v, float) for v in (x, z, y)))
+        return np.zeros(x.shape) if dx or dz else np.exp(y)
+
+
+@pytest.mark.parametrize("scheme", GRID_SCHEMES)
+@pytest.mark.parametrize("model", list(MODELS))
+def test_a_constant_state_stays_constant(model, scheme):
+    """On a field without horizontal variation the flat bed stays level in every cell, to the
+    last bit, over both axes' flux sums and the four walls; it rises as its source says:
+    not at all under `exner`, h~ = 2 t~/pi under `paper-linear`, faster under `paper`."""
+    ev = plan_run(model, scheme, Level(), cells_x=16, cells_z=12, t_end=0.1, cfl=0.5)
+    assert ev.steps > 1
+    for h in ev.h:
+        assert np.all(h == h.flat[0])
+    rise = {"exner": 0.0, "paper-linear": 0.2 / np.pi}.get(model)
+    if rise is None:
+        assert ev.h[-1, 0, 0] > 0.2 / np.pi
+    else:
+        assert ev.h[-1, 0, 0] == pytest.approx(rise, rel=1e-12, abs=1e-300)
+
+
 # --- conservation, symmetry, walls ----------------------------------------------------------
 
 
-@pytest.mark.parametrize("scheme", sorted(PLAN_SCHEMES))
+@pytest.mark.parametrize("scheme", GRID_SCHEMES)
 def test_exner_keeps_its_volume_to_round_off(scheme):
     """Over 100+ steps under a plate-like 3D field the volume stays 0 (a flat start) to
     round-off of the heights it moves (measured: 4e-18 against 0.055 moved)."""
@@ -133,27 +146,27 @@ def test_exner_keeps_its_volume_to_round_off(scheme):
         output_interval=0.005,
     )
     assert ev.steps >= 100
-    grid = PlanGrid.cells(4.0, 3.0, 32, 24)
-    volume = ev.h.sum(axis=(1, 2)) * grid.dx * grid.dz
-    moved = np.abs(ev.h).sum(axis=(1, 2)) * grid.dx * grid.dz
+    cell = math.prod(ev.grid.spacing)
+    volume = ev.h.sum(axis=(1, 2)) * cell
+    moved = np.abs(ev.h).sum(axis=(1, 2)) * cell
     assert moved[-1] > 1e-3
     assert np.max(np.abs(volume)) < 1e-15 * moved[-1]
 
 
-@pytest.mark.parametrize("scheme", sorted(PLAN_SCHEMES))
+@pytest.mark.parametrize("scheme", GRID_SCHEMES)
 def test_nothing_crosses_the_walls(scheme):
     """The divergence of any heights under `exner` integrates to zero: the interior fluxes
     telescope and the four mirror walls carry none."""
     rng = np.random.default_rng(3)
-    model = make_plan_model("exner", plate_field())
-    grid = PlanGrid.cells(4.0, 3.0, 20, 15)
+    model = make_model("exner", plate_field())
+    grid = Grid.cells((4.0, 3.0), (20, 15))
     h = 0.1 * rng.random(grid.shape)
-    rate = get_plan_scheme(scheme).operator(model, grid, h)
+    rate = SCHEMES.get(scheme).operator(model, grid, h)
     assert abs(rate.sum()) < 1e-14 * np.abs(rate).sum()
 
 
-@pytest.mark.parametrize("scheme", sorted(PLAN_SCHEMES))
-@pytest.mark.parametrize("model", sorted(PLAN_MODELS))
+@pytest.mark.parametrize("scheme", GRID_SCHEMES)
+@pytest.mark.parametrize("model", list(MODELS))
 def test_a_field_symmetric_in_x_and_z_grows_a_symmetric_heap(model, scheme):
     """c_mn = c_nm on a square: h(x, z) = h(z, x) to round-off (the field's sums only differ
     in the order of the modes)."""
@@ -186,16 +199,16 @@ def separable_exact(x: np.ndarray, z: np.ndarray, t: float) -> np.ndarray:
     return theory.heap_linear(x[None, :], t) + theory.heap_linear(2.0 * z[:, None] / 3.0, t / 3)
 
 
-def test_every_plan_scheme_has_a_convergence_grid():
-    assert set(GRIDS) == set(PLAN_SCHEMES)
+def test_every_grid_scheme_has_a_convergence_grid():
+    assert set(GRIDS) == set(GRID_SCHEMES)
 
 
-@pytest.mark.parametrize("name", sorted(PLAN_SCHEMES))
+@pytest.mark.parametrize("name", GRID_SCHEMES)
 def test_observed_order_matches_design_order(name):
     """Max error against the exact separable heap on three grids; the fitted slope within
     10 % of the design order. dt shrinks as dx^(p/q) (p the spatial order, q the stepper's),
     as in the slice's test, so that the time error never hides the spatial order."""
-    scheme = PLAN_SCHEMES[name]
+    scheme = SCHEMES.get(name)
     grids = np.array(GRIDS[name])
     errors = []
     for cells in grids:
@@ -210,21 +223,20 @@ def test_observed_order_matches_design_order(name):
             output_interval=0.2,
             cfl=cfl,
         )
-        grid = PlanGrid.cells(2.0, 3.0, int(cells), int(1.5 * cells))
-        errors.append(np.max(np.abs(ev.h[-1] - separable_exact(grid.x, grid.z, 0.2))))
+        errors.append(np.max(np.abs(ev.h[-1] - separable_exact(ev.x, ev.z, 0.2))))
     errors = np.array(errors)
     assert np.all(np.diff(errors) < 0), errors
     order = np.polyfit(np.log(2.0 / grids), np.log(errors), 1)[0]
     assert abs(order - scheme.order) <= 0.1 * scheme.order, (order, errors)
 
 
-@pytest.mark.parametrize("scheme", sorted(PLAN_SCHEMES))
+@pytest.mark.parametrize("scheme", GRID_SCHEMES)
 def test_the_repose_stop_lands_on_the_repose_slope(scheme):
     ev = plan_run("paper", scheme, plate_field(), cells_x=32, cells_z=24)
-    grid = PlanGrid.cells(4.0, 3.0, 32, 24)
+    spacing = ev.grid.array_spacing
     assert ev.stop == "repose"
-    assert steepest_gradient(ev.h[-1], grid.dx, grid.dz) == pytest.approx(REPOSE, abs=1e-10)
-    assert steepest_gradient(ev.h[-2], grid.dx, grid.dz) < REPOSE
+    assert steepest_face_slope(ev.h[-1], spacing) == pytest.approx(REPOSE, abs=1e-10)
+    assert steepest_face_slope(ev.h[-2], spacing) < REPOSE
 
 
 # --- refusals -------------------------------------------------------------------------------
@@ -232,25 +244,23 @@ def test_the_repose_stop_lands_on_the_repose_slope(scheme):
 
 def test_bad_options_are_refused_naming_the_value():
     field = plate_field()
-    with pytest.raises(OptionError, match="cells_x = 4: need at least 8"):
+    with pytest.raises(OptionError, match=r"cells = 4: need at least 8 \(along x\)"):
         plan_run("exner", "weno5", field, cells_x=4, cells_z=16)
-    with pytest.raises(OptionError, match="cells_z = 7: need at least 8"):
+    with pytest.raises(OptionError, match=r"cells = 7: need at least 8 \(along z\)"):
         plan_run("exner", "weno5", field, cells_x=16, cells_z=7)
     with pytest.raises(OptionError, match=r"cfl = 1\.5 is past .*'muscl' \(0 < cfl <= 1:"):
         plan_run("exner", "muscl", field, cells_x=16, cells_z=16, cfl=1.5)
     with pytest.raises(OptionError, match="t_end = -1: must be a positive number"):
         plan_run("exner", "muscl", field, cells_x=16, cells_z=16, t_end=-1)
-    with pytest.raises(OptionError, match=r"breadth = 0\.0: must be a positive length"):
-        evolve_plan(
-            make_plan_model("exner", field),
-            PLAN_SCHEMES["weno5"],
-            length=4.0,
-            breadth=0.0,
-            cells_x=16,
-            cells_z=16,
+    with pytest.raises(OptionError, match=r"length along z = 0\.0: must be positive"):
+        evolve(
+            make_model("exner", field),
+            SCHEMES.get("weno5"),
+            length=(4.0, 0.0),
+            cells=(16, 16),
             repose_slope=REPOSE,
         )
     with pytest.raises(OptionError, match="'exnr'; allowed: paper-linear, paper, exner"):
-        make_plan_model("exnr", field)
-    with pytest.raises(OptionError, match="'characteristics'; allowed: upwind, muscl, weno5"):
-        get_plan_scheme("characteristics")
+        make_model("exnr", field)
+    with pytest.raises(OptionError, match="'characteristics' follows characteristics along one"):
+        plan_run("exner", "characteristics", field, cells_x=16, cells_z=16)

@@ -1,15 +1,28 @@
-"""The heap-model variants, each a balance law for the bed height h~(x~, t~) on any bed field.
+r"""The heap-model variants, each a balance law for the bed height h~ on any bed field, on one
+horizontal axis (the slice, h~(x~, t~)) or two (the plan view, h~(x~, z~, t~)).
 
-Every variant is a `Balance`, written in two equivalent forms, so that every scheme can run it:
-  conservation form    h_t + dF(x, h, h_x)/dx = S(x, h)     (finite-volume schemes)
-  characteristic form  dx/dt = a(x, h),  dh/dt = b(x, h)    (method of characteristics)
+Every variant is a `Balance`, in conservation form, summed over the horizontal axes i,
+  h_t + sum_i dF_i(x, h, h_x)/dx_i = S(x, h)     (finite-volume schemes)
+and on one axis also in characteristic form
+  dx/dt = a(x, h),  dh/dt = b(x, h)             (method of characteristics)
 with a = dF/dh and b = S - dF/dx|_h. Lengths are in W, time in tau of (2.11), the field g in
 P0 (see `field.py`); the factor 2/pi is (64/pi)/32, the ratio of P0's and K's prefactors.
 
+While the bed is mobile Darcy's law gives the particle velocities (U, Wz, V) = (2/pi) (g_x,
+g_z, g_y) [W/tau]. The mass balance U_x + Wz_z + V_y = 0 integrated over the mobile layer
+-d <= y <= h (Leibniz's rule and the kinematic condition h_t + U h_x + Wz h_z - V = 0 at y = h;
+the flow through the layer's floor V(-d) left out, as (2.6) leaves it out) is `exner`; (2.8)-
+(2.10) advect h with the depth-averaged horizontal velocity and lift it with the surface
+uplift (`paper`, `paper-linear`). On a field the same across (g_z = 0) every variant is the
+slice's variant term by term: F_z = 0 and the z-terms of the sources vanish.
+
 The flux may depend on the local slope h_x (an avalanche flux past the repose slope, DESIGN
-section 11): such a model sets `uses_slope`, the grid schemes then pass it h_x at their flux
-points, and its diffusivity D = -dF/dh_x [W^2/tau] bounds their time step. Such a flux has no
-characteristic form. The fluid-transport variants below ignore h_x.
+section 11): such a model sets `uses_slope`, the grid schemes then pass it the slope along
+the axis at their flux points, and its diffusivity D = -dF/dh_x [W^2/tau] bounds their time
+step. Such a flux has no characteristic form. The fluid-transport variants ignore h_x.
+
+A model answers `flux(axis, at, h, h_x)` and `speed(axis, at, h, h_x)` along axis 0 (x) or
+1 (z) and `source(at, h)`, at points at = (x,) or (x, z) that broadcast to h.
 """
 
 from __future__ import annotations
@@ -17,103 +30,131 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import reduce
+from operator import add
 from typing import ClassVar, Protocol
 
 import numpy as np
 
-from pipeline.errors import OptionError
-from pipeline.heap.field import Array, BedField
+from pipeline.heap.field import Array, BedField, PlanBedField
+from pipeline.heap.grid import AXES
+from pipeline.registry import Registry
 
 TWO_OVER_PI = 2.0 / math.pi
+Points = tuple[Array, ...]  # (x,) or (x, z) [W]
+Field = BedField | PlanBedField
+
+
+def along(axis: int, order: int = 1) -> dict[str, int]:
+    """The field's keyword for `order` derivatives along horizontal axis `axis`."""
+    return {f"d{AXES[axis]}": order}
+
+
+def over_axes(term: Callable[[int], Array], at: Points) -> Array:
+    """sum_i term(i) over the horizontal axes of the points `at`, in the axes' order."""
+    return reduce(add, (term(axis) for axis in range(len(at))))
 
 
 class Balance(Protocol):
-    """A balance law h_t + dF(x, h, h_x)/dx = S(x, h) for the bed height h~ [W] in t~ [tau].
+    """A balance law h_t + sum_i dF_i(x, h, h_x)/dx_i = S(x, h) for h~ [W] in t~ [tau].
 
-    flux F [W^2/tau], speed a = dF/dh [W/tau], diffusivity D = -dF/dh_x [W^2/tau] (zero
-    unless `uses_slope`), source S [W/tau], and `rates` (a, b) of the characteristic form.
-    h_x is None for a model that does not use it. Subclassing gives the slope-free defaults.
+    flux F_i [W^2/tau], speed a_i = dF_i/dh [W/tau], diffusivity D_i = -dF_i/dh_x [W^2/tau]
+    (zero unless `uses_slope`), source S [W/tau], and on one axis the `rates` (a, b) of the
+    characteristic form. h_x is None for a model that does not use it. Subclassing gives the
+    slope-free defaults.
     """
 
+    field: Field
     uses_slope: ClassVar[bool] = False
 
-    def flux(self, x: Array, h: Array, h_x: Array | None = None) -> Array: ...
+    def flux(self, axis: int, at: Points, h: Array, h_x: Array | None = None) -> Array: ...
 
-    def speed(self, x: Array, h: Array, h_x: Array | None = None) -> Array: ...
+    def speed(self, axis: int, at: Points, h: Array, h_x: Array | None = None) -> Array: ...
 
-    def source(self, x: Array, h: Array) -> Array: ...
+    def source(self, at: Points, h: Array) -> Array: ...
 
     def rates(self, x: Array, h: Array) -> tuple[Array, Array]: ...
 
-    def diffusivity(self, x: Array, h: Array, h_x: Array | None = None) -> Array:
+    def diffusivity(self, axis: int, at: Points, h: Array, h_x: Array | None = None) -> Array:
         return np.zeros_like(h)
+
+    def _column(self, axis: int, at: Points, h: Array, lower: Array, dy: int, order: int = 1):
+        """(2/pi) d^order/dx_axis^order [G(h) - G(lower)], G the field's dy-th y-antiderivative:
+        a flux between two levels (order 1) or its derivative along the axis (order 2)."""
+        f, d = self.field, along(axis, order)
+        return TWO_OVER_PI * (f(*at, h, dy=dy, **d) - f(*at, lower, dy=dy, **d))
+
+
+# The registry: a name and a constructor (field, *, mobile_depth) -> Balance.
+MODELS: Registry[Callable[..., Balance]] = Registry("heap model")
 
 
 @dataclass(frozen=True)
 class PaperLinear(Balance):
     """`paper-linear`: (2.10) with exp(pi h~/2) = 1; for (2.1) its solution is (2.12).
 
-    h_t + a0(x) h_x = b0(x), with the depth-averaged velocity a0 = (2/pi) d/dx int^0 g dy and
-    the surface uplift b0 = (2/pi) dg/dy at y = 0. For g = e^{pi y/2} cos(pi x/2):
-    a0 = -(2/pi) sin(pi x/2), b0 = cos(pi x/2), the coefficients of (2.10).
+    h_t + a0 . grad h = b0, with the depth-averaged velocity a0 = (2/pi) grad int^0 g dy and
+    the surface uplift b0 = (2/pi) dg/dy at y = 0: F_i = a0_i h, S = b0 + (div a0) h. For
+    g = e^{pi y/2} cos(pi x/2): a0 = -(2/pi) sin(pi x/2), b0 = cos(pi x/2), as in (2.10).
     """
 
-    field: BedField
+    field: Field
+
+    def speed(self, axis: int, at: Points, h: Array, h_x: Array | None = None) -> Array:
+        return TWO_OVER_PI * self.field(*at, np.zeros_like(h), dy=-1, **along(axis))
+
+    def flux(self, axis: int, at: Points, h: Array, h_x: Array | None = None) -> Array:
+        return self.speed(axis, at, h) * h
+
+    def source(self, at: Points, h: Array) -> Array:
+        f, zero = self.field, np.zeros_like(h)
+        spread = over_axes(lambda axis: f(*at, zero, dy=-1, **along(axis, 2)), at)
+        return TWO_OVER_PI * f(*at, zero, dy=1) + TWO_OVER_PI * spread * h
 
     def rates(self, x: Array, h: Array) -> tuple[Array, Array]:
-        zero = np.zeros_like(x)
-        return TWO_OVER_PI * self.field(x, zero, dx=1, dy=-1), TWO_OVER_PI * self.field(
-            x, zero, dy=1
-        )
+        return self.speed(0, (x,), h), TWO_OVER_PI * self.field(x, np.zeros_like(h), dy=1)
 
-    def flux(self, x: Array, h: Array, h_x: Array | None = None) -> Array:
-        return self.rates(x, h)[0] * h
 
-    def speed(self, x: Array, h: Array, h_x: Array | None = None) -> Array:
-        return self.rates(x, h)[0]
-
-    def source(self, x: Array, h: Array) -> Array:
-        zero = np.zeros_like(x)
-        _, b = self.rates(x, h)
-        return b + TWO_OVER_PI * self.field(x, zero, dx=2, dy=-1) * h
+MODELS.register("paper-linear", lambda field, mobile_depth=1.0: PaperLinear(field))
 
 
 @dataclass(frozen=True)
 class Paper(Balance):
     """`paper`: (2.10) as printed, exp(pi h~/2) kept: the field is evaluated at y = h.
 
-    a = (2/pi) d/dx int^h g dy (the paper's depth average, its floor term dropped and
-    1 + h ~ 1), b = (2/pi) dg/dy at y = h; F = int_0^h a dh'.
+    a_i = (2/pi) d/dx_i int^h g dy (the paper's depth average, its floor term dropped and
+    1 + h ~ 1), b = (2/pi) dg/dy at y = h; F_i = int_0^h a_i dh' = (2/pi) [G2_i(h) - G2_i(0)]
+    (G2: dy = -2 of the field), S = b + sum_i dF_i/dx_i|_h.
     """
 
-    field: BedField
+    field: Field
+
+    def speed(self, axis: int, at: Points, h: Array, h_x: Array | None = None) -> Array:
+        return TWO_OVER_PI * self.field(*at, h, dy=-1, **along(axis))
+
+    def flux(self, axis: int, at: Points, h: Array, h_x: Array | None = None) -> Array:
+        return self._column(axis, at, h, np.zeros_like(h), -2)
+
+    def source(self, at: Points, h: Array) -> Array:
+        bend = over_axes(lambda axis: self._column(axis, at, h, np.zeros_like(h), -2, 2), at)
+        return TWO_OVER_PI * self.field(*at, h, dy=1) + bend
 
     def rates(self, x: Array, h: Array) -> tuple[Array, Array]:
-        return TWO_OVER_PI * self.field(x, h, dx=1, dy=-1), TWO_OVER_PI * self.field(x, h, dy=1)
+        return self.speed(0, (x,), h), TWO_OVER_PI * self.field(x, h, dy=1)
 
-    def flux(self, x: Array, h: Array, h_x: Array | None = None) -> Array:
-        f = self.field
-        return TWO_OVER_PI * (f(x, h, dx=1, dy=-2) - f(x, np.zeros_like(h), dx=1, dy=-2))
 
-    def speed(self, x: Array, h: Array, h_x: Array | None = None) -> Array:
-        return TWO_OVER_PI * self.field(x, h, dx=1, dy=-1)
-
-    def source(self, x: Array, h: Array) -> Array:
-        f = self.field
-        flux_x = TWO_OVER_PI * (f(x, h, dx=2, dy=-2) - f(x, np.zeros_like(h), dx=2, dy=-2))
-        return TWO_OVER_PI * f(x, h, dy=1) + flux_x
+MODELS.register("paper", lambda field, mobile_depth=1.0: Paper(field))
 
 
 @dataclass(frozen=True)
 class Exner(Balance):
-    """`exner`: the depth-integrated mass balance h_t + dq/dx = 0, q = int_{-d}^{h} U dy.
+    """`exner`: the depth-integrated mass balance h_t + div q = 0, q_i = int_{-d}^{h} U_i dy.
 
-    With U~ = (2/pi) K dg/dx: F = (2/pi) [G_x(x, h) - G_x(x, -d)], G = int g dy, and S = 0, so
-    the bed volume over the domain is conserved exactly (no flux at both ends). The flow
-    through the floor of the mobile layer, V(-d), is left out, as (2.6) leaves it out.
-    Characteristic form: a = (2/pi) g_x(x, h), b = -dF/dx|_h, which for a harmonic field is
-    (2/pi) [g_y(x, h) - g_y(x, -d)] (G_xx = -g_y); computed as -dF/dx so that it holds for
-    sampled fields that are harmonic only approximately.
+    With U~_i = (2/pi) K dg/dx_i: F_i = (2/pi) [G_i(x, h) - G_i(x, -d)], G = int g dy, and
+    S = 0, so the bed volume over the domain is conserved exactly (no flux through the walls).
+    Characteristic form (one axis): a = (2/pi) g_x(x, h), b = -dF/dx|_h, which for a harmonic
+    field is (2/pi) [g_y(x, h) - g_y(x, -d)] (G_xx = -g_y); computed as -dF/dx so that it holds
+    for sampled fields that are harmonic only approximately.
 
     For g = e^{pi y/2} cos(pi x/2):
       h_t - e^{pi h/2} sin(pi x/2) h_x = (e^{pi h/2} - e^{-pi d/2}) cos(pi x/2).
@@ -122,36 +163,25 @@ class Exner(Balance):
     term e^{-pi d/2} (0.208 for d = W).
     """
 
-    field: BedField
+    field: Field
     mobile_depth: float = 1.0  # d~ = d/W
 
-    def rates(self, x: Array, h: Array) -> tuple[Array, Array]:
-        f = self.field
-        floor = np.full_like(h, -self.mobile_depth)
-        flux_x = TWO_OVER_PI * (f(x, h, dx=2, dy=-1) - f(x, floor, dx=2, dy=-1))
-        return TWO_OVER_PI * f(x, h, dx=1), -flux_x
+    def speed(self, axis: int, at: Points, h: Array, h_x: Array | None = None) -> Array:
+        return TWO_OVER_PI * self.field(*at, h, **along(axis))
 
-    def flux(self, x: Array, h: Array, h_x: Array | None = None) -> Array:
-        f = self.field
-        floor = np.full_like(h, -self.mobile_depth)
-        return TWO_OVER_PI * (f(x, h, dx=1, dy=-1) - f(x, floor, dx=1, dy=-1))
+    def flux(self, axis: int, at: Points, h: Array, h_x: Array | None = None) -> Array:
+        return self._column(axis, at, h, np.full_like(h, -self.mobile_depth), -1)
 
-    def speed(self, x: Array, h: Array, h_x: Array | None = None) -> Array:
-        return TWO_OVER_PI * self.field(x, h, dx=1)
-
-    def source(self, x: Array, h: Array) -> Array:
+    def source(self, at: Points, h: Array) -> Array:
         return np.zeros_like(h)
 
-
-# The registry: a name and a constructor (field, *, mobile_depth) -> Balance.
-MODELS: dict[str, Callable[..., Balance]] = {
-    "paper-linear": lambda field, mobile_depth=1.0: PaperLinear(field),
-    "paper": lambda field, mobile_depth=1.0: Paper(field),
-    "exner": Exner,
-}
+    def rates(self, x: Array, h: Array) -> tuple[Array, Array]:
+        floor = np.full_like(h, -self.mobile_depth)
+        return self.speed(0, (x,), h), -self._column(0, (x,), h, floor, -1, 2)
 
 
-def make_model(name: str, field: BedField, *, mobile_depth: float = 1.0) -> Balance:
-    if name not in MODELS:
-        raise OptionError(f"unknown heap model {name!r}; allowed: {', '.join(MODELS)}")
-    return MODELS[name](field, mobile_depth=mobile_depth)
+MODELS.register("exner", Exner)
+
+
+def make_model(name: str, field: Field, *, mobile_depth: float = 1.0) -> Balance:
+    return MODELS.get(name)(field, mobile_depth=mobile_depth)

@@ -15,13 +15,12 @@ from pipeline.errors import OptionError, RecordError, SceneError
 from pipeline.heap.feedback import Coupled, grown_field
 from pipeline.heap.field import BedField
 from pipeline.heap.foamfield import SampledField
+from pipeline.heap.grid import MIN_CELLS, Grid
 from pipeline.heap.model import Balance, make_model
 from pipeline.heap.peaks import heap_count, heap_peaks
-from pipeline.heap.plan.model import PlanBalance, make_plan_model
-from pipeline.heap.plan.schemes import PlanGrid, get_plan_scheme
-from pipeline.heap.plan.solve import evolve_plan, steepest_gradient
 from pipeline.heap.schemes import get_scheme
-from pipeline.heap.solve import Evolution, PastRepose, cell_centres, evolve, steepest_slope
+from pipeline.heap.slope import steepest_face_slope
+from pipeline.heap.solve import Evolution, PastRepose, evolve
 from pipeline.heap.stepper import StepByStep
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene
@@ -115,24 +114,26 @@ def run_heap(
     folder: RunFolder | None = None,
 ) -> xr.Dataset:
     """Grow the heap of `scene` on a bed pressure; return its archive. A 3D bed pressure
-    grows the heap in plan view on the quarter domain. `folder`: where the CFD's feedback
-    keeps its case on the grown bed (`feedback.grown_field`)."""
+    grows the heap in plan view on the quarter domain, a grid of two axes with the spacing
+    across that along. `folder`: where the CFD's feedback keeps its case on the grown bed
+    (`feedback.grown_field`)."""
     h = scene.heap
     g, used = bed_field(scene, bed, field)
     if bed.dims == 3:
-        return _run_plan(scene, bed, g, used, progress=progress, folder=folder)
+        lengths = (g.length, g.breadth)
+        cells = (h.plan_cells, max(MIN_CELLS, round(h.plan_cells * g.breadth / g.length)))
+    else:
+        lengths, cells = (g.length,), (h.cells,)
     depth = mobile_depth(scene)
-    model = make_model(h.model, g, mobile_depth=depth)
-    scheme = get_scheme(h.scheme)
     repose = math.tan(math.radians(scene.bed.repose_angle))
     W = scene.plate.half_width
     past = past_repose(scene)
     coupled: list[Coupled] = []
     ev = evolve(
-        model,
-        scheme,
-        length=g.length,
-        cells=h.cells,
+        make_model(h.model, g, mobile_depth=depth),
+        get_scheme(h.scheme),
+        length=lengths,
+        cells=cells,
         repose_slope=repose,
         t_end=None if math.isnan(h.t_end) else h.t_end,
         output_interval=h.output_interval,
@@ -144,7 +145,7 @@ def run_heap(
             scene,
             bed,
             g,
-            (cell_centres(g.length, h.cells)[0],),
+            Grid.cells(lengths, cells).centres,
             lambda field: make_model(h.model, field, mobile_depth=depth),
             coupled,
             folder,
@@ -160,7 +161,7 @@ def _coupling(
     bed: BedPressure,
     like: BedField | PlanField,
     grid: tuple[np.ndarray, ...],
-    make: Callable[[ModalField | PlanField], Balance | PlanBalance],
+    make: Callable[[ModalField | PlanField], Balance],
     made: list[Coupled],
     folder: RunFolder | None,
 ) -> Callable[[StepByStep], StepByStep] | None:
@@ -171,7 +172,7 @@ def _coupling(
         return None
     grown = grown_field(scene, bed, like, grid, folder)
 
-    def refresh(h: np.ndarray) -> Balance | PlanBalance | None:
+    def refresh(h: np.ndarray) -> Balance | None:
         field = grown(h)
         return None if field is None else make(field)
 
@@ -231,82 +232,6 @@ def _past_repose_attrs(ds: xr.Dataset, scene: Scene, ev) -> xr.Dataset:
     return ds
 
 
-def _run_plan(
-    scene: Scene,
-    bed: BedPressure,
-    g: PlanField,
-    used: str,
-    *,
-    progress: bool,
-    folder: RunFolder | None,
-) -> xr.Dataset:
-    """The heap in plan view, h~(t~, x~, z~), on the 3D bed field `g`."""
-    h = scene.heap
-    W = scene.plate.half_width
-    repose = math.tan(math.radians(scene.bed.repose_angle))
-    cells_x = h.plan_cells  # the spacing across is the same
-    cells_z = max(8, round(cells_x * g.breadth / g.length))
-    depth = mobile_depth(scene)
-    grid = PlanGrid.cells(g.length, g.breadth, cells_x, cells_z)
-    coupled: list[Coupled] = []
-    ev = evolve_plan(
-        make_plan_model(h.model, g, mobile_depth=depth),
-        get_plan_scheme(h.scheme),
-        length=g.length,
-        breadth=g.breadth,
-        cells_x=cells_x,
-        cells_z=cells_z,
-        repose_slope=repose,
-        t_end=None if math.isnan(h.t_end) else h.t_end,
-        output_interval=h.output_interval,
-        h_max=(scene.gap.height - scene.forcing.amplitude) / W,
-        cfl=None if math.isnan(h.cfl) else h.cfl,
-        progress=progress,
-        past_repose=past_repose(scene),
-        coupling=_coupling(
-            scene,
-            bed,
-            g,
-            (grid.x, grid.z),
-            lambda field: make_plan_model(h.model, field, mobile_depth=depth),
-            coupled,
-            folder,
-        ),
-    )
-    dx, dz = ev.x[1] - ev.x[0], ev.z[1] - ev.z[0]
-    slopes = np.array([steepest_gradient(row, dx, dz) for row in ev.h])
-    ds = xr.Dataset(
-        {
-            "h": (
-                ("t", "x", "z"),
-                np.transpose(ev.h, (0, 2, 1)),
-                cf("1", "bed height above the flat bed, h/W"),
-            ),
-            "slope_max": ("t", slopes, cf("1", "steepest face slope max|grad h| (heap/slope.py)")),
-            **_in_seconds(scene, ev.t),
-        },
-        coords={
-            "t": ("t", ev.t, {**cf("1", "dimensionless time t/tau"), "standard_name": "time"}),
-            "x": ("x", ev.x, cf("1", "distance from the plate centre along the plate, x/W")),
-            "z": ("z", ev.z, cf("1", "distance from the centreline across the plate, z/W")),
-        },
-    )
-    ds.attrs = archive.provenance(
-        scene, wall_time_s=ev.wall_s, title=f"heap of {scene.name} in plan view"
-    )
-    _heap_attrs(ds, scene, ev, pressure=bed.tier, bed_field=used, repose_slope=repose)
-    ds.attrs.update(
-        cells=int(cells_x),
-        cells_z=int(cells_z),
-        plate_half_span_w=float(0.5 * scene.plate.span / W),
-    )
-    _feedback_attrs(ds, scene, coupled)
-    peaks = heap_peaks(ev.x, ev.h[-1, 0, :])  # along the centreline z = 0
-    ds.attrs["heap_peaks_x"] = " ".join(f"{p:.4f}" for p in peaks)
-    ds.attrs["heap_count"] = heap_count(peaks)
-    return ds if ev.moved is None else _past_repose_attrs(ds, scene, ev)
-
-
 def _in_seconds(scene: Scene, t: np.ndarray) -> dict[str, tuple]:
     """t~ as physical time t~ tau [s] and as plate cycles [-]."""
     tau = theory.tau(scene)
@@ -338,35 +263,49 @@ def _heap_attrs(
 def heap_dataset(
     scene: Scene, ev: Evolution, *, pressure: str, bed_field: str, repose_slope: float
 ) -> xr.Dataset:
-    dx = ev.x[1] - ev.x[0]
-    slopes = np.array([steepest_slope(row, dx) for row in ev.h])
-    ds = xr.Dataset(
-        {
-            "h": (
-                ("t", "x"),
-                ev.h,
-                cf("1", "bed height above the flat bed, h/W"),
-            ),
+    """The heap archive: h~ over (t, x) in a slice, with the heap of (2.12) beside it, and
+    over (t, x, z) in plan view."""
+    plan = ev.grid.ndim == 2
+    slopes = np.array([steepest_face_slope(row, ev.grid.array_spacing) for row in ev.h])
+    height = cf("1", "bed height above the flat bed, h/W")
+    data = (
+        {"h": (("t", "x", "z"), np.transpose(ev.h, (0, 2, 1)), height)}
+        if plan
+        else {
+            "h": (("t", "x"), ev.h, height),
             "h_2_12": (
                 ("t", "x"),
                 theory.heap_linear(ev.x[None, :], ev.t[:, None]),
                 cf("1", "heap of eq. (2.12) (paper-linear under eq. 2.1), h/W"),
             ),
-            "slope_max": ("t", slopes, cf("1", "steepest face slope max|dh/dx| (heap/slope.py)")),
+        }
+    )
+    steepest = f"steepest face slope max|{'grad h' if plan else 'dh/dx'}| (heap/slope.py)"
+    coords = {
+        "t": ("t", ev.t, {**cf("1", "dimensionless time t/tau"), "standard_name": "time"}),
+        "x": ("x", ev.x, cf("1", "distance from the plate centre along the plate, x/W")),
+    }
+    if plan:
+        coords["z"] = ("z", ev.z, cf("1", "distance from the centreline across the plate, z/W"))
+    ds = xr.Dataset(
+        {
+            **data,
+            "slope_max": ("t", np.array(slopes), cf("1", steepest)),
             **_in_seconds(scene, ev.t),
         },
-        coords={
-            "t": (
-                "t",
-                ev.t,
-                {**cf("1", "dimensionless time t/tau"), "standard_name": "time"},
-            ),
-            "x": ("x", ev.x, cf("1", "distance from the plate centre x/W")),
-        },
+        coords=coords,
     )
-    ds.attrs = archive.provenance(scene, wall_time_s=ev.wall_s, title=f"heap of {scene.name}")
+    title = f"heap of {scene.name}" + (" in plan view" if plan else "")
+    ds.attrs = archive.provenance(scene, wall_time_s=ev.wall_s, title=title)
     _heap_attrs(ds, scene, ev, pressure=pressure, bed_field=bed_field, repose_slope=repose_slope)
-    peaks = heap_peaks(ev.x, ev.h[-1])
-    ds.attrs["heap_peaks_x"] = " ".join(f"{p:.4f}" for p in peaks)  # x~, 0: on the centre line
+    if plan:
+        ds.attrs.update(
+            cells=int(ev.x.size),
+            cells_z=int(ev.z.size),
+            plate_half_span_w=float(0.5 * scene.plate.span / scene.plate.half_width),
+        )
+    # the peaks along the centre line z~ = 0 (row 0 in plan view); x~ = 0 is the plate's centre
+    peaks = heap_peaks(ev.x, ev.h[-1].reshape(-1, ev.x.size)[0])
+    ds.attrs["heap_peaks_x"] = " ".join(f"{p:.4f}" for p in peaks)
     ds.attrs["heap_count"] = heap_count(peaks)  # beneath the plate, |x~| <= 1
     return ds

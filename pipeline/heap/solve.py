@@ -11,9 +11,8 @@ horizon is given up at T_GIVE_UP with the reason of its first rule.
 or to a given t~ (`AtTime`); with `past_repose`, through both regimes of the paper's figure
 7a (`grow`): to the first point at the repose slope, then on with the stepper wrapped in
 `Avalanching` (`avalanche.py`), the slope held at the repose slope, to a steady final shape
-(`SteadyShape`: max|h(t~) - h(t~ - interval)| < tolerance) or to t_end. `grow` serves the
-slice and the plan view alike: the caller gives the stepper, the repose rule (its slope
-measure) and the relaxation (its spacings).
+(`SteadyShape`: max|h(t~) - h(t~ - interval)| < tolerance) or to t_end. The slice and the
+plan view are the same loop on a grid of one or two axes.
 """
 
 from __future__ import annotations
@@ -30,6 +29,7 @@ from pipeline.errors import OptionError, StabilityError
 from pipeline.heap.avalanche import Avalanching, Relaxation
 from pipeline.heap.characteristics import reach_time
 from pipeline.heap.field import Array
+from pipeline.heap.grid import Grid, cell_centres
 from pipeline.heap.model import Balance
 from pipeline.heap.schemes import Scheme
 from pipeline.heap.stepper import StepByStep, Stepper, make_stepper
@@ -50,14 +50,22 @@ __all__ = ["T_GIVE_UP", "Evolution", "cell_centres", "evolve", "integrate", "ste
 
 @dataclass(frozen=True)
 class Evolution:
-    x: Array  # cell centres, x~
+    grid: Grid  # the cells, x~ (and z~)
     t: Array  # archived times, t~
-    h: Array  # h~(t, x)
+    h: Array  # h~(t, x) or h~(t, z, x)
     stop: str  # the rule that ended the run: "repose", "t_end", "steady" or "plate"
     steps: int  # time steps (grid schemes) or ODE solves (characteristics)
     wall_s: float
     onset: float = math.nan  # past the repose slope: t~ of the first repose slope
     moved: Array | None = None  # past it: the volume avalanches moved up to each archived t~
+
+    @property
+    def x(self) -> Array:
+        return self.grid.centres[0]
+
+    @property
+    def z(self) -> Array:
+        return self.grid.centres[1]
 
 
 @dataclass(frozen=True)
@@ -70,12 +78,6 @@ class PastRepose:
 
     def __post_init__(self) -> None:
         SteadyShape(self.tolerance, self.interval)  # the rule's own check of both
-
-
-def cell_centres(length: float, cells: int) -> tuple[Array, float]:
-    """Centres x~_i = (i + 1/2) dx of `cells` cells on 0 <= x~ <= length, and dx [W]."""
-    dx = length / cells
-    return (np.arange(cells) + 0.5) * dx, dx
 
 
 def _check(h: Array, t: float, name: str, h_max: float) -> None:
@@ -92,7 +94,7 @@ def _check(h: Array, t: float, name: str, h_max: float) -> None:
 
 
 @dataclass(frozen=True)
-class _Plan:
+class _Rules:
     """What the rules ask of the loop: the horizon `limit` (bounded: a rule's; else the
     give-up time), whether any rule looks at the profiles."""
 
@@ -102,7 +104,7 @@ class _Plan:
     watched: bool
 
     @classmethod
-    def of(cls, rules: Sequence[StopRule], give_up: float) -> _Plan:
+    def of(cls, rules: Sequence[StopRule], give_up: float) -> _Rules:
         if not rules:
             raise OptionError("the heap time loop needs at least one stop rule")
         horizon = min(rule.horizon for rule in rules)
@@ -110,8 +112,8 @@ class _Plan:
         watched = any(rule.watches for rule in rules)
         return cls(rules, horizon if bounded else give_up, bounded, watched)
 
-    def give_up(self, h: Array | None, dx: float) -> StabilityError:
-        return StabilityError(self.rules[0].unmet(self.limit, h, dx))
+    def give_up(self, h: Array | None, grid: Grid) -> StabilityError:
+        return StabilityError(self.rules[0].unmet(self.limit, h, grid))
 
     def first_stop(self, trial: Trial) -> Stop | None:
         for rule in self.rules:
@@ -122,19 +124,19 @@ class _Plan:
 
 
 def _next_step(
-    stepper: Stepper, plan: _Plan, t: float, h: Array, next_out: float
+    stepper: Stepper, rules: _Rules, t: float, h: Array, next_out: float
 ) -> tuple[float, float]:
     """(dt, t + dt): a grid step shortened to the next output time and the horizon; a
     direct probe, or a jump to the horizon when no rule watches the profiles."""
     dt = stepper.step_size(t, h)
     if not stepper.direct:
-        dt = min(dt, next_out - t, plan.limit - t)
+        dt = min(dt, next_out - t, rules.limit - t)
         return dt, t + dt
-    if plan.watched and t + dt <= plan.limit:
+    if rules.watched and t + dt <= rules.limit:
         return dt, t + dt
-    if not plan.bounded:
-        raise plan.give_up(None, stepper.dx)
-    return plan.limit - t, plan.limit
+    if not rules.bounded:
+        raise rules.give_up(None, stepper.grid)
+    return rules.limit - t, rules.limit
 
 
 def integrate(
@@ -145,22 +147,20 @@ def integrate(
     h_max: float = math.inf,
     give_up: float = T_GIVE_UP,
     bar: tqdm | None = None,
-    flat: tuple[int, ...] | None = None,
     start: tuple[float, Array] | None = None,
 ) -> Evolution:
     """Grow h~ from a flat bed with `stepper` until one of `rules` stops it.
 
     Profiles are archived every output_interval [tau] and at the stop. h_max [W] is the height
     at which the heap would touch the plate: a grid step reaching it (or a direct stepper's
-    last profile) raises StabilityError, as do non-finite heights. `flat` is the shape of the
-    bed's heights (the plan view's (z, x)); None: one height per stepper.x. `start` (t~, h~)
+    last profile) raises StabilityError, as do non-finite heights. `start` (t~, h~)
     continues a run from that state instead of a flat bed at t~ = 0 (the regime past the
     repose slope from its onset); its output times stay on the same lattice.
     """
     began = time.perf_counter()
-    plan = _Plan.of(rules, give_up)
+    watch = _Rules.of(rules, give_up)
     if start is None:
-        t, h = 0.0, np.zeros_like(stepper.x) if flat is None else np.zeros(flat)
+        t, h = 0.0, np.zeros(stepper.grid.shape)
         next_out = output_interval
     else:
         t, h = start
@@ -169,18 +169,18 @@ def integrate(
         rule.start(t, h)
     times, profiles = [t], [h]
     while True:
-        dt, t_new = _next_step(stepper, plan, t, h, next_out)
+        dt, t_new = _next_step(stepper, watch, t, h, next_out)
         # a direct stepper needs no profile between the start and a horizon nobody watches
-        new = stepper.advance(t, h, dt) if plan.watched or not stepper.direct else None
+        new = stepper.advance(t, h, dt) if watch.watched or not stepper.direct else None
         if not stepper.direct:
             _check(new, t_new, stepper.name, h_max)
-        stop = plan.first_stop(Trial(t, h, dt, t_new, new, stepper))
+        stop = watch.first_stop(Trial(t, h, dt, t_new, new, stepper))
         if stop is not None:
             if bar is not None:
                 bar.update(stop.t - t)
             return _finish(stepper, [*times, stop.t], [*profiles, stop.h], stop, h_max, began)
-        if not stepper.direct and not plan.bounded and t_new >= plan.limit:
-            raise plan.give_up(new, stepper.dx)
+        if not stepper.direct and not watch.bounded and t_new >= watch.limit:
+            raise watch.give_up(new, stepper.grid)
         t, h = t_new, new
         if bar is not None:
             bar.update(dt)
@@ -196,7 +196,7 @@ def _finish(
     t, h = stepper.archive(times, profiles)
     if stepper.direct:
         _check(h[-1], float(t[-1]), stepper.name, h_max)
-    return Evolution(stepper.x, t, h, stop.rule, stepper.steps, time.perf_counter() - start)
+    return Evolution(stepper.grid, t, h, stop.rule, stepper.steps, time.perf_counter() - start)
 
 
 def check_end_time(t_end: float | None) -> None:
@@ -222,24 +222,23 @@ def progress_bar(desc: str, t_end: float | None, *, progress: bool) -> tqdm:
 def _validate(
     model: Balance,
     scheme: Scheme,
+    grid: Grid,
     *,
-    length: float,
-    cells: int,
     t_end: float | None,
     h_max: float,
     cfl: float | None,
 ) -> None:
-    if cells < 8:
-        raise OptionError(f"cells = {cells}: need at least 8")
     check_end_time(t_end)
     if cfl is not None and not 0 < cfl <= scheme.cfl_max:
         raise OptionError(
             f"cfl = {cfl:g} is past the stability limit of scheme {scheme.name!r} "
-            f"(0 < cfl <= {scheme.cfl_max:g}: dt <= cfl dx / max|a|); choose a smaller cfl"
+            f"(0 < cfl <= {scheme.cfl_max:g}: dt <= cfl / sum_i max|a_i|/dx_i); "
+            "choose a smaller cfl"
         )
-    # the check follows the characteristics, which a slope-dependent flux does not have
-    if t_end is not None and math.isfinite(h_max) and not model.uses_slope:
-        reach = reach_time(model, length=length, h_max=h_max, t_end=t_end)
+    # the check follows the characteristics, which exist on one axis and for a flux that does
+    # not take the slope; on two axes the run is stopped when it gets there
+    if t_end is not None and math.isfinite(h_max) and grid.ndim == 1 and not model.uses_slope:
+        reach = reach_time(model, length=grid.lengths[0], h_max=h_max, t_end=t_end)
         if reach is not None:
             raise StabilityError(
                 f"t_end = {t_end:g}: the heap would reach the plate (h~ = (H - A)/W = "
@@ -252,8 +251,8 @@ def evolve(
     model: Balance,
     scheme: Scheme,
     *,
-    length: float,
-    cells: int,
+    length: float | tuple[float, ...],
+    cells: int | tuple[int, ...],
     repose_slope: float,
     t_end: float | None = None,
     output_interval: float = 0.01,
@@ -263,27 +262,27 @@ def evolve(
     past_repose: PastRepose | None = None,
     coupling: Callable[[StepByStep], StepByStep] | None = None,
 ) -> Evolution:
-    """Grow the heap from a flat bed to the repose slope max|dh~/dx~| = repose_slope, or to
+    """Grow the heap from a flat bed to the repose slope max|grad h~| = repose_slope, or to
     t~ = t_end when one is given; with `past_repose`, through both regimes (`grow`); see the
-    module docstring. `coupling` wraps the grid stepper (the bed pressure's feedback,
-    `feedback.Coupled`).
+    module docstring. `length` and `cells` are one number each for the slice, or one per
+    axis (x, z) for the plan view [W]. `coupling` wraps the grid stepper (the bed pressure's
+    feedback, `feedback.Coupled`).
 
     h_max is the height at which the heap would touch the plate, (H - A)/W: a run that gets
     there has left the model's range and stops with a StabilityError (with exp(pi h/2) kept,
     `paper` and `exner` grow without bound in finite time at the centre). Past the repose
     slope the avalanches slow the growth, so that is found when it happens, not in advance.
     """
+    grid = Grid.cells(length, cells)
     _validate(
         model,
         scheme,
-        length=length,
-        cells=cells,
+        grid,
         t_end=t_end,
         h_max=h_max if past_repose is None else math.inf,
         cfl=cfl,
     )
-    x, dx = cell_centres(length, cells)
-    stepper = make_stepper(model, scheme, x, dx, cfl=cfl, output_interval=output_interval)
+    stepper = make_stepper(model, scheme, grid, cfl=cfl, output_interval=output_interval)
     if coupling is not None or past_repose is not None:
         if not isinstance(stepper, StepByStep):
             raise OptionError(
@@ -293,7 +292,7 @@ def evolve(
         stepper = stepper if coupling is None else coupling(stepper)
     with progress_bar(f"heap {scheme.name}", t_end, progress=progress) as bar:
         if past_repose is not None:
-            relaxation = Relaxation(repose_slope, (dx,))
+            relaxation = Relaxation(repose_slope, grid.array_spacing)
             return grow(
                 stepper,
                 AtRepose(repose_slope),
@@ -318,13 +317,12 @@ def grow(
     output_interval: float,
     h_max: float,
     bar: tqdm | None,
-    flat: tuple[int, ...] | None = None,
 ) -> Evolution:
     """Both regimes: from a flat bed to the onset (`repose`, or t_end before it), then past it
     with the avalanche step to the steady shape (`past`) or to t_end (module docstring).
     The result carries the onset (nan: never reached) and the volume moved by avalanches."""
     # the heap that fills the gap ends the run there, archived (stop "plate"), not refused
-    common = {"output_interval": output_interval, "bar": bar, "flat": flat}
+    common = {"output_interval": output_interval, "bar": bar}
     plate: list[StopRule] = [AtHeight(h_max)] if math.isfinite(h_max) else []
     end: list[StopRule] = [] if t_end is None else [AtTime(t_end)]
     first = integrate(stepper, [repose, *plate, *end], **common)

@@ -1,10 +1,11 @@
 """Steppers of the heap time loop: they advance h~(x~, t~) from a flat bed; stopping is apart
 (`stop.py`), the loop that joins them is `solve.integrate`.
 
-GridStepper          a registered grid scheme with its SSP-RK stages; the stable step is
-                     dt = cfl dx / max|a| from the characteristic speed a = dF/dh [W/tau], and
-                     dt <= cfl dx^2 / (2 max D) for a slope-dependent flux (diffusivity D).
-CharacteristicStepper the method of characteristics: any t~ is computed directly from the
+GridStepper          a registered grid scheme with its SSP-RK stages on one or two axes; the
+                     stable step is dt = cfl / sum_i max|a_i|/dx_i from the characteristic
+                     speeds a_i = dF_i/dh [W/tau], and dt <= cfl / (2 sum_i max D_i/dx_i^2)
+                     for a slope-dependent flux (diffusivity D).
+CharacteristicStepper the method of characteristics (one axis): any t~ is computed directly from the
                      flat bed, so it probes every `probe` t~ for the rules that watch the
                      profiles and recomputes the archived output times in one solve at the end.
 """
@@ -22,6 +23,7 @@ from scipy.optimize import brentq
 from pipeline.errors import OptionError
 from pipeline.heap.characteristics import characteristics
 from pipeline.heap.field import Array
+from pipeline.heap.grid import Grid
 from pipeline.heap.model import Balance
 from pipeline.heap.schemes import Scheme, step
 
@@ -30,8 +32,7 @@ XTOL = 1e-14  # brentq tolerances in t~ for a crossing: round-off
 
 class Stepper(Protocol):
     name: str  # the scheme's name, for messages
-    x: Array  # cell centres [W]
-    dx: float  # [W]
+    grid: Grid  # the cells [W]
     direct: bool  # computes any t~ directly (no steps, archive recomputed)
     steps: int  # time steps taken, or ODE solves
 
@@ -88,12 +89,8 @@ class Wrapped(StepByStep):
         return self.inner.name
 
     @property
-    def x(self) -> Array:
-        return self.inner.x
-
-    @property
-    def dx(self) -> float:
-        return self.inner.dx
+    def grid(self) -> Grid:
+        return self.inner.grid
 
     @property
     def steps(self) -> int:
@@ -110,8 +107,7 @@ class GridStepper(StepByStep):
 
     model: Balance
     scheme: Scheme
-    x: Array
-    dx: float
+    grid: Grid
     cfl: float
     fallback: float
     direct: bool = False
@@ -122,19 +118,30 @@ class GridStepper(StepByStep):
         return self.scheme.name
 
     def step_size(self, t: float, h: Array) -> float:
-        """dt = cfl dx / max|a|, and cfl dx^2 / (2 max D) if the flux takes the slope."""
-        slope = np.gradient(h, self.dx) if self.model.uses_slope else None
-        speed = float(np.max(np.abs(self.model.speed(self.x, h, slope))))
-        dt = self.cfl * self.dx / speed if speed > 0 else self.fallback
-        if slope is not None:
-            # explicit diffusion: the three-point Laplacian's stability bound, halved by cfl
-            spread = float(np.max(self.model.diffusivity(self.x, h, slope)))
+        """dt = cfl / sum_i max|a_i| / dx_i (the summed Courant number is cfl), and
+        cfl / (2 sum_i max D_i / dx_i^2) if the flux takes the slope."""
+        at, grid = self.grid.at_centres(), self.grid
+        slopes = [
+            np.gradient(h, d, axis=h.ndim - 1 - axis) if self.model.uses_slope else None
+            for axis, d in enumerate(grid.spacing)
+        ]
+        rate = sum(
+            float(np.max(np.abs(self.model.speed(axis, at, h, slope)))) / d
+            for (axis, d), slope in zip(enumerate(grid.spacing), slopes, strict=True)
+        )
+        dt = self.cfl / rate if rate > 0 else self.fallback
+        if self.model.uses_slope:
+            # explicit diffusion: the Laplacian's stability bound, halved by cfl
+            spread = sum(
+                float(np.max(self.model.diffusivity(axis, at, h, slope))) / d**2
+                for (axis, d), slope in zip(enumerate(grid.spacing), slopes, strict=True)
+            )
             if spread > 0:
-                dt = min(dt, self.cfl * self.dx**2 / (2.0 * spread))
+                dt = min(dt, self.cfl / (2.0 * spread))
         return dt
 
     def _step(self, h: Array, dt: float) -> Array:
-        return step(self.scheme, self.model, self.x, h, self.dx, dt)
+        return step(self.scheme, self.model, self.grid, h, dt)
 
 
 @dataclass
@@ -146,8 +153,7 @@ class CharacteristicStepper:
     """
 
     model: Balance
-    x: Array
-    dx: float
+    grid: Grid
     probe: float
     output_interval: float
     name: str = "characteristics"
@@ -155,6 +161,11 @@ class CharacteristicStepper:
     steps: int = 0
 
     def __post_init__(self) -> None:
+        if self.grid.ndim != 1:
+            raise OptionError(
+                f"scheme {self.name!r} follows characteristics along one axis; the plan view "
+                "needs a grid scheme"
+            )
         if self.model.uses_slope:
             raise OptionError(
                 f"scheme {self.name!r} cannot run {type(self.model).__name__}: its flux depends "
@@ -163,7 +174,7 @@ class CharacteristicStepper:
 
     def profile(self, t: float) -> Array:
         self.steps += 1
-        return characteristics(self.model, self.x, np.array([t]))[0]
+        return characteristics(self.model, self.grid.x, np.array([t]))[0]
 
     def step_size(self, t: float, h: Array) -> float:
         return self.probe
@@ -186,14 +197,13 @@ class CharacteristicStepper:
         if t_end - out[-1] > 1e-12 * t_end:
             out = np.append(out, t_end)
         self.steps += 1
-        return out, characteristics(self.model, self.x, out)
+        return out, characteristics(self.model, self.grid.x, out)
 
 
 def make_stepper(
     model: Balance,
     scheme: Scheme,
-    x: Array,
-    dx: float,
+    grid: Grid,
     *,
     cfl: float | None = None,
     output_interval: float = 0.01,
@@ -203,6 +213,6 @@ def make_stepper(
     output_interval [tau] is the grid stepper's step where the speed vanishes and the method
     of characteristics' probe spacing and archive spacing.
     """
-    if scheme.operator is None:
-        return CharacteristicStepper(model, x, dx, output_interval, output_interval)
-    return GridStepper(model, scheme, x, dx, scheme.cfl if cfl is None else cfl, output_interval)
+    if scheme.faces is None:
+        return CharacteristicStepper(model, grid, output_interval, output_interval)
+    return GridStepper(model, scheme, grid, scheme.cfl if cfl is None else cfl, output_interval)

@@ -8,9 +8,8 @@ and the reason it gives when the run is given up before it fires (`unmet`).
 
   AtTime(t_end)              t~ = t_end exactly (the steps are shortened to land on it)
   AtRepose(slope)            the steepest face slope (`slope.py`) first reaches tan(repose
-                             angle); the crossing is located to round-off by the stepper
-                             (brentq on the step); a `steepness` function measures the slope
-                             of another grid (the plan view's faces)
+                             angle) on the stepper's grid; the crossing is located to
+                             round-off by the stepper (brentq on the step)
   SteadyShape(tol, interval) max|h(t~) - h(t~ - interval)| < tol [W]: the shape has settled
   AtHeight(height)           max h~ first reaches `height` [W] (the heap fills the gap under
                              the plate), located as AtRepose's crossing
@@ -27,6 +26,7 @@ import numpy as np
 
 from pipeline.errors import OptionError
 from pipeline.heap.field import Array
+from pipeline.heap.grid import Grid
 from pipeline.heap.slope import steepest_face_slope
 
 T_GIVE_UP = 50.0  # t~ past which a heap that never meets its stop rules is reported
@@ -39,9 +39,10 @@ def steepest_slope(h: Array, dx: float) -> float:
 
 
 class Lands(Protocol):
-    """The part of a stepper a rule may ask: land on a crossing inside the step."""
+    """The part of a stepper a rule may ask: its grid, and to land on a crossing inside the
+    step."""
 
-    dx: float
+    grid: Grid
 
     def land(
         self, t: float, h: Array, dt: float, excess: Callable[[Array], float]
@@ -85,7 +86,7 @@ class StopRule(Protocol):
 
     def check(self, trial: Trial) -> Stop | None: ...
 
-    def unmet(self, t: float, h: Array | None, dx: float) -> str: ...
+    def unmet(self, t: float, h: Array | None, grid: Grid) -> str: ...
 
 
 @dataclass(frozen=True)
@@ -112,44 +113,49 @@ class AtTime:
             return Stop(self.name, trial.t_new, trial.new)
         return None
 
-    def unmet(self, t: float, h: Array | None, dx: float) -> str:
+    def unmet(self, t: float, h: Array | None, grid: Grid) -> str:
         return f"the run did not reach t~ = {self.t_end:g} by t~ = {t:g}"
 
 
+class _Crossing:
+    """A rule that stops where a measure of h~ first reaches a level: the stepper lands on the
+    crossing (brentq on the step). A subclass gives its `name` and `excess` (measure - level)."""
+
+    name: str
+
+    def excess(self, h: Array, grid: Grid) -> float:
+        raise NotImplementedError
+
+    def start(self, t: float, h: Array) -> None:
+        return None
+
+    def check(self, trial: Trial) -> Stop | None:
+        grid = trial.stepper.grid
+        if trial.new is None or self.excess(trial.new, grid) < 0:
+            return None
+        t, h = trial.stepper.land(trial.t, trial.h, trial.dt, lambda h: self.excess(h, grid))
+        return Stop(self.name, t, h)
+
+
 @dataclass(frozen=True)
-class AtRepose:
+class AtRepose(_Crossing):
     """Stop where the steepest face slope first reaches `slope` = tan(repose angle).
 
     The slope after a partial step is monotone in its length, so the stepper lands on the
     crossing by brentq to 1e-14 in t~; the slope there equals `slope` to round-off.
-    `steepness` (h -> the steepest slope [-]) replaces the slice's `steepest_slope` where given.
     """
 
     slope: float
     name: str = "repose"
     watches: bool = True
     horizon: float = math.inf
-    steepness: Callable[[Array], float] | None = None
 
-    def _steepest(self, h: Array, dx: float) -> float:
-        return steepest_slope(h, dx) if self.steepness is None else self.steepness(h)
+    def excess(self, h: Array, grid: Grid) -> float:
+        return steepest_face_slope(h, grid.array_spacing) - self.slope
 
-    def start(self, t: float, h: Array) -> None:
-        return None
-
-    def check(self, trial: Trial) -> Stop | None:
-        dx = trial.stepper.dx
-        if trial.new is None or self._steepest(trial.new, dx) < self.slope:
-            return None
-
-        def excess(h: Array) -> float:
-            return self._steepest(h, dx) - self.slope
-
-        t, h = trial.stepper.land(trial.t, trial.h, trial.dt, excess)
-        return Stop(self.name, t, h)
-
-    def unmet(self, t: float, h: Array | None, dx: float) -> str:
-        seen = "" if h is None else f" (steepest slope {self._steepest(h, dx):.3g})"
+    def unmet(self, t: float, h: Array | None, grid: Grid) -> str:
+        slope = None if h is None else steepest_face_slope(h, grid.array_spacing)
+        seen = "" if slope is None else f" (steepest slope {slope:.3g})"
         return (
             f"the heap never reached the repose slope {self.slope:.3g} by t~ = {t:g}{seen}; "
             "give an end time"
@@ -197,7 +203,7 @@ class SteadyShape:
         self._change[:] = [change]
         return Stop(self.name, t_new, new) if change < self.tolerance else None
 
-    def unmet(self, t: float, h: Array | None, dx: float) -> str:
+    def unmet(self, t: float, h: Array | None, grid: Grid) -> str:
         seen = f" (last change {self._change[0]:.3g})" if self._change else ""
         return (
             f"the heap did not settle to max|dh~| < {self.tolerance:.3g} over t~ = "
@@ -206,7 +212,7 @@ class SteadyShape:
 
 
 @dataclass(frozen=True)
-class AtHeight:
+class AtHeight(_Crossing):
     """Stop where the highest point max h~ first reaches `height` [W]: past the repose slope,
     the heap that fills the gap, (H - A)/W, before it settles. Located as `AtRepose` is."""
 
@@ -215,18 +221,8 @@ class AtHeight:
     watches: bool = True
     horizon: float = math.inf
 
-    def start(self, t: float, h: Array) -> None:
-        return None
+    def excess(self, h: Array, grid: Grid) -> float:
+        return float(np.max(h)) - self.height
 
-    def check(self, trial: Trial) -> Stop | None:
-        if trial.new is None or float(np.max(trial.new)) < self.height:
-            return None
-
-        def excess(h: Array) -> float:
-            return float(np.max(h)) - self.height
-
-        t, h = trial.stepper.land(trial.t, trial.h, trial.dt, excess)
-        return Stop(self.name, t, h)
-
-    def unmet(self, t: float, h: Array | None, dx: float) -> str:
+    def unmet(self, t: float, h: Array | None, grid: Grid) -> str:
         return f"the heap did not reach h~ = {self.height:.3g} by t~ = {t:g}"
