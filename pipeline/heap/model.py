@@ -78,7 +78,9 @@ class Balance(Protocol):
     def diffusivity(self, axis: int, at: Points, h: Array, h_x: Array | None = None) -> Array:
         return np.zeros_like(h)
 
-    def _column(self, axis: int, at: Points, h: Array, lower: Array, dy: int, order: int = 1):
+    def _column(
+        self, axis: int, at: Points, h: Array, lower: Array, dy: int, order: int = 1
+    ) -> Array:
         """(2/pi) d^order/dx_axis^order [G(h) - G(lower)], G the field's dy-th y-antiderivative:
         a flux between two levels (order 1) or its derivative along the axis (order 2)."""
         f, d = self.field, along(axis, order)

@@ -57,6 +57,7 @@ class Scheme:
             wall = np.zeros((*inner.shape[:-1], 1))
             flux = np.concatenate([wall, inner, wall], axis=-1)
             change.append(grid.along(axis, np.diff(flux, axis=-1) / d))
+        # summed from the first axis, not from 0: -0.0 stays -0.0, as on one axis alone
         return -sum(change[1:], change[0]) + model.source(grid.at_centres(), h)
 
 

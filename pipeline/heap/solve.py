@@ -124,19 +124,19 @@ class _Rules:
 
 
 def _next_step(
-    stepper: Stepper, rules: _Rules, t: float, h: Array, next_out: float
+    stepper: Stepper, ruleset: _Rules, t: float, h: Array, next_out: float
 ) -> tuple[float, float]:
     """(dt, t + dt): a grid step shortened to the next output time and the horizon; a
     direct probe, or a jump to the horizon when no rule watches the profiles."""
     dt = stepper.step_size(t, h)
     if not stepper.direct:
-        dt = min(dt, next_out - t, rules.limit - t)
+        dt = min(dt, next_out - t, ruleset.limit - t)
         return dt, t + dt
-    if rules.watched and t + dt <= rules.limit:
+    if ruleset.watched and t + dt <= ruleset.limit:
         return dt, t + dt
-    if not rules.bounded:
-        raise rules.give_up(None, stepper.grid)
-    return rules.limit - t, rules.limit
+    if not ruleset.bounded:
+        raise ruleset.give_up(None, stepper.grid)
+    return ruleset.limit - t, ruleset.limit
 
 
 def integrate(
@@ -158,7 +158,7 @@ def integrate(
     repose slope from its onset); its output times stay on the same lattice.
     """
     began = time.perf_counter()
-    watch = _Rules.of(rules, give_up)
+    ruleset = _Rules.of(rules, give_up)
     if start is None:
         t, h = 0.0, np.zeros(stepper.grid.shape)
         next_out = output_interval
@@ -169,18 +169,18 @@ def integrate(
         rule.start(t, h)
     times, profiles = [t], [h]
     while True:
-        dt, t_new = _next_step(stepper, watch, t, h, next_out)
+        dt, t_new = _next_step(stepper, ruleset, t, h, next_out)
         # a direct stepper needs no profile between the start and a horizon nobody watches
-        new = stepper.advance(t, h, dt) if watch.watched or not stepper.direct else None
+        new = stepper.advance(t, h, dt) if ruleset.watched or not stepper.direct else None
         if not stepper.direct:
             _check(new, t_new, stepper.name, h_max)
-        stop = watch.first_stop(Trial(t, h, dt, t_new, new, stepper))
+        stop = ruleset.first_stop(Trial(t, h, dt, t_new, new, stepper))
         if stop is not None:
             if bar is not None:
                 bar.update(stop.t - t)
             return _finish(stepper, [*times, stop.t], [*profiles, stop.h], stop, h_max, began)
-        if not stepper.direct and not watch.bounded and t_new >= watch.limit:
-            raise watch.give_up(new, stepper.grid)
+        if not stepper.direct and not ruleset.bounded and t_new >= ruleset.limit:
+            raise ruleset.give_up(new, stepper.grid)
         t, h = t_new, new
         if bar is not None:
             bar.update(dt)

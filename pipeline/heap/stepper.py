@@ -120,24 +120,15 @@ class GridStepper(StepByStep):
     def step_size(self, t: float, h: Array) -> float:
         """dt = cfl / sum_i max|a_i| / dx_i (the summed Courant number is cfl), and
         cfl / (2 sum_i max D_i / dx_i^2) if the flux takes the slope."""
-        at, grid = self.grid.at_centres(), self.grid
-        slopes = [
-            np.gradient(h, d, axis=h.ndim - 1 - axis) if self.model.uses_slope else None
-            for axis, d in enumerate(grid.spacing)
-        ]
-        rate = sum(
-            float(np.max(np.abs(self.model.speed(axis, at, h, slope)))) / d
-            for (axis, d), slope in zip(enumerate(grid.spacing), slopes, strict=True)
-        )
+        at, rate, spread = self.grid.at_centres(), 0.0, 0.0
+        for axis, d in enumerate(self.grid.spacing):
+            slope = np.gradient(h, d, axis=h.ndim - 1 - axis) if self.model.uses_slope else None
+            rate += float(np.max(np.abs(self.model.speed(axis, at, h, slope)))) / d
+            spread += float(np.max(self.model.diffusivity(axis, at, h, slope))) / d**2
         dt = self.cfl / rate if rate > 0 else self.fallback
-        if self.model.uses_slope:
+        if spread > 0:
             # explicit diffusion: the Laplacian's stability bound, halved by cfl
-            spread = sum(
-                float(np.max(self.model.diffusivity(axis, at, h, slope))) / d**2
-                for (axis, d), slope in zip(enumerate(grid.spacing), slopes, strict=True)
-            )
-            if spread > 0:
-                dt = min(dt, self.cfl / (2.0 * spread))
+            dt = min(dt, self.cfl / (2.0 * spread))
         return dt
 
     def _step(self, h: Array, dt: float) -> Array:
