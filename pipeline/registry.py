@@ -1,11 +1,17 @@
 """One shape for every plug-in point (tiers, heap models, heap schemes): a named registry with
 register, get, choices and the one error that lists them, so that a name is never accepted in
-one place and refused in another (the scene's allowed names read `choices()` too)."""
+one place and refused in another (the scene's allowed names read the registry too).
+
+A registry may name the modules that fill it (as entry points do): they are imported the
+first time a name is looked up, so that a low layer (the scene) can validate names against
+plug-ins living in a higher one (the heap model) without importing it.
+"""
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Iterator
-from typing import Generic, TypeVar
+from typing import Any, Generic, TypeVar
 
 from pipeline.errors import OptionError
 
@@ -15,9 +21,16 @@ T = TypeVar("T")
 class Registry(Generic[T]):
     """Plug-ins of one kind by name, in the order they were registered."""
 
-    def __init__(self, kind: str) -> None:
+    def __init__(self, kind: str, *modules: str) -> None:
         self.kind = kind  # what a plug-in is, for the error: "pressure tier", "heap scheme"
         self._items: dict[str, T] = {}
+        self._modules = modules  # imported on the first lookup: they register the plug-ins
+
+    def _load(self) -> dict[str, T]:
+        modules, self._modules = self._modules, ()
+        for module in modules:
+            importlib.import_module(module)
+        return self._items
 
     def register(self, name: str, item: T) -> T:
         if name in self._items:
@@ -27,23 +40,28 @@ class Registry(Generic[T]):
 
     def get(self, name: str) -> T:
         try:
-            return self._items[name]
+            return self._load()[name]
         except KeyError:
             raise OptionError(
                 f"unknown {self.kind} {name!r}; allowed: {', '.join(self._items)}"
             ) from None
 
     def choices(self) -> tuple[str, ...]:
-        return tuple(self._items)
+        return tuple(self._load())
 
     def values(self) -> list[T]:
-        return list(self._items.values())
+        return list(self._load().values())
 
     def __contains__(self, name: object) -> bool:
-        return name in self._items
+        return name in self._load()
 
     def __iter__(self) -> Iterator[str]:
-        return iter(self._items)
+        return iter(self.choices())
 
     def __len__(self) -> int:
-        return len(self._items)
+        return len(self._load())
+
+
+# The heap's plug-in points; the scene validates [heap] model and scheme against them.
+HEAP_MODELS: Registry[Any] = Registry("heap model", "pipeline.heap.model")
+HEAP_SCHEMES: Registry[Any] = Registry("heap scheme", "pipeline.heap.schemes")

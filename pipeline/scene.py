@@ -16,12 +16,14 @@ import json
 import math
 import re
 import tomllib
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from pipeline.errors import SceneError
+from pipeline.registry import HEAP_MODELS, HEAP_SCHEMES
 
 GRAVITY = 9.81  # [m/s^2]
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9_-]+$")
@@ -32,8 +34,6 @@ MESH_LEVELS = {"coarse": 12, "medium": 24, "fine": 48}
 MESH_LEVELS_3D = {"coarse": 6, "medium": 9, "fine": 12}
 TIME_SCHEMES = ("backward", "Euler")  # OpenFOAM ddtSchemes: 2nd and 1st order implicit
 CFD_STARTS = ("rest", "potential-flow")  # the CFD's initial field: still water, or potential flow
-HEAP_MODELS = ("paper-linear", "paper", "exner")
-HEAP_SCHEMES = ("upwind", "muscl", "weno5", "characteristics")
 MOBILE_DEPTHS = ("half-width", "failure", "bed")
 HEAP_REGIMES = ("linear", "past-repose")
 PLATE_KINDS = ("rigid", "flexible")
@@ -53,7 +53,7 @@ def _num(unit: str, lo: float, hi: float, doc: str, default: Any = dataclasses.M
     return field(default=default, metadata={"unit": unit, "range": (lo, hi), "doc": doc})
 
 
-def _choice(choices: tuple[str, ...], doc: str, default: Any = dataclasses.MISSING) -> Any:
+def _choice(choices: Iterable[str], doc: str, default: Any = dataclasses.MISSING) -> Any:
     return field(default=default, metadata={"choices": choices, "doc": doc})
 
 
