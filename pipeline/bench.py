@@ -324,7 +324,7 @@ def slice_table(ds: xr.Dataset) -> str:
     return "\n".join(lines)
 
 
-def inviscid_3d() -> tiers.Tier:
+def inviscid_3d() -> tiers.Rung:
     """The cheap 3D tier: the CFD's geometry without viscosity and the bed."""
     return next(t for t in tiers.ladder() if t.dims == 3 and t.cheap)
 
@@ -424,7 +424,12 @@ def cfd_speed_study(out: Path, *, ranks: int, repeats: int = 2) -> xr.Dataset:
             bar.set_postfix_str(f"{name} {dims}D {variant}")
             s = load_scene(name).replace("mesh", start=start)
             where = case.generate(
-                s, out / f"{name}-{dims}d-{i}", n_subdomains=ranks, dims=dims, controls=controls
+                s,
+                out / f"{name}-{dims}d-{i}",
+                n_subdomains=ranks,
+                dims=dims,
+                controls=controls,
+                water=tiers.water(),
             )
             case.clean_outputs(where)
             solved = runner.solve(
@@ -587,7 +592,7 @@ def plate_as_it_is_figure(ds: xr.Dataset) -> plt.Figure:
     for tier in tiers.ladder():
         pick = np.array([n == tier.name for n in names])
         if pick.any():
-            ax.loglog(wall[pick], error[pick], tier.marker, ls="none", label=tier.name)
+            ax.loglog(wall[pick], error[pick], plots.marker(tier.name), ls="none", label=tier.name)
     edge = fidelity.front(wall, error)
     ax.loglog(wall[edge], error[edge], "k-", lw=0.8, label="Pareto front")
     ax.set_xlabel("wall time [s]")
@@ -684,7 +689,14 @@ def pareto_figure(ds: xr.Dataset) -> plt.Figure:
         wall, error = ds["wall_s"].values[rows], np.maximum(ds["error"].values[rows], 1e-4)
         for tier in tiers.ladder():
             pick = ds["tier"].values[rows] == tier.name
-            ax.loglog(wall[pick], error[pick], tier.marker, ls="none", label=tier.name, alpha=0.8)
+            ax.loglog(
+                wall[pick],
+                error[pick],
+                plots.marker(tier.name),
+                ls="none",
+                label=tier.name,
+                alpha=0.8,
+            )
         edge = fidelity.front(wall, error)
         ax.loglog(wall[edge], error[edge], "k-", lw=0.8, label="Pareto front")
         for i, w, e in zip(rows, wall, error, strict=True):

@@ -72,8 +72,9 @@ def show_data(scene: Scene) -> dict[str, Any]:
     out: dict[str, Any] = {"scene": scene.to_dict(), "derived": derived(scene)}
     if scene.plate.kind != "flexible":
         return out
-    import pipeline.tiers  # noqa: F401  (registers the water of the plate FEM)
-    from pipeline import plate  # its FEM loads scipy: only a bending plate needs it
+    from pipeline import plate, tiers  # the FEM loads scipy: only a bending plate needs it
+
+    water = tiers.water()  # the plate FEM's
 
     f = scene.forcing.frequency
     out["drive"] = {
@@ -81,7 +82,7 @@ def show_data(scene: Scene) -> dict[str, Any]:
         "shape": "measured (deflection_x, deflection_w)"
         if scene.plate.measured
         else scene.plate.model,
-        "shape_nodes_m": plate.shape_nodes(scene),
+        "shape_nodes_m": plate.shape_nodes(scene, water=water),
     }
     if scene.plate.has_material:
         out["plate_modes"] = [vars(m) for m in plate.paper_modes(scene)]
@@ -92,8 +93,8 @@ def show_data(scene: Scene) -> dict[str, Any]:
             for k, (d, w) in enumerate(zip(dry, wet, strict=True))
         ]
         out["drive"]["nearest_beam_mode"] = 1 + min(range(len(wet)), key=lambda k: abs(wet[k] - f))
-        out["plate_fem_modes"] = plate.fem_modes(scene)  # the whole plate held by the rod, wet
-        out["drive"]["plate_fem"] = plate.fem_drive(scene)
+        out["plate_fem_modes"] = plate.fem_modes(scene, water)  # the plate held by the rod, wet
+        out["drive"]["plate_fem"] = plate.fem_drive(scene, water)
     return out
 
 
@@ -229,9 +230,10 @@ def cmd_show(args: argparse.Namespace) -> None:
             **fidelity_data(choose(scene, args.accuracy, runs_of(args))),
         }
     if args.plate_figure:
-        from pipeline import plate, plots
+        from pipeline import plate, plots, tiers
 
-        plots.save(plots.plate_shapes(plate.fem_shapes(scene)), args.plate_figure)
+        shapes = plate.fem_shapes(scene, tiers.water())
+        plots.save(plots.plate_shapes(shapes), args.plate_figure)
     if args.json:
         print(json_text(data))
     else:
@@ -276,25 +278,25 @@ def cmd_heap(args: argparse.Namespace) -> None:
         )
 
 
-def cmd_generate(args: argparse.Namespace) -> None:
+def case_tier(name: str) -> Any:
+    """The tier `name`, which runs an OpenFOAM case (`tiers.RunsCase`)."""
     from pipeline import tiers
-    from pipeline.tiers import foam
 
+    return tiers.requiring(name, tiers.RunsCase, "runs an OpenFOAM case")
+
+
+def cmd_generate(args: argparse.Namespace) -> None:
     scene = scene_of(args)
     if args.level is not None:  # another mesh is another scene, in a folder of its own
         scene = scene.replace("mesh", level=args.level)
-    dims = tiers.get(args.tier).dims
+    tier = case_tier(args.tier)
     folder = folder_of(scene, args)
-    print(foam.generate(scene, folder, ranks=args.np, dims=dims, replace=args.replace))
+    print(tier.generate(scene, folder, ranks=args.np, replace=args.replace))
 
 
 def cmd_solve(args: argparse.Namespace) -> None:
-    from pipeline import tiers
-    from pipeline.tiers import foam
-
     scene = scene_of(args)
-    dims = tiers.get(args.tier).dims
-    entry = foam.solve(scene, folder_of(scene, args), ranks=args.np, dims=dims)
+    entry = case_tier(args.tier).solve(scene, folder_of(scene, args), ranks=args.np)
     if args.json:
         print(json_text(entry))
         return
@@ -437,7 +439,7 @@ def show_options(show: argparse.ArgumentParser) -> None:
 def cfd_tiers() -> list[str]:
     from pipeline import tiers
 
-    return [t.name for t in tiers.ladder() if t.runs_case]
+    return [t.name for t in tiers.ladder() if isinstance(t, tiers.RunsCase)]
 
 
 def generate_options(generate: argparse.ArgumentParser) -> None:

@@ -45,7 +45,7 @@ def rigid_scenes() -> list[str]:
     return [n for n in builtin_names() if load_scene(n).plate.kind == "rigid"]
 
 
-def flat_ladder() -> list[tiers.Tier]:
+def flat_ladder() -> list[tiers.Rung]:
     """The rungs that solve the 2D slice: measured against the finest of them. A 3D tier is
     measured against its 2D twin instead (`slice_errors`): that difference is the slice's."""
     return [t for t in tiers.ladder() if t.dims == 2]
@@ -64,7 +64,7 @@ def reference(quick: bool = False) -> Setting:
 @dataclass(frozen=True)
 class SliceError:
     """The error of the 2D slice on one scene: a 2D tier's profile under the plate against
-    the centreline of its 3D twin (the same physics, `Tier.family`), both at their defaults:
+    the centreline of its 3D twin (the same physics, `tiers.twin`), both at their defaults:
     max over 0 <= x <= W of |p_2D - p_3D| / max |p_3D|."""
 
     flat: str  # the 2D tier
@@ -90,7 +90,7 @@ def slice_errors(scene: Scene) -> list[SliceError]:
     folder = RunFolder.of(scene)  # nothing is read or written: the twins keep no case
     out = []
     for solid in (t for t in tiers.ladder() if t.dims == 3 and t.cheap):
-        twins = [t for t in flat_ladder() if t.family and t.family == solid.family]
+        twins = [t for t in flat_ladder() if t is tiers.twin(solid)]
         if not twins:
             continue
         start = time.perf_counter()

@@ -132,12 +132,12 @@ class Beam:
         return coef @ np.array([np.cos(bx), np.sin(bx), np.cosh(bx), np.sinh(bx)])
 
 
-def deflection(scene: Scene, x, *, frequency: float | None = None):
+def deflection(scene: Scene, x, *, frequency: float | None = None, water: Water | None = None):
     """The plate's displacement amplitude along x [m]: rigid plates move as a whole (A), a
     flexible one takes its measured shape if the scene gives one, else its model's forced
     shape at the drive frequency (the beam's, or the plate FEM's on the centreline z = 0);
     scaled so that the largest displacement of the plate is A (the paper's definition of the
-    amplitude)."""
+    amplitude). `water`: the added mass of the plate FEM (`WetPlate.build`)."""
     import numpy as np
 
     x = np.asarray(x, float)
@@ -149,24 +149,26 @@ def deflection(scene: Scene, x, *, frequency: float | None = None):
         return A * np.interp(np.abs(x), scene.plate.deflection_x, w) / w[np.argmax(np.abs(w))]
     f = scene.forcing.frequency if frequency is None else frequency
     if scene.plate.model == "fem":
-        return WetPlate.of(scene).deflection(x, np.zeros_like(x), f, A)
+        return WetPlate.of(scene, water).deflection(x, np.zeros_like(x), f, A)
     beam = Beam.of(scene)
     dense = beam.forced_shape(np.linspace(0.0, beam.length, 2001), f)
     peak = dense[np.argmax(np.abs(dense))]
     return A * beam.forced_shape(x, f) / peak
 
 
-def shape_nodes(scene: Scene) -> list[float]:
+def shape_nodes(scene: Scene, *, water: Water | None = None) -> list[float]:
     """Positions x [m] along the half plate where the forced shape changes sign."""
     import numpy as np
 
     from pipeline.platefem import sign_changes
 
     x = np.linspace(0.0, scene.plate.half_width, 4001)
-    return sign_changes(x, deflection(scene, x))
+    return sign_changes(x, deflection(scene, x, water=water))
 
 
-def deflection_xz(scene: Scene, x, z, *, frequency: float | None = None):
+def deflection_xz(
+    scene: Scene, x, z, *, frequency: float | None = None, water: Water | None = None
+):
     """The plate's displacement amplitude [m] at the points (x, z) of the plate (broadcast
     together; x along the plate from its centre, z across it): the plate FEM's shape over
     the plate, else `deflection` along x, the same at every z. Points past an edge take the
@@ -177,7 +179,7 @@ def deflection_xz(scene: Scene, x, z, *, frequency: float | None = None):
     p = scene.plate
     if p.kind == "flexible" and p.model == "fem" and not p.measured:
         f = scene.forcing.frequency if frequency is None else frequency
-        return WetPlate.of(scene).deflection(x, z, f, scene.forcing.amplitude)
+        return WetPlate.of(scene, water).deflection(x, z, f, scene.forcing.amplitude)
     # along x as `deflection` computes it (the same arithmetic on the same x), extruded
     w = deflection(scene, x.reshape(-1), frequency=frequency).reshape(x.shape)
     return np.broadcast_to(w, np.broadcast_shapes(x.shape, z.shape)).copy()
@@ -186,14 +188,11 @@ def deflection_xz(scene: Scene, x, z, *, frequency: float | None = None):
 # --- the whole plate by finite elements, in water (DESIGN section 10) --------------------------
 
 FEM_MODES = 6  # the plate's modes symmetric about x = 0 and z = 0 in the modal basis
-# The water's added mass on plate shapes, Callable(scene, shapes) -> matrix [kg]: the 3D
-# potential flow, which lives in a layer above this one and registers it here.
-_water: list[Callable[..., Any]] = []
+# The water's added mass on plate shapes, (scene, shapes, **options) -> matrix [kg]: a flow
+# solved in a layer above this one (the tier that `Wets`, `pipeline.tiers.water()`), so its
+# callers pass it in.
+Water = Callable[..., Any]
 _wet: dict[tuple, WetPlate] = {}
-
-
-def register_water(added_mass: Callable[..., Any]) -> None:
-    _water[:] = [added_mass]
 
 
 @dataclass(frozen=True)
@@ -207,33 +206,35 @@ class WetPlate:
     added: Any  # [kg], (n + 1) x (n + 1)
 
     @classmethod
-    def of(cls, scene: Scene) -> WetPlate:
+    def of(cls, scene: Scene, water: Water | None) -> WetPlate:
         """Cached per plate, gap, tank and water: the added mass costs n + 1 3D solves."""
-        key = (scene.plate, scene.gap, scene.tank, scene.fluid)
+        key = (scene.plate, scene.gap, scene.tank, scene.fluid, water)
         if key not in _wet:
-            _wet[key] = cls.build(scene)
+            _wet[key] = cls.build(scene, water)
         return _wet[key]
 
     @classmethod
     def build(
         cls,
         scene: Scene,
+        water: Water | None,
         *,
         cells: int | None = None,
         count: int = FEM_MODES,
-        water: dict[str, Any] | None = None,
+        options: dict[str, Any] | None = None,
     ) -> WetPlate:
-        """The plate on `cells` along W (None: `platefem.DEFAULT_CELLS`) with `count` modes;
-        `water`: options of the added mass (the potential grid, `cells_per_half_width`)."""
+        """The plate on `cells` along W (None: `platefem.DEFAULT_CELLS`) with `count` modes in
+        `water` (its added mass); `options`: the added mass's (its grid,
+        `cells_per_half_width`)."""
         import numpy as np
 
         from pipeline import platefem
         from pipeline.errors import SceneError
 
-        if not _water:
+        if water is None:
             raise SceneError(
                 f"scene {scene.name!r}: [plate] model = 'fem' needs the water's added mass of "
-                "the 3D potential flow; import pipeline.tiers first"
+                "the 3D potential flow; pass `water` (`pipeline.tiers.water()`)"
             )
         p = scene.plate
         fe = platefem.rod_held(p, cells=cells or platefem.DEFAULT_CELLS)
@@ -250,7 +251,7 @@ class WetPlate:
             out[:, inside] = fe.values(shapes, x[inside], z[inside])
             return out
 
-        return cls(fe, dry, _water[0](scene, on_plate, **(water or {})))
+        return cls(fe, dry, water(scene, on_plate, **(options or {})))
 
     def wet(self):
         """Wet frequencies [Hz] and shapes (dofs) of the held plate."""
@@ -277,12 +278,12 @@ class WetPlate:
         return amplitude * self.fe.values(shape, x, z)[0] / peak
 
 
-def fem_modes(scene: Scene) -> list[dict[str, Any]]:
+def fem_modes(scene: Scene, water: Water | None) -> list[dict[str, Any]]:
     """The rod-driven modes (symmetric in x and z): dry and wet frequencies [Hz], and where
     the wet mode's nodal lines cross the quarter plate's sides (`platefem.nodal_lines`)."""
     from pipeline import platefem
 
-    wet_plate = WetPlate.of(scene)
+    wet_plate = WetPlate.of(scene, water)
     f_wet, shapes = wet_plate.wet()
     lines = platefem.nodal_lines(wet_plate.fe, shapes, scene.plate)
     return [
@@ -291,14 +292,14 @@ def fem_modes(scene: Scene) -> list[dict[str, Any]]:
     ]
 
 
-def fem_drive(scene: Scene, frequency: float | None = None) -> dict[str, Any]:
+def fem_drive(scene: Scene, water: Water | None, frequency: float | None = None) -> dict[str, Any]:
     """The forced shape at the drive: its nodal lines and the rod's motion against the
     largest displacement of the plate (the amplitude A) [-]."""
     import numpy as np
 
     from pipeline import platefem
 
-    wet_plate = WetPlate.of(scene)
+    wet_plate = WetPlate.of(scene, water)
     f = scene.forcing.frequency if frequency is None else frequency
     shape = wet_plate.shape(f)
     nodal = wet_plate.fe.nodal_values(shape)
@@ -309,7 +310,13 @@ def fem_drive(scene: Scene, frequency: float | None = None) -> dict[str, Any]:
     }
 
 
-def fem_shapes(scene: Scene, frequencies: tuple[float, ...] = (30.0, 60.0, 90.0), *, count=3):
+def fem_shapes(
+    scene: Scene,
+    water: Water | None,
+    frequencies: tuple[float, ...] = (30.0, 60.0, 90.0),
+    *,
+    count=3,
+):
     """The figure's data (`plots.plate_shapes`): the first `count` wet rod-driven modes and
     the forced shapes at `frequencies` [Hz] over the whole plate, each scaled to a largest
     |w| of 1 [-]."""
@@ -318,7 +325,7 @@ def fem_shapes(scene: Scene, frequencies: tuple[float, ...] = (30.0, 60.0, 90.0)
 
     from pipeline.archive import cf
 
-    wet_plate = WetPlate.of(scene)
+    wet_plate = WetPlate.of(scene, water)
     p = scene.plate
     x = np.linspace(-p.half_width, p.half_width, 121)
     z = np.linspace(-0.5 * p.span, 0.5 * p.span, 41)
@@ -350,6 +357,7 @@ def fem_shapes(scene: Scene, frequencies: tuple[float, ...] = (30.0, 60.0, 90.0)
 
 def fem_convergence(
     scene: Scene,
+    water: Water | None,
     *,
     meshes: tuple[int, ...] = (4, 8, 16),
     grids: tuple[int, ...] = (8, 16, 32),
@@ -369,8 +377,10 @@ def fem_convergence(
     for name, values in studies:
         for value in values:
             o = {**defaults, name: value}
-            water = None if o["grid"] is None else {"cells_per_half_width": o["grid"]}
-            wet_plate = WetPlate.build(scene, cells=o["cells"], count=o["count"], water=water)
+            options = None if o["grid"] is None else {"cells_per_half_width": o["grid"]}
+            wet_plate = WetPlate.build(
+                scene, water, cells=o["cells"], count=o["count"], options=options
+            )
             f_wet, _ = wet_plate.wet()
             shape = wet_plate.shape(scene.forcing.frequency)
             line = platefem.nodal_lines(wet_plate.fe, shape, scene.plate)[0]

@@ -1,11 +1,12 @@
 """Figures. Each takes archives (heap Datasets, the bed pressures read from pressure*.nc) and
-returns a Figure; none recomputes physics. Tier styles come from the registry.
+returns a Figure; none recomputes physics. Tier styles are the table `LOOKS`, by tier name.
 
 Figures are matplotlib's `Figure` objects, not pyplot's: saving one needs no global backend,
 so importing this module leaves a notebook's backend alone."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -13,7 +14,6 @@ import xarray as xr
 from matplotlib import colormaps
 from matplotlib.figure import Figure
 
-from pipeline import tiers
 from pipeline.bed import BedPressure
 
 PROFILES = 8  # profiles drawn in figure 2
@@ -72,11 +72,50 @@ def save(fig: Figure, path) -> None:
         plt.close(fig)
 
 
+@dataclass(frozen=True)
+class Look:
+    """How a tier is drawn and named in the figures and the summary's tables."""
+
+    colour: str = "tab:green"
+    ls: str = ":"  # line style
+    marker: str = "x"  # in the Pareto figures
+    heap_label: str = ""  # the flexible plate's heap table ("" : "<tier>: heap model")
+
+
+# The tiers' looks by name; a tier not in the table (a new one, a test's) is drawn dotted green.
+LOOKS: dict[str, Look] = {
+    "theory": Look("k", "--", "s", "(2.1), one rigid plate: heap model"),
+    "potential": Look("tab:blue", "-.", "^", "potential flow, bending beam: heap model"),
+    "potential3d": Look(
+        "tab:purple",
+        "--",
+        "D",
+        "3D potential flow, the scene's plate shape (`[plate] model`): heap model",
+    ),
+    "foam": Look("tab:red", "-", "o", "OpenFOAM, bending beam: heap model"),
+    "foam3d": Look("tab:brown", "-", "s", "OpenFOAM in 3D: heap model"),
+    "two-plates": Look(heap_label="(4.1), two rigid plates: heap model"),
+    "three-plates": Look(heap_label="(4.3), three rigid plates: heap model"),
+}
+
+
+def look(tier: str) -> Look:
+    """A tier's look (`LOOKS`), the default for a tier the table does not know."""
+    return LOOKS.get(tier, Look())
+
+
+def marker(tier: str) -> str:
+    return look(tier).marker
+
+
+def heap_label(tier: str) -> str:
+    return look(tier).heap_label or f"{tier}: heap model"
+
+
 def _style(tier: str) -> dict[str, str]:
-    """A tier's colour and line style, from the registry (a name it does not know: dotted)."""
-    known = tiers.TIERS.get(tier)
-    colour, ls = known.style if known is not None else ("tab:green", ":")
-    return {"color": colour, "ls": ls}
+    """A tier's colour and line style (`look`)."""
+    known = look(tier)
+    return {"color": known.colour, "ls": known.ls}
 
 
 def _pressure_panel(

@@ -25,6 +25,11 @@ class Registry(Generic[T]):
         self._items[name] = item
         return item
 
+    def unregister(self, name: str) -> T:
+        """Take `name` out again (a test's plug-in, after the test); returns it."""
+        self.get(name)  # the error that lists the choices
+        return self._items.pop(name)
+
     def get(self, name: str) -> T:
         try:
             return self._items[name]

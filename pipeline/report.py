@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from pipeline import tiers
+from pipeline import plots, tiers
 from pipeline.bed import BedPressure
 from pipeline.heap.peaks import heap_count, heap_peaks
 from pipeline.scene import Scene
@@ -47,7 +47,7 @@ def summary(
         )
     if len(pressures) > 0:
         lines += ["", decomposition_table(reference, pressures)]
-    notes = [n for tier, bed in pressures.items() for n in tiers.get(tier).notes(bed)]
+    notes = [n for tier, bed in pressures.items() for n in _described(tier).notes(bed)]
     lines += ["", " ".join([f"P0 = {reference.p0:.2f} Pa.", *notes])]
     lines += ["", *heap_table(heaps)]
     if sliced := slice_table(pressures, heaps, across):
@@ -62,20 +62,19 @@ def decomposition_table(reference: BedPressure, pressures: dict[str, BedPressure
     """From (2.1) to the highest 2D tier one step at a time, each step with what it adds;
     then each 3D tier, its factor over its 2D twin (the same physics): the slice's step."""
     steps = [
-        (label, value, None) for label, value in tiers.get(reference.tier).decomposition(reference)
+        (label, value, None) for label, value in _described(reference.tier).decomposition(reference)
     ]
     notes = []
     flat = {t: b for t, b in pressures.items() if tiers.get(t).dims == 2}
     solid = {t: b for t, b in pressures.items() if tiers.get(t).dims == 3}
     for tier, bed in flat.items():
-        steps += [(label, value, None) for label, value in tiers.get(tier).decomposition(bed)]
-        notes += tiers.get(tier).decomposition_notes(bed)
+        steps += [(label, value, None) for label, value in _described(tier).decomposition(bed)]
+        notes += _described(tier).decomposition_notes(bed)
     for tier, bed in solid.items():
-        family = tiers.get(tier).family
-        twins = [t for t in flat if family and tiers.get(t).family == family]
-        over = flat[twins[0]].projection() if twins else None
-        steps += [(label, value, over) for label, value in tiers.get(tier).decomposition(bed)]
-        notes += tiers.get(tier).decomposition_notes(bed)
+        twin = tiers.twin(tier)
+        over = flat[twin.name].projection() if twin is not None and twin.name in flat else None
+        steps += [(label, value, over) for label, value in _described(tier).decomposition(bed)]
+        notes += _described(tier).decomposition_notes(bed)
     lines = ["| step | projection / P0 | factor over the step before |", "|---|---:|---:|"]
     previous = None
     for label, value, over in steps:
@@ -87,6 +86,11 @@ def decomposition_table(reference: BedPressure, pressures: dict[str, BedPressure
         if over is None:
             previous = value
     return "\n".join(lines) + ("\n\n" + " ".join(notes) if notes else "")
+
+
+def _described(tier: str) -> tiers.Described:
+    """The tier's description of its step (`tiers.Described`), or none (no steps, no notes)."""
+    return tiers.able(tier, tiers.Described) or tiers.Described()
 
 
 def heap_table(heaps: dict[str, xr.Dataset]) -> list[str]:
@@ -131,7 +135,7 @@ def paper_forms_table(scene: Scene, heaps: dict[str, xr.Dataset]) -> str:
         if tier.name in heaps:
             t = heaps[tier.name].attrs
             lines.append(
-                f"| {tier.heap_label} | {t['heap_count']} | {t['heap_peaks_x']} | "
+                f"| {plots.heap_label(tier.name)} | {t['heap_count']} | {t['heap_peaks_x']} | "
                 f"{t['t_stop']:.4f} |"
             )
         if tier in forms:

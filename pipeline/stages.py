@@ -25,7 +25,6 @@ import xarray as xr
 from pipeline import __version__, archive, plots, report, tiers
 from pipeline.bed import BedPressure
 from pipeline.errors import OptionError, RecordError
-from pipeline.heap.feedback import FED_BACK
 from pipeline.heap.run import bed_pressure, heap_field, run_heap
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene
@@ -72,9 +71,9 @@ def heap_path(folder: RunFolder, pressure: str, field: str = "sampled") -> Path:
 
 def as_grown(scene: Scene, pressure: str) -> Scene:
     """The scene a run grows the heap of tier `pressure` with: `[heap] feedback` only where
-    that tier's flow is solved again on the grown bed (`FED_BACK`); on the others ((2.1), the
-    paper's forms) without, so that `run --feedback` feeds back what it can."""
-    if scene.heap.feedback == "on" and pressure not in FED_BACK:
+    that tier's flow is solved again on the grown bed (`tiers.FeedsBack`); on the others ((2.1),
+    the paper's forms) without, so that `run --feedback` feeds back what it can."""
+    if scene.heap.feedback == "on" and tiers.able(pressure, tiers.FeedsBack) is None:
         return scene.replace("heap", feedback="off")
     return scene
 
@@ -262,13 +261,13 @@ def across_slices(
     turned = scene.turned()
     out = {}
     for solid in (tiers.get(t) for t in pressures if tiers.get(t).dims == 3):
-        for twin in tiers.ladder():
-            if twin.dims == 2 and twin.family and twin.family == solid.family:
-                out[twin.name] = twin.compute(turned, twin.default(turned), folder)
+        twin = tiers.twin(solid)
+        if twin is not None and twin.dims == 2 and twin in tiers.ladder():
+            out[twin.name] = twin.compute(turned, twin.default(turned), folder)
     return out
 
 
-def _rungs(upto: str | None) -> list[tiers.Tier]:
+def _rungs(upto: str | None) -> list[tiers.Rung]:
     ladder = tiers.ladder()
     top = tiers.top() if upto is None else tiers.get(upto)
     return [t for t in ladder if t.rung <= top.rung]
@@ -302,7 +301,8 @@ def run(
     for t in tiers.archived():
         if t in rungs or t.cheap:
             chosen = setting if t is top and setting else t.default(scene)
-            t.prepare(scene, chosen, folder, ranks=ranks, progress=progress, replace=replace)
+            if isinstance(t, tiers.RunsCase):
+                t.prepare(scene, chosen, folder, ranks=ranks, progress=progress, replace=replace)
             extract(scene, folder, tier=t.name, setting=chosen)
     for t in rungs:
         heap(as_grown(scene, t.name), folder, pressure=t.name, progress=progress)

@@ -113,7 +113,9 @@ def test_the_cycle_finder_finds_a_cycle(monkeypatch):
 
 def test_tier_names_appear_only_in_the_registry_and_their_own_modules():
     """A tier's name as a string literal (its registration, an archive's attribute) belongs
-    in its own module; every other module reaches tiers through the registry."""
+    in its own module; every other module reaches tiers through the registry. The figures'
+    table of looks (`plots.LOOKS`: colours, markers, labels) is keyed by name, with a default
+    for a tier it does not know."""
     own = {path.stem: path for path in (PACKAGE / "tiers").glob("*.py") if path.stem != "__init__"}
     for name, path in modules().items():
         text = path.read_text()
@@ -123,8 +125,8 @@ def test_tier_names_appear_only_in_the_registry_and_their_own_modules():
             if isinstance(node, ast.Constant) and isinstance(node.value, str)
         }
         for tier in tiers.TIERS:
-            home = tiers.TIERS[tier].__class__.__module__.removeprefix("pipeline.")
-            if name in (home, "tiers"):
+            home = tiers.get(tier).__class__.__module__.removeprefix("pipeline.")
+            if name in (home, "tiers", "plots"):
                 continue
             hits = [s for s in literals if re.fullmatch(rf"{re.escape(tier)}", s)]
             assert not hits, f"pipeline.{name} names tier {tier!r}; use the registry"

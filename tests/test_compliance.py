@@ -22,7 +22,7 @@ from pipeline.scene import load_scene
 
 SAMPLE = Path(__file__).parent / "data" / "square-15hz-c1"
 # every tier but a 3D CFD, whose case has no committed sample (the 2D CFD's stands for its)
-SAMPLED = [t for t in tiers.ladder() if not (t.runs_case and t.dims == 3)]
+SAMPLED = [t for t in tiers.ladder() if not (isinstance(t, tiers.RunsCase) and t.dims == 3)]
 PRESSURES = [t.name for t in SAMPLED if t.archive is not None]
 HEAPS = [t.name for t in SAMPLED]
 FORMS = [t.name for t in tiers.paper_forms()]

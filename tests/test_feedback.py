@@ -10,11 +10,12 @@ import pytest
 from pipeline import archive, stages, tiers
 from pipeline.bed import ModalField, PlanField
 from pipeline.errors import OptionError
-from pipeline.heap.feedback import grown_field, surface_fit
+from pipeline.heap.feedback import grown_field
 from pipeline.heap.run import bed_field, run_heap
 from pipeline.runfolder import RunFolder
 from pipeline.scene import load_scene
 from pipeline.tiers import potential, potential3d
+from pipeline.tiers.grown import surface_fit
 
 SCENE = load_scene("square-15hz")
 W, H = SCENE.plate.half_width, SCENE.gap.height

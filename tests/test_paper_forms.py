@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline import report, theory, tiers
+from pipeline import plots, report, theory, tiers
 from pipeline.errors import OptionError
 from pipeline.heap.peaks import heap_count, heap_peaks
 from pipeline.heap.run import bed_pressure, run_heap
@@ -81,7 +81,7 @@ def test_the_summary_table_sets_each_count_beside_the_papers(heaps):
     table = report.paper_forms_table(SCENE, heaps)
     for tier, ds in heaps.items():
         a = ds.attrs
-        row = f"| {tiers.get(tier).heap_label} | {a['heap_count']} | {a['heap_peaks_x']} |"
+        row = f"| {plots.heap_label(tier)} | {a['heap_count']} | {a['heap_peaks_x']} |"
         assert row in table, tier
     assert "| (4.2), closed form at its repose onset | 2 | 0.5000 | 0.0972 |" in table
     assert "| (4.4), closed form at its repose onset | 3 | 0.0000 0.6665 | 0.0972 |" in table

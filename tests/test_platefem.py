@@ -8,13 +8,14 @@ import math
 import numpy as np
 import pytest
 
-from pipeline import plate, platefem, plots, tiers  # noqa: F401  (tiers: the water)
+from pipeline import plate, platefem, plots, tiers
 from pipeline.cli import show_data
 from pipeline.errors import SceneError
 from pipeline.scene import load_scene
 
 FLEX = load_scene("flexible-90hz")
 FEM = FLEX.replace("plate", model="fem")
+WATER = tiers.water()  # the added mass of the tier that wets the plate (the 3D potential flow)
 PMMA = platefem.Sheet(0.003, 2.9e9, 0.2, 1180.0)
 
 
@@ -107,7 +108,7 @@ def test_the_rod_held_plate_moves_rigidly_without_strain_and_its_modes_are_symme
 
 @pytest.fixture(scope="module")
 def wet():
-    return plate.WetPlate.of(FEM)
+    return plate.WetPlate.of(FEM, WATER)
 
 
 def test_the_water_is_symmetric_positive_and_lowers_every_frequency(wet):
@@ -137,14 +138,15 @@ def test_the_forced_shape_moves_with_the_rod_and_scales_to_the_amplitude(wet):
     nodes = wet.fe.basis.mesh.p
     # evaluated at the nodes, the shape gives back its nodal values to the round-off of the
     # Argyris basis (3e-9, measured)
-    assert np.abs(plate.deflection_xz(FEM, *nodes)).max() == pytest.approx(A, rel=1e-8)
+    assert np.abs(plate.deflection_xz(FEM, *nodes, water=WATER)).max() == pytest.approx(A, rel=1e-8)
     x, z = np.meshgrid(np.linspace(-W, W, 61), np.linspace(-b, b, 21))
-    w = plate.deflection_xz(FEM, x, z)
+    w = plate.deflection_xz(FEM, x, z, water=WATER)
     assert np.abs(w).max() <= A * (1 + 1e-8)
     np.testing.assert_allclose(w, w[:, ::-1], atol=1e-9 * A)
     line = np.linspace(0.0, W, 41)
     np.testing.assert_array_equal(
-        plate.deflection(FEM, line), plate.deflection_xz(FEM, line, 0 * line)
+        plate.deflection(FEM, line, water=WATER),
+        plate.deflection_xz(FEM, line, 0 * line, water=WATER),
     )
 
 
@@ -157,7 +159,7 @@ def test_show_lists_the_modes_and_the_drive_and_the_figure_draws(wet, tmp_path):
     assert len(drive["nodal_lines"]["centreline_x_m"]) == 1  # between wet modes 1 and 2
     assert data["drive"]["shape"] == "fem"
     path = tmp_path / "plate.png"
-    plots.save(plots.plate_shapes(plate.fem_shapes(FEM)), path)
+    plots.save(plots.plate_shapes(plate.fem_shapes(FEM, WATER)), path)
     assert path.stat().st_size > 10_000
 
 
@@ -185,7 +187,7 @@ def test_the_frequencies_converge_in_the_mesh_the_grid_and_the_modes():
     refined (upper bounds); the wet ones rise as the potential grid is (the added mass of a
     coarse grid is too large: it resolves the escape past the plate's edges poorly); both
     by steps that shrink. Keeping 4, 6 or 8 modes moves the first wet frequency < 0.1 %."""
-    rows = plate.fem_convergence(FEM)
+    rows = plate.fem_convergence(FEM, WATER)
 
     def series(name, key, mode):
         return np.array([r[key][mode] for r in rows if r["varied"] == name])

@@ -554,6 +554,7 @@ def generate(
     bed_height: Callable[..., Any] | None = None,
     on_other: str = "refuse",
     lock: contextlib.AbstractContextManager[Any] | None = None,
+    water: Callable[..., Any] | None = None,
 ) -> Path:
     """Write the case of `scene` into `case_dir` (the CLI passes runs/<scene>/case, or
     runs/<scene>/case3d for `dims` = 3, the quarter tank).
@@ -566,7 +567,8 @@ def generate(
     ("refuse"), moved aside to `<case>.replaced-<its digest>` ("aside", `--replace`), or
     cleaned ("discard": the scratch case of a grown bed or a benchmark). A non-empty folder
     that is not a generated case is refused rather than overwritten. `lock` (the case's) is
-    held from the first file touched, once the inputs are known to be good.
+    held from the first file touched, once the inputs are known to be good. `water`: the added
+    mass of a plate FEM's water (`pipeline.plate.deflection`), for a plate of `model = "fem"`.
     """
     case_dir = Path(case_dir)
     params = case_parameters(
@@ -582,12 +584,19 @@ def generate(
     shown_level = None if cells_per_half_width is not None else (level or scene.mesh.level)
     record = case_record(scene, params, level=shown_level, cells=cells)
     with contextlib.nullcontext() if lock is None else lock:
-        _write_case(scene, case_dir, params, record, dims=dims, on_other=on_other)
+        _write_case(scene, case_dir, params, record, dims=dims, on_other=on_other, water=water)
     return case_dir
 
 
 def _write_case(
-    scene: Scene, case_dir: Path, params: dict[str, Any], record: str, *, dims: int, on_other: str
+    scene: Scene,
+    case_dir: Path,
+    params: dict[str, Any],
+    record: str,
+    *,
+    dims: int,
+    on_other: str,
+    water: Callable[..., Any] | None = None,
 ) -> None:
     record_path = case_dir / CASE_JSON
     if case_dir.exists():
@@ -609,7 +618,7 @@ def _write_case(
     _write_if_changed(case_dir / PARAMETERS, parameters_text(params))
     _write_if_changed(case_dir / PROBE_LOCATIONS, probe_locations_text(params))
     if flexible:
-        write_plate_motion(scene, params, case_dir)
+        write_plate_motion(scene, params, case_dir, water=water)
     elif (case_dir / BOUNDARY_DATA).exists():  # a rigid plate: the table would be stale
         shutil.rmtree(case_dir / BOUNDARY_DATA)
         if not any((case_dir / BOUNDARY_DATA.parent).iterdir()):
@@ -783,7 +792,9 @@ def plate_motion_times(params: dict[str, Any]) -> list[float]:
     return [n * dt for n in range(steps + 1)]
 
 
-def write_plate_motion(scene: Scene, params: dict[str, Any], case_dir: Path) -> None:
+def write_plate_motion(
+    scene: Scene, params: dict[str, Any], case_dir: Path, *, water: Callable[..., Any] | None = None
+) -> None:
     """`constant/boundaryData/plate`: the patch points and, at every time step t_n,
     pointDisplacement = (0, w sin(omega t_n), 0) [m], w = w(x) in the slice
     (`pipeline.plate.deflection`), w(x, z) in the quarter tank (`plate.deflection_xz`).
@@ -795,7 +806,10 @@ def write_plate_motion(scene: Scene, params: dict[str, Any], case_dir: Path) -> 
 
     points = plate_patch_points(params)
     x, z = (np.array([p[k] for p in points]) for k in (0, 2))
-    w = np.asarray(deflection(scene, x) if dims_of(params) == 2 else deflection_xz(scene, x, z))
+    if dims_of(params) == 2:
+        w = np.asarray(deflection(scene, x, water=water))
+    else:
+        w = np.asarray(deflection_xz(scene, x, z, water=water))
     if not np.all(np.isfinite(w)):
         raise OptionError(f"scene {scene.name!r}: the plate deflection is not finite")
     root = Path(case_dir) / BOUNDARY_DATA

@@ -91,14 +91,15 @@ def run_stages(spec: SweepSpec, scene: Scene, folder: RunFolder) -> dict[str, fl
         if tier.archive is not None:
             start = time.perf_counter()
             setting = tier.default(scene)
-            tier.prepare(scene, setting, folder, ranks=spec.ranks, progress=False)
+            if isinstance(tier, tiers.RunsCase):
+                tier.prepare(scene, setting, folder, ranks=spec.ranks, progress=False)
             stages.extract(scene, folder, tier=name, setting=setting)
             walls[f"extract-{name}"] = time.perf_counter() - start
         start = time.perf_counter()
         stages.heap(scene, folder, pressure=name, progress=False)
         walls[f"heap-{name}"] = time.perf_counter() - start
     if spec.compare:
-        top = max((tiers.get(t) for t in spec.tiers if tiers.get(t).ladder), key=lambda t: t.rung)
+        top = max((t for t in tiers.ladder() if t.name in spec.tiers), key=lambda t: t.rung)
         start = time.perf_counter()
         stages.compare(scene, folder, upto=top.name)
         walls["compare"] = time.perf_counter() - start

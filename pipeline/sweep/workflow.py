@@ -100,7 +100,7 @@ def write_workflow(spec: SweepSpec, folder: Path) -> Path:
         ).hexdigest()[:16]
         for p in spec.points()
     }
-    cfd = not all(tiers.get(t).cheap or tiers.get(t).archive is None for t in spec.tiers)
+    cfd = any(tiers.able(t, tiers.RunsCase) for t in spec.tiers)
     text = SNAKEFILE.format(
         name=spec.name,
         python=sys.executable,

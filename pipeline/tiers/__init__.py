@@ -1,10 +1,20 @@
 """The registry of bed-pressure tiers (DESIGN section 2, the fidelity ladder).
 
-A tier is one object: its name, its place on the ladder, its dimensions, the resolutions it
-offers (as `Setting`s), a check of a scene, and `compute`, which returns the `BedPressure` of
-a scene at a resolution. Every consumer (the CLI's choices, the stages, the fidelity ladder,
-the plots and the summary) iterates this registry; adding a tier is one module in this
-package that calls `register`, and one import line at the end of this file.
+A tier is lean: its name, its dimensions, where it keeps its archive, and one required method,
+`compute`, which returns the `BedPressure` of a scene at a resolution (a `Setting`). All else
+is an ability the tier declares by deriving from it, and that its consumers ask for through
+this registry (`able`, `having`), never by importing a tier's module:
+
+    Rung       on the fidelity ladder: its place, its resolutions, its timing (`measure`)
+    RunsCase   runs an OpenFOAM case: `generate`, `solve`, and `prepare` (both) for a run
+    FeedsBack  recomputes its flow on a grown bed (`on_grown_bed`, the heap's feedback)
+    Described  describes its step from (2.1) in the summary (`decomposition`, `notes`)
+    Wets       gives the plate FEM its water: the added mass on plate shapes
+
+A 2D tier and its 3D twin (the same physics, in the slice and in the tank) name each other by
+`twin`, resolved here (`twin`). Colours, markers and labels are the figures' and the
+summary's (`pipeline.plots`), not a tier's. Adding a tier is one module in this package that
+calls `register`, one import line at the end of this file, and its test.
 """
 
 from __future__ import annotations
@@ -13,12 +23,18 @@ import statistics
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from pathlib import Path
+from typing import Any, ClassVar, TypeVar
 
-from pipeline.bed import BedPressure
+from pipeline.bed import BedPressure, ModalField, PlanField
 from pipeline.errors import OptionError
+from pipeline.registry import Registry
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene
+
+A = TypeVar("A")
+# the heap's heights h~ -> the field on the bed grown to them (None: the last one holds)
+Grown = Callable[[Any], ModalField | PlanField | None]
 
 
 @dataclass(frozen=True)
@@ -67,32 +83,16 @@ def median_time(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
 
 
 class Tier:
-    """The base of every tier; a subclass sets the class attributes and `compute`."""
+    """The base of every tier: a subclass sets `name` and `compute`; the rest has defaults."""
 
     name: ClassVar[str]
-    rung: ClassVar[int]  # place on the fidelity ladder, cheapest first
     dims: ClassVar[int] = 2  # 2: a slice along the plate; 3: the plate as it is
-    family: ClassVar[str] = ""  # the physics: a 2D and a 3D tier of one family are twins
-    ladder: ClassVar[bool] = True  # False: a paper form beside the ladder, not a rung
+    twin: ClassVar[str | None] = None  # the tier of its physics in the other dims (`twin`)
     archive: ClassVar[str | None] = None  # file under runs/<scene>; None: computed when asked
-    cheap: ClassVar[bool] = False  # computed on every run for the comparison
-    on_request: ClassVar[bool] = False  # run only when asked for: `run` climbs to it if named
-    runs_case: ClassVar[bool] = False  # an OpenFOAM case: `generate` and `solve` take it
-    style: ClassVar[tuple[str, str]] = ("tab:green", ":")  # colour, line style in figures
-    marker: ClassVar[str] = "x"  # in the Pareto figure
-    # A grid whose error against the reference can only be credited as low as the finest grid
-    # of the tier: its missing physics does not shrink with the grid (fidelity.choose).
-    floor_at_finest: ClassVar[bool] = False
-    heap_label: ClassVar[str] = ""  # the flexible plate's heap table
     samples_interior: ClassVar[bool] = False  # its archive holds the field inside the bed
 
-    def settings(self, *, quick: bool = False) -> list[Setting]:
-        """The resolutions the fidelity ladder measures, coarsest first."""
-        return [Setting(self.name)]
-
-    def reference(self, *, quick: bool = False) -> Setting:
-        """The finest setting: the reference of the whole ladder when this is its top rung."""
-        return self.settings(quick=quick)[-1]
+    def compute(self, scene: Scene, setting: Setting, folder: RunFolder) -> BedPressure:
+        raise NotImplementedError
 
     def default(self, scene: Scene) -> Setting:
         """The resolution a run uses unless told otherwise."""
@@ -107,6 +107,50 @@ class Tier:
     def check(self, scene: Scene) -> None:
         """Raise OptionError if this tier cannot compute `scene`; most can."""
 
+
+class Rung(Tier):
+    """Ability: a rung of the fidelity ladder, measured at its resolutions (`pipeline.fidelity`)."""
+
+    rung: ClassVar[int]  # place on the fidelity ladder, cheapest first
+    cheap: ClassVar[bool] = False  # computed on every run for the comparison
+    on_request: ClassVar[bool] = False  # run only when asked for: `run` climbs to it if named
+    # A grid whose error against the reference can only be credited as low as the finest grid
+    # of the tier: its missing physics does not shrink with the grid (fidelity.choose).
+    floor_at_finest: ClassVar[bool] = False
+
+    def settings(self, *, quick: bool = False) -> list[Setting]:
+        """The resolutions the fidelity ladder measures, coarsest first."""
+        return [Setting(self.name)]
+
+    def reference(self, *, quick: bool = False) -> Setting:
+        """The finest setting: the reference of the whole ladder when this is its top rung."""
+        return self.settings(quick=quick)[-1]
+
+    def measure(
+        self, scene: Scene, setting: Setting, workdir: Any, *, x: Any, ranks: int, repeats: int
+    ) -> Measurement:
+        """Time `setting` on `scene` (the median of `repeats`), with its profile at `x` [m] or
+        on its own grid; `workdir` keeps what a costly run leaves."""
+        raise NotImplementedError
+
+
+class RunsCase(Tier):
+    """Ability: an OpenFOAM case in the run folder, which `generate` and `solve` take and
+    `compute` reads."""
+
+    def generate(
+        self, scene: Scene, folder: RunFolder, *, ranks: int | None = None, replace: bool = False
+    ) -> Path:
+        """The case, decomposed for `ranks` (None: the tier's default); `replace`: a solved
+        case of other inputs kept aside, not refused. Returns its folder."""
+        raise NotImplementedError
+
+    def solve(
+        self, scene: Scene, folder: RunFolder, *, ranks: int | None = None, progress: bool = True
+    ) -> dict[str, Any]:
+        """Run the case until periodic; returns what the run folder records of the run."""
+        raise NotImplementedError
+
     def prepare(
         self,
         scene: Scene,
@@ -117,19 +161,25 @@ class Tier:
         progress: bool,
         replace: bool = False,
     ) -> None:
-        """Work that leaves files for `compute` to read (the CFD's case and run, on `ranks`,
-        None: the tier's default; `replace`: a solved case of other inputs kept aside, not
-        refused); none here."""
+        """The files `compute` reads: the case generated, then run."""
+        self.generate(scene, folder, ranks=ranks, replace=replace)
+        self.solve(scene, folder, ranks=ranks, progress=progress)
 
-    def compute(self, scene: Scene, setting: Setting, folder: RunFolder) -> BedPressure:
+
+class FeedsBack(Tier):
+    """Ability: the flow solved again on a grown bed (`pipeline.heap.feedback`)."""
+
+    def on_grown_bed(
+        self, scene: Scene, bed: BedPressure, like: Any, grid: tuple[Any, ...], folder: RunFolder
+    ) -> Grown:
+        """h~ -> the field with `like`'s modes on the bed grown to h~ (None: the last field
+        holds); `bed` is this tier's flat-bed pressure, `grid` the heap's cell centres (x~,)
+        or (x~, z~) [W], `folder` the run folder a costly recomputation keeps its files in."""
         raise NotImplementedError
 
-    def measure(
-        self, scene: Scene, setting: Setting, workdir: Any, *, x: Any, ranks: int, repeats: int
-    ) -> Measurement:
-        """Time `setting` on `scene` (the median of `repeats`), with its profile at `x` [m] or
-        on its own grid; `workdir` keeps what a costly run leaves."""
-        raise NotImplementedError
+
+class Described(Tier):
+    """Ability: its step from (2.1) in the summary, and sentences about its run."""
 
     def decomposition(self, bed: BedPressure) -> list[tuple[str, float]]:
         """Steps from (2.1) to this tier: (what the step adds, projection / P0)."""
@@ -144,8 +194,16 @@ class Tier:
         return []
 
 
-class GridTier(Tier):
-    """A tier resolved by its grid alone: `cells_per_half_width` cells across W."""
+class Wets(Tier):
+    """Ability: the water's added mass on plate shapes, for the plate FEM (`pipeline.plate`)."""
+
+    def added_mass(self, scene: Scene, shapes: Any, **options: Any) -> Any:
+        """The generalized added mass [kg] of the shapes (x, z) -> (n, ...) over the plate."""
+        raise NotImplementedError
+
+
+class GridTier(Rung):
+    """A rung resolved by its grid alone: `cells_per_half_width` cells across W."""
 
     grids: ClassVar[tuple[int, ...]]  # what the fidelity ladder measures, coarsest first
     quick_grids: ClassVar[tuple[int, ...]]
@@ -161,42 +219,77 @@ class GridTier(Tier):
         return f"{self.name} {setting.cells_per_half_width}"
 
 
-TIERS: dict[str, Tier] = {}
+TIERS: Registry[Tier] = Registry("pressure tier")
 
 
 def register(tier: Tier) -> Tier:
-    TIERS[tier.name] = tier
-    return tier
+    return TIERS.register(tier.name, tier)
 
 
 def get(name: str) -> Tier:
-    if name not in TIERS:
-        raise OptionError(f"unknown pressure tier {name!r}; allowed: {', '.join(TIERS)}")
-    return TIERS[name]
+    return TIERS.get(name)
 
 
-def ladder() -> list[Tier]:
+def able(tier: Tier | str, ability: type[A]) -> A | None:
+    """`tier` (or the tier of that name) if it has `ability` (a class above), else None."""
+    t = get(tier) if isinstance(tier, str) else tier
+    return t if isinstance(t, ability) else None
+
+
+def having(ability: type[A]) -> list[A]:
+    """The registered tiers with `ability`, in the order they were registered."""
+    return [t for t in TIERS.values() if isinstance(t, ability)]
+
+
+def requiring(name: str, ability: type[A], what: str) -> A:
+    """The tier `name` if it has `ability`; else an OptionError naming the ones that do
+    (`what` says the ability: "runs an OpenFOAM case")."""
+    t = able(name, ability)
+    if t is None:
+        allowed = ", ".join(u.name for u in having(ability))  # type: ignore[attr-defined]
+        raise OptionError(f"tier {name!r}: not one that {what}; allowed: {allowed}")
+    return t
+
+
+def twin(tier: Tier | str) -> Tier | None:
+    """The registered tier of `tier`'s physics in the other dimensions: the one it names as
+    its `twin`, or the one that names it; None if there is none."""
+    t = get(tier) if isinstance(tier, str) else tier
+    if t.twin is not None and t.twin in TIERS:
+        return get(t.twin)
+    return next((u for u in TIERS.values() if u.twin == t.name and u.dims != t.dims), None)
+
+
+def water() -> Callable[..., Any] | None:
+    """The added mass of the plate FEM's water (`pipeline.plate.WetPlate`): the first tier
+    that `Wets`; None if none does."""
+    wet = having(Wets)
+    return wet[0].added_mass if wet else None
+
+
+def ladder() -> list[Rung]:
     """The rungs of the fidelity ladder, cheapest first."""
-    return sorted((t for t in TIERS.values() if t.ladder), key=lambda t: t.rung)
+    return sorted(having(Rung), key=lambda t: t.rung)
 
 
 def cfd(dims: int) -> Tier:
     """The tier that runs an OpenFOAM case in `dims` dimensions (the slice, the quarter tank)."""
-    return next(t for t in ladder() if t.runs_case and t.dims == dims)
+    return next(t for t in ladder() if isinstance(t, RunsCase) and t.dims == dims)
 
 
-def top() -> Tier:
+def top() -> Rung:
     """The rung a plain `run` climbs to: the highest not run only on request."""
     return [t for t in ladder() if not t.on_request][-1]
 
 
-def archived() -> list[Tier]:
-    """The tiers whose bed pressure is extracted into an archive, cheapest first."""
+def archived() -> list[Rung]:
+    """The rungs whose bed pressure is extracted into an archive, cheapest first."""
     return [t for t in ladder() if t.archive is not None]
 
 
 def paper_forms() -> list[Tier]:
-    return [t for t in TIERS.values() if not t.ladder]
+    """The tiers beside the ladder (the paper's forms)."""
+    return [t for t in TIERS.values() if not isinstance(t, Rung)]
 
 
 # The registrations: one line per tier module.

@@ -13,11 +13,25 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from pipeline import theory
 from pipeline.bed import BedPressure
 from pipeline.errors import OptionError
 from pipeline.runfolder import RunFolder
 from pipeline.scene import MESH_LEVELS, MESH_LEVELS_3D, TIME_SCHEMES, Scene
-from pipeline.tiers import Measurement, Setting, Tier, register
+from pipeline.tiers import (
+    Described,
+    FeedsBack,
+    Grown,
+    Measurement,
+    Rung,
+    RunsCase,
+    Setting,
+    register,
+    water,
+)
+from pipeline.tiers.grown import bed_height, suction, surface_fit
 
 # Steps per period the fidelity ladder measures at each level, each with every time scheme;
 # the reference is the finest: the last level, backward, the most steps.
@@ -30,6 +44,7 @@ CASES = {2: "case", 3: "case3d"}  # the case folder under runs/<scene> of each g
 # MPI ranks when none are asked for: the slice runs faster serial (its cells are too few for
 # two ranks to pay their messages: README, "A faster periodic state"), the quarter tank on 2.
 DEFAULT_RANKS = {2: 1, 3: 2}
+GAP_KEPT = 0.85  # the largest share of H - A, the plate's lowest, a grown bed's CFD ran to
 
 
 def ranks_for(dims: int, ranks: int | None) -> int:
@@ -99,6 +114,7 @@ def generate(
         dims=dims,
         on_other="aside" if replace else "refuse",
         lock=folder.solving(where),  # never rewritten under a running solver
+        water=water(),
     )
     cells = case.read_record(path)["cells"]
     entry = {"wall_s": time.perf_counter() - start, "cells": cells}
@@ -148,7 +164,7 @@ def _record_solve(folder: RunFolder, name: str, result: Any, ranks: int) -> dict
     return entry
 
 
-def on_grown_bed(
+def run_grown(
     scene: Scene, folder: RunFolder, bed_height: Any, *, dims: int, ranks: int | None = None
 ) -> BedPressure:
     """The bed pressure of the CFD on a grown bed (`bed_height` as `case.generate` takes it),
@@ -165,7 +181,13 @@ def on_grown_bed(
         last = FoamCase(where).times() if (where / case.CASE_JSON).is_file() else []
         previous = runner.read_vectors((last[-1].path / "U").read_text()) if last else None
         case.generate(
-            scene, where, n_subdomains=ranks, dims=dims, bed_height=bed_height, on_other="discard"
+            scene,
+            where,
+            n_subdomains=ranks,
+            dims=dims,
+            bed_height=bed_height,
+            on_other="discard",
+            water=water(),
         )
         same_cells = previous is not None and len(previous) == case.read_record(where)["cells"]
         start = (lambda centres: previous) if same_cells else start_field(scene, dims)
@@ -174,16 +196,12 @@ def on_grown_bed(
     return (Foam() if dims == 2 else Foam3D()).read(scene, where)
 
 
-class Foam(Tier):
+class Foam(Rung, RunsCase, FeedsBack, Described):
     name = "foam"
     rung = 3
-    family = "viscous flow with the Darcy bed"  # the 2D twin of `foam3d`
+    twin = "foam3d"  # the same CFD in the quarter tank
     archive = "pressure.nc"
-    style = ("tab:red", "-")
-    marker = "o"
     samples_interior = True
-    runs_case = True
-    heap_label = "OpenFOAM, bending beam: heap model"
     grid, quick_grid, levels = GRID, QUICK_GRID, MESH_LEVELS
 
     def setting(self, level: str, time_scheme: str, steps: int) -> Setting:
@@ -213,18 +231,37 @@ class Foam(Tier):
             "mesh", level=s.level, time_scheme=s.time_scheme, steps_per_period=s.steps_per_period
         )
 
-    def prepare(
-        self,
-        scene: Scene,
-        setting: Setting,
-        folder: RunFolder,
-        *,
-        ranks: int | None,
-        progress: bool,
-        replace: bool = False,
-    ) -> None:
-        generate(scene, folder, ranks=ranks, dims=self.dims, replace=replace)
-        solve(scene, folder, ranks=ranks, progress=progress, dims=self.dims)
+    def generate(
+        self, scene: Scene, folder: RunFolder, *, ranks: int | None = None, replace: bool = False
+    ) -> Path:
+        return generate(scene, folder, ranks=ranks, dims=self.dims, replace=replace)
+
+    def solve(
+        self, scene: Scene, folder: RunFolder, *, ranks: int | None = None, progress: bool = True
+    ) -> dict[str, Any]:
+        return solve(scene, folder, ranks=ranks, progress=progress, dims=self.dims)
+
+    def on_grown_bed(
+        self, scene: Scene, bed: BedPressure, like: Any, grid: tuple[Any, ...], folder: RunFolder
+    ) -> Grown:
+        """The case on the grown bed (`run_grown`: in the run folder, the flat mesh's points
+        lifted onto the heap), at the scene's mesh level; its p_s fitted on the grown surface
+        where it was read. Past GAP_KEPT of the plate's lowest position the last field holds
+        (None): the moving mesh would close the gap."""
+        W, P0 = scene.plate.half_width, theory.pressure_amplitude(scene)
+        lowest = (scene.gap.height - scene.forcing.amplitude) / W
+
+        def grown(h: Any) -> Any:
+            if float(np.max(h)) > GAP_KEPT * lowest:
+                return None
+            height = bed_height(grid, h, W)
+            run = run_grown(scene, folder, height, dims=self.dims)
+            # where p_s was read [m]: the surface line (x,), or the grid (x (1, n), z (m, 1))
+            at = (run.x,) if run.z is None else (run.x[None, :], run.z[:, None])
+            where = tuple(v / W for v in at)
+            return surface_fit(like, where, height(*at) / W, suction(scene, run.p_s) / P0)
+
+        return grown
 
     def compute(self, scene: Scene, setting: Setting, folder: RunFolder) -> BedPressure:
         """The bed pressure of the solved case in runs/<scene>/case (wall time: the CFD's),
@@ -253,7 +290,12 @@ class Foam(Tier):
         folder = Path(workdir) / scene.name / self.label(setting).replace(" ", "-")
         scene = self.apply(scene, setting)
         where = case.generate(
-            scene, folder / "case", n_subdomains=ranks, dims=self.dims, on_other="discard"
+            scene,
+            folder / "case",
+            n_subdomains=ranks,
+            dims=self.dims,
+            on_other="discard",
+            water=water(),
         )
         record = (where / case.CASE_JSON).read_text()
         kept = folder / "result.json"
@@ -311,12 +353,10 @@ class Foam3D(Foam):
     name = "foam3d"
     rung = 4
     dims = 3
+    twin = "foam"
     on_request = True
     archive = "pressure-foam3d.nc"
-    style = ("tab:brown", "-")
-    marker = "s"
     samples_interior = False  # the plan-view heap reads the harmonic extension of p_s(x, z)
-    heap_label = "OpenFOAM in 3D: heap model"
     grid, quick_grid, levels = GRID_3D, QUICK_GRID_3D, MESH_LEVELS_3D
 
     def read(self, scene: Scene, where: Path, *, cfd_wall_s: float | None = None) -> BedPressure:

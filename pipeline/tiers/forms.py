@@ -1,6 +1,6 @@
 """Tiers `two-plates` and `three-plates`: the paper's suction under a flexible plate regarded
 as two or three rigid plates, eqs. (4.1) and (4.3), beside their closed-form heaps (4.2) and
-(4.4) (paper section 4.2). Forms beside the fidelity ladder, not rungs of it.
+(4.4) (paper section 4.2). Forms beside the fidelity ladder, not rungs of it (no `Rung`).
 """
 
 from __future__ import annotations
@@ -30,9 +30,6 @@ class PaperForm(Tier):
     solution: str  # its closed-form heap's
     suction: Callable[..., Array]
     heap: Callable[..., Array]
-    heap_label: str
-    rung = 0
-    ladder = False
 
     def compute(self, scene: Scene, setting: Setting, folder: RunFolder) -> BedPressure:
         """The bed field g = -p'/P0 at y = 0 beneath the plate (x <= W), zero beyond it,
@@ -90,7 +87,6 @@ register(
         "(4.2)",
         theory.two_heap_pressure,
         theory.two_heap,
-        "(4.1), two rigid plates: heap model",
     )
 )
 register(
@@ -100,6 +96,5 @@ register(
         "(4.4)",
         theory.three_heap_pressure,
         theory.three_heap,
-        "(4.3), three rigid plates: heap model",
     )
 )

@@ -35,7 +35,18 @@ from pipeline.bed import BedPressure, from_centre, modes_for, projection_ratio
 from pipeline.errors import OptionError
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene
-from pipeline.tiers import GridTier, Measurement, Setting, median_time, register
+from pipeline.tiers import (
+    Described,
+    FeedsBack,
+    GridTier,
+    Grown,
+    Measurement,
+    Setting,
+    median_time,
+    register,
+    water,
+)
+from pipeline.tiers.grown import bed_height, suction, surface_fit
 
 Array = NDArray[np.float64]
 SETTINGS = ("tank", "periodic")
@@ -129,7 +140,7 @@ def solve(
     couple(a[both], b[both], ty[both])
     # The plate's velocity along x: uniform for a rigid plate, its bending shape for a
     # flexible one, scaled so that the largest is 1.
-    shape = plate.deflection(scene, xc) / scene.forcing.amplitude
+    shape = plate.deflection(scene, xc, water=water()) / scene.forcing.amplitude
     width = np.broadcast_to((dx * shape)[:, None], (nx, ny - 1))
     below_plate = (a >= 0) & plate_cells[:, 1:]  # outward normal +y: d(phi)/dn = +v(x)
     np.add.at(rhs, a[below_plate], width[below_plate])
@@ -257,7 +268,7 @@ def bed_pressure(scene: Scene, *, cells_per_half_width: int = DEFAULT_CELLS) -> 
             ),
             "w_plate": (
                 "x_plate",
-                plate.deflection(scene, x_plate),
+                plate.deflection(scene, x_plate, water=water()),
                 cf("m", "plate displacement amplitude, coefficient of sin(2 pi f t)"),
             ),
             "p_theory_depth": (
@@ -315,17 +326,13 @@ def bed_pressure(scene: Scene, *, cells_per_half_width: int = DEFAULT_CELLS) -> 
     return replace(bed, extra=extra.assign(p_s_depth=("depth", column, doc)))
 
 
-class Potential(GridTier):
+class Potential(GridTier, FeedsBack, Described):
     name = "potential"
     rung = 1
-    family = "linear inviscid flow"
     archive = "pressure-potential.nc"
     cheap = True
-    style = ("tab:blue", "-.")
-    marker = "^"
     floor_at_finest = True
     grids, quick_grids, default_cells = GRIDS, QUICK_GRIDS, DEFAULT_CELLS
-    heap_label = "potential flow, bending beam: heap model"
 
     def compute(self, scene: Scene, setting: Setting, folder: RunFolder) -> BedPressure:
         return bed_pressure(scene, cells_per_half_width=setting.cells_per_half_width)
@@ -336,6 +343,21 @@ class Potential(GridTier):
         n = setting.cells_per_half_width
         wall, sol = median_time(lambda: solve(scene, cells_per_half_width=n), repeats)
         return Measurement(wall, sol.x, sol.p_s, cells=int(sol.cells), repeats=repeats)
+
+    def on_grown_bed(
+        self, scene: Scene, bed: BedPressure, like: Any, grid: tuple[Array, ...], folder: RunFolder
+    ) -> Grown:
+        """`solve` on the grown bed, at the archive's resolution (`bed`'s)."""
+        W, P0 = scene.plate.half_width, theory.pressure_amplitude(scene)
+        cells = int(bed.attrs["cells_per_half_width"])
+
+        def grown(h: Array) -> Any:
+            height = bed_height(grid, np.maximum(h, 0.0), W)
+            sol = solve(scene, cells_per_half_width=cells, bed_height=height)
+            g = suction(scene, sol.p_s) / P0
+            return surface_fit(like, (sol.x / W,), sol.floor / W, g)
+
+        return grown
 
     def decomposition(self, bed: BedPressure) -> list[tuple[str, float]]:
         a = bed.attrs

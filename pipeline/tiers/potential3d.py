@@ -70,13 +70,32 @@ from scipy.optimize import brentq
 
 from pipeline import archive, plate, theory
 from pipeline.archive import cf
-from pipeline.bed import BedPressure, modes_across, modes_for, projection_ratio
+from pipeline.bed import (
+    BedPressure,
+    PlanField,
+    bilinear,
+    modes_across,
+    modes_for,
+    projection_ratio,
+    uniform_samples,
+)
 from pipeline.errors import OptionError, SolverError
 from pipeline.foam.sampling import BED_LINE_FRACTIONS
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene
-from pipeline.tiers import GridTier, Measurement, Setting, median_time, register
-from pipeline.tiers.potential import flow_at, on_floor
+from pipeline.tiers import (
+    Described,
+    FeedsBack,
+    GridTier,
+    Grown,
+    Measurement,
+    Setting,
+    Wets,
+    median_time,
+    register,
+)
+from pipeline.tiers.grown import bed_height, suction, surface_fit
+from pipeline.tiers.potential import Potential, flow_at, on_floor
 
 Array = NDArray[np.float64]
 MIN_CELLS = 4  # cells across W, as the 2D tier: fewer leave the profile under the plate 3 samples
@@ -341,7 +360,8 @@ def _plate_velocity(scene: Scene, g: Grid) -> Array:
     (`plate.deflection_xz`: the beam's or a measured shape the same at every z, the plate
     FEM's over the plate); the largest is 1."""
     x, z = Grid.centres(g.xf), Grid.centres(g.zf)
-    return plate.deflection_xz(scene, x[:, None], z[None, :]) / scene.forcing.amplitude
+    w = plate.deflection_xz(scene, x[:, None], z[None, :], water=added_mass)
+    return w / scene.forcing.amplitude
 
 
 def _to_symmetry_plane(c: Array, f: Array, axis: int) -> tuple[Array, Array]:
@@ -490,7 +510,7 @@ def _extra(scene: Scene, x: Array) -> xr.Dataset:
             ),
             "w_plate": (
                 "x_plate",
-                plate.deflection(scene, x_plate),
+                plate.deflection(scene, x_plate, water=added_mass),
                 cf("m", "plate displacement amplitude on the centreline z = 0"),
             ),
         },
@@ -639,18 +659,15 @@ def convergence(scene: Scene, grids: tuple[int, ...] = GRIDS, *, repeats: int = 
     )
 
 
-class Potential3D(GridTier):
+class Potential3D(GridTier, FeedsBack, Described, Wets):
     name = "potential3d"
     rung = 2
     dims = 3
-    family = "linear inviscid flow"  # the 3D twin of `potential`: their gap is the slice's error
+    twin = Potential.name  # the same flow in the slice: their gap is the slice's error
     archive = "pressure-potential3d.nc"
     cheap = True
-    style = ("tab:purple", "--")
-    marker = "D"
     floor_at_finest = True
     grids, quick_grids, default_cells = GRIDS, QUICK_GRIDS, DEFAULT_CELLS
-    heap_label = "3D potential flow, the scene's plate shape (`[plate] model`): heap model"
 
     def compute(self, scene: Scene, setting: Setting, folder: RunFolder) -> BedPressure:
         return bed_pressure(scene, cells_per_half_width=setting.cells_per_half_width)
@@ -662,6 +679,34 @@ class Potential3D(GridTier):
         wall, sol = median_time(lambda: solve(scene, cells_per_half_width=n), repeats)
         return Measurement(wall, sol.x, sol.centreline, cells=int(sol.cells), repeats=repeats)
 
+    def on_grown_bed(
+        self, scene: Scene, bed: BedPressure, like: Any, grid: tuple[Array, ...], folder: RunFolder
+    ) -> Grown:
+        """`solve` on the grown bed h~[z, x], at the archive's resolution (`bed`'s); its
+        graded surface samples resampled linearly on the uniform grid of SAMPLES_PER_MODE
+        samples per mode before the fit, as a flat bed's extension is
+        (`BedPressure.extension`), and fitted at the bed's own height there (the resampled
+        p_s is the bed's pressure at the sample, where the bed's height is known, not
+        interpolated)."""
+        assert isinstance(like, PlanField) and bed.breadth is not None
+        W, P0 = scene.plate.half_width, theory.pressure_amplitude(scene)
+        cells = int(bed.attrs["cells_per_half_width"])
+        modes = round(float(np.max(like.kx)) * like.length / np.pi)
+        modes_z = round(float(np.max(like.kz)) * like.breadth / np.pi)
+        xu, zu = uniform_samples(bed.length, modes), uniform_samples(bed.breadth, modes_z)
+
+        def grown(h: Array) -> Any:
+            height = bed_height(grid, np.maximum(h, 0.0), W)
+            sol = solve(scene, cells_per_half_width=cells, bed_height=height)
+            on = (zu[:, None], xu[None, :])
+            g = bilinear((sol.z, sol.x), suction(scene, sol.p_s), on) / P0
+            floor = height(xu[None, :], zu[:, None]) / W
+            return surface_fit(like, (xu[None, :] / W, zu[:, None] / W), floor, g)
+
+        return grown
+
+    added_mass = staticmethod(added_mass)  # the plate FEM's water (`tiers.water`)
+
     def decomposition(self, bed: BedPressure) -> list[tuple[str, float]]:
         return [
             (
@@ -672,4 +717,3 @@ class Potential3D(GridTier):
 
 
 register(Potential3D())
-plate.register_water(added_mass)  # the plate FEM's water (pipeline.plate sits below the tiers)

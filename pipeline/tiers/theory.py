@@ -11,18 +11,15 @@ from pipeline import theory
 from pipeline.bed import BedPressure, ModalField
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene
-from pipeline.tiers import Measurement, Setting, Tier, median_time, register
+from pipeline.tiers import Described, Measurement, Rung, Setting, median_time, register
 
 POINTS = 201  # samples of the profile over the plate array's period [0, 2W]
 
 
-class Theory(Tier):
+class Theory(Rung, Described):
     name = "theory"
     rung = 0
     cheap = True
-    style = ("k", "--")
-    marker = "s"
-    heap_label = "(2.1), one rigid plate: heap model"
 
     def compute(self, scene: Scene, setting: Setting, folder: RunFolder) -> BedPressure:
         W = scene.plate.half_width
