@@ -176,6 +176,14 @@ def test_bad_plate_model_keys_are_refused(changes, message):
         FLEX.replace("plate", **changes)
 
 
+def test_the_water_is_passed_in_not_registered():
+    """The plate sits below the tiers: its FEM is told the water's added mass (the tier that
+    `Wets`), and refuses to guess one."""
+    with pytest.raises(SceneError, match=r"model = 'fem' needs the water's added mass"):
+        plate.deflection(FEM, [0.0])
+    assert not hasattr(plate, "register_water")
+
+
 def test_a_rigid_plate_has_no_fem_model():
     with pytest.raises(SceneError, match=r"model = 'fem': a rigid plate does not bend"):
         load_scene("square-15hz").replace("plate", model="fem")

@@ -57,7 +57,7 @@ def bed_pressure(scene: Scene, pressure: str, folder: RunFolder) -> BedPressure:
 
 def heap_field(scene: Scene, field: str) -> str:
     """The field asked for, but the harmonic extension with feedback: the field on a grown bed
-    is harmonic (`feedback.surface_fit`), so the flat bed's is too, from the start."""
+    is harmonic (`tiers.grown.surface_fit`), so the flat bed's is too, from the start."""
     return "extension" if scene.heap.feedback == "on" else field
 
 
