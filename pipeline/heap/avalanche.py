@@ -1,4 +1,5 @@
-r"""Avalanches past the repose slope: a critical-slope relaxation flux (DESIGN section 11).
+r"""Avalanches past the repose slope: a critical-slope relaxation flux
+(docs/design.md, "Past the repose slope").
 
 The model. Past the first point at the repose slope S = tan(repose angle) the fluid transport
 goes on steepening the heap; a granular surface steeper than S fails and flows down until its

@@ -1,5 +1,6 @@
-"""The heap's feedback on the bed pressure (DESIGN section 11): the pressure recomputed on the
-grown bed, quasi-statically (the heap grows over hundreds of cycles, the flow settles in a few).
+"""The heap's feedback on the bed pressure (docs/design.md, "Past the repose slope"): the
+pressure recomputed on the grown bed, quasi-statically (the heap grows over hundreds of cycles,
+the flow settles in a few).
 
 `Coupled` wraps a grid stepper (a slice's or the plan view's): before a step from h, if
 max|h - h_ref| >= `change` [W] since the bed pressure was last computed (h_ref, first the flat

@@ -1,4 +1,4 @@
-"""The CFD's own field inside the bed as the heap model reads it (DESIGN section 6).
+"""The CFD's own field inside the bed as the heap model reads it (docs/design.md, "Heap model").
 
 Dimensionless as `field.py` requires: x~ = x/W, y~ = y/W, g = p_s / P0, on the heap domain
 0 <= x~ <= L/W (L the tank half-width) with no flux at both ends, over a bed of depth D~ = D/W

@@ -16,10 +16,11 @@ the flow through the layer's floor V(-d) left out, as (2.6) leaves it out) is `e
 uplift (`paper`, `paper-linear`). On a field the same across (g_z = 0) every variant is the
 slice's variant term by term: F_z = 0 and the z-terms of the sources vanish.
 
-The flux may depend on the local slope h_x (an avalanche flux past the repose slope, DESIGN
-section 11): such a model sets `uses_slope`, the grid schemes then pass it the slope along
-the axis at their flux points, and its diffusivity D = -dF/dh_x [W^2/tau] bounds their time
-step. Such a flux has no characteristic form. The fluid-transport variants ignore h_x.
+The flux may depend on the local slope h_x (an avalanche flux past the repose slope,
+docs/design.md, "Past the repose slope"): such a model sets `uses_slope`, the grid schemes then
+pass it the slope along the axis at their flux points, and its diffusivity D = -dF/dh_x
+[W^2/tau] bounds their time step. Such a flux has no characteristic form. The fluid-transport
+variants ignore h_x.
 
 A model answers `flux(axis, at, h, h_x)` and `speed(axis, at, h, h_x)` along axis 0 (x) or
 1 (z) and `source(at, h)`, at points at = (x,) or (x, z) that broadcast to h.

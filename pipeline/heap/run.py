@@ -1,4 +1,5 @@
-"""From a scene and a bed pressure to a heap archive (DESIGN section 8, heap*.nc)."""
+"""From a scene and a bed pressure to a heap archive, heap*.nc
+(docs/design.md, "Contracts and the command line")."""
 
 from __future__ import annotations
 
@@ -244,7 +245,8 @@ def _in_seconds(scene: Scene, t: np.ndarray) -> dict[str, tuple]:
 def _heap_attrs(
     ds: xr.Dataset, scene: Scene, ev, *, pressure: str, bed_field: str, repose_slope: float
 ) -> None:
-    """The attributes every heap archive carries (DESIGN section 8)."""
+    """The attributes every heap archive carries
+    (docs/design.md, "Contracts and the command line")."""
     ds.attrs.update(
         model=scene.heap.model,
         pressure=pressure,

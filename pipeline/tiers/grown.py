@@ -1,6 +1,6 @@
-"""What the tiers that solve their flow again on a grown bed share (`FeedsBack`, DESIGN
-section 11): the heap's heights as a tier's `bed_height`, the suction the heap's field fits,
-and `surface_fit`, the field the heap model reads on a grown bed.
+"""What the tiers that solve their flow again on a grown bed share (`FeedsBack`, docs/design.md,
+"Past the repose slope"): the heap's heights as a tier's `bed_height`, the suction the heap's
+field fits, and `surface_fit`, the field the heap model reads on a grown bed.
 
 `surface_fit`: the harmonic field with the flat bed's modes (a slice's g = sum_n c_n
 cos(k_n x~) Y_n(y~), the plan view's sum_q c_q cos(kx_q x~) cos(kz_q z~) Y_q(y~); Laplace's
