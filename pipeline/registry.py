@@ -1,6 +1,7 @@
 """One shape for every plug-in point (tiers, heap models, heap schemes): a named registry with
-register, get, choices and the one error that lists them, so that a name is never accepted in
-one place and refused in another (the scene's allowed names read the registry too).
+register (or the decorator `add`), get, choices and the one error that lists them, so that a
+name is never accepted in one place and refused in another (the scene's allowed names read the
+registry too).
 
 A registry may name the modules that fill it (as entry points do): they are imported the
 first time a name is looked up, so that a low layer (the scene) can validate names against
@@ -10,12 +11,13 @@ plug-ins living in a higher one (the heap model) without importing it.
 from __future__ import annotations
 
 import importlib
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any, Generic, TypeVar
 
 from pipeline.errors import OptionError
 
 T = TypeVar("T")
+P = TypeVar("P")  # what `add` decorates: a plug-in's class or function, returned as it is
 
 
 class Registry(Generic[T]):
@@ -37,6 +39,16 @@ class Registry(Generic[T]):
             raise ValueError(f"{self.kind} {name!r} is registered twice")
         self._items[name] = item
         return item
+
+    def add(self, name: str) -> Callable[[P], P]:
+        """`@registry.add(name)` on a plug-in's class or function: registers it as `name`, so
+        that a plug-in is its definition alone; the definition is left as it is."""
+
+        def decorate(item: P) -> P:
+            self.register(name, item)  # type: ignore[arg-type]  # a P is a T, as the caller says
+            return item
+
+        return decorate
 
     def unregister(self, name: str) -> T:
         """Take `name` out again (a test's plug-in, after the test); returns it."""

@@ -28,6 +28,7 @@ A model answers `flux(axis, at, h, h_x)` and `speed(axis, at, h, h_x)` along axi
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -88,10 +89,12 @@ class Balance(Protocol):
         return TWO_OVER_PI * (f(*at, h, dy=dy, **d) - f(*at, lower, dy=dy, **d))
 
 
-# The registry: a name and a constructor (field, *, mobile_depth) -> Balance.
+# The registry: a name and its Balance class, registered by `@MODELS.add(name)` on the class;
+# `make_model` builds it on a field, with the mobile depth if the class has a `mobile_depth`.
 MODELS: Registry[Callable[..., Balance]] = HEAP_MODELS
 
 
+@MODELS.add("paper-linear")
 @dataclass(frozen=True)
 class PaperLinear(Balance):
     """`paper-linear`: (2.10) with exp(pi h~/2) = 1; for (2.1) its solution is (2.12).
@@ -118,9 +121,7 @@ class PaperLinear(Balance):
         return self.speed(0, (x,), h), TWO_OVER_PI * self.field(x, np.zeros_like(h), dy=1)
 
 
-MODELS.register("paper-linear", lambda field, mobile_depth=1.0: PaperLinear(field))
-
-
+@MODELS.add("paper")
 @dataclass(frozen=True)
 class Paper(Balance):
     """`paper`: (2.10) as printed, exp(pi h~/2) kept: the field is evaluated at y = h.
@@ -146,9 +147,7 @@ class Paper(Balance):
         return self.speed(0, (x,), h), TWO_OVER_PI * self.field(x, h, dy=1)
 
 
-MODELS.register("paper", lambda field, mobile_depth=1.0: Paper(field))
-
-
+@MODELS.add("exner")
 @dataclass(frozen=True)
 class Exner(Balance):
     """`exner`: the depth-integrated mass balance h_t + div q = 0, q_i = int_{-d}^{h} U_i dy.
@@ -183,8 +182,9 @@ class Exner(Balance):
         return self.speed(0, (x,), h), -self._column(0, (x,), h, floor, -1, 2)
 
 
-MODELS.register("exner", Exner)
-
-
 def make_model(name: str, field: Field, *, mobile_depth: float = 1.0) -> Balance:
-    return MODELS.get(name)(field, mobile_depth=mobile_depth)
+    """The variant `name` on `field`; `mobile_depth` d~ goes to a variant that has one."""
+    model = MODELS.get(name)
+    if "mobile_depth" in inspect.signature(model).parameters:
+        return model(field, mobile_depth=mobile_depth)
+    return model(field)
