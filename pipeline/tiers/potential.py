@@ -68,6 +68,10 @@ class PotentialSolution:
     phi: Array | None = None  # phi_1 (x, yc) [m], NaN in the plate
     floor: Array | None = None  # a grown bed: the surface each p_s is read on, above y = 0 [m]
 
+    @property
+    def centreline(self) -> Array:
+        return self.p_s
+
 
 def _segments(edges: list[float], spacing: float) -> Array:
     """Face coordinates: each interval between given edges split uniformly, ~spacing wide."""
@@ -334,16 +338,18 @@ class Potential(GridTier, FeedsBack, Described):
     cheap = True
     floor_at_finest = True
     grids, quick_grids, default_cells = GRIDS, QUICK_GRIDS, DEFAULT_CELLS
+    # the module's flow and bed pressure: potential3d's twin derives from this class
+    flow, bed_pressure = staticmethod(solve), staticmethod(bed_pressure)
 
     def compute(self, scene: Scene, setting: Setting, folder: RunFolder) -> BedPressure:
-        return bed_pressure(scene, cells_per_half_width=setting.cells_per_half_width)
+        return self.bed_pressure(scene, cells_per_half_width=setting.cells_per_half_width)
 
     def measure(
         self, scene: Scene, setting: Setting, workdir: Any, *, x: Any, ranks: int, repeats: int
     ) -> Measurement:
         n = setting.cells_per_half_width
-        wall, sol = median_time(lambda: solve(scene, cells_per_half_width=n), repeats)
-        return Measurement(wall, sol.x, sol.p_s, cells=int(sol.cells), repeats=repeats)
+        wall, sol = median_time(lambda: self.flow(scene, cells_per_half_width=n), repeats)
+        return Measurement(wall, sol.x, sol.centreline, cells=int(sol.cells), repeats=repeats)
 
     def on_grown_bed(
         self, scene: Scene, bed: BedPressure, like: Any, grid: tuple[Array, ...], folder: RunFolder

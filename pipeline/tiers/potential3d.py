@@ -85,12 +85,7 @@ from pipeline.foam.sampling import BED_LINE_FRACTIONS
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene
 from pipeline.tiers import (
-    Described,
-    FeedsBack,
-    GridTier,
     Grown,
-    Measurement,
-    Setting,
     Wets,
     median_time,
     register,
@@ -660,25 +655,14 @@ def convergence(scene: Scene, grids: tuple[int, ...] = GRIDS, *, repeats: int = 
     )
 
 
-class Potential3D(GridTier, FeedsBack, Described, Wets):
+class Potential3D(Potential, Wets):
     name = "potential3d"
     rung = 2
     dims = 3
     twin = Potential.name  # the same flow in the slice: their gap is the slice's error
     archive = "pressure-potential3d.nc"
-    cheap = True
-    floor_at_finest = True
     grids, quick_grids, default_cells = GRIDS, QUICK_GRIDS, DEFAULT_CELLS
-
-    def compute(self, scene: Scene, setting: Setting, folder: RunFolder) -> BedPressure:
-        return bed_pressure(scene, cells_per_half_width=setting.cells_per_half_width)
-
-    def measure(
-        self, scene: Scene, setting: Setting, workdir: Any, *, x: Any, ranks: int, repeats: int
-    ) -> Measurement:
-        n = setting.cells_per_half_width
-        wall, sol = median_time(lambda: solve(scene, cells_per_half_width=n), repeats)
-        return Measurement(wall, sol.x, sol.centreline, cells=int(sol.cells), repeats=repeats)
+    flow, bed_pressure = staticmethod(solve), staticmethod(bed_pressure)
 
     def on_grown_bed(
         self, scene: Scene, bed: BedPressure, like: Any, grid: tuple[Array, ...], folder: RunFolder
@@ -715,6 +699,9 @@ class Potential3D(GridTier, FeedsBack, Described, Wets):
                 bed.projection(),
             )
         ]
+
+    def decomposition_notes(self, bed: BedPressure) -> list[str]:
+        return []
 
 
 register(Potential3D())
