@@ -140,6 +140,15 @@ def replacing(path: Path) -> Iterator[Path]:
         raise
 
 
+def write_if_changed(path: Path, text: str) -> None:
+    """`text` written to `path` through `replacing`, unless the file holds it already (its
+    bytes and modification time then left alone, so Make and Snakemake see no change)."""
+    if path.is_file() and path.read_text() == text:
+        return
+    with replacing(path) as tmp:
+        tmp.write_text(text)
+
+
 def write(ds: xr.Dataset, path: Path) -> Path:
     """Write the archive, CF-clean (`conform`), atomically (`replacing`)."""
     with replacing(path) as tmp:

@@ -103,6 +103,14 @@ def modes_across(scene: Scene, breadth: float | None = None) -> int:
     return max(MIN_MODES, math.ceil(2.0 * span / scene.gap.height))
 
 
+def _check_modes(name: str, count: int, points: int) -> None:
+    """A least-squares fit of `count` cosines needs at least two points a mode."""
+    if count < 1 or count > points // 2:
+        raise OptionError(
+            f"{name} = {count}: need 1 <= {name} <= {points // 2} for {points} points"
+        )
+
+
 def _vertical(y: Array, k: Array, depth: float, dy: int) -> Array:
     """Y_k(y~) = cosh(k (y~ + D~)) / cosh(k D~) (e^{k y~} for D~ = inf) and its y-derivative
     (dy = 1) or antiderivatives from the floor (dy = -1, -2), at every y (rows) and k (columns)."""
@@ -178,10 +186,7 @@ class ModalField:
         The mean (n = 0) drives no flow in a bed closed below and is left out.
         """
         x, g = np.asarray(x, float), np.asarray(g, float)
-        if modes < 1 or modes > x.size // 2:
-            raise OptionError(
-                f"modes = {modes}: need 1 <= modes <= {x.size // 2} for {x.size} points"
-            )
+        _check_modes("modes", modes, x.size)
         k = np.arange(0, modes + 1) * np.pi / length
         basis = np.cos(np.outer(x, k))
         coef, *_ = np.linalg.lstsq(basis, g, rcond=None)
@@ -257,11 +262,8 @@ class PlanField:
         x, z, g = np.asarray(x, float), np.asarray(z, float), np.asarray(g, float)
         if g.shape != (z.size, x.size):
             raise OptionError(f"g has shape {g.shape}; need (z, x) = {(z.size, x.size)}")
-        for name, count, points in (("modes", modes, x.size), ("modes_z", modes_z, z.size)):
-            if count < 1 or count > points // 2:
-                raise OptionError(
-                    f"{name} = {count}: need 1 <= {name} <= {points // 2} for {points} points"
-                )
+        _check_modes("modes", modes, x.size)
+        _check_modes("modes_z", modes_z, z.size)
         kx = np.arange(0, modes + 1) * np.pi / length
         kz = np.arange(0, modes_z + 1) * np.pi / breadth
         across, *_ = np.linalg.lstsq(np.cos(np.outer(z, kz)), g, rcond=None)  # (n, x)

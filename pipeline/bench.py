@@ -15,6 +15,7 @@ import statistics
 import subprocess
 import sys
 import time
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -48,20 +49,7 @@ def heap_schemes(*, quick: bool = False) -> xr.Dataset:
     error = np.full_like(wall, np.nan)
     for i, name in enumerate(names):
         for j, n in enumerate(cells):
-            times = []
-            for _ in range(repeats):
-                start = time.perf_counter()
-                ev = evolve(
-                    model,
-                    SCHEMES.get(name),
-                    length=2.0,
-                    cells=n,
-                    repose_slope=math.inf,
-                    t_end=T_BENCH,
-                    output_interval=T_BENCH,
-                )
-                times.append(time.perf_counter() - start)
-            wall[i, j] = statistics.median(times)
+            wall[i, j], ev = tiers.median_time(partial(_to_t, model, name, n, T_BENCH), repeats)
             error[i, j] = np.max(np.abs(ev.h[-1] - theory.heap_linear(ev.x, T_BENCH)))
     ds = xr.Dataset(
         {
@@ -92,6 +80,19 @@ def heap_schemes(*, quick: bool = False) -> xr.Dataset:
     return ds
 
 
+def _to_t(model: Any, scheme: str, cells: int, t_end: float) -> Any:
+    """`model` on [0, 2W] with `cells` cells to t~ = `t_end`, no repose: its last output."""
+    return evolve(
+        model,
+        SCHEMES.get(scheme),
+        length=2.0,
+        cells=cells,
+        repose_slope=math.inf,
+        t_end=t_end,
+        output_interval=t_end,
+    )
+
+
 def models_at_repose(*, cells: int = 400) -> list[dict[str, float | str]]:
     """Each model to its own repose onset (characteristics), and each at the onset of `paper`."""
     field = ModalField.theory()
@@ -117,18 +118,10 @@ def models_at_repose(*, cells: int = 400) -> list[dict[str, float | str]]:
             }
         )
     t_ref = onset["paper"]
-    profiles = {}
-    for name in MODELS:
-        ev = evolve(
-            make_model(name, field),
-            SCHEMES.get("characteristics"),
-            length=2.0,
-            cells=cells,
-            repose_slope=math.inf,
-            t_end=t_ref,
-            output_interval=t_ref,
-        )
-        profiles[name] = ev.h[-1]
+    profiles = {
+        name: _to_t(make_model(name, field), "characteristics", cells, t_ref).h[-1]
+        for name in MODELS
+    }
     for row in rows:
         diff = profiles[row["model"]] - profiles["paper"]
         row["max_diff_from_paper_at_paper_onset"] = float(np.max(np.abs(diff)))
@@ -147,17 +140,16 @@ def scheme_table(ds: xr.Dataset) -> str:
 
 
 def model_table(rows: list[dict]) -> str:
-    lines = [
+    return _table(
         "| model | own repose onset t~ | centre h/W there | edge h/W there | centre h/W at "
         "paper's onset | max abs diff from paper at paper's onset |",
         "|---|---:|---:|---:|---:|---:|",
-    ]
-    for r in rows:
-        lines.append(
+        (
             f"| {r['model']} | {r['onset_t']:.5f} | {r['centre_h']:.5f} | {r['edge_h']:.5f} | "
             f"{r['centre_h_at_paper_onset']:.5f} | {r['max_diff_from_paper_at_paper_onset']:.5f} |"
-        )
-    return "\n".join(lines)
+            for r in rows
+        ),
+    )
 
 
 def scheme_figure(ds: xr.Dataset) -> plt.Figure:
@@ -227,18 +219,21 @@ def gap_study(*, quick: bool = False) -> xr.Dataset:
     return ds
 
 
+def _table(head: str, rule: str, rows: Any) -> str:
+    """A Markdown table: its head, its alignment rule, then `rows`."""
+    return "\n".join([head, rule, *rows])
+
+
 def gap_table(ds: xr.Dataset) -> str:
-    lines = [
+    return _table(
         "| H/W | (2.1) | periodic, numerical | periodic, s/sinh s | tank |",
         "|---:|---:|---:|---:|---:|",
-    ]
-    for r in ds["gap_to_width"].values:
-        v = ds.sel(gap_to_width=r)
-        lines.append(
+        (
             f"| {r:g} | 1 | {float(v['periodic']):.4f} | {float(v['periodic_exact']):.4f} | "
             f"{float(v['tank']):.4f} |"
-        )
-    return "\n".join(lines)
+            for r, v in ((r, ds.sel(gap_to_width=r)) for r in ds["gap_to_width"].values)
+        ),
+    )
 
 
 def gap_figure(ds: xr.Dataset) -> plt.Figure:
@@ -311,17 +306,28 @@ def slice_study() -> xr.Dataset:
 
 
 def slice_table(ds: xr.Dataset) -> str:
-    lines = [
-        "| scene | 2D slice projection | 3D centreline projection | 3D / 2D | slice error |",
-        "|---|---:|---:|---:|---:|",
-    ]
-    for name in ds["scene"].values:
+    def row(name: str) -> str:
         v = ds.sel(scene=name)
         p2, p3 = float(v["projection_2d"]), float(v["projection_3d"])
-        lines.append(
-            f"| {name} | {p2:.4f} | {p3:.4f} | {p3 / p2:.3f} | {float(v['slice_error']):.1%} |"
-        )
-    return "\n".join(lines)
+        return f"| {name} | {p2:.4f} | {p3:.4f} | {p3 / p2:.3f} | {float(v['slice_error']):.1%} |"
+
+    return _table(
+        "| scene | 2D slice projection | 3D centreline projection | 3D / 2D | slice error |",
+        "|---|---:|---:|---:|---:|",
+        map(row, ds["scene"].values),
+    )
+
+
+def _by_run(
+    rows: list[dict[str, Any]], columns: dict[str, tuple[str, str]], labels: tuple[str, ...]
+) -> xr.Dataset:
+    """One variable a column (its units, its long name) over the runs `rows`, the columns
+    `labels` as coordinates."""
+    values = {k: [row[k] for row in rows] for k in columns}
+    meta = {k: ("run", values[k], cf(*columns[k])) for k in columns}
+    return xr.Dataset({k: v for k, v in meta.items() if k not in labels}).assign_coords(
+        {k: meta[k] for k in labels}
+    )
 
 
 def inviscid_3d() -> tiers.Rung:
@@ -337,7 +343,7 @@ def cfd_3d_study(out: Path, *, ranks: int) -> xr.Dataset:
     foam3d, foam2d, pot3d = tiers.cfd(3), tiers.cfd(2), inviscid_3d()
     runs = [("square-15hz", level) for level in foam3d.grid]
     runs += [(n, "coarse") for n in fidelity.rigid_scenes() if n != "square-15hz"]
-    columns: dict[str, list] = {k: [] for k in COLUMNS_3D}
+    columns: list[dict[str, Any]] = []
     profiles = []
     twins: dict[str, tuple[Any, Any]] = {}  # the 2D CFD and potential3d of each scene
     bar = tqdm(total=len(runs), desc="3D CFD", unit="case", disable=None)
@@ -364,18 +370,17 @@ def cfd_3d_study(out: Path, *, ranks: int) -> xr.Dataset:
             "projection_foam": projection_ratio(m2.x, m2.p_s, W, P0),
             "slice_error": fidelity.slice_error(m2.x, m2.p_s, m3.x, m3.p_s, W),
         }
-        for key, value in values.items():
-            columns[key].append(value)
+        columns.append(values)
         profiles.append(np.interp(fidelity.XW, np.asarray(m3.x) / W, m3.p_s) / P0)
         bar.update()
     bar.close()
-    ds = xr.Dataset(
-        {k: ("run", columns[k], cf(*COLUMNS_3D[k])) for k in COLUMNS_3D if k not in ("scene",)}
-    ).assign_coords(scene=("run", columns["scene"], cf(*COLUMNS_3D["scene"])))
+    ds = _by_run(columns, COLUMNS_3D, ("scene",))
     ds["p_s"] = (("run", "x_over_w"), np.array(profiles), cf("1", "centreline p_s / P0"))
     ds = ds.assign_coords(x_over_w=("x_over_w", fidelity.XW, cf("1", "x / W")))
     ds.attrs = archive.provenance(
-        load_scene(runs[0][0]), wall_time_s=float(sum(columns["wall_s"])), title="the 3D CFD"
+        load_scene(runs[0][0]),
+        wall_time_s=float(sum(c["wall_s"] for c in columns)),
+        title="the 3D CFD",
     )
     ds.attrs["ranks"] = ranks
     return ds
@@ -439,7 +444,7 @@ def cfd_speed_study(out: Path, *, ranks: int, repeats: int = 2) -> xr.Dataset:
             done[i] = (s, solved, bedfit.extract(s, where))
             bar.update()
     bar.close()
-    rows: dict[str, list] = {k: [] for k in SPEED_COLUMNS}
+    rows: list[dict[str, Any]] = []
     for i, (name, dims, (variant, _, _)) in enumerate(runs):
         s, solved, ds = done[i]
         W, P0 = s.plate.half_width, theory.pressure_amplitude(s)
@@ -459,12 +464,8 @@ def cfd_speed_study(out: Path, *, ranks: int, repeats: int = 2) -> xr.Dataset:
             "us_per_cell_step": 1e6 * wall * ranks / (solved.cells * steps),
             "projection": projection_ratio(ds["x"].values, ds["p_s"].values, W, P0),
         }
-        for key, value in values.items():
-            rows[key].append(value)
-    labels = ("scene", "variant")
-    data = xr.Dataset(
-        {k: ("run", rows[k], cf(*SPEED_COLUMNS[k])) for k in SPEED_COLUMNS if k not in labels}
-    ).assign_coords({k: ("run", rows[k], cf(*SPEED_COLUMNS[k])) for k in labels})
+        rows.append(values)
+    data = _by_run(rows, SPEED_COLUMNS, ("scene", "variant"))
     data.attrs = archive.provenance(
         load_scene(runs[0][0]),
         wall_time_s=float(sum(map(sum, seconds.values()))),
@@ -575,14 +576,17 @@ def plate_as_it_is(pareto: xr.Dataset, cfd3d: xr.Dataset, *, repeats: int = 3) -
 
 def plate_as_it_is_table(ds: xr.Dataset) -> str:
     edge = set(fidelity.front(ds["wall_s"].values, ds["error"].values).tolist())
-    lines = ["| setting | wall [s] | error against foam3d fine | front |", "|---|---:|---:|:-:|"]
-    for i in np.argsort(ds["wall_s"].values, kind="stable"):
-        v = ds.isel(run=int(i))
-        lines.append(
+    return _table(
+        "| setting | wall [s] | error against foam3d fine | front |",
+        "|---|---:|---:|:-:|",
+        (
             f"| {v['setting'].values} | {float(v['wall_s']):.4g} | {float(v['error']):.2%} | "
             f"{'x' if i in edge else ''} |"
-        )
-    return "\n".join(lines)
+            for i, v in (
+                (i, ds.isel(run=int(i))) for i in np.argsort(ds["wall_s"].values, kind="stable")
+            )
+        ),
+    )
 
 
 def plate_as_it_is_figure(ds: xr.Dataset) -> plt.Figure:
@@ -717,19 +721,15 @@ def cli_start(*, repeats: int = 7) -> dict[str, float]:
     (`python -m pipeline ARGS`: the interpreter's start and every import included)."""
     walls: dict[str, float] = {}
     for args in CLI_COMMANDS:
-        runs = []
-        for _ in range(repeats):
-            start = time.perf_counter()
-            command = [sys.executable, "-m", "pipeline", *args]
-            subprocess.run(command, check=True, capture_output=True)
-            runs.append(time.perf_counter() - start)
-        walls[" ".join(args)] = statistics.median(runs)
+        command = [sys.executable, "-m", "pipeline", *args]
+        fresh = partial(subprocess.run, command, check=True, capture_output=True)
+        walls[" ".join(args)], _ = tiers.median_time(fresh, repeats)
     return walls
 
 
 def cli_table(walls: dict[str, float]) -> str:
-    rows = [f"| `heapfoam {args}` | {wall:.3f} |" for args, wall in walls.items()]
-    return "\n".join(["| command | wall [s] |", "|---|---:|", *rows])
+    rows = (f"| `heapfoam {args}` | {wall:.3f} |" for args, wall in walls.items())
+    return _table("| command | wall [s] |", "|---|---:|", rows)
 
 
 def run(out: Path, *, quick: bool = False, ranks: int = 2) -> Path:

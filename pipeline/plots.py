@@ -44,14 +44,24 @@ def heap_profiles(ds: xr.Dataset) -> Figure:
         ax_b.plot(x, ref / ref[0], color=colour, ls="--", lw=0.9)
     ax_a.set(xlabel="x/W", ylabel="h/W", title="(a) heap profiles (dashed: eq. 2.12)")
     ax_b.set(xlabel="x/W", ylabel="h / h(0)", title="(b) divided by the centre height")
-    for ax in (ax_a, ax_b):
+    a = ds.attrs
+    return _heap_finish(fig, (ax_a, ax_b), a, f"{a['cells']} cells, {_stop(a)}")
+
+
+def _stop(a: dict) -> str:
+    return f"stop at {a['stop']} (t~ = {a['t_stop']:.4f})"
+
+
+def _heap_finish(fig: Figure, axes: tuple[Any, ...], a: dict, detail: str) -> Figure:
+    """A heap run's figure finished: each panel's zero line and grid, the first one's legend,
+    the title naming its scene, model, pressure and scheme, then `detail`."""
+    for ax in axes:
         ax.axhline(0.0, color="0.6", lw=0.6)
         ax.grid(alpha=0.3)
-    ax_a.legend(fontsize=7, ncol=2)
-    a = ds.attrs
+    axes[0].legend(fontsize=7, ncol=2)
     fig.suptitle(
         f"{a['scene_name']}: model {a['model']}, pressure {a['pressure']}, scheme {a['scheme']}, "
-        f"{a['cells']} cells, stop at {a['stop']} (t~ = {a['t_stop']:.4f})",
+        f"{detail}",
         fontsize=9,
     )
     return fig
@@ -337,18 +347,9 @@ def plan_view(ds: xr.Dataset) -> Figure:
         ax_z.plot(z, h[i, 0, :], color=colour)
     ax_x.set(xlabel="x / W", ylabel="h / W", title="(b) along the plate, z = 0")
     ax_z.set(xlabel="z / W", ylabel="h / W", title="(c) across the plate, x = 0")
-    for ax, edge in ((ax_x, 1.0), (ax_z, half_span)):
-        ax.axvline(edge, color="0.6", lw=0.6)
-        ax.axhline(0.0, color="0.6", lw=0.6)
-        ax.grid(alpha=0.3)
-    ax_x.legend(fontsize=7, ncol=2)
-    a = ds.attrs
-    fig.suptitle(
-        f"{a['scene_name']}: model {a['model']}, pressure {a['pressure']}, scheme {a['scheme']}, "
-        f"stop at {a['stop']} (t~ = {a['t_stop']:.4f}), plan view",
-        fontsize=9,
-    )
-    return fig
+    ax_x.axvline(1.0, color="0.6", lw=0.6)
+    ax_z.axvline(half_span, color="0.6", lw=0.6)
+    return _heap_finish(fig, (ax_x, ax_z), ds.attrs, f"{_stop(ds.attrs)}, plan view")
 
 
 def regimes(heaps: dict[str, xr.Dataset]) -> Figure:

@@ -367,6 +367,28 @@ def packaged_names(folder: str) -> list[str]:
     return sorted(p.name.removesuffix(".toml") for p in files.iterdir() if p.name.endswith(".toml"))
 
 
+def read_packaged(
+    spec: str, folder: str, what: str, error: type[Exception], shown: str
+) -> tuple[bytes, str, Path | None]:
+    """The TOML of the built-in `what` named `spec` (in `folder`), or of the file at that path:
+    its bytes, its source for messages and the file's folder (None: built in). `shown` is
+    `spec` as a message shows it; what cannot be found or read is an `error`."""
+    if spec in packaged_names(folder):
+        raw = (resources.files("pipeline") / folder / f"{spec}.toml").read_bytes()
+        return raw, f"built-in {what} {spec!r}", None
+    path = Path(spec)
+    if not path.is_file():
+        raise error(
+            f"{what} {shown}: no such file, and not a built-in {what} "
+            f"(built-in: {', '.join(packaged_names(folder))})"
+        )
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise error(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    return raw, str(path), path.resolve().parent
+
+
 def builtin_names() -> list[str]:
     return packaged_names("scenes")
 
@@ -374,21 +396,7 @@ def builtin_names() -> list[str]:
 def load_scene(spec: str | Path) -> Scene:
     """Load a built-in scene by name, or a scene file by path."""
     spec = str(spec)
-    if spec in builtin_names():
-        raw = (resources.files("pipeline") / "scenes" / f"{spec}.toml").read_bytes()
-        source = f"built-in scene {spec!r}"
-    else:
-        path = Path(spec)
-        if not path.is_file():
-            raise SceneError(
-                f"scene {spec!r}: no such file, and not a built-in scene "
-                f"(built-in: {', '.join(builtin_names())})"
-            )
-        try:
-            raw = path.read_bytes()
-        except OSError as exc:
-            raise SceneError(f"{path}: cannot be read ({exc.strerror})") from None
-        source = str(path)
+    raw, source, _ = read_packaged(spec, "scenes", "scene", SceneError, repr(spec))
     data = parse_toml(raw, source)
     _check_file_overrides(source, data.get("overrides"))
     return dataclasses.replace(scene_from_dict(data, source=source), origin=spec)

@@ -45,6 +45,7 @@ import numpy as np
 from PyFoam.Basics.DataStructures import DictProxy
 from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
 
+from pipeline.archive import write_if_changed
 from pipeline.bed import SAMPLES_PER_MODE, modes_across, modes_for
 from pipeline.errors import OptionError, RecordError
 from pipeline.foam.foamcase import (
@@ -548,17 +549,14 @@ def generate(
     case_dir: Path,
     *,
     level: str | None = None,
-    cells_per_half_width: int | None = None,
-    n_subdomains: int = 2,
-    dims: int = 2,
-    controls: Mapping[str, float | int] | None = None,
-    bed_height: Callable[..., Any] | None = None,
     on_other: str = "refuse",
     lock: contextlib.AbstractContextManager[Any] | None = None,
     water: Callable[..., Any] | None = None,
+    **options: Any,
 ) -> Path:
     """Write the case of `scene` into `case_dir` (the CLI passes runs/<scene>/case, or
-    runs/<scene>/case3d for `dims` = 3, the quarter tank).
+    runs/<scene>/case3d for `dims` = 3, the quarter tank); `level` and `options` are
+    `case_parameters`'.
 
     Files whose content would not change are left alone (bytes and modification times), so a
     regeneration with the same inputs is a no-op for Make; another decomposition alone (a
@@ -572,15 +570,8 @@ def generate(
     mass of a plate FEM's water (`pipeline.plate.deflection`), for a plate of `model = "fem"`.
     """
     case_dir = Path(case_dir)
-    params = case_parameters(
-        scene,
-        level,
-        cells_per_half_width=cells_per_half_width,
-        n_subdomains=n_subdomains,
-        dims=dims,
-        controls=controls,
-        bed_height=bed_height,
-    )
+    params = case_parameters(scene, level, **options)
+    cells_per_half_width, dims = options.get("cells_per_half_width"), options.get("dims", 2)
     cells = resolve_cells(scene, level, cells_per_half_width, dims=dims)
     shown_level = None if cells_per_half_width is not None else (level or scene.mesh.level)
     record = case_record(scene, params, level=shown_level, cells=cells)
@@ -616,16 +607,16 @@ def _write_case(
     flexible = scene.plate.kind == "flexible"
     template = TEMPLATES[dims]
     _copy_tree(template, case_dir, overlay=FLEXIBLE_OVERLAYS[dims] if flexible else None)
-    _write_if_changed(case_dir / PARAMETERS, parameters_text(params))
-    _write_if_changed(case_dir / PROBE_LOCATIONS, probe_locations_text(params))
+    write_if_changed(case_dir / PARAMETERS, parameters_text(params))
+    write_if_changed(case_dir / PROBE_LOCATIONS, probe_locations_text(params))
     if flexible:
         write_plate_motion(scene, params, case_dir, water=water)
     elif (case_dir / BOUNDARY_DATA).exists():  # a rigid plate: the table would be stale
         shutil.rmtree(case_dir / BOUNDARY_DATA)
         if not any((case_dir / BOUNDARY_DATA.parent).iterdir()):
             (case_dir / BOUNDARY_DATA.parent).rmdir()
-    _write_if_changed(case_dir / PARAVIEW, "")
-    _write_if_changed(record_path, record)
+    write_if_changed(case_dir / PARAVIEW, "")
+    write_if_changed(record_path, record)
 
 
 def _make_way(case_dir: Path, old: str, new: str, on_other: str) -> None:
@@ -715,8 +706,8 @@ def decompose_for(case_dir: Path, ranks: int) -> None:
     check_ranks_fit(ranks, params)
     params |= decomposition(ranks, dims_of(params))
     record["parameters"] = params
-    _write_if_changed(case.path / PARAMETERS, parameters_text(params))
-    _write_if_changed(case.path / CASE_JSON, record_text(record))
+    write_if_changed(case.path / PARAMETERS, parameters_text(params))
+    write_if_changed(case.path / CASE_JSON, record_text(record))
 
 
 def clean_outputs(case_dir: Path) -> None:
@@ -815,7 +806,7 @@ def write_plate_motion(
         raise OptionError(f"scene {scene.name!r}: the plate deflection is not finite")
     root = Path(case_dir) / BOUNDARY_DATA
     root.mkdir(parents=True, exist_ok=True)
-    _write_if_changed(root / "points", vector_list_text(points))  # no header: a raw list
+    write_if_changed(root / "points", vector_list_text(points))  # no header: a raw list
     omega = params["omega"]
     names = set()
     for t in plate_motion_times(params):
@@ -824,17 +815,9 @@ def write_plate_motion(
         folder = root / name
         folder.mkdir(exist_ok=True)
         y = w * math.sin(omega * t)
-        _write_if_changed(
+        write_if_changed(
             folder / "pointDisplacement", vector_list_text([(0.0, float(v), 0.0) for v in y])
         )
     for stale in root.iterdir():
         if stale.is_dir() and stale.name not in names:
             shutil.rmtree(stale)
-
-
-def _write_if_changed(path: Path, text: str) -> None:
-    if path.is_file() and path.read_text() == text:
-        return
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)

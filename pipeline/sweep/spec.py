@@ -29,7 +29,6 @@ import math
 import re
 import reprlib
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +42,7 @@ from pipeline.scene import (
     load_scene,
     packaged_names,
     parse_toml,
+    read_packaged,
     with_overrides,
 )
 
@@ -161,21 +161,7 @@ def load_spec(spec: str | Path) -> SweepSpec:
     """A built-in sweep by name, or a spec file by path, validated: the spec, then every
     point's scene (`check_points`)."""
     text_spec = str(spec)
-    if text_spec in builtin_sweeps():
-        raw = (resources.files("pipeline") / "sweeps" / f"{text_spec}.toml").read_bytes()
-        source, here = f"built-in sweep {text_spec!r}", None
-    else:
-        path = Path(text_spec)
-        if not path.is_file():
-            raise SpecError(
-                f"sweep {show(text_spec)}: no such file, and not a built-in sweep "
-                f"(built-in: {', '.join(builtin_sweeps())})"
-            )
-        try:
-            raw = path.read_bytes()
-        except OSError as exc:
-            raise SpecError(f"{path}: cannot be read: {exc.strerror or exc}") from None
-        source, here = str(path), path.resolve().parent
+    raw, source, here = read_packaged(text_spec, "sweeps", "sweep", SpecError, show(text_spec))
     spec = spec_from_dict(parse_toml(raw, source, SpecError), source=source, here=here)
     check_points(spec, source)
     return spec

@@ -29,6 +29,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from pipeline.archive import write_if_changed
 from pipeline.errors import HeapfoamError, OptionError, SolverError
 from pipeline.runfolder import DEFAULT_RUNS
 from pipeline.scene import load_scene
@@ -109,18 +110,10 @@ def write_workflow(spec: SweepSpec, folder: Path) -> Path:
         ranks=spec.ranks,
         runtime=RUNTIME_CFD if cfd else RUNTIME_CHEAP,
     )
-    _write_if_changed(folder / SPEC_FILE, spec.to_json() + "\n")
+    write_if_changed(folder / SPEC_FILE, spec.to_json() + "\n")
     snakefile = folder / "Snakefile"
-    _write_if_changed(snakefile, text)
+    write_if_changed(snakefile, text)
     return snakefile
-
-
-def _write_if_changed(path: Path, text: str) -> None:
-    if path.is_file() and path.read_text() == text:
-        return
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
 
 
 def command(
