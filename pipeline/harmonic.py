@@ -25,11 +25,6 @@ class Harmonic:
     residual: Array  # rms of what the first harmonic leaves, over the fitted window
     window: tuple[float, float]  # the fitted times [t0, t1]
 
-    @property
-    def phase_lag(self) -> Array:
-        """p = R sin(2 pi f t - lag): lag = atan2(-p_c, p_s) [rad], > 0 when the pressure lags."""
-        return np.arctan2(-self.p_c, self.p_s)
-
 
 def first_harmonic(t: Array, p: Array, frequency: float, *, periods: int = 1) -> Harmonic:
     """Least-squares fit over the last `periods` whole periods of samples p[time, ...].

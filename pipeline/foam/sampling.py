@@ -10,10 +10,8 @@ centres listed in `system/bedProbes` by the generator) are those the extraction 
   whose values hold out to the symmetry plane z = 0), and
 * over the whole bed, its top row and the first row of water above it.
 
-A `sets` sampling searches every point for its cell again whenever the mesh moves, every
-step: it took 39 % of the 2D default's solver time and 43 % of the 3D coarse case's. A probe
-with `fixedLocations false` keeps its cell, and these cells are the frozen bed's and the row
-beside it, so their values are read as they are, at no search.
+A probe with `fixedLocations false` keeps its cell (a `sets` sampling searches for it again
+at every step of the moving mesh), and these cells are the frozen bed's and the row beside it.
 
 `sampled_sets` turns the probed cells into the sets the fit reads, at the same points as
 ever (`SETS`, and `GRID` in 3D):
@@ -30,9 +28,7 @@ The surface value is the face value between the bed's top cell and the water cel
 (the pressure's gradient jumps at the surface, so neither side extrapolates across it).
 Values between cell centres are linear, as the solver interpolates them: a cell value is
 second-order accurate at its centre, and a cubic through coarse cells near the plate's edge
-overshoots (the centreline's projection against `sets`' cellPoint: +10.9 % cubic, +3.7 %
-linear on the tiny 3D test mesh, 4 cells across W; +0.52 % and +0.30 % on the 2D default).
-About the symmetry planes, the walls and the bed's floor the pressure is even (no flux
+overshoots. About the symmetry planes, the walls and the bed's floor the pressure is even (no flux
 through any of them): the first centre's value holds out to them.
 
 A grown bed (the heap's feedback on the CFD; `parameters` entry `bedHeight`, the surface's

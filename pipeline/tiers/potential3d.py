@@ -18,39 +18,24 @@ bed pressure is
 
     p_s(x, z) = rho A omega^2 phi_1(x, 0, z)   [Pa].
 
-On a grown bed (the heap's feedback, `solve(bed_height=)`) the grid stays the flat bed's and
-the bed cuts it at its own height (shaved cells, Adcroft, Hill & Marshall 1997, Mon. Weather
-Rev. 125, 2293): each column's floor lies at the bed's height f at the column's centre; the cell
-f falls in keeps its part above f (its centre halfway up that part), the cells below it are
-taken out, and a face between two columns is open from the bed's height at the face (linear
-between their centres) up; p_s is read on the floor at f (`potential.on_floor`). f = 0 is the
-flat bed bit for bit. Why this rather than the alternatives: taking out whole cells (the
-staircase used before) moved each floor in jumps of a vertical cell (0.085 W at the bed at 16
-cells) while the heap grew by 0.02 W between updates, so the feedback's onset shift scattered
-with the grid (+6.5 % to -0.7 %); refining y over the heap would make the jumps smaller but
-keep them, and change the grid between the flat and the grown bed; a terrain-following y needs
-the cross terms of a non-orthogonal mapping (a 19-point stencil). Here the floor moves with h
-continuously and only the coefficients change. Flat-floored columns with a step at every face
-(partial cells) are first order on a slope (measured on a Gaussian bump 0.2 W exp(-(r/0.5 W)^2):
-the centre pressure's ratio to the flat bed's converges at order 1.0-1.3); cutting the faces at
-the linear bed makes it second order (orders 2.1 and 2.3 on 6, 12, 24, 48 cells, the ratio
-1.1325 at 64 cells within 1e-4 of the extrapolation). A cone's tip is a singular point: its
-centre pressure converges more slowly (`tests/test_feedback.py`).
+On a grown bed (`solve(bed_height=)`) the grid stays the flat bed's and the bed cuts it at
+its own height (shaved cells, Adcroft, Hill & Marshall 1997, Mon. Weather Rev. 125, 2293):
+each column's floor lies at the bed's height f at its centre, the cell f falls in keeps its
+part above f, the cells below are taken out, and a face between two columns is open from the
+bed's height there (linear between their centres) up; p_s is read on the floor at f
+(`potential.on_floor`). The floor thus moves with the heap continuously, and f = 0 is the
+flat bed bit for bit.
 
 Finite volumes, cell-centred (seven-point), on a rectilinear grid graded away from the plate's
 edges: cell size h(d) = h_f (1 + GROWTH d / l) at a distance d from the nearest plate edge
-(l = W along x, b across, min(W, b) up), capped at CAP times the coarser edge size toward the
-walls and the lid, h_f chosen so that n cells span W (and n span b). A grid of n = n0 2^k
-cells is the graded grid of n0 >= BASE_CELLS with every cell bisected k times, so the grids of
-a convergence study are nested. The scheme is second order for a smooth solution; the plate's
-edges are re-entrant 270 degree wedges where phi ~ r^(2/3), whose pollution limits a value on
-the bed to O(h^(4/3)) asymptotically; the strong grading toward the edges makes the coarse
-grids better than that (orders 1.5 to 1.8 measured on 6 to 48 cells, falling toward 4/3:
-`convergence`). The symmetric positive definite system is solved by conjugate gradients
-preconditioned with classical (Ruge-Stuben) algebraic multigrid (pyamg), to a relative
-residual of TOLERANCE. On these stretched grids smoothed aggregation needs 21-28 CG iterations
-against classical AMG's 8-10 (measured, one thread: setup + solve 0.19 s against 0.34 s at 16
-cells, 0.78 s against 1.68 s at 24, 1.68 s against 3.9 s at 32).
+(l = W along x, b across, min(W, b) up), capped at CAP times the coarser edge size, h_f such
+that n cells span W (and n span b). A grid of n = n0 2^k cells is the graded grid of
+n0 >= BASE_CELLS with every cell bisected k times, so the grids of a convergence study are
+nested. The scheme is second order for a smooth solution; the plate's edges are re-entrant
+270 degree wedges where phi ~ r^(2/3), which limits a value on the bed to O(h^(4/3))
+asymptotically (`convergence`). The symmetric positive definite system is solved by conjugate
+gradients preconditioned with classical (Ruge-Stuben) algebraic multigrid (pyamg), to a
+relative residual of TOLERANCE.
 """
 
 from __future__ import annotations
