@@ -163,7 +163,7 @@ def run(
     folder = Path(folder).resolve()  # Snakemake runs in it: a relative --runs must still hold
     snakefile = write_workflow(spec, folder)
     names = [p.name for p in spec.points()]
-    again = [n for n in names if (read_status(folder, n) or {}).get("status") != "ok"]
+    again = _not_ok(folder, names)
     if retry and not dry_run:
         for name in again:
             set_aside(folder, name)
@@ -202,6 +202,11 @@ def run(
         raise SolverError(f"snakemake failed (exit {proc.returncode}); {log}: {tail}")
     nothing = re.search(r"Nothing to be done", text) is not None
     return Outcome(proc.returncode, nothing, finished, log)
+
+
+def _not_ok(folder: Path, names: list[str]) -> list[str]:
+    """The points of `names` that failed or never ran."""
+    return [n for n in names if (read_status(folder, n) or {}).get("status") != "ok"]
 
 
 def _mtime(folder: Path, name: str) -> int | None:
@@ -258,11 +263,7 @@ def sweep(
     )
     if dry_run:
         return outcome
-    failed = [
-        n
-        for n in (p.name for p in spec.points())
-        if (read_status(folder, n) or {}).get("status") != "ok"
-    ]
+    failed = _not_ok(folder, [p.name for p in spec.points()])
     if outcome.nothing_to_do:
         say(f"sweep {spec.name}: nothing to do, all {total} points done ({len(failed)} failed)")
     else:

@@ -242,6 +242,30 @@ def gap_projection(scene: Scene) -> float:
     return s / math.sinh(s)
 
 
+def inviscid_bed(
+    scene: Scene, sol: Any, tier: str, attrs: dict, extra: xr.Dataset, flow: str, **across: Any
+) -> BedPressure:
+    """The bed pressure of the linear inviscid `flow` solution `sol` (its p_s; no quadrature
+    part) of `tier`; `across`: the 3D bed's z and breadth."""
+    return BedPressure(
+        tier=tier,
+        x=sol.x,
+        p_s=sol.p_s,
+        p_c=np.zeros_like(sol.p_s),
+        p0=theory.pressure_amplitude(scene),
+        half_width=scene.plate.half_width,
+        length=scene.tank.half_width,
+        bed_depth=scene.tank.bed_depth,
+        attrs=attrs,
+        extra=extra,
+        variable_attrs={
+            "p_s": cf("Pa", f"bed-surface pressure in phase with the plate ({flow})"),
+            "p_c": cf("Pa", "quadrature pressure: none in linear inviscid flow"),
+        },
+        **across,
+    )
+
+
 def bed_pressure(scene: Scene, *, cells_per_half_width: int = DEFAULT_CELLS) -> BedPressure:
     """pressure-potential.nc: the tank's p_s, and beside it the periodic array's, the plate's
     shape, (2.1) and the harmonic extension down the column at x = 0."""
@@ -309,22 +333,7 @@ def bed_pressure(scene: Scene, *, cells_per_half_width: int = DEFAULT_CELLS) -> 
         bed_depth_m=float(D),
         plate_half_width_m=float(W),
     )
-    bed = BedPressure(
-        tier=Potential.name,
-        x=sol.x,
-        p_s=sol.p_s,
-        p_c=np.zeros_like(sol.x),
-        p0=P0,
-        half_width=W,
-        length=scene.tank.half_width,
-        bed_depth=D,
-        attrs=attrs,
-        extra=extra,
-        variable_attrs={
-            "p_s": cf("Pa", "bed-surface pressure in phase with the plate (potential)"),
-            "p_c": cf("Pa", "quadrature pressure: none in linear inviscid flow"),
-        },
-    )
+    bed = inviscid_bed(scene, sol, Potential.name, attrs, extra, "potential")
     # The potential tier stops at the bed surface; into the bed it is the harmonic extension.
     column = bed.extension_column(0.0, depth, modes=modes_for(scene))
     doc = cf("Pa", "harmonic extension of p_s into a bed of depth D, at x = 0")

@@ -76,7 +76,7 @@ from pipeline.tiers import (
     register,
 )
 from pipeline.tiers.grown import bed_height, suction, surface_fit
-from pipeline.tiers.potential import Potential, flow_at, on_floor
+from pipeline.tiers.potential import Potential, flow_at, inviscid_bed, on_floor
 
 Array = NDArray[np.float64]
 MIN_CELLS = 4  # cells across W, as the 2D tier: fewer leave the profile under the plate 3 samples
@@ -523,24 +523,9 @@ def bed_pressure(scene: Scene, *, cells_per_half_width: int = DEFAULT_CELLS) -> 
         solver_relative_residual=sol.residual,
         solver_iterations=int(sol.iterations),
     )
-    bed = BedPressure(
-        tier=Potential3D.name,
-        x=sol.x,
-        z=sol.z,
-        p_s=sol.p_s,
-        p_c=np.zeros_like(sol.p_s),
-        p0=P0,
-        half_width=W,
-        length=scene.tank.half_width,
-        breadth=scene.tank.half_span,
-        bed_depth=D,
-        attrs=attrs,
-        extra=_extra(scene, sol.x),
-        variable_attrs={
-            "p_s": cf("Pa", "bed-surface pressure in phase with the plate (3D potential)"),
-            "p_c": cf("Pa", "quadrature pressure: none in linear inviscid flow"),
-        },
-    )
+    extra = _extra(scene, sol.x)
+    across = {"z": sol.z, "breadth": scene.tank.half_span}
+    bed = inviscid_bed(scene, sol, Potential3D.name, attrs, extra, "3D potential", **across)
     bed.attrs["projection_ratio"] = bed.projection()
     # Into the bed the field is the harmonic extension in x and z: down the column x = z = 0,
     # and on the surface grid at the depths the CFD samples its bed lines.
