@@ -67,11 +67,8 @@ def decomposition_table(reference: BedPressure, pressures: dict[str, BedPressure
     notes = []
     flat = {t: b for t, b in pressures.items() if tiers.get(t).dims == 2}
     solid = {t: b for t, b in pressures.items() if tiers.get(t).dims == 3}
-    for tier, bed in flat.items():
-        steps += [(label, value, None) for label, value in _described(tier).decomposition(bed)]
-        notes += _described(tier).decomposition_notes(bed)
-    for tier, bed in solid.items():
-        twin = tiers.twin(tier)
+    for tier, bed in [*flat.items(), *solid.items()]:
+        twin = tiers.twin(tier) if tier in solid else None  # a 3D step: over its 2D twin
         over = flat[twin.name].projection() if twin is not None and twin.name in flat else None
         steps += [(label, value, over) for label, value in _described(tier).decomposition(bed)]
         notes += _described(tier).decomposition_notes(bed)

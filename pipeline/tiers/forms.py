@@ -26,8 +26,7 @@ class PaperForm(Tier):
     """One of the paper's forms: its suction p'(x, y) and its closed-form heap h~(x~, t~)."""
 
     name: str
-    equation: str  # the suction's equation number
-    solution: str  # its closed-form heap's
+    solution: str  # its closed-form heap's equation number
     suction: Callable[..., Array]
     heap: Callable[..., Array]
 
@@ -80,21 +79,5 @@ class PaperForm(Tier):
         return t, x, self.heap(x, t)
 
 
-register(
-    PaperForm(
-        "two-plates",
-        "(4.1)",
-        "(4.2)",
-        theory.two_heap_pressure,
-        theory.two_heap,
-    )
-)
-register(
-    PaperForm(
-        "three-plates",
-        "(4.3)",
-        "(4.4)",
-        theory.three_heap_pressure,
-        theory.three_heap,
-    )
-)
+register(PaperForm("two-plates", "(4.2)", theory.two_heap_pressure, theory.two_heap))
+register(PaperForm("three-plates", "(4.4)", theory.three_heap_pressure, theory.three_heap))
