@@ -29,6 +29,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from pipeline.archive import write_if_changed
 from pipeline.errors import HeapfoamError, OptionError, SolverError
 from pipeline.runfolder import DEFAULT_RUNS
 from pipeline.scene import load_scene
@@ -109,18 +110,10 @@ def write_workflow(spec: SweepSpec, folder: Path) -> Path:
         ranks=spec.ranks,
         runtime=RUNTIME_CFD if cfd else RUNTIME_CHEAP,
     )
-    _write_if_changed(folder / SPEC_FILE, spec.to_json() + "\n")
+    write_if_changed(folder / SPEC_FILE, spec.to_json() + "\n")
     snakefile = folder / "Snakefile"
-    _write_if_changed(snakefile, text)
+    write_if_changed(snakefile, text)
     return snakefile
-
-
-def _write_if_changed(path: Path, text: str) -> None:
-    if path.is_file() and path.read_text() == text:
-        return
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
 
 
 def command(
@@ -170,7 +163,7 @@ def run(
     folder = Path(folder).resolve()  # Snakemake runs in it: a relative --runs must still hold
     snakefile = write_workflow(spec, folder)
     names = [p.name for p in spec.points()]
-    again = [n for n in names if (read_status(folder, n) or {}).get("status") != "ok"]
+    again = _not_ok(folder, names)
     if retry and not dry_run:
         for name in again:
             set_aside(folder, name)
@@ -209,6 +202,11 @@ def run(
         raise SolverError(f"snakemake failed (exit {proc.returncode}); {log}: {tail}")
     nothing = re.search(r"Nothing to be done", text) is not None
     return Outcome(proc.returncode, nothing, finished, log)
+
+
+def _not_ok(folder: Path, names: list[str]) -> list[str]:
+    """The points of `names` that failed or never ran."""
+    return [n for n in names if (read_status(folder, n) or {}).get("status") != "ok"]
 
 
 def _mtime(folder: Path, name: str) -> int | None:
@@ -265,11 +263,7 @@ def sweep(
     )
     if dry_run:
         return outcome
-    failed = [
-        n
-        for n in (p.name for p in spec.points())
-        if (read_status(folder, n) or {}).get("status") != "ok"
-    ]
+    failed = _not_ok(folder, [p.name for p in spec.points()])
     if outcome.nothing_to_do:
         say(f"sweep {spec.name}: nothing to do, all {total} points done ({len(failed)} failed)")
     else:

@@ -68,6 +68,10 @@ class PotentialSolution:
     phi: Array | None = None  # phi_1 (x, yc) [m], NaN in the plate
     floor: Array | None = None  # a grown bed: the surface each p_s is read on, above y = 0 [m]
 
+    @property
+    def centreline(self) -> Array:
+        return self.p_s
+
 
 def _segments(edges: list[float], spacing: float) -> Array:
     """Face coordinates: each interval between given edges split uniformly, ~spacing wide."""
@@ -238,6 +242,30 @@ def gap_projection(scene: Scene) -> float:
     return s / math.sinh(s)
 
 
+def inviscid_bed(
+    scene: Scene, sol: Any, tier: str, attrs: dict, extra: xr.Dataset, flow: str, **across: Any
+) -> BedPressure:
+    """The bed pressure of the linear inviscid `flow` solution `sol` (its p_s; no quadrature
+    part) of `tier`; `across`: the 3D bed's z and breadth."""
+    return BedPressure(
+        tier=tier,
+        x=sol.x,
+        p_s=sol.p_s,
+        p_c=np.zeros_like(sol.p_s),
+        p0=theory.pressure_amplitude(scene),
+        half_width=scene.plate.half_width,
+        length=scene.tank.half_width,
+        bed_depth=scene.tank.bed_depth,
+        attrs=attrs,
+        extra=extra,
+        variable_attrs={
+            "p_s": cf("Pa", f"bed-surface pressure in phase with the plate ({flow})"),
+            "p_c": cf("Pa", "quadrature pressure: none in linear inviscid flow"),
+        },
+        **across,
+    )
+
+
 def bed_pressure(scene: Scene, *, cells_per_half_width: int = DEFAULT_CELLS) -> BedPressure:
     """pressure-potential.nc: the tank's p_s, and beside it the periodic array's, the plate's
     shape, (2.1) and the harmonic extension down the column at x = 0."""
@@ -305,22 +333,7 @@ def bed_pressure(scene: Scene, *, cells_per_half_width: int = DEFAULT_CELLS) -> 
         bed_depth_m=float(D),
         plate_half_width_m=float(W),
     )
-    bed = BedPressure(
-        tier=Potential.name,
-        x=sol.x,
-        p_s=sol.p_s,
-        p_c=np.zeros_like(sol.x),
-        p0=P0,
-        half_width=W,
-        length=scene.tank.half_width,
-        bed_depth=D,
-        attrs=attrs,
-        extra=extra,
-        variable_attrs={
-            "p_s": cf("Pa", "bed-surface pressure in phase with the plate (potential)"),
-            "p_c": cf("Pa", "quadrature pressure: none in linear inviscid flow"),
-        },
-    )
+    bed = inviscid_bed(scene, sol, Potential.name, attrs, extra, "potential")
     # The potential tier stops at the bed surface; into the bed it is the harmonic extension.
     column = bed.extension_column(0.0, depth, modes=modes_for(scene))
     doc = cf("Pa", "harmonic extension of p_s into a bed of depth D, at x = 0")
@@ -334,16 +347,18 @@ class Potential(GridTier, FeedsBack, Described):
     cheap = True
     floor_at_finest = True
     grids, quick_grids, default_cells = GRIDS, QUICK_GRIDS, DEFAULT_CELLS
+    # the module's flow and bed pressure: potential3d's twin derives from this class
+    flow, bed_pressure = staticmethod(solve), staticmethod(bed_pressure)
 
     def compute(self, scene: Scene, setting: Setting, folder: RunFolder) -> BedPressure:
-        return bed_pressure(scene, cells_per_half_width=setting.cells_per_half_width)
+        return self.bed_pressure(scene, cells_per_half_width=setting.cells_per_half_width)
 
     def measure(
         self, scene: Scene, setting: Setting, workdir: Any, *, x: Any, ranks: int, repeats: int
     ) -> Measurement:
         n = setting.cells_per_half_width
-        wall, sol = median_time(lambda: solve(scene, cells_per_half_width=n), repeats)
-        return Measurement(wall, sol.x, sol.p_s, cells=int(sol.cells), repeats=repeats)
+        wall, sol = median_time(lambda: self.flow(scene, cells_per_half_width=n), repeats)
+        return Measurement(wall, sol.x, sol.centreline, cells=int(sol.cells), repeats=repeats)
 
     def on_grown_bed(
         self, scene: Scene, bed: BedPressure, like: Any, grid: tuple[Array, ...], folder: RunFolder
