@@ -47,7 +47,8 @@ def hold(path: Path, *, what: str = "", wait: bool = False, shared: bool = False
             del _held[lock.fileno()]
             if not shared:
                 lock.truncate(0)
-            fcntl.flock(lock, fcntl.LOCK_UN)
+            # No LOCK_UN: it would free the lock for a child that inherited it too; closing
+            # our descriptor frees it once the last holder, the child included, has ended.
 
 
 def held_descriptors() -> tuple[int, ...]:
