@@ -100,7 +100,8 @@ def heap(
         _not_periodic(scene, folder, folder.pressure(tiers.get(pressure).archive or ""))
     field = heap_field(scene, field)
     path = heap_path(folder, pressure, field) if out is None else Path(out)
-    key = inputs_digest(scene, bed, field)
+    pressure_sha256 = pressure_digest(bed)
+    key = inputs_digest(scene, pressure_sha256, field)
     if path.with_suffix(".png").is_file():
         kept = archive.read_sound(path)
         if kept is not None and kept.attrs.get("inputs_sha256") == key:
@@ -110,7 +111,7 @@ def heap(
         "inputs_sha256": key,
         "flow_sha256": scene.flow_sha256,
         "heap_sha256": scene.heap_sha256,
-        "pressure_sha256": pressure_digest(bed),
+        "pressure_sha256": pressure_sha256,
     }
     archive.write(ds, path)
     plan = "z" in ds["h"].dims
@@ -155,11 +156,11 @@ def pressure_digest(bed: BedPressure) -> str:
     return digest.hexdigest()
 
 
-def inputs_digest(scene: Scene, bed: BedPressure, field: str) -> str:
+def inputs_digest(scene: Scene, pressure_sha256: str, field: str) -> str:
     """What a heap archive is grown from, as one SHA-256: the flow's and the heap's values
-    (the scales P0 and tau come from the first), the bed pressure's content, the bed field
-    asked for and the package version."""
-    parts = (scene.flow_sha256, scene.heap_sha256, pressure_digest(bed), field, __version__)
+    (the scales P0 and tau come from the first), the bed pressure's content
+    (`pressure_digest`), the bed field asked for and the package version."""
+    parts = (scene.flow_sha256, scene.heap_sha256, pressure_sha256, field, __version__)
     return hashlib.sha256("\n".join(parts).encode()).hexdigest()
 
 
