@@ -36,7 +36,7 @@ from skfem.helpers import dd, ddot, trace
 from pipeline.scene import Plate
 
 Array = NDArray[np.float64]
-DEFAULT_CELLS = 8  # cells along the half-length W (across: the same spacing); README measures
+DEFAULT_CELLS = 8  # cells along the half-length W (across: the same spacing); docs/results/flexible.md measures
 GRADING = 1.5  # node spacing grows as s^GRADING from the rod to the edge: finest at the rod
 INTORDER = 10  # quadrature exact for the quintic mass integrand on straight triangles
 # Leissa (1969, NASA SP-160; 1973, J. Sound Vib. 31, 257-293, 36-term Ritz), square cantilever,

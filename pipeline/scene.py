@@ -30,7 +30,7 @@ NAME_PATTERN = re.compile(r"^[A-Za-z0-9_-]+$")
 # Cells across the plate half-width W for each CFD mesh level.
 MESH_LEVELS = {"coarse": 12, "medium": 24, "fine": 48}
 # The 3D quarter tank at the same level names: cells across W (a 3D case of n cells across W
-# holds about 40 n^3 cells; README "OpenFOAM in three dimensions" measures the levels).
+# holds about 40 n^3 cells; docs/results/three-d.md measures the levels).
 MESH_LEVELS_3D = {"coarse": 6, "medium": 9, "fine": 12}
 TIME_SCHEMES = ("backward", "Euler")  # OpenFOAM ddtSchemes: 2nd and 1st order implicit
 CFD_STARTS = ("rest", "potential-flow")  # the CFD's initial field: still water, or potential flow
@@ -38,7 +38,7 @@ MOBILE_DEPTHS = ("half-width", "failure", "bed")
 HEAP_REGIMES = ("linear", "past-repose")
 PLATE_KINDS = ("rigid", "flexible")
 PLATE_MODELS = ("beam", "fem")  # a flexible plate's shape: the half-plate beam or the plate FEM
-# Limits of the CFD, measured on the square plate (README "Hard cases", tests/test_hard_cases.py).
+# Limits of the CFD, measured on the square plate (docs/results/hard-cases.md, tests/test_hard_cases.py).
 # Above A/H = 0.3 the moving mesh shears the cells beside the plate edge: non-orthogonality 50-58
 # degrees at A/H = 0.5, where the bed pressure changes by half between 6 and 12 cells across W;
 # checkMesh fails at 0.55 and pimpleFoam dies of a floating-point exception at 0.6.
@@ -143,7 +143,7 @@ class Mesh:
         "1", 1e-8, 0.1, "cycle-to-cycle change of p_s that counts as periodic", 1e-3
     )
     # rest, or the potential flow at t = 0; measured: the start does not shorten the run
-    # (README "A faster periodic state")
+    # (docs/results/cfd.md, "What the start and the solver settings buy")
     start: str = _choice(CFD_STARTS, "the CFD's initial velocity field", "rest")
 
     @property
@@ -161,7 +161,7 @@ class Heap:
     output_interval: float = _num("1", 1e-5, 10.0, "t~ between archived profiles", 0.01)
     mobile_depth: str = _choice(MOBILE_DEPTHS, "depth of the moving layer (exner)", "half-width")
     cfl: float = _num("1", 1e-3, 10.0, "Courant number (NaN: the scheme's default)", math.nan)
-    # Past the repose slope (README "The heap model"): the avalanche regime to a steady shape;
+    # Past the repose slope (docs/design.md, "Past the repose slope"): the avalanche regime to a steady shape;
     # the default keeps the first regime only.
     regime: str = _choice(HEAP_REGIMES, "stop at the repose slope, or go past it", "linear")
     steady_tolerance: float = _num(
@@ -668,7 +668,7 @@ def _check_consistency(source: str, scene: Scene) -> None:
         )
 
 
-# --- the scene format as a table (README "Scene format", checked by tests/test_docs.py) -------
+# --- the scene format as a table (README "Scenes", checked by tests/test_docs.py) -------
 
 # What a field left out means where its default is "not given" (NaN or an empty list).
 _NOT_GIVEN = {

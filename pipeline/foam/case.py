@@ -11,7 +11,7 @@ With n cells across the plate half-width (the mesh level's MESH_LEVELS entry) an
 * 0 < x < W: n cells graded towards the plate edge, `EDGE_EXPANSION` times finer at x = W
   than at x = 0. The bed pressure under the plate is set, up to a nearly uniform offset, by
   the flow round the plate edge; a uniform x spacing converges only to first order there and
-  costs cells where the squeeze flow is smooth (measured: README "Mesh levels");
+  costs cells where the squeeze flow is smooth (measured: docs/results/cfd.md);
 * W < x < L: geometric, from the edge cell up to `OUTER_LAST` dx at the side wall;
 * the cells against the bed surface, both plate faces and in the plate row are
   <= h_w = `WALL_FRACTION` dx; the gap is graded from both walls to `GAP_EXPANSION` h_w in its

@@ -29,7 +29,7 @@ FOAM_DIR = "/usr/share/openfoam"
 POLL_SECONDS = 0.2  # how often a running tool's log is read for `on_output`
 # The parallel launcher, `{ranks}` replaced by the rank count. One case across machines:
 # HEAPFOAM_MPIRUN="mpirun --hostfile hosts -np {ranks}" or, in a Slurm allocation,
-# HEAPFOAM_MPIRUN="srun -n {ranks}" (README "One large case across machines").
+# HEAPFOAM_MPIRUN="srun -n {ranks}" (docs/design.md, "Sweeps and scale-out").
 MPIRUN_ENV = "HEAPFOAM_MPIRUN"
 
 

@@ -43,7 +43,7 @@ GRID_3D = {"coarse": (60,), "medium": (60,), "fine": (60,)}
 QUICK_GRID_3D = {"coarse": (60,)}
 CASES = {2: "case", 3: "case3d"}  # the case folder under runs/<scene> of each geometry
 # MPI ranks when none are asked for: the slice runs faster serial (its cells are too few for
-# two ranks to pay their messages: README, "A faster periodic state"), the quarter tank on 2.
+# two ranks to pay their messages: docs/results/cfd.md, "Serial or two ranks"), the quarter tank on 2.
 DEFAULT_RANKS = {2: 1, 3: 2}
 GAP_KEPT = 0.85  # the largest share of H - A, the plate's lowest, a grown bed's CFD ran to
 

@@ -200,7 +200,7 @@ def start_velocity(scene: Scene, points: Array) -> Array:
     """The flow at t = 0 [m/s] at `points` (n, 3) [m]: the plate rises at A omega through
     its mid position (displacement A sin(omega t)), so u = A omega grad(phi_1); none in the
     bed (y < 0). The CFD starts from it under `[mesh] start = "potential-flow"`, which
-    shortens no run (measured: README "A faster periodic state")."""
+    shortens no run (measured: docs/results/cfd.md)."""
     sol = solve(scene)
     assert sol.yc is not None and sol.phi is not None
     return flow_at(scene, (sol.x, sol.yc), sol.phi, points)
