@@ -27,7 +27,9 @@ from tqdm import tqdm
 from pipeline import archive, fidelity, plots, theory, tiers
 from pipeline.archive import cf
 from pipeline.bed import ModalField, projection_ratio
+from pipeline.heap.grid import Grid
 from pipeline.heap.model import MODELS, make_model
+from pipeline.heap.problem import HeapProblem
 from pipeline.heap.schemes import SCHEMES
 from pipeline.heap.solve import evolve
 from pipeline.runfolder import RunFolder
@@ -83,13 +85,14 @@ def heap_schemes(*, quick: bool = False) -> xr.Dataset:
 def _to_t(model: Any, scheme: str, cells: int, t_end: float) -> Any:
     """`model` on [0, 2W] with `cells` cells to t~ = `t_end`, no repose: its last output."""
     return evolve(
-        model,
-        SCHEMES.get(scheme),
-        length=2.0,
-        cells=cells,
-        repose_slope=math.inf,
-        t_end=t_end,
-        output_interval=t_end,
+        HeapProblem(
+            model,
+            SCHEMES.get(scheme),
+            Grid.cells(2.0, cells),
+            repose_slope=math.inf,
+            t_end=t_end,
+            output_interval=t_end,
+        )
     )
 
 
@@ -101,11 +104,12 @@ def models_at_repose(*, cells: int = 400) -> list[dict[str, float | str]]:
     onset = {}
     for name in MODELS:
         ev = evolve(
-            make_model(name, field),
-            SCHEMES.get("characteristics"),
-            length=2.0,
-            cells=cells,
-            repose_slope=slope,
+            HeapProblem(
+                make_model(name, field),
+                SCHEMES.get("characteristics"),
+                Grid.cells(2.0, cells),
+                repose_slope=slope,
+            )
         )
         onset[name] = float(ev.t[-1])
         rows.append(

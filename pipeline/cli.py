@@ -505,7 +505,7 @@ def extract_options(extract: argparse.ArgumentParser) -> None:
 def heap_options(heap: argparse.ArgumentParser) -> None:
     from pipeline import tiers
     from pipeline.heap.model import MODELS
-    from pipeline.heap.run import BED_FIELDS
+    from pipeline.heap.problem import BED_FIELDS
     from pipeline.heap.schemes import SCHEMES
 
     heap.add_argument("scene")

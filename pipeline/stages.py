@@ -25,7 +25,8 @@ import xarray as xr
 from pipeline import __version__, archive, plots, report, tiers
 from pipeline.bed import BedPressure
 from pipeline.errors import OptionError, RecordError
-from pipeline.heap.run import bed_pressure, heap_field, run_heap
+from pipeline.heap.problem import HeapProblem, field_choice
+from pipeline.heap.run import run_heap
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene
 from pipeline.tiers import Setting
@@ -62,6 +63,30 @@ def _not_periodic(scene: Scene, folder: RunFolder, path: Path) -> None:
     )
 
 
+def bed_pressure(scene: Scene, pressure: str, folder: RunFolder) -> BedPressure:
+    """The bed pressure of tier `pressure`: read from its archive in the run folder, or
+    computed at its default resolution by a tier that keeps none (eq. 2.1, the paper's forms).
+    An archive of other flow values than the scene's (`flow_sha256`), or damaged, is refused
+    with the command that extracts it again."""
+    tier = tiers.get(pressure)
+    tier.check(scene)
+    if tier.archive is None:
+        return tier.compute(scene, tier.default(scene), folder)
+    path = folder.pressure(tier.archive)
+    again = scene.again("extract", "--tier", pressure, runs=folder.runs)
+    if not path.is_file():
+        raise OptionError(f"--pressure {pressure} needs {path}; make it with `{again}`")
+    ds = _sound(path, again)
+    if ds.attrs.get("flow_sha256") != scene.flow_sha256:
+        raise RecordError(
+            f"{path} was made from other values than scene {scene.name!r} has now; "
+            f"extract it again: `{again}`"
+        )
+    bed = BedPressure.from_dataset(ds)
+    bed.check(scene)
+    return bed
+
+
 def heap_path(folder: RunFolder, pressure: str, field: str = "sampled") -> Path:
     """Where `heap` archives the heap of tier `pressure` on bed field `field` (in the heap
     setting's folder: its regime and feedback are the folder's)."""
@@ -69,8 +94,8 @@ def heap_path(folder: RunFolder, pressure: str, field: str = "sampled") -> Path:
     return folder.heap(pressure, extension=extension)
 
 
-def as_grown(scene: Scene, pressure: str) -> Scene:
-    """The scene a run grows the heap of tier `pressure` with: `[heap] feedback` only where
+def heap_scene(scene: Scene, pressure: str) -> Scene:
+    """The scene a run grows the heap of tier `pressure` from: `[heap] feedback` only where
     that tier's flow is solved again on the grown bed (`tiers.FeedsBack`); on the others ((2.1),
     the paper's forms) without, so that `run --feedback` feeds back what it can."""
     if scene.heap.feedback == "on" and tiers.able(pressure, tiers.FeedsBack) is None:
@@ -98,7 +123,7 @@ def heap(
     bed = bed_pressure(scene, pressure, folder)
     if bed.attrs.get("periodic") == "no":
         _not_periodic(scene, folder, folder.pressure(tiers.get(pressure).archive or ""))
-    field = heap_field(scene, field)
+    field = field_choice(scene, field)
     path = heap_path(folder, pressure, field) if out is None else Path(out)
     pressure_sha256 = pressure_digest(bed)
     key = inputs_digest(scene, pressure_sha256, field)
@@ -106,7 +131,7 @@ def heap(
         kept = archive.read_sound(path)
         if kept is not None and kept.attrs.get("inputs_sha256") == key:
             return kept
-    ds = run_heap(scene, bed, field=field, progress=progress, folder=folder)
+    ds = run_heap(HeapProblem.of(scene, bed, field=field, folder=folder), progress=progress)
     ds.attrs |= {
         "inputs_sha256": key,
         "flow_sha256": scene.flow_sha256,
@@ -181,7 +206,7 @@ def compare(scene: Scene, folder: RunFolder, *, upto: str | None = None) -> Path
             pressures[t.name] = BedPressure.from_dataset(read[path])
 
     def grown(pressure: str) -> Path:  # a run past the repose slope compares its own heaps
-        return heap_path(folder, pressure, heap_field(as_grown(scene, pressure), "sampled"))
+        return heap_path(folder, pressure, field_choice(heap_scene(scene, pressure), "sampled"))
 
     heaps = {}
     for t in [*rungs, *(tiers.paper_forms() if scene.plate.kind == "flexible" else ())]:
@@ -236,8 +261,8 @@ def check_made_from(
     """Refuse (RecordError) a heap archive grown from other inputs than the scene's today:
     other flow or heap values, or another content of the pressure archive it read."""
     for name, ds in heaps.items():
-        grown = as_grown(scene, name)
-        path = heap_path(folder, name, heap_field(grown, "sampled"))
+        grown = heap_scene(scene, name)
+        path = heap_path(folder, name, field_choice(grown, "sampled"))
         again = f"`{grown.again('heap', '--pressure', name, runs=folder.runs)}`"
         a = ds.attrs
         if a.get("flow_sha256") != scene.flow_sha256 or a.get("heap_sha256") != grown.heap_sha256:
@@ -306,8 +331,8 @@ def run(
                 t.prepare(scene, chosen, folder, ranks=ranks, progress=progress, replace=replace)
             extract(scene, folder, tier=t.name, setting=chosen)
     for t in rungs:
-        heap(as_grown(scene, t.name), folder, pressure=t.name, progress=progress)
+        heap(heap_scene(scene, t.name), folder, pressure=t.name, progress=progress)
     if scene.plate.kind == "flexible":
         for t in tiers.paper_forms():
-            heap(as_grown(scene, t.name), folder, pressure=t.name, progress=False)
+            heap(heap_scene(scene, t.name), folder, pressure=t.name, progress=False)
     return compare(scene, folder, upto=top.name)

@@ -6,15 +6,17 @@ import pytest
 import xarray as xr
 
 from pipeline import archive
-from pipeline.heap.run import bed_pressure, run_heap
+from pipeline.heap.problem import HeapProblem
+from pipeline.heap.run import run_heap
 from pipeline.runfolder import RunFolder
 from pipeline.scene import load_scene
+from pipeline.stages import bed_pressure
 
 
 @pytest.fixture(scope="module")
 def heap_ds() -> xr.Dataset:
     scene = load_scene("square-15hz").replace("heap", cells=48)
-    return run_heap(scene, bed_pressure(scene, "theory", RunFolder.of(scene)))
+    return run_heap(HeapProblem.of(scene, bed_pressure(scene, "theory", RunFolder.of(scene))))
 
 
 def test_heap_archive_round_trips(tmp_path, heap_ds):

@@ -17,17 +17,20 @@ from pipeline.bed import ModalField
 from pipeline.errors import OptionError, StabilityError
 from pipeline.heap.avalanche import Relaxation
 from pipeline.heap.field import Extruded
+from pipeline.heap.grid import Grid
 from pipeline.heap.model import make_model
+from pipeline.heap.problem import HeapProblem
 from pipeline.heap.run import run_heap
 from pipeline.heap.schemes import SCHEMES
 from pipeline.heap.slope import steepest_face_slope
-from pipeline.heap.solve import PastRepose, evolve, steepest_slope
+from pipeline.heap.solve import evolve
+from pipeline.heap.stop import SteadyShape
 from pipeline.scene import load_scene
 from pipeline.tiers import potential3d
 
 THEORY = ModalField.theory()
 REPOSE = math.tan(math.radians(17.0))
-STEADY = PastRepose(1e-4, 0.5)  # [W] over 0.5 tau
+STEADY = SteadyShape(1e-4, 0.5)  # [W] over 0.5 tau
 # The steady rule stops when the change over 0.5 tau is < 1e-4; the cone is approached
 # exponentially, measured 3.7e-7 from it at the stop on every grid below: bound 1e-6.
 CONE = 1e-6
@@ -36,20 +39,21 @@ GRIDS = (25, 50, 100)
 
 def past(cells: int, *, field=THEORY, slope: float = REPOSE, scheme="weno5", **options):
     return evolve(
-        make_model("exner", field),
-        SCHEMES.get(scheme),
-        length=field.length,
-        cells=cells,
-        repose_slope=slope,
-        past_repose=STEADY,
-        output_interval=0.05,
-        **options,
+        HeapProblem(
+            make_model("exner", field),
+            SCHEMES.get(scheme),
+            Grid.cells(field.length, cells),
+            repose_slope=slope,
+            past_repose=STEADY,
+            output_interval=0.05,
+            **options,
+        )
     )
 
 
 def after_onset(ev) -> list[float]:
     dx = ev.x[1] - ev.x[0]
-    return [steepest_slope(h, dx) for h, t in zip(ev.h, ev.t, strict=True) if t >= ev.onset]
+    return [steepest_face_slope(h, (dx,)) for h, t in zip(ev.h, ev.t, strict=True) if t >= ev.onset]
 
 
 @pytest.mark.parametrize("cells", GRIDS)
@@ -86,12 +90,13 @@ def test_the_first_regime_is_unchanged():
     """Up to the onset the run is the one that stops there, to round-off."""
     ev = past(50)
     first = evolve(
-        make_model("exner", THEORY),
-        SCHEMES.get("weno5"),
-        length=2.0,
-        cells=50,
-        repose_slope=REPOSE,
-        output_interval=0.05,
+        HeapProblem(
+            make_model("exner", THEORY),
+            SCHEMES.get("weno5"),
+            Grid.cells(2.0, 50),
+            repose_slope=REPOSE,
+            output_interval=0.05,
+        )
     )
     assert ev.onset == first.t[-1]
     np.testing.assert_array_equal(ev.h[: first.t.size - 1], first.h[:-1])
@@ -107,13 +112,14 @@ def test_end_time_before_and_after_the_onset():
 def test_plan_view_on_a_field_the_same_across_gives_the_slices_final_shape():
     """Extruded (2.1): every row of the plan view's final shape is the slice's cone."""
     plan = evolve(
-        make_model("exner", Extruded(THEORY, 0.5)),
-        SCHEMES.get("weno5"),
-        length=(2.0, 0.5),
-        cells=(25, 8),
-        repose_slope=REPOSE,
-        output_interval=0.05,
-        past_repose=STEADY,
+        HeapProblem(
+            make_model("exner", Extruded(THEORY, 0.5)),
+            SCHEMES.get("weno5"),
+            Grid.cells((2.0, 0.5), (25, 8)),
+            repose_slope=REPOSE,
+            output_interval=0.05,
+            past_repose=STEADY,
+        )
     )
     assert plan.stop == "steady"
     assert np.max(np.abs(plan.h[-1] - REPOSE * (1 - plan.x)[None, :])) < CONE
@@ -132,7 +138,7 @@ def test_the_plan_view_archive_slope_stays_at_repose_past_the_onset():
     scene = scene.replace(
         "heap", model="exner", plan_cells=16, regime="past-repose", t_end=0.4, output_interval=0.05
     )
-    ds = run_heap(scene, potential3d.bed_pressure(scene, cells_per_half_width=8))
+    ds = run_heap(HeapProblem.of(scene, potential3d.bed_pressure(scene, cells_per_half_width=8)))
     after = ds["t"].values >= ds.attrs["t_onset"]
     assert ds.attrs["regime"] == "past-repose" and after.sum() >= 3
     assert float(ds["slope_max"][after].max()) <= ds.attrs["repose_slope"] * (1 + 1e-3)
@@ -147,18 +153,19 @@ def test_bad_options_are_refused():
     with pytest.raises(OptionError, match=r"repose slope -1.0: must be a positive number"):
         Relaxation(-1.0, (0.1,))
     with pytest.raises(OptionError, match=r"tolerance = 0.0, interval = 1.0: both must be"):
-        PastRepose(0.0, 1.0)
+        SteadyShape(0.0, 1.0)
 
 
 def test_a_steady_shape_never_reached_is_given_up_with_the_reason():
     """`paper-linear` keeps adding volume at the centre: no steady shape."""
     with pytest.raises(StabilityError, match=r"did not settle to max\|dh~\| < 0.0001 over"):
         evolve(
-            make_model("paper-linear", THEORY),
-            SCHEMES.get("upwind"),
-            length=2.0,
-            cells=25,
-            repose_slope=REPOSE,
-            past_repose=STEADY,
-            output_interval=0.05,
+            HeapProblem(
+                make_model("paper-linear", THEORY),
+                SCHEMES.get("upwind"),
+                Grid.cells(2.0, 25),
+                repose_slope=REPOSE,
+                past_repose=STEADY,
+                output_interval=0.05,
+            )
         )

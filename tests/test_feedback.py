@@ -10,8 +10,8 @@ import pytest
 from pipeline import archive, stages, tiers
 from pipeline.bed import ModalField, PlanField
 from pipeline.errors import OptionError
-from pipeline.heap.feedback import grown_field
-from pipeline.heap.run import bed_field, run_heap
+from pipeline.heap.problem import HeapProblem
+from pipeline.heap.run import run_heap
 from pipeline.runfolder import RunFolder
 from pipeline.scene import load_scene
 from pipeline.tiers import potential, potential3d
@@ -71,8 +71,8 @@ def test_feedback_runs_the_heap_on_the_recomputed_pressure():
         "heap", model="exner", cells=50, regime="past-repose", t_end=0.3, output_interval=0.05
     )
     bed = potential.bed_pressure(scene, cells_per_half_width=16)
-    plain = run_heap(scene, bed)
-    fed = run_heap(scene.replace("heap", feedback="on"), bed)
+    plain = run_heap(HeapProblem.of(scene, bed))
+    fed = run_heap(HeapProblem.of(scene.replace("heap", feedback="on"), bed))
     # each recomputation follows a change of at least 0.02 W since the one before
     top = float(np.max(np.abs(fed["h"].values[-1])))
     assert 5 <= fed.attrs["feedback_updates"] <= top / 0.02
@@ -95,7 +95,7 @@ def test_feedback_is_refused_for_a_tier_that_cannot_be_solved_again():
     with pytest.raises(
         OptionError, match=rf"feedback = 'on' with the bed pressure of 'theory'.*{allowed}"
     ):
-        run_heap(SCENE.replace("heap", feedback="on"), bed)
+        run_heap(HeapProblem.of(SCENE.replace("heap", feedback="on"), bed))
 
 
 # --- plan view: potential3d on the grown bed h(x, z) ---------------------------------------
@@ -190,17 +190,17 @@ def test_plan_surface_fit_recovers_a_harmonic_field_from_its_trace_on_a_heap():
 
 @pytest.fixture(scope="module")
 def plan_bed():
-    """potential3d's bed pressure of square-15hz at 8 cells across W, and its plan field."""
-    bed = potential3d.bed_pressure(SCENE, cells_per_half_width=8)
-    return bed, bed_field(SCENE, bed)[0]
+    """potential3d's bed pressure of square-15hz at 8 cells across W."""
+    return potential3d.bed_pressure(SCENE, cells_per_half_width=8)
 
 
 def test_the_grown_field_on_a_flat_bed_is_the_flat_extension(plan_bed):
-    """The refresh on h = 0 solves the flat bed again (bitwise the archive's p_s) and fits it
-    on the same uniform resampling: the flat bed's plan extension, to the fits' round-off."""
-    bed, like = plan_bed
-    grid = (np.linspace(0.05, 3.95, 40), np.linspace(0.05, 3.95, 40))
-    again = grown_field(SCENE, bed, like, grid)(np.zeros((40, 40)))
+    """The refresh on h = 0 (40 x 40 cells) solves the flat bed again (bitwise the archive's
+    p_s) and fits it on the same uniform resampling: the model on the flat bed's plan
+    extension, to the fits' round-off."""
+    problem = HeapProblem.of(SCENE.replace("heap", feedback="on", plan_cells=40), plan_bed)
+    like = problem.model.field
+    again = problem.feedback.refresh(np.zeros(problem.grid.shape)).field
     scale = float(np.max(np.abs(like.coefficients)))
     np.testing.assert_allclose(again.coefficients, like.coefficients, rtol=0, atol=1e-10 * scale)
 
@@ -209,12 +209,12 @@ def test_feedback_in_plan_view_runs_the_heap_on_the_recomputed_pressure(plan_bed
     """square-15hz in plan view, `exner` on potential3d (8 cells) to t~ = 0.4, past the onset
     (t~ = 0.29 at 40 cells): the pressure is recomputed as h changes by 0.02 W, the heap
     differs from the one on the flat bed's pressure, the volume is kept."""
-    bed, _ = plan_bed
+    bed = plan_bed
     scene = SCENE.replace(
         "heap", model="exner", plan_cells=16, regime="past-repose", t_end=0.4, output_interval=0.1
     )
-    plain = run_heap(scene, bed)
-    fed = run_heap(scene.replace("heap", feedback="on"), bed)
+    plain = run_heap(HeapProblem.of(scene, bed))
+    fed = run_heap(HeapProblem.of(scene.replace("heap", feedback="on"), bed))
     top = float(np.max(np.abs(fed["h"].values[-1])))
     assert 3 <= fed.attrs["feedback_updates"] <= top / 0.02
     assert fed.attrs["regime"] == "past-repose"

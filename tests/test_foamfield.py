@@ -19,9 +19,11 @@ from pipeline.errors import OptionError
 from pipeline.foam import bedfit
 from pipeline.heap.field import BedField
 from pipeline.heap.foamfield import SampledField
+from pipeline.heap.grid import Grid, cell_centres
 from pipeline.heap.model import MODELS, make_model
+from pipeline.heap.problem import HeapProblem
 from pipeline.heap.schemes import SCHEMES
-from pipeline.heap.solve import cell_centres, evolve
+from pipeline.heap.solve import evolve
 from pipeline.scene import load_scene
 
 SQUARE = load_scene("square-15hz")
@@ -323,12 +325,13 @@ def test_heap_runs_on_the_two_fields_agree(fields, name):
     runs = {}
     for kind, field in fields.items():
         ev = evolve(
-            make_model(name, field),
-            SCHEMES.get("weno5"),
-            length=field.length,
-            cells=100,
-            repose_slope=REPOSE,
-            h_max=H_MAX,
+            HeapProblem(
+                make_model(name, field),
+                SCHEMES.get("weno5"),
+                Grid.cells(field.length, 100),
+                repose_slope=REPOSE,
+                h_max=H_MAX,
+            )
         )
         assert ev.stop == "repose"
         runs[kind] = (ev.t[-1], ev.h[-1][0])

@@ -18,7 +18,8 @@ import pytest
 
 from pipeline import archive, stages, tiers
 from pipeline.foam import case
-from pipeline.heap.run import bed_pressure, run_heap
+from pipeline.heap.problem import HeapProblem
+from pipeline.heap.run import run_heap
 from pipeline.plate import Beam
 from pipeline.runfolder import RunFolder
 from pipeline.scene import builtin_names, load_scene
@@ -80,7 +81,11 @@ def test_heap_unchanged(runs, name, run):
     scene = load_scene(name)
     pressure = run.removesuffix("-extension")  # foam-extension: foam on its extension
     field = "extension" if run != pressure else "sampled"
-    ds = run_heap(scene, bed_pressure(scene, pressure, RunFolder.of(scene, runs)), field=field)
+    ds = run_heap(
+        HeapProblem.of(
+            scene, stages.bed_pressure(scene, pressure, RunFolder.of(scene, runs)), field=field
+        )
+    )
     want = GOLDEN[name]["heap"][run]
     assert (ds.attrs["steps"], ds.attrs["heap_count"]) == (want["steps"], want["heap_count"])
     assert ds.attrs["bed_field"] == want["bed_field"]

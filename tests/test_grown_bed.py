@@ -17,7 +17,8 @@ from pipeline.errors import OptionError
 from pipeline.foam import bedfit, bedmesh, case, runner, sampling
 from pipeline.foam.foamcase import FoamCase
 from pipeline.foam.tools import foam_env
-from pipeline.heap.run import bed_pressure, run_heap
+from pipeline.heap.problem import HeapProblem
+from pipeline.heap.run import run_heap
 from pipeline.runfolder import RunFolder
 from pipeline.scene import load_scene
 from pipeline.tiers import foam
@@ -133,8 +134,10 @@ def test_a_heap_fed_back_on_the_cfd_grows_on_the_cfd_of_its_grown_bed(tmp_path):
     grown = FoamCase(foam.case_dir(folder, 2, grown=True))
     assert np.max(sampling.node_heights(grown.parameters)) >= 0.05 * W  # the first update's
     plain = run_heap(
-        scene.replace("heap", feedback="off"),
-        bed_pressure(scene, "foam", folder),
-        field="extension",
+        HeapProblem.of(
+            scene.replace("heap", feedback="off"),
+            stages.bed_pressure(scene, "foam", folder),
+            field="extension",
+        )
     )
     assert np.max(np.abs(fed["h"].values[-1] - plain["h"].values[-1])) > 0.0

@@ -9,9 +9,12 @@ import pytest
 from pipeline import theory
 from pipeline.bed import ModalField
 from pipeline.heap.avalanche import Relaxation, steepest_face_slope
+from pipeline.heap.grid import Grid
 from pipeline.heap.model import make_model
+from pipeline.heap.problem import HeapProblem
 from pipeline.heap.schemes import SCHEMES
-from pipeline.heap.solve import PastRepose, evolve, steepest_slope
+from pipeline.heap.solve import evolve
+from pipeline.heap.stop import SteadyShape
 
 REPOSE = math.tan(math.radians(17.0))
 GRID = [s.name for s in SCHEMES.values() if s.faces is not None]
@@ -26,13 +29,14 @@ def kinked_field(modes: int = 12) -> ModalField:
 
 def run(field, scheme: str, cells: int, t_end: float, model: str = "paper-linear"):
     return evolve(
-        make_model(model, field),
-        SCHEMES.get(scheme),
-        length=field.length,
-        cells=cells,
-        repose_slope=np.inf,
-        t_end=t_end,
-        output_interval=t_end,
+        HeapProblem(
+            make_model(model, field),
+            SCHEMES.get(scheme),
+            Grid.cells(field.length, cells),
+            repose_slope=np.inf,
+            t_end=t_end,
+            output_interval=t_end,
+        )
     )
 
 
@@ -62,11 +66,14 @@ def test_noisy_pressure_changes_the_heap_by_a_few_percent():
     noisy = clean * (1 + 0.01 * rng.standard_normal(x.size))
     runs = [
         evolve(
-            make_model("paper", ModalField.from_profile(x, g, length=2.0, depth=math.inf, modes=8)),
-            SCHEMES.get("weno5"),
-            length=2.0,
-            cells=200,
-            repose_slope=REPOSE,
+            HeapProblem(
+                make_model(
+                    "paper", ModalField.from_profile(x, g, length=2.0, depth=math.inf, modes=8)
+                ),
+                SCHEMES.get("weno5"),
+                Grid.cells(2.0, 200),
+                repose_slope=REPOSE,
+            )
         )
         for g in (clean, noisy)
     ]
@@ -88,13 +95,14 @@ def test_heap_to_t3_with_paper_linear_matches_2_12():
 def past_repose(field, degrees: float, cells: int = 50):
     slope = math.tan(math.radians(degrees))
     ev = evolve(
-        make_model("exner", field),
-        SCHEMES.get("weno5"),
-        length=2.0,
-        cells=cells,
-        repose_slope=slope,
-        past_repose=PastRepose(1e-4, 0.5),
-        output_interval=0.05,
+        HeapProblem(
+            make_model("exner", field),
+            SCHEMES.get("weno5"),
+            Grid.cells(2.0, cells),
+            repose_slope=slope,
+            past_repose=SteadyShape(1e-4, 0.5),
+            output_interval=0.05,
+        )
     )
     return ev, slope
 
@@ -107,7 +115,7 @@ def test_repose_angles_10_and_35_degrees_settle_on_their_cone(degrees):
     dx = ev.x[1] - ev.x[0]
     assert ev.stop == "steady"
     assert np.max(np.abs(ev.h[-1] - slope * (1 - ev.x))) < 1e-6
-    assert max(steepest_slope(h, dx) for h in ev.h[ev.t >= ev.onset]) <= slope * (1 + 1e-3)
+    assert max(steepest_face_slope(h, (dx,)) for h in ev.h[ev.t >= ev.onset]) <= slope * (1 + 1e-3)
 
 
 def test_noisy_pressure_past_the_repose_slope_settles_on_the_same_cone():
@@ -129,7 +137,7 @@ def test_relaxation_of_a_steep_mound_in_a_slice_and_in_plan_view():
     is symmetric under x <-> z (the face gradient is isotropic) to the Newton tolerance."""
     x = (np.arange(80) + 0.5) * 0.025
     bump = 0.3 * np.exp(-(((x - 1.0) / 0.1) ** 2) / 2)  # max slope 1.82 ~ 6 S
-    assert steepest_slope(bump, 0.025) > 3 * REPOSE
+    assert steepest_face_slope(bump, (0.025,)) > 3 * REPOSE
     relaxed, moved = Relaxation(REPOSE, (0.025,)).relax(bump, 0.01)
     assert steepest_face_slope(relaxed, (0.025,)) <= REPOSE * (1 + 1e-4)
     assert abs(relaxed.sum() - bump.sum()) * 0.025 < 1e-15

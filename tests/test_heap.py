@@ -6,9 +6,11 @@ import pytest
 from pipeline import theory
 from pipeline.bed import ModalField
 from pipeline.errors import OptionError, StabilityError
+from pipeline.heap.grid import Grid, cell_centres
 from pipeline.heap.model import MODELS, Exner, make_model
+from pipeline.heap.problem import HeapProblem
 from pipeline.heap.schemes import SCHEMES
-from pipeline.heap.solve import cell_centres, evolve
+from pipeline.heap.solve import evolve
 
 THEORY = ModalField.theory()
 GRID_SCHEMES = [s.name for s in SCHEMES.values() if s.faces is not None]
@@ -19,14 +21,15 @@ GRIDS = {"upwind": (50, 100, 200, 400), "muscl": (50, 100, 200, 400), "weno5": (
 def max_error(scheme: str, cells: int, *, t_end: float = 0.2, cfl: float | None = None) -> float:
     model = make_model("paper-linear", THEORY)
     ev = evolve(
-        model,
-        SCHEMES.get(scheme),
-        length=2.0,
-        cells=cells,
-        repose_slope=np.inf,
-        t_end=t_end,
-        output_interval=t_end,
-        cfl=cfl,
+        HeapProblem(
+            model,
+            SCHEMES.get(scheme),
+            Grid.cells(2.0, cells),
+            repose_slope=np.inf,
+            t_end=t_end,
+            output_interval=t_end,
+            cfl=cfl,
+        )
     )
     assert ev.t[-1] == pytest.approx(t_end, rel=1e-12)
     return float(np.max(np.abs(ev.h[-1] - theory.heap_linear(ev.x, t_end))))
@@ -117,13 +120,14 @@ def test_exner_conserves_volume_to_round_off(name):
     field = ModalField(2.0, np.pi / 2 * np.array([1.0, 3.0]), np.array([0.1, 0.025]))
     model = make_model("exner", field, mobile_depth=1.0)
     ev = evolve(
-        model,
-        SCHEMES.get(name),
-        length=2.0,
-        cells=400,
-        repose_slope=np.inf,
-        t_end=2.0,
-        output_interval=0.5,
+        HeapProblem(
+            model,
+            SCHEMES.get(name),
+            Grid.cells(2.0, 400),
+            repose_slope=np.inf,
+            t_end=2.0,
+            output_interval=0.5,
+        )
     )
     dx = ev.x[1] - ev.x[0]
     volume = ev.h.sum(axis=1) * dx
@@ -135,13 +139,14 @@ def test_exner_conserves_volume_to_round_off(name):
 def test_paper_models_do_not_conserve_volume():
     """The contrast that makes the exner test meaningful: (2.10) changes the bed volume."""
     ev = evolve(
-        make_model("paper", THEORY),
-        SCHEMES.get("weno5"),
-        length=2.0,
-        cells=96,
-        repose_slope=np.inf,
-        t_end=0.15,
-        output_interval=0.15,
+        HeapProblem(
+            make_model("paper", THEORY),
+            SCHEMES.get("weno5"),
+            Grid.cells(2.0, 96),
+            repose_slope=np.inf,
+            t_end=0.15,
+            output_interval=0.15,
+        )
     )
     assert abs(ev.h[-1].sum() * (2.0 / 96)) > 1e-3
 
@@ -150,11 +155,12 @@ def test_paper_models_do_not_conserve_volume():
 def test_repose_stop_lands_on_the_onset(name):
     """paper-linear stops where the steepest slope of (2.12) reaches tan 17 degrees."""
     ev = evolve(
-        make_model("paper-linear", THEORY),
-        SCHEMES.get(name),
-        length=2.0,
-        cells=400,
-        repose_slope=math.tan(math.radians(17)),
+        HeapProblem(
+            make_model("paper-linear", THEORY),
+            SCHEMES.get(name),
+            Grid.cells(2.0, 400),
+            repose_slope=math.tan(math.radians(17)),
+        )
     )
     assert ev.stop == "repose"
     tolerance = {"upwind": 2e-2, "muscl": 1e-3}.get(name, 1e-4)
@@ -169,25 +175,27 @@ def test_heap_reaching_the_plate_is_refused_before_it_runs():
     reach = 2 / np.pi * (1 - np.exp(-np.pi * h_max / 2))
     with pytest.raises(StabilityError, match=r"would reach the plate .* at t~ = 0.3597") as info:
         evolve(
-            make_model("paper", THEORY),
-            SCHEMES.get("weno5"),
-            length=2.0,
-            cells=64,
-            repose_slope=np.inf,
-            t_end=3.0,
-            h_max=h_max,
+            HeapProblem(
+                make_model("paper", THEORY),
+                SCHEMES.get("weno5"),
+                Grid.cells(2.0, 64),
+                repose_slope=np.inf,
+                t_end=3.0,
+                h_max=h_max,
+            )
         )
     assert f"{reach:.4g}" in str(info.value)
     # paper-linear grows like t at the centre and runs to t~ = 3
     ev = evolve(
-        make_model("paper-linear", THEORY),
-        SCHEMES.get("characteristics"),
-        length=2.0,
-        cells=64,
-        repose_slope=np.inf,
-        t_end=3.0,
-        h_max=3.5,
-        output_interval=1.0,
+        HeapProblem(
+            make_model("paper-linear", THEORY),
+            SCHEMES.get("characteristics"),
+            Grid.cells(2.0, 64),
+            repose_slope=np.inf,
+            t_end=3.0,
+            h_max=3.5,
+            output_interval=1.0,
+        )
     )
     assert np.max(np.abs(ev.h[-1] - theory.heap_linear(ev.x, 3.0))) < 1e-8
 
@@ -198,23 +206,25 @@ def test_time_step_past_the_stability_limit_is_refused(name):
     model = make_model("paper-linear", THEORY)
     with pytest.raises(OptionError, match=rf"cfl = {1.2 * scheme.cfl_max:g} is past the stab"):
         evolve(
-            model,
-            scheme,
-            length=2.0,
-            cells=64,
-            repose_slope=np.inf,
-            t_end=0.5,
-            cfl=1.2 * scheme.cfl_max,
+            HeapProblem(
+                model,
+                scheme,
+                Grid.cells(2.0, 64),
+                repose_slope=np.inf,
+                t_end=0.5,
+                cfl=1.2 * scheme.cfl_max,
+            )
         )
     ev = evolve(
-        model,
-        scheme,
-        length=2.0,
-        cells=64,
-        repose_slope=np.inf,
-        t_end=0.5,
-        cfl=scheme.cfl_max,
-        output_interval=0.5,
+        HeapProblem(
+            model,
+            scheme,
+            Grid.cells(2.0, 64),
+            repose_slope=np.inf,
+            t_end=0.5,
+            cfl=scheme.cfl_max,
+            output_interval=0.5,
+        )
     )
     assert np.max(np.abs(ev.h[-1] - theory.heap_linear(ev.x, 0.5))) < 0.02
 
@@ -222,9 +232,13 @@ def test_time_step_past_the_stability_limit_is_refused(name):
 def test_bad_options():
     model = make_model("paper", THEORY)
     with pytest.raises(OptionError, match=r"cells = 4: need at least 8"):
-        evolve(model, SCHEMES.get("weno5"), length=2.0, cells=4, repose_slope=0.3)
+        evolve(HeapProblem(model, SCHEMES.get("weno5"), Grid.cells(2.0, 4), repose_slope=0.3))
     with pytest.raises(OptionError, match=r"t_end = -1.0: must be a positive number"):
-        evolve(model, SCHEMES.get("weno5"), length=2.0, cells=64, repose_slope=0.3, t_end=-1.0)
+        evolve(
+            HeapProblem(
+                model, SCHEMES.get("weno5"), Grid.cells(2.0, 64), repose_slope=0.3, t_end=-1.0
+            )
+        )
     with pytest.raises(OptionError, match=r"unknown heap model 'linear'; allowed: paper-linear"):
         make_model("linear", THEORY)
     with pytest.raises(OptionError, match=r"modes = 60: need 1 <= modes <= 50"):

@@ -15,8 +15,10 @@ from pipeline.bed import Array, ModalField
 from pipeline.errors import OptionError, StabilityError
 from pipeline.heap.grid import Grid
 from pipeline.heap.model import MODELS, Balance, make_model
+from pipeline.heap.problem import HeapProblem
 from pipeline.heap.schemes import SCHEMES
-from pipeline.heap.solve import evolve, integrate, steepest_slope
+from pipeline.heap.slope import steepest_face_slope
+from pipeline.heap.solve import evolve, integrate
 from pipeline.heap.stepper import make_stepper
 from pipeline.heap.stop import AtRepose, AtTime, SteadyShape
 
@@ -49,12 +51,13 @@ def test_every_scheme_and_model_as_before_the_split(key):
     scheme, model, case = key.split("/")
     want = BEFORE["runs"][key]
     ev = evolve(
-        make_model(model, FIELD, mobile_depth=0.8),
-        SCHEMES.get(scheme),
-        length=2.0,
-        cells=128,
-        h_max=2.0,
-        **CASES[case],
+        HeapProblem(
+            make_model(model, FIELD, mobile_depth=0.8),
+            SCHEMES.get(scheme),
+            Grid.cells(2.0, 128),
+            h_max=2.0,
+            **CASES[case],
+        )
     )
     assert (ev.stop, ev.steps) == (want["stop"], want["steps"])
     np.testing.assert_allclose(ev.t, want["t"], rtol=0, atol=1e-12)
@@ -70,8 +73,8 @@ def test_repose_rule_lands_on_the_crossing(name):
     ev = run_to([AtRepose(repose)], name, cells=200)
     dx = ev.x[1] - ev.x[0]
     assert ev.stop == "repose"
-    assert steepest_slope(ev.h[-1], dx) == pytest.approx(repose, abs=1e-10)
-    assert max(steepest_slope(h, dx) for h in ev.h[:-1]) < repose
+    assert steepest_face_slope(ev.h[-1], (dx,)) == pytest.approx(repose, abs=1e-10)
+    assert max(steepest_face_slope(h, (dx,)) for h in ev.h[:-1]) < repose
 
 
 @pytest.mark.parametrize("name", list(SCHEMES))
@@ -188,13 +191,14 @@ class Diffusion(Balance):
 
 def diffuse(scheme: str, cells: int, t_end: float = 0.2):
     return evolve(
-        Diffusion(),
-        SCHEMES.get(scheme),
-        length=2.0,
-        cells=cells,
-        repose_slope=math.inf,
-        t_end=t_end,
-        output_interval=t_end,
+        HeapProblem(
+            Diffusion(),
+            SCHEMES.get(scheme),
+            Grid.cells(2.0, cells),
+            repose_slope=math.inf,
+            t_end=t_end,
+            output_interval=t_end,
+        )
     )
 
 

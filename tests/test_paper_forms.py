@@ -11,9 +11,11 @@ import pytest
 from pipeline import plots, report, theory, tiers
 from pipeline.errors import OptionError
 from pipeline.heap.peaks import heap_count, heap_peaks
-from pipeline.heap.run import bed_pressure, run_heap
+from pipeline.heap.problem import HeapProblem
+from pipeline.heap.run import run_heap
 from pipeline.runfolder import RunFolder
 from pipeline.scene import load_scene
+from pipeline.stages import bed_pressure
 
 SCENE = load_scene("flexible-60hz")
 NOWHERE = RunFolder.of(SCENE, Path("/nonexistent-runs"))  # the paper forms read no archive
@@ -28,7 +30,7 @@ def form_field(name: str):
 @pytest.fixture(scope="module")
 def heaps():
     return {
-        tier: run_heap(SCENE, bed_pressure(SCENE, tier, NOWHERE))
+        tier: run_heap(HeapProblem.of(SCENE, bed_pressure(SCENE, tier, NOWHERE)))
         for tier in ("theory", "two-plates", "three-plates")
     }
 

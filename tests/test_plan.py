@@ -16,6 +16,7 @@ from pipeline.errors import OptionError
 from pipeline.heap.field import Extruded
 from pipeline.heap.grid import Grid
 from pipeline.heap.model import MODELS, make_model
+from pipeline.heap.problem import HeapProblem
 from pipeline.heap.schemes import SCHEMES
 from pipeline.heap.slope import steepest_face_slope
 from pipeline.heap.solve import evolve
@@ -45,11 +46,12 @@ def plate_field(*, length: float = 4.0, breadth: float = 3.0, modes: int = 8) ->
 
 def plan_run(model: str, scheme: str, field, *, cells_x: int, cells_z: int, **options):
     return evolve(
-        make_model(model, field),
-        SCHEMES.get(scheme),
-        length=(field.length, field.breadth),
-        cells=(cells_x, cells_z),
-        **{"repose_slope": REPOSE, "output_interval": 0.02, **options},
+        HeapProblem(
+            make_model(model, field),
+            SCHEMES.get(scheme),
+            Grid.cells((field.length, field.breadth), (cells_x, cells_z)),
+            **{"repose_slope": REPOSE, "output_interval": 0.02, **options},
+        )
     )
 
 
@@ -62,12 +64,13 @@ def test_a_field_the_same_across_gives_the_slices_heap(model, scheme):
     """(2.1) taken across: every row of the plan-view heap is the slice's heap, every output
     time and the repose stop (1e-8 asked; the terms are the same, so it holds exactly)."""
     line = evolve(
-        make_model(model, THEORY),
-        SCHEMES.get(scheme),
-        length=2.0,
-        cells=40,
-        repose_slope=REPOSE,
-        output_interval=0.02,
+        HeapProblem(
+            make_model(model, THEORY),
+            SCHEMES.get(scheme),
+            Grid.cells(2.0, 40),
+            repose_slope=REPOSE,
+            output_interval=0.02,
+        )
     )
     plan = plan_run(model, scheme, Extruded(THEORY, 1.5), cells_x=40, cells_z=9)
     assert plan.stop == line.stop == "repose"
@@ -87,12 +90,13 @@ def test_a_3d_extension_of_a_profile_the_same_across_gives_the_slices_heap():
     bed = BedPressure("test", x, np.tile(profile, (z.size, 1)), 1.0, W, L, D, z=z, breadth=B)
     flat, plan = bed.extension(modes=15), bed.extension(modes=15, modes_z=5)
     line = evolve(
-        make_model("exner", flat),
-        SCHEMES.get("weno5"),
-        length=flat.length,
-        cells=48,
-        repose_slope=REPOSE,
-        output_interval=0.02,
+        HeapProblem(
+            make_model("exner", flat),
+            SCHEMES.get("weno5"),
+            Grid.cells(flat.length, 48),
+            repose_slope=REPOSE,
+            output_interval=0.02,
+        )
     )
     grown = plan_run("exner", "weno5", plan, cells_x=48, cells_z=8)
     np.testing.assert_allclose(grown.t, line.t, rtol=0, atol=1e-10)
@@ -254,11 +258,12 @@ def test_bad_options_are_refused_naming_the_value():
         plan_run("exner", "muscl", field, cells_x=16, cells_z=16, t_end=-1)
     with pytest.raises(OptionError, match=r"length along z = 0\.0: must be positive"):
         evolve(
-            make_model("exner", field),
-            SCHEMES.get("weno5"),
-            length=(4.0, 0.0),
-            cells=(16, 16),
-            repose_slope=REPOSE,
+            HeapProblem(
+                make_model("exner", field),
+                SCHEMES.get("weno5"),
+                Grid.cells((4.0, 0.0), (16, 16)),
+                repose_slope=REPOSE,
+            )
         )
     with pytest.raises(OptionError, match="'exnr'; allowed: paper-linear, paper, exner"):
         make_model("exnr", field)

@@ -11,11 +11,12 @@ SCRIPT = """
 import sys
 import matplotlib
 from pipeline import plots, stages  # noqa: F401  (stages imports plots, as `run` does)
-from pipeline.heap.run import bed_pressure, run_heap
+from pipeline.heap.problem import HeapProblem
+from pipeline.heap.run import run_heap
 from pipeline.runfolder import RunFolder
 from pipeline.scene import load_scene
 scene = load_scene("square-15hz").replace("heap", cells=40)
-ds = run_heap(scene, bed_pressure(scene, "theory", RunFolder.of(scene)))
+ds = run_heap(HeapProblem.of(scene, stages.bed_pressure(scene, "theory", RunFolder.of(scene))))
 plots.save(plots.heap_profiles(ds), sys.argv[1])
 print(matplotlib.get_backend(), "matplotlib.pyplot" in sys.modules)
 """

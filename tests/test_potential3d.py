@@ -172,10 +172,11 @@ def test_across_a_long_plate_the_slice_across_comes_closer_than_the_slice_along(
 
 def test_the_plan_view_heap_grows_on_the_scenes_grid():
     """[heap] plan_cells along x, the same spacing across: the archive's h(t, x, z)."""
+    from pipeline.heap.problem import HeapProblem
     from pipeline.heap.run import run_heap
 
     scene = load_scene("rigid-long-30hz").replace("heap", plan_cells=24)
-    ds = run_heap(scene, p3.bed_pressure(scene, cells_per_half_width=8))
+    ds = run_heap(HeapProblem.of(scene, p3.bed_pressure(scene, cells_per_half_width=8)))
     across = round(24 * scene.tank.half_span / scene.tank.half_width)
     assert ds["h"].dims == ("t", "x", "z") and ds["h"].shape[1:] == (24, across)
     assert ds.attrs["cells"] == 24 and ds.attrs["cells_z"] == across

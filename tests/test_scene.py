@@ -181,7 +181,7 @@ def test_mesh_too_coarse_for_the_plate_thickness():
 
 
 def test_failure_depth_needs_a_failing_bed():
-    from pipeline.heap.run import mobile_depth
+    from pipeline.heap.problem import mobile_depth
 
     scene = load_scene("square-15hz").replace("heap", mobile_depth="failure")
     assert mobile_depth(scene) == pytest.approx(0.0093215 / 0.0375, rel=1e-4)

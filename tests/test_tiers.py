@@ -164,7 +164,8 @@ def test_a_new_tier_runs_through_the_stages_and_the_cli(tmp_path, uniform):
     assert args.tier == uniform.name
     # a tier without the grown-bed ability is grown without feedback, and refused with it
     assert (
-        stages.as_grown(SQUARE.replace("heap", feedback="on"), uniform.name).heap.feedback == "off"
+        stages.heap_scene(SQUARE.replace("heap", feedback="on"), uniform.name).heap.feedback
+        == "off"
     )
 
 

@@ -176,10 +176,6 @@ for _scheme in (
     SCHEMES.register(_scheme.name, _scheme)
 
 
-def get_scheme(name: str) -> Scheme:
-    return SCHEMES.get(name)
-
-
 def step(scheme: Scheme, model: Balance, grid: Grid, h: Array, dt: float) -> Array:
     """One SSP Runge-Kutta step of a grid scheme (Shu-Osher form)."""
     u = h

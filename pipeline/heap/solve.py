@@ -7,19 +7,19 @@ probes for the rules that watch the profiles and computes its output times at th
 each step the rules are asked in order; the first `Stop` ends the run. A run whose rules set no
 horizon is given up at T_GIVE_UP with the reason of its first rule.
 
-`evolve` composes the two as the CLI asks: from a flat bed to the repose slope (`AtRepose`),
-or to a given t~ (`AtTime`); with `past_repose`, through both regimes of the paper's figure
-7a (`grow`): to the first point at the repose slope, then on with the stepper wrapped in
-`Avalanching` (`avalanche.py`), the slope held at the repose slope, to a steady final shape
-(`SteadyShape`: max|h(t~) - h(t~ - interval)| < tolerance) or to t_end. The slice and the
-plan view are the same loop on a grid of one or two axes.
+`evolve` composes the two for a `HeapProblem` (`problem.py`): from a flat bed to the repose
+slope (`AtRepose`), or to a given t~ (`AtTime`); with its `past_repose` rule, through both
+regimes of the paper's figure 7a (`grow`): to the first point at the repose slope, then on
+with the stepper wrapped in `Avalanching` (`avalanche.py`), the slope held at the repose
+slope, to a steady final shape (`SteadyShape`: max|h(t~) - h(t~ - interval)| < tolerance) or
+to t_end. The slice and the plan view are the same loop on a grid of one or two axes.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -28,24 +28,12 @@ from tqdm import tqdm
 from pipeline.errors import OptionError, StabilityError
 from pipeline.heap.avalanche import Avalanching, Relaxation
 from pipeline.heap.characteristics import reach_time
+from pipeline.heap.feedback import Coupled
 from pipeline.heap.field import Array
-from pipeline.heap.grid import Grid, cell_centres
-from pipeline.heap.model import Balance
-from pipeline.heap.schemes import Scheme
+from pipeline.heap.grid import Grid
+from pipeline.heap.problem import HeapProblem
 from pipeline.heap.stepper import StepByStep, Stepper, make_stepper
-from pipeline.heap.stop import (
-    T_GIVE_UP,
-    AtHeight,
-    AtRepose,
-    AtTime,
-    SteadyShape,
-    Stop,
-    StopRule,
-    Trial,
-    steepest_slope,
-)
-
-__all__ = ["T_GIVE_UP", "Evolution", "cell_centres", "evolve", "integrate", "steepest_slope"]
+from pipeline.heap.stop import T_GIVE_UP, AtHeight, AtRepose, AtTime, Stop, StopRule, Trial
 
 
 @dataclass(frozen=True)
@@ -58,6 +46,7 @@ class Evolution:
     wall_s: float
     onset: float = math.nan  # past the repose slope: t~ of the first repose slope
     moved: Array | None = None  # past it: the volume avalanches moved up to each archived t~
+    feedback_times: tuple[float, ...] = ()  # with feedback: t~ of each recomputation
 
     @property
     def x(self) -> Array:
@@ -66,18 +55,6 @@ class Evolution:
     @property
     def z(self) -> Array:
         return self.grid.centres[1]
-
-
-@dataclass(frozen=True)
-class PastRepose:
-    """The regime past the repose slope, to a steady shape: the `SteadyShape` rule's tolerance
-    [W] on max|h(t~) - h(t~ - interval)| and its interval [tau]."""
-
-    tolerance: float
-    interval: float
-
-    def __post_init__(self) -> None:
-        SteadyShape(self.tolerance, self.interval)  # the rule's own check of both
 
 
 def _check(h: Array, t: float, name: str, h_max: float) -> None:
@@ -199,12 +176,6 @@ def _finish(
     return Evolution(stepper.grid, t, h, stop.rule, stepper.steps, time.perf_counter() - start)
 
 
-def check_end_time(t_end: float | None) -> None:
-    """An end time t~, when given, is a positive number."""
-    if t_end is not None and not (math.isfinite(t_end) and t_end > 0):
-        raise OptionError(f"t_end = {t_end!r}: must be a positive number")
-
-
 def progress_bar(desc: str, t_end: float | None, *, progress: bool) -> tqdm:
     """The t~ a heap run has reached (against t_end when one is given; a run to the repose
     slope, whose end nobody knows, shows the t~ alone, not an empty bar); on a terminal only,
@@ -219,118 +190,71 @@ def progress_bar(desc: str, t_end: float | None, *, progress: bool) -> tqdm:
     )
 
 
-def _validate(
-    model: Balance,
-    scheme: Scheme,
-    grid: Grid,
-    *,
-    t_end: float | None,
-    h_max: float,
-    cfl: float | None,
-) -> None:
-    check_end_time(t_end)
-    if cfl is not None and not 0 < cfl <= scheme.cfl_max:
-        raise OptionError(
-            f"cfl = {cfl:g} is past the stability limit of scheme {scheme.name!r} "
-            f"(0 < cfl <= {scheme.cfl_max:g}: dt <= cfl / sum_i max|a_i|/dx_i); "
-            "choose a smaller cfl"
-        )
-    # the check follows the characteristics, which exist on one axis and for a flux that does
-    # not take the slope; on two axes the run is stopped when it gets there
-    if t_end is not None and math.isfinite(h_max) and grid.ndim == 1 and not model.uses_slope:
-        reach = reach_time(model, length=grid.lengths[0], h_max=h_max, t_end=t_end)
-        if reach is not None:
-            raise StabilityError(
-                f"t_end = {t_end:g}: the heap would reach the plate (h~ = (H - A)/W = "
-                f"{h_max:.3g}) at t~ = {reach:.4g}, where the model leaves its range; "
-                "choose an earlier end time (or paper-linear, whose growth stays bounded)"
-            )
+def evolve(problem: HeapProblem, *, progress: bool = False) -> Evolution:
+    """Grow the heap of `problem` from a flat bed (module docstring); with its feedback, the
+    grid stepper wrapped in `feedback.Coupled`.
 
-
-def evolve(
-    model: Balance,
-    scheme: Scheme,
-    *,
-    length: float | tuple[float, ...],
-    cells: int | tuple[int, ...],
-    repose_slope: float,
-    t_end: float | None = None,
-    output_interval: float = 0.01,
-    h_max: float = math.inf,
-    cfl: float | None = None,
-    progress: bool = False,
-    past_repose: PastRepose | None = None,
-    coupling: Callable[[StepByStep], StepByStep] | None = None,
-) -> Evolution:
-    """Grow the heap from a flat bed to the repose slope max|grad h~| = repose_slope, or to
-    t~ = t_end when one is given; with `past_repose`, through both regimes (`grow`); see the
-    module docstring. `length` and `cells` are one number each for the slice, or one per
-    axis (x, z) for the plan view [W]. `coupling` wraps the grid stepper (the bed pressure's
-    feedback, `feedback.Coupled`).
-
-    h_max is the height at which the heap would touch the plate, (H - A)/W: a run that gets
-    there has left the model's range and stops with a StabilityError (with exp(pi h/2) kept,
-    `paper` and `exner` grow without bound in finite time at the centre). Past the repose
-    slope the avalanches slow the growth, so that is found when it happens, not in advance.
+    A run that reaches h_max, the plate, has left the model's range and stops with a
+    StabilityError (with exp(pi h/2) kept, `paper` and `exner` grow without bound in finite
+    time at the centre); on one axis, with a flux that does not take the slope, a run to
+    t_end that would get there is refused before it starts. Past the repose slope the
+    avalanches slow the growth, so that is found when it happens, not in advance.
     """
-    grid = Grid.cells(length, cells)
-    _validate(
-        model,
-        scheme,
-        grid,
-        t_end=t_end,
-        h_max=h_max if past_repose is None else math.inf,
-        cfl=cfl,
-    )
-    stepper = make_stepper(model, scheme, grid, cfl=cfl, output_interval=output_interval)
-    if coupling is not None or past_repose is not None:
+    p = problem
+    if p.past_repose is None:
+        _refuse_reaching_the_plate(p)
+    stepper = make_stepper(p.model, p.scheme, p.grid, cfl=p.cfl, output_interval=p.output_interval)
+    coupled = None
+    if p.feedback is not None or p.past_repose is not None:
         if not isinstance(stepper, StepByStep):
             raise OptionError(
-                f"scheme {scheme.name!r} computes each t~ from the flat bed; the regime past "
+                f"scheme {p.scheme.name!r} computes each t~ from the flat bed; the regime past "
                 "the repose slope and the feedback need a grid scheme"
             )
-        stepper = stepper if coupling is None else coupling(stepper)
-    with progress_bar(f"heap {scheme.name}", t_end, progress=progress) as bar:
-        if past_repose is not None:
-            relaxation = Relaxation(repose_slope, grid.array_spacing)
-            return grow(
-                stepper,
-                AtRepose(repose_slope),
-                relaxation,
-                past_repose,
-                t_end=t_end,
-                output_interval=output_interval,
-                h_max=h_max,
-                bar=bar,
+        if p.feedback is not None:
+            stepper = coupled = Coupled(stepper, p.feedback)
+    with progress_bar(f"heap {p.scheme.name}", p.t_end, progress=progress) as bar:
+        if p.past_repose is not None:
+            ev = grow(stepper, p, bar)
+        else:
+            rules = [AtRepose(p.repose_slope) if p.t_end is None else AtTime(p.t_end)]
+            ev = integrate(
+                stepper, rules, output_interval=p.output_interval, h_max=p.h_max, bar=bar
             )
-        rules: list[StopRule] = [AtRepose(repose_slope) if t_end is None else AtTime(t_end)]
-        return integrate(stepper, rules, output_interval=output_interval, h_max=h_max, bar=bar)
+    return ev if coupled is None else replace(ev, feedback_times=tuple(coupled.updates))
 
 
-def grow(
-    stepper: StepByStep,
-    repose: AtRepose,
-    relaxation: Relaxation,
-    past: PastRepose,
-    *,
-    t_end: float | None,
-    output_interval: float,
-    h_max: float,
-    bar: tqdm | None,
-) -> Evolution:
-    """Both regimes: from a flat bed to the onset (`repose`, or t_end before it), then past it
-    with the avalanche step to the steady shape (`past`) or to t_end (module docstring).
-    The result carries the onset (nan: never reached) and the volume moved by avalanches."""
+def _refuse_reaching_the_plate(p: HeapProblem) -> None:
+    """Refuse a run to t_end that would reach the plate, where the characteristics tell it:
+    on one axis, for a flux that does not take the slope (two axes are stopped there)."""
+    if p.t_end is None or not math.isfinite(p.h_max) or p.grid.ndim != 1 or p.model.uses_slope:
+        return
+    reach = reach_time(p.model, length=p.grid.lengths[0], h_max=p.h_max, t_end=p.t_end)
+    if reach is not None:
+        raise StabilityError(
+            f"t_end = {p.t_end:g}: the heap would reach the plate (h~ = (H - A)/W = "
+            f"{p.h_max:.3g}) at t~ = {reach:.4g}, where the model leaves its range; "
+            "choose an earlier end time (or paper-linear, whose growth stays bounded)"
+        )
+
+
+def grow(stepper: StepByStep, problem: HeapProblem, bar: tqdm | None) -> Evolution:
+    """Both regimes: from a flat bed to the onset (the repose slope, or t_end before it), then
+    past it with the avalanche step to the steady shape (`past_repose`) or to t_end (module
+    docstring). The result carries the onset (nan: never reached) and the volume moved by
+    avalanches."""
+    p = problem
+    relaxation = Relaxation(p.repose_slope, p.grid.array_spacing)
     # the heap that fills the gap ends the run there, archived (stop "plate"), not refused
-    common = {"output_interval": output_interval, "bar": bar}
-    plate: list[StopRule] = [AtHeight(h_max)] if math.isfinite(h_max) else []
-    end: list[StopRule] = [] if t_end is None else [AtTime(t_end)]
-    first = integrate(stepper, [repose, *plate, *end], **common)
+    common = {"output_interval": p.output_interval, "bar": bar}
+    plate: list[StopRule] = [AtHeight(p.h_max)] if math.isfinite(p.h_max) else []
+    end: list[StopRule] = [] if p.t_end is None else [AtTime(p.t_end)]
+    first = integrate(stepper, [AtRepose(p.repose_slope), *plate, *end], **common)
     if first.stop != "repose":
         return replace(first, moved=np.zeros(first.t.size))
     onset, h_onset = float(first.t[-1]), first.h[-1]
     after = Avalanching(stepper, relaxation, [(onset, 0.0)])
-    settle: list[StopRule] = [SteadyShape(past.tolerance, past.interval)] if t_end is None else []
+    settle: list[StopRule] = [p.past_repose] if p.t_end is None and p.past_repose else []
     second = integrate(after, [*settle, *plate, *end], start=(onset, h_onset), **common)
     at, volume = np.array(after.moved).T
     return replace(

@@ -32,12 +32,6 @@ from pipeline.heap.slope import steepest_face_slope
 T_GIVE_UP = 50.0  # t~ past which a heap that never meets its stop rules is reported
 
 
-def steepest_slope(h: Array, dx: float) -> float:
-    """max |h_{i+1} - h_i| / dx over the faces (h and x in W): the slice's surface slope,
-    the measure the avalanche step holds (`slope.py` says why the face)."""
-    return steepest_face_slope(h, (dx,))
-
-
 class Lands(Protocol):
     """The part of a stepper a rule may ask: its grid, and to land on a crossing inside the
     step."""

@@ -14,7 +14,7 @@ One dimension per axis, named after its scene key with dots as underscores
 
 A sweep past the repose slope or with feedback ([set] "heap.regime" = "past-repose",
 "heap.feedback" = "on") reads each point's heap-<tier>[-extension]-past-repose[-feedback].nc
-(a CFD heap with feedback reads the harmonic extension: `heap.run.heap_field`), and its
+(a CFD heap with feedback reads the harmonic extension: `heap.problem.field_choice`), and its
 archives' regime attributes are columns too (NaN for a heap that stops at the onset):
 h_centre_onset, h_centre_final, t_final, t_final_s, cycles_final, avalanche_volume,
 feedback_updates (..., tier); onset_t is the archive's t_onset.
@@ -37,7 +37,7 @@ from pipeline import archive, plots, stages, tiers
 from pipeline.archive import cf
 from pipeline.bed import BedPressure
 from pipeline.errors import OptionError
-from pipeline.heap.run import heap_field
+from pipeline.heap.problem import field_choice
 from pipeline.runfolder import RunFolder
 from pipeline.scene import SECTIONS, Scene, load_scene, scene_from_dict
 from pipeline.sweep.point import SPEC_FILE, point_folder, point_scene, read_spec, read_status
@@ -78,7 +78,7 @@ def tier_values(folder: RunFolder, name: str, scene: Scene) -> dict[str, Any]:
     heap past the repose slope or with feedback where the scene asks for one."""
     out: dict[str, Any] = {"projection_ratio": math.nan}
     tier = tiers.get(name)
-    heap_file = stages.heap_path(folder, name, heap_field(scene, "sampled"))
+    heap_file = stages.heap_path(folder, name, field_choice(scene, "sampled"))
     if not heap_file.is_file():
         return out
     ds = archive.read(heap_file)
