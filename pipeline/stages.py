@@ -77,6 +77,8 @@ def bed_pressure(scene: Scene, pressure: str, folder: RunFolder) -> BedPressure:
     if not path.is_file():
         raise OptionError(f"--pressure {pressure} needs {path}; make it with `{again}`")
     ds = _sound(path, again)
+    if ds.attrs.get("periodic") == "no":
+        _not_periodic(scene, folder, path)
     if ds.attrs.get("flow_sha256") != scene.flow_sha256:
         raise RecordError(
             f"{path} was made from other values than scene {scene.name!r} has now; "
@@ -121,8 +123,6 @@ def heap(
     if out is not None and Path(out).suffix != ".nc":
         raise OptionError(f"--out {out}: the archive must end in .nc")
     bed = bed_pressure(scene, pressure, folder)
-    if bed.attrs.get("periodic") == "no":
-        _not_periodic(scene, folder, folder.pressure(tiers.get(pressure).archive or ""))
     field = field_choice(scene, field)
     path = heap_path(folder, pressure, field) if out is None else Path(out)
     pressure_sha256 = pressure_digest(bed)
@@ -209,7 +209,7 @@ def compare(scene: Scene, folder: RunFolder, *, upto: str | None = None) -> Path
         return heap_path(folder, pressure, field_choice(heap_scene(scene, pressure), "sampled"))
 
     heaps = {}
-    for t in [*rungs, *(tiers.paper_forms() if scene.plate.kind == "flexible" else ())]:
+    for t in _heaped(scene, rungs):
         if (path := grown(t.name)).is_file():
             again = scene.again("heap", "--pressure", t.name, runs=folder.runs)
             heaps[t.name] = read[path] = _sound(path, again)
@@ -228,7 +228,9 @@ def compare(scene: Scene, folder: RunFolder, *, upto: str | None = None) -> Path
     if flexible and any("w_plate" in bed.extra for bed in pressures.values()):
         driven = heaps[list(heaps)[-1]]  # the highest tier run
         plots.save(plots.flexible_plate(pressures, driven, scene=scene), folder.figure("flexible"))
-    made_from = {str(p.relative_to(folder.root)): _content_sha256(p) for p in read}
+    made_from = {
+        str(p.relative_to(folder.root)): hashlib.sha256(p.read_bytes()).hexdigest() for p in read
+    }
     folder.record("compare", {"wall_s": time.perf_counter() - start, "made_from": made_from})
     across = across_slices(scene, pressures, folder)
     text = report.summary(scene, reference, pressures, heaps, folder.recorded(), across)
@@ -246,10 +248,6 @@ def _sound(path: Path, again: str) -> xr.Dataset:
     if ds is None:
         raise RecordError(f"{path} is damaged (not a readable netCDF archive); `{again}` writes it")
     return ds
-
-
-def _content_sha256(path: Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def check_made_from(
@@ -293,6 +291,12 @@ def across_slices(
     return out
 
 
+def _heaped(scene: Scene, rungs: list[tiers.Rung]) -> list[tiers.Tier]:
+    """The tiers a run grows heaps on: the rungs, and under a bending plate the paper's forms
+    (for their table)."""
+    return [*rungs, *(tiers.paper_forms() if scene.plate.kind == "flexible" else ())]
+
+
 def _rungs(upto: str | None) -> list[tiers.Rung]:
     ladder = tiers.ladder()
     top = tiers.top() if upto is None else tiers.get(upto)
@@ -330,9 +334,6 @@ def run(
             if isinstance(t, tiers.RunsCase):
                 t.prepare(scene, chosen, folder, ranks=ranks, progress=progress, replace=replace)
             extract(scene, folder, tier=t.name, setting=chosen)
-    for t in rungs:
-        heap(heap_scene(scene, t.name), folder, pressure=t.name, progress=progress)
-    if scene.plate.kind == "flexible":
-        for t in tiers.paper_forms():
-            heap(heap_scene(scene, t.name), folder, pressure=t.name, progress=False)
+    for t in _heaped(scene, rungs):
+        heap(heap_scene(scene, t.name), folder, pressure=t.name, progress=progress and t in rungs)
     return compare(scene, folder, upto=top.name)

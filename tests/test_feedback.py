@@ -200,7 +200,7 @@ def test_the_grown_field_on_a_flat_bed_is_the_flat_extension(plan_bed):
     extension, to the fits' round-off."""
     problem = HeapProblem.of(SCENE.replace("heap", feedback="on", plan_cells=40), plan_bed)
     like = problem.model.field
-    again = problem.feedback.refresh(np.zeros(problem.grid.shape)).field
+    again = problem.feedback.grown(np.zeros(problem.grid.shape))
     scale = float(np.max(np.abs(like.coefficients)))
     np.testing.assert_allclose(again.coefficients, like.coefficients, rtol=0, atol=1e-10 * scale)
 

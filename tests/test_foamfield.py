@@ -19,7 +19,7 @@ from pipeline.errors import OptionError
 from pipeline.foam import bedfit
 from pipeline.heap.field import BedField
 from pipeline.heap.foamfield import SampledField
-from pipeline.heap.grid import Grid, cell_centres
+from pipeline.heap.grid import Grid
 from pipeline.heap.model import MODELS, make_model
 from pipeline.heap.problem import HeapProblem
 from pipeline.heap.schemes import SCHEMES
@@ -34,7 +34,7 @@ DEPTH = SQUARE.tank.bed_depth / W  # 4/3
 P0 = theory.pressure_amplitude(SQUARE)
 REPOSE = math.tan(math.radians(17.0))
 H_MAX = (SQUARE.gap.height - SQUARE.forcing.amplitude) / W
-X, _ = cell_centres(LENGTH, 100)
+X = Grid.cells(LENGTH, 100).x
 # A heap of the size the models reach: (2.12) at the repose onset (it erodes beyond x~ = 1).
 HEAP = theory.heap_linear(X, theory.repose_onset(17.0))
 

@@ -6,7 +6,7 @@ import pytest
 from pipeline import theory
 from pipeline.bed import ModalField
 from pipeline.errors import OptionError, StabilityError
-from pipeline.heap.grid import Grid, cell_centres
+from pipeline.heap.grid import Grid
 from pipeline.heap.model import MODELS, Exner, make_model
 from pipeline.heap.problem import HeapProblem
 from pipeline.heap.schemes import SCHEMES
@@ -71,7 +71,7 @@ def test_general_machinery_gives_the_coefficients_of_2_10():
     fitted = ModalField.from_profile(
         xs, np.cos(np.pi * xs / 2), length=2.0, depth=math.inf, modes=12
     )
-    x, _ = cell_centres(2.0, 64)
+    x = Grid.cells(2.0, 64).x
     h = 0.2 * np.cos(np.pi * x / 2) ** 2
     for field in (THEORY, fitted):
         a, b = make_model("paper-linear", field).rates(x, h)

@@ -114,7 +114,7 @@ def test_steady_rule_finds_the_steady_shape_of_a_stationary_forcing():
     tol/(e^{rT} - 1), plus the scheme's O(dx^2) error in the steady shape itself."""
     model, tol, interval = Diffusion(), 1e-6, 0.5
     grid = Grid.cells(2.0, 32)
-    x, dx = grid.x, grid.dx
+    x, dx = grid.x, grid.spacing[0]
     stepper = make_stepper(model, SCHEMES.get("upwind"), grid, output_interval=0.5)
     ev = integrate(stepper, [SteadyShape(tol, interval), AtTime(20.0)], output_interval=0.5)
     rate = model.D * model.k**2

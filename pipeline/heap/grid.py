@@ -21,12 +21,6 @@ AXES = ("x", "z")  # the horizontal coordinates in their order: along the plate,
 MIN_CELLS = 8
 
 
-def cell_centres(length: float, cells: int) -> tuple[Array, float]:
-    """Centres x~_i = (i + 1/2) dx of `cells` cells on 0 <= x~ <= length, and dx [W]."""
-    dx = length / cells
-    return (np.arange(cells) + 0.5) * dx, dx
-
-
 @dataclass(frozen=True)
 class Grid:
     """Cell centres [W] and spacing [W] per horizontal axis, x first; walls at 0 and the
@@ -48,7 +42,8 @@ class Grid:
                 raise OptionError(f"length along {axis} = {length!r}: must be positive [W]")
             if count < MIN_CELLS:
                 raise OptionError(f"cells = {count}: need at least {MIN_CELLS} (along {axis})")
-        centres, spacing = zip(*map(cell_centres, lengths, counts), strict=True)
+        spacing = tuple(length / count for length, count in zip(lengths, counts, strict=True))
+        centres = tuple((np.arange(n) + 0.5) * d for n, d in zip(counts, spacing, strict=True))
         return cls(centres, spacing, lengths)
 
     @property
@@ -68,10 +63,6 @@ class Grid:
     @property
     def x(self) -> Array:
         return self.centres[0]
-
-    @property
-    def dx(self) -> float:
-        return self.spacing[0]
 
     def along(self, axis: int, h: Array) -> Array:
         """h with coordinate `axis` moved to the last array axis: every grid line along it a

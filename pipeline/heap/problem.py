@@ -1,20 +1,15 @@
 """The heap problem: what a heap run is, resolved once from a scene, a tier's bed pressure and
 the bed field asked for (docs/design.md, "Heap model"). The scene enters the heap here and
-nowhere else; the solver (`solve.evolve`) and the archive (`run.heap_dataset`) read the
-problem.
-
-A problem is its grid (one axis for a slice, two for the plan view of a 3D bed pressure), its
-model on the bed field, its scheme, its stop rules, its output interval and Courant number, and
-the feedback on the bed pressure; a problem resolved from a scene also has its `Origin`, what
-its archive records: the scales that give the dimensionless heap its units and the names of
-what it was grown from. A problem built by hand (a test, a study) has none.
+nowhere else: the solver (`solve.evolve`) and the archive (`run.heap_dataset`) read the
+problem. A problem resolved from a scene has an `Origin`, what its archive records; one built
+by hand (a test, a study) has none.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
@@ -22,7 +17,6 @@ from pipeline import archive, theory, tiers
 from pipeline.bed import BedPressure, ModalField, PlanField, modes_across, modes_for
 from pipeline.errors import OptionError, SceneError
 from pipeline.heap.feedback import Feedback
-from pipeline.heap.field import Array
 from pipeline.heap.foamfield import SampledField
 from pipeline.heap.grid import MIN_CELLS, Grid
 from pipeline.heap.model import Balance, Field, make_model
@@ -100,19 +94,16 @@ class HeapProblem:
             grid = Grid.cells((g.length, g.breadth), (h.plan_cells, across))
         else:
             grid = Grid.cells(g.length, h.cells)
-        depth = mobile_depth(scene)
-
-        def make(field: Field) -> Balance:
-            return make_model(h.model, field, mobile_depth=depth)
-
+        make = partial(make_model, h.model, mobile_depth=mobile_depth(scene))
         W, tau, frequency = scene.plate.half_width, theory.tau(scene), scene.forcing.frequency
         steady = None
         if h.regime == "past-repose":  # the steady rule's interval, given in plate cycles
             steady = SteadyShape(h.steady_tolerance, h.steady_cycles / (tau * frequency))
         title = f"heap of {scene.name}" + (" in plan view" if grid.ndim == 2 else "")
-        refresh = None
+        feedback = None
         if h.feedback == "on":
-            refresh = _refresh(scene, bed, g, grid, make, folder or RunFolder.of(scene))
+            grown = _grown(scene, bed, g, grid, folder or RunFolder.of(scene))
+            feedback = Feedback(h.feedback_change, grown, make)
         return cls(
             make(g),
             SCHEMES.get(h.scheme),
@@ -123,7 +114,7 @@ class HeapProblem:
             past_repose=steady,
             output_interval=h.output_interval,
             cfl=None if math.isnan(h.cfl) else h.cfl,
-            feedback=None if refresh is None else Feedback(h.feedback_change, refresh),
+            feedback=feedback,
             origin=Origin(
                 # the wall time is the run's, which heap_dataset writes
                 attrs=archive.provenance(scene, wall_time_s=math.nan, title=title),
@@ -185,15 +176,10 @@ def mobile_depth(scene: Scene) -> float:
     return fail.depth / W
 
 
-def _refresh(
-    scene: Scene,
-    bed: BedPressure,
-    like: Field,
-    grid: Grid,
-    make: Callable[[Field], Balance],
-    folder: RunFolder,
-) -> Callable[[Array], Balance | None]:
-    """h~ -> the model on the bed grown to h~ (None: the last one holds), from the flow the
+def _grown(
+    scene: Scene, bed: BedPressure, like: Field, grid: Grid, folder: RunFolder
+) -> tiers.Grown:
+    """h~ -> the field on the bed grown to h~ (None: the last one holds), from the flow the
     bed's tier solves again there (`tiers.FeedsBack`, `heap/feedback.py`) on the modes of the
     flat bed's field `like`."""
     tier = tiers.able(bed.tier, tiers.FeedsBack) if bed.tier in tiers.TIERS else None
@@ -204,10 +190,4 @@ def _refresh(
             f"allowed tiers: {allowed}, the flows solved again on the grown bed ((2.1) and "
             "the paper's forms are a flat bed's closed forms)"
         )
-    grown = tier.on_grown_bed(scene, bed, like, grid.centres, folder)
-
-    def refresh(h: Array) -> Balance | None:
-        field = grown(h)
-        return None if field is None else make(field)
-
-    return refresh
+    return tier.on_grown_bed(scene, bed, like, grid.centres, folder)

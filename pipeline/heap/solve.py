@@ -93,11 +93,7 @@ class _Rules:
         return StabilityError(self.rules[0].unmet(self.limit, h, grid))
 
     def first_stop(self, trial: Trial) -> Stop | None:
-        for rule in self.rules:
-            stop = rule.check(trial)
-            if stop is not None:
-                return stop
-        return None
+        return next((s for rule in self.rules if (s := rule.check(trial)) is not None), None)
 
 
 def _next_step(
@@ -155,7 +151,11 @@ def integrate(
         if stop is not None:
             if bar is not None:
                 bar.update(stop.t - t)
-            return _finish(stepper, [*times, stop.t], [*profiles, stop.h], stop, h_max, began)
+            t_out, h_out = stepper.archive([*times, stop.t], [*profiles, stop.h])
+            if stepper.direct:
+                _check(h_out[-1], float(t_out[-1]), stepper.name, h_max)
+            wall = time.perf_counter() - began
+            return Evolution(stepper.grid, t_out, h_out, stop.rule, stepper.steps, wall)
         if not stepper.direct and not ruleset.bounded and t_new >= ruleset.limit:
             raise ruleset.give_up(new, stepper.grid)
         t, h = t_new, new
@@ -165,15 +165,6 @@ def integrate(
             times.append(t)
             profiles.append(h)
             next_out = (round(t / output_interval) + 1) * output_interval
-
-
-def _finish(
-    stepper: Stepper, times: list, profiles: list, stop: Stop, h_max: float, start: float
-) -> Evolution:
-    t, h = stepper.archive(times, profiles)
-    if stepper.direct:
-        _check(h[-1], float(t[-1]), stepper.name, h_max)
-    return Evolution(stepper.grid, t, h, stop.rule, stepper.steps, time.perf_counter() - start)
 
 
 def progress_bar(desc: str, t_end: float | None, *, progress: bool) -> tqdm:

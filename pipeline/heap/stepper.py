@@ -1,13 +1,7 @@
 """Steppers of the heap time loop: they advance h~(x~, t~) from a flat bed; stopping is apart
-(`stop.py`), the loop that joins them is `solve.integrate`.
-
-GridStepper          a registered grid scheme with its SSP-RK stages on one or two axes; the
-                     stable step is dt = cfl / sum_i max|a_i|/dx_i from the characteristic
-                     speeds a_i = dF_i/dh [W/tau], and dt <= cfl / (2 sum_i max D_i/dx_i^2)
-                     for a slope-dependent flux (diffusivity D).
-CharacteristicStepper the method of characteristics (one axis): any t~ is computed directly from the
-                     flat bed, so it probes every `probe` t~ for the rules that watch the
-                     profiles and recomputes the archived output times in one solve at the end.
+(`stop.py`), the loop that joins them is `solve.integrate`. `GridStepper` takes the SSP-RK
+steps of a grid scheme on one or two axes; `CharacteristicStepper` computes any t~ directly
+from the flat bed (the method of characteristics, one axis).
 """
 
 from __future__ import annotations
@@ -78,8 +72,8 @@ class StepByStep:
 
 class Wrapped(StepByStep):
     """A stepper that does something around each step of an inner one (the avalanche step,
-    the bed pressure's refresh): the inner stepper's grid, name, step count, stable step and
-    archive; a subclass gives `advance` and `_step` in terms of the inner ones."""
+    the feedback on the bed pressure): the inner stepper's grid, name, step count, stable
+    step and archive; a subclass gives `advance` and `_step` in terms of the inner ones."""
 
     inner: StepByStep
     direct = False
@@ -144,14 +138,11 @@ class GridStepper(StepByStep):
 @dataclass
 class CharacteristicStepper:
     """h~(t~) from the flat bed by the method of characteristics; counts its ODE solves.
-
-    `probe` [tau] is the spacing of the probes for watching rules; `output_interval` [tau]
-    that of the archived times, which end at the stop time.
-    """
+    `output_interval` [tau] spaces both the probes for the watching rules and the archived
+    times, which end at the stop time."""
 
     model: Balance
     grid: Grid
-    probe: float
     output_interval: float
     name: str = "characteristics"
     direct: bool = True
@@ -174,7 +165,7 @@ class CharacteristicStepper:
         return characteristics(self.model, self.grid.x, np.array([t]))[0]
 
     def step_size(self, t: float, h: Array) -> float:
-        return self.probe
+        return self.output_interval
 
     def advance(self, t: float, h: Array, dt: float) -> Array:
         return self.profile(t + dt)
@@ -211,5 +202,5 @@ def make_stepper(
     of characteristics' probe spacing and archive spacing.
     """
     if scheme.faces is None:
-        return CharacteristicStepper(model, grid, output_interval, output_interval)
+        return CharacteristicStepper(model, grid, output_interval)
     return GridStepper(model, scheme, grid, scheme.cfl if cfl is None else cfl, output_interval)

@@ -4,23 +4,14 @@ The loop (`solve.integrate`) takes a step from (t, h) to (t + dt, h') and shows 
 as a `Trial`; a rule answers None (go on) or a `Stop`, the state at which the run ends. A rule
 names the latest time it lets the run reach (`horizon`, inf for none), whether it looks at the
 profiles (`watches`; a rule that does not lets a direct stepper jump straight to the horizon),
-and the reason it gives when the run is given up before it fires (`unmet`).
-
-  AtTime(t_end)              t~ = t_end exactly (the steps are shortened to land on it)
-  AtRepose(slope)            the steepest face slope (`slope.py`) first reaches tan(repose
-                             angle) on the stepper's grid; the crossing is located to
-                             round-off by the stepper (brentq on the step)
-  SteadyShape(tol, interval) max|h(t~) - h(t~ - interval)| < tol [W]: the shape has settled
-  AtHeight(height)           max h~ first reaches `height` [W] (the heap fills the gap under
-                             the plate), located as AtRepose's crossing
+and the reason it gives when the run is given up before it fires (`unmet`). The rules:
+`AtTime`, `AtRepose` and `AtHeight` (crossings the stepper lands on), `SteadyShape`.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Protocol
 
 import numpy as np
 
@@ -28,19 +19,9 @@ from pipeline.errors import OptionError
 from pipeline.heap.field import Array
 from pipeline.heap.grid import Grid
 from pipeline.heap.slope import steepest_face_slope
+from pipeline.heap.stepper import Stepper
 
 T_GIVE_UP = 50.0  # t~ past which a heap that never meets its stop rules is reported
-
-
-class Lands(Protocol):
-    """The part of a stepper a rule may ask: its grid, and to land on a crossing inside the
-    step."""
-
-    grid: Grid
-
-    def land(
-        self, t: float, h: Array, dt: float, excess: Callable[[Array], float]
-    ) -> tuple[float, Array | None]: ...
 
 
 @dataclass(frozen=True)
@@ -55,7 +36,7 @@ class Trial:
     dt: float
     t_new: float
     new: Array | None
-    stepper: Lands
+    stepper: Stepper
 
 
 @dataclass(frozen=True)
@@ -67,29 +48,30 @@ class Stop:
     h: Array | None
 
 
-class StopRule(Protocol):
+class StopRule:
+    """What every rule answers (module docstring); a subclass gives `check` and `unmet`."""
+
     name: str  # the run's `stop` when this rule ends it
+    horizon: float = math.inf  # the latest t~ the run may reach (inf: no bound)
+    watches: bool = True  # whether `check` looks at the profiles
 
-    @property
-    def horizon(self) -> float: ...  # the latest t~ the run may reach (inf: no bound)
+    def start(self, t: float, h: Array) -> None:
+        """The run begins (or goes on) from (t, h)."""
 
-    @property
-    def watches(self) -> bool: ...  # whether `check` looks at the profiles
+    def check(self, trial: Trial) -> Stop | None:
+        raise NotImplementedError
 
-    def start(self, t: float, h: Array) -> None: ...
-
-    def check(self, trial: Trial) -> Stop | None: ...
-
-    def unmet(self, t: float, h: Array | None, grid: Grid) -> str: ...
+    def unmet(self, t: float, h: Array | None, grid: Grid) -> str:
+        raise NotImplementedError
 
 
 @dataclass(frozen=True)
-class AtTime:
+class AtTime(StopRule):
     """Stop at t~ = t_end [tau]; the loop shortens the last step to land on it exactly."""
 
     t_end: float
-    name: str = "t_end"
-    watches: bool = False
+    name = "t_end"
+    watches = False
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.t_end) and self.t_end > 0):
@@ -98,9 +80,6 @@ class AtTime:
     @property
     def horizon(self) -> float:
         return self.t_end
-
-    def start(self, t: float, h: Array) -> None:
-        return None
 
     def check(self, trial: Trial) -> Stop | None:
         if trial.t_new >= self.t_end:
@@ -111,17 +90,12 @@ class AtTime:
         return f"the run did not reach t~ = {self.t_end:g} by t~ = {t:g}"
 
 
-class _Crossing:
+class _Crossing(StopRule):
     """A rule that stops where a measure of h~ first reaches a level: the stepper lands on the
     crossing (brentq on the step). A subclass gives its `name` and `excess` (measure - level)."""
 
-    name: str
-
     def excess(self, h: Array, grid: Grid) -> float:
         raise NotImplementedError
-
-    def start(self, t: float, h: Array) -> None:
-        return None
 
     def check(self, trial: Trial) -> Stop | None:
         grid = trial.stepper.grid
@@ -140,9 +114,7 @@ class AtRepose(_Crossing):
     """
 
     slope: float
-    name: str = "repose"
-    watches: bool = True
-    horizon: float = math.inf
+    name = "repose"
 
     def excess(self, h: Array, grid: Grid) -> float:
         return steepest_face_slope(h, grid.array_spacing) - self.slope
@@ -157,7 +129,7 @@ class AtRepose(_Crossing):
 
 
 @dataclass(frozen=True)
-class SteadyShape:
+class SteadyShape(StopRule):
     """Stop once the shape has settled: max|h~(t~) - h~(t~ - interval)| < tolerance [W].
 
     h~(t~ - interval) is the latest profile the run accepted at or before that time, so the
@@ -167,11 +139,9 @@ class SteadyShape:
 
     tolerance: float
     interval: float
-    name: str = "steady"
-    watches: bool = True
-    horizon: float = math.inf
     _past: list[tuple[float, Array]] = field(default_factory=list, repr=False, compare=False)
     _change: list[float] = field(default_factory=list, repr=False, compare=False)
+    name = "steady"
 
     def __post_init__(self) -> None:
         if not (self.tolerance > 0 and self.interval > 0):
@@ -211,9 +181,7 @@ class AtHeight(_Crossing):
     the heap that fills the gap, (H - A)/W, before it settles. Located as `AtRepose` is."""
 
     height: float
-    name: str = "plate"
-    watches: bool = True
-    horizon: float = math.inf
+    name = "plate"
 
     def excess(self, h: Array, grid: Grid) -> float:
         return float(np.max(h)) - self.height
