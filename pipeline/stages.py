@@ -143,26 +143,20 @@ def heap(
     plots.save((plots.plan_view if plan else plots.heap_profiles)(ds), path.with_suffix(".png"))
     archive.write_heap_surface(ds, path.with_suffix(".xdmf"))
     if "t_onset" in ds.attrs:  # figure 7a: this heap and its twin with(out) feedback, if grown
-        _regimes_figure(scene, folder, path, pressure, field, ds, out is None)
+        _regimes_figure(scene, folder if out is None else None, path, pressure, field, ds)
     if out is None:
         folder.record(f"heap-{pressure}", {"wall_s": ds.attrs["wall_time_s"], "path": str(path)})
     return ds
 
 
 def _regimes_figure(
-    scene: Scene,
-    folder: RunFolder,
-    path: Path,
-    pressure: str,
-    field: str,
-    ds: xr.Dataset,
-    in_folder: bool,
+    scene: Scene, folder: RunFolder | None, path: Path, pressure: str, field: str, ds: xr.Dataset
 ) -> None:
     """regimes-<pressure>.png beside the archive: the centre height through both regimes,
     with the heaps past the repose slope with and without feedback of the same flow (each
-    in its heap setting's folder)."""
-    heaps = {}
-    for feedback, label in {"off": "no feedback", "on": "feedback"}.items() if in_folder else ():
+    in its heap setting's folder; none without a run folder)."""
+    heaps, twins = {}, {"off": "no feedback", "on": "feedback"} if folder is not None else {}
+    for feedback, label in twins.items():
         twin_scene = scene.replace("heap", regime="past-repose", feedback=feedback)
         twin = heap_path(folder.for_heap(twin_scene), pressure, field)
         kept = ds if twin == path else archive.read_sound(twin)
@@ -205,12 +199,12 @@ def compare(scene: Scene, folder: RunFolder, *, upto: str | None = None) -> Path
             read[path] = _sound(path, scene.again("extract", "--tier", t.name, runs=folder.runs))
             pressures[t.name] = BedPressure.from_dataset(read[path])
 
-    def grown(pressure: str) -> Path:  # a run past the repose slope compares its own heaps
+    def heap_file(pressure: str) -> Path:  # a run past the repose slope compares its own heaps
         return heap_path(folder, pressure, field_choice(heap_scene(scene, pressure), "sampled"))
 
     heaps = {}
     for t in _heaped(scene, rungs):
-        if (path := grown(t.name)).is_file():
+        if (path := heap_file(t.name)).is_file():
             again = scene.again("heap", "--pressure", t.name, runs=folder.runs)
             heaps[t.name] = read[path] = _sound(path, again)
     if not pressures or not heaps:
@@ -251,19 +245,16 @@ def _sound(path: Path, again: str) -> xr.Dataset:
 
 
 def check_made_from(
-    scene: Scene,
-    folder: RunFolder,
-    pressures: dict[str, BedPressure],
-    heaps: dict[str, xr.Dataset],
+    scene: Scene, folder: RunFolder, pressures: dict[str, BedPressure], heaps: dict[str, xr.Dataset]
 ) -> None:
     """Refuse (RecordError) a heap archive grown from other inputs than the scene's today:
     other flow or heap values, or another content of the pressure archive it read."""
     for name, ds in heaps.items():
-        grown = heap_scene(scene, name)
-        path = heap_path(folder, name, field_choice(grown, "sampled"))
-        again = f"`{grown.again('heap', '--pressure', name, runs=folder.runs)}`"
+        own = heap_scene(scene, name)
+        path = heap_path(folder, name, field_choice(own, "sampled"))
+        again = f"`{own.again('heap', '--pressure', name, runs=folder.runs)}`"
         a = ds.attrs
-        if a.get("flow_sha256") != scene.flow_sha256 or a.get("heap_sha256") != grown.heap_sha256:
+        if a.get("flow_sha256") != scene.flow_sha256 or a.get("heap_sha256") != own.heap_sha256:
             raise RecordError(
                 f"{path} was grown from other scene values than {scene.name!r} has now; "
                 f"grow it again: {again}"

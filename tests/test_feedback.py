@@ -231,5 +231,5 @@ def test_a_run_with_feedback_feeds_back_the_tiers_it_can(tmp_path):
     folder = RunFolder.of(scene, tmp_path)
     assert stages.run(scene, tmp_path, tier="potential", progress=False) == folder.summary
     fed = archive.read(stages.heap_path(folder, "potential", "extension"))
-    flat = archive.read(stages.heap_path(folder, "theory"))
-    assert fed.attrs["feedback_updates"] >= 1 and "feedback_updates" not in flat.attrs
+    plain = archive.read(stages.heap_path(folder, "theory"))
+    assert fed.attrs["feedback_updates"] >= 1 and "feedback_updates" not in plain.attrs

@@ -8,11 +8,12 @@ import pytest
 
 from pipeline import theory
 from pipeline.bed import ModalField
-from pipeline.heap.avalanche import Relaxation, steepest_face_slope
+from pipeline.heap.avalanche import Relaxation
 from pipeline.heap.grid import Grid
 from pipeline.heap.model import make_model
 from pipeline.heap.problem import HeapProblem
 from pipeline.heap.schemes import SCHEMES
+from pipeline.heap.slope import steepest_face_slope
 from pipeline.heap.solve import evolve
 from pipeline.heap.stop import SteadyShape
 

@@ -89,15 +89,15 @@ def test_the_toy_runs_with_feedback_and_has_its_row_in_the_summary(toy, tmp_path
     summary = folder.summary.read_text()
     assert printed.strip() == summary.strip()
     fed = archive.read(stages.heap_path(folder, "potential", "extension"))
-    flat = archive.read(stages.heap_path(folder, "theory"))
-    assert fed.attrs["model"] == flat.attrs["model"] == "toy"
+    plain = archive.read(stages.heap_path(folder, "theory"))
+    assert fed.attrs["model"] == plain.attrs["model"] == "toy"
     change = SQUARE.heap.feedback_change
     top = float(np.max(np.abs(fed["h"].values[-1])))
     assert 1 <= fed.attrs["feedback_updates"] <= top / change
     times = [float(t) for t in fed.attrs["feedback_times"].split()]
     assert times == sorted(times) and times[-1] < fed.attrs["t_stop"]
-    assert "feedback_updates" not in flat.attrs
-    assert flat.attrs["t_stop"] == pytest.approx(ONSET / K, rel=1e-4)
+    assert "feedback_updates" not in plain.attrs
+    assert plain.attrs["t_stop"] == pytest.approx(ONSET / K, rel=1e-4)
     rows = {line.split(" | ")[0]: line for line in summary.splitlines() if " | toy | " in line}
     assert set(rows) == {"| theory (analytic)", "| potential (extension)"}
     theory_row = rows["| theory (analytic)"].split(" | ")

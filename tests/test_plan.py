@@ -88,12 +88,12 @@ def test_a_3d_extension_of_a_profile_the_same_across_gives_the_slices_heap():
     x, z = np.linspace(0.0, L, 161), np.linspace(0.0, B, 21)
     profile = np.where(x < W, np.cos(0.5 * np.pi * x / W), 0.0)
     bed = BedPressure("test", x, np.tile(profile, (z.size, 1)), 1.0, W, L, D, z=z, breadth=B)
-    flat, plan = bed.extension(modes=15), bed.extension(modes=15, modes_z=5)
+    along, plan = bed.extension(modes=15), bed.extension(modes=15, modes_z=5)
     line = evolve(
         HeapProblem(
-            make_model("exner", flat),
+            make_model("exner", along),
             SCHEMES.get("weno5"),
-            Grid.cells(flat.length, 48),
+            Grid.cells(along.length, 48),
             repose_slope=REPOSE,
             output_interval=0.02,
         )

@@ -91,11 +91,6 @@ class Relaxation:
         if not (math.isfinite(self.rate) and self.rate > 0):
             raise OptionError(f"avalanche rate {self.rate!r}: must be a positive number")
 
-    @property
-    def cell(self) -> float:
-        """The cell's size [W in a slice, W^2 in plan view]."""
-        return math.prod(self.spacing)
-
     def excess_flux(self, h: Array) -> list[Array]:
         """E_n(g) = (|g| - S)_+ g_n / |g| at every interior face, per axis."""
         out = []
@@ -174,7 +169,8 @@ class Relaxation:
         a slice, W^3 in plan view]. `guess`: a start for the Newton solve (the previous
         step's avalanche added to h*, whose over-steep faces are nearly this step's)."""
         relaxed = self._solve(h_star, self.rate * dt, guess, HALVINGS)
-        return relaxed, 0.5 * float(np.sum(np.abs(relaxed - h_star))) * self.cell
+        cell = math.prod(self.spacing)  # [W in a slice, W^2 in plan view]
+        return relaxed, 0.5 * float(np.sum(np.abs(relaxed - h_star))) * cell
 
     def _solve(self, h_star: Array, lam: float, guess: Array | None, halvings: int) -> Array:
         """h = h* + lam div E(h) (module docstring); where its Newton solve fails, two
@@ -229,7 +225,6 @@ class Avalanching(Wrapped):
     inner: StepByStep
     relaxation: Relaxation
     moved: list[tuple[float, float]]
-
     last: Array | None = None  # the last accepted avalanche step's change of h
 
     def advance(self, t: float, h: Array, dt: float) -> Array:

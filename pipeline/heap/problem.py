@@ -8,6 +8,7 @@ by hand (a test, a study) has none.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
 
@@ -73,6 +74,11 @@ class HeapProblem:
                 f"{self.scheme.name!r} (0 < cfl <= {self.scheme.cfl_max:g}: dt <= cfl / "
                 "sum_i max|a_i|/dx_i); choose a smaller cfl"
             )
+        if (self.past_repose or self.feedback) and self.scheme.faces is None:
+            raise OptionError(
+                f"scheme {self.scheme.name!r} computes each t~ from the flat bed; the regime "
+                "past the repose slope and the feedback need a grid scheme"
+            )
 
     @classmethod
     def of(
@@ -100,10 +106,6 @@ class HeapProblem:
         if h.regime == "past-repose":  # the steady rule's interval, given in plate cycles
             steady = SteadyShape(h.steady_tolerance, h.steady_cycles / (tau * frequency))
         title = f"heap of {scene.name}" + (" in plan view" if grid.ndim == 2 else "")
-        feedback = None
-        if h.feedback == "on":
-            grown = _grown(scene, bed, g, grid, folder or RunFolder.of(scene))
-            feedback = Feedback(h.feedback_change, grown, make)
         return cls(
             make(g),
             SCHEMES.get(h.scheme),
@@ -114,7 +116,7 @@ class HeapProblem:
             past_repose=steady,
             output_interval=h.output_interval,
             cfl=None if math.isnan(h.cfl) else h.cfl,
-            feedback=feedback,
+            feedback=_feedback(scene, bed, g, grid, make, folder),
             origin=Origin(
                 # the wall time is the run's, which heap_dataset writes
                 attrs=archive.provenance(scene, wall_time_s=math.nan, title=title),
@@ -176,12 +178,19 @@ def mobile_depth(scene: Scene) -> float:
     return fail.depth / W
 
 
-def _grown(
-    scene: Scene, bed: BedPressure, like: Field, grid: Grid, folder: RunFolder
-) -> tiers.Grown:
-    """h~ -> the field on the bed grown to h~ (None: the last one holds), from the flow the
-    bed's tier solves again there (`tiers.FeedsBack`, `heap/feedback.py`) on the modes of the
-    flat bed's field `like`."""
+def _feedback(
+    scene: Scene,
+    bed: BedPressure,
+    like: Field,
+    grid: Grid,
+    make: Callable[[Field], Balance],
+    folder: RunFolder | None,
+) -> Feedback | None:
+    """The feedback the scene asks for (None: none): the model `make`s on the field of the
+    grown bed, which the bed's tier solves again (`tiers.FeedsBack`, `heap/feedback.py`) on
+    the modes of the flat bed's field `like`."""
+    if scene.heap.feedback == "off":
+        return None
     tier = tiers.able(bed.tier, tiers.FeedsBack) if bed.tier in tiers.TIERS else None
     if tier is None or tier.dims != bed.dims or not isinstance(like, ModalField | PlanField):
         allowed = ", ".join(t.name for t in tiers.having(tiers.FeedsBack))
@@ -190,4 +199,5 @@ def _grown(
             f"allowed tiers: {allowed}, the flows solved again on the grown bed ((2.1) and "
             "the paper's forms are a flat bed's closed forms)"
         )
-    return tier.on_grown_bed(scene, bed, like, grid.centres, folder)
+    grown = tier.on_grown_bed(scene, bed, like, grid.centres, folder or RunFolder.of(scene))
+    return Feedback(scene.heap.feedback_change, grown, make)

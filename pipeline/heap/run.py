@@ -66,25 +66,6 @@ def _in_seconds(o: Origin, t: np.ndarray) -> dict[str, tuple]:
     }
 
 
-def _heap_attrs(ds: xr.Dataset, problem: HeapProblem, ev: Evolution) -> None:
-    """The attributes every heap archive carries
-    (docs/design.md, "Contracts and the command line")."""
-    o = problem.origin
-    ds.attrs.update(
-        model=o.model,
-        pressure=o.pressure,
-        bed_field=o.bed_field,
-        scheme=problem.scheme.name,
-        cells=int(ev.x.size),
-        tau_s=float(o.tau),
-        p0_pa=float(o.p0),
-        stop=ev.stop,
-        t_stop=float(ev.t[-1]),
-        repose_slope=float(problem.repose_slope),
-        steps=int(ev.steps),
-    )
-
-
 def heap_dataset(problem: HeapProblem, ev: Evolution) -> xr.Dataset:
     """The heap archive of a problem resolved from a scene (its `origin`): h~ over (t, x) in a
     slice, with the heap of (2.12) beside it, and over (t, x, z) in plan view."""
@@ -120,7 +101,20 @@ def heap_dataset(problem: HeapProblem, ev: Evolution) -> xr.Dataset:
         coords=coords,
     )
     ds.attrs = {**o.attrs, "wall_time_s": float(ev.wall_s)}
-    _heap_attrs(ds, problem, ev)
+    # the attributes every heap archive carries (docs/design.md, "Contracts and the command line")
+    ds.attrs.update(
+        model=o.model,
+        pressure=o.pressure,
+        bed_field=o.bed_field,
+        scheme=problem.scheme.name,
+        cells=int(ev.x.size),
+        tau_s=float(o.tau),
+        p0_pa=float(o.p0),
+        stop=ev.stop,
+        t_stop=float(ev.t[-1]),
+        repose_slope=float(problem.repose_slope),
+        steps=int(ev.steps),
+    )
     if plan:
         ds.attrs.update(cells_z=int(ev.z.size), plate_half_span_w=float(o.half_span))
     # the peaks along the centre line z~ = 0 (row 0 in plan view); x~ = 0 is the plate's centre

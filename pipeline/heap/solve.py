@@ -182,8 +182,7 @@ def progress_bar(desc: str, t_end: float | None, *, progress: bool) -> tqdm:
 
 
 def evolve(problem: HeapProblem, *, progress: bool = False) -> Evolution:
-    """Grow the heap of `problem` from a flat bed (module docstring); with its feedback, the
-    grid stepper wrapped in `feedback.Coupled`.
+    """Grow the heap of `problem` from a flat bed (module docstring).
 
     A run that reaches h_max, the plate, has left the model's range and stops with a
     StabilityError (with exp(pi h/2) kept, `paper` and `exner` grow without bound in finite
@@ -196,14 +195,8 @@ def evolve(problem: HeapProblem, *, progress: bool = False) -> Evolution:
         _refuse_reaching_the_plate(p)
     stepper = make_stepper(p.model, p.scheme, p.grid, cfl=p.cfl, output_interval=p.output_interval)
     coupled = None
-    if p.feedback is not None or p.past_repose is not None:
-        if not isinstance(stepper, StepByStep):
-            raise OptionError(
-                f"scheme {p.scheme.name!r} computes each t~ from the flat bed; the regime past "
-                "the repose slope and the feedback need a grid scheme"
-            )
-        if p.feedback is not None:
-            stepper = coupled = Coupled(stepper, p.feedback)
+    if p.feedback is not None:  # a grid stepper: HeapProblem refuses the characteristics
+        stepper = coupled = Coupled(stepper, p.feedback)
     with progress_bar(f"heap {p.scheme.name}", p.t_end, progress=progress) as bar:
         if p.past_repose is not None:
             ev = grow(stepper, p, bar)

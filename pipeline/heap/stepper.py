@@ -47,6 +47,7 @@ class StepByStep:
     `steps` counter."""
 
     steps: int
+    direct = False
 
     def _step(self, h: Array, dt: float) -> Array:
         raise NotImplementedError
@@ -76,7 +77,6 @@ class Wrapped(StepByStep):
     step and archive; a subclass gives `advance` and `_step` in terms of the inner ones."""
 
     inner: StepByStep
-    direct = False
 
     @property
     def name(self) -> str:
@@ -104,7 +104,6 @@ class GridStepper(StepByStep):
     grid: Grid
     cfl: float
     fallback: float
-    direct: bool = False
     steps: int = 0
 
     @property

@@ -27,9 +27,7 @@ T_GIVE_UP = 50.0  # t~ past which a heap that never meets its stop rules is repo
 @dataclass(frozen=True)
 class Trial:
     """A step just taken from (t, h) over dt to (t_new, new); `stepper` can redo part of it.
-
-    new is None when the stepper computes any time directly and no rule watches the profiles.
-    """
+    new is None when the stepper computes any time directly and no rule watches the profiles."""
 
     t: float
     h: Array
