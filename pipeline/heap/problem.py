@@ -74,7 +74,8 @@ class HeapProblem:
                 f"{self.scheme.name!r} (0 < cfl <= {self.scheme.cfl_max:g}: dt <= cfl / "
                 "sum_i max|a_i|/dx_i); choose a smaller cfl"
             )
-        if (self.past_repose or self.feedback) and self.scheme.faces is None:
+        stepwise = self.past_repose is not None or self.feedback is not None
+        if stepwise and self.scheme.faces is None:
             raise OptionError(
                 f"scheme {self.scheme.name!r} computes each t~ from the flat bed; the regime "
                 "past the repose slope and the feedback need a grid scheme"
@@ -154,8 +155,7 @@ def _bed_field(scene: Scene, bed: BedPressure, choice: str) -> tuple[Field, str]
         # Where a bending plate makes p_s change sign, that part of the bed is sucked in the
         # other half of the cycle: each part fails under its own suction, so the mobile-phase
         # field is |p_s| (the construction behind (4.1) and (4.3)), extended harmonically.
-        rectified = np.abs(bed.p_s)
-        return bed.extension(modes=modes, p_s=rectified, **across), "rectified extension"
+        return bed.extension(modes=modes, p_s=np.abs(bed.p_s), **across), "rectified extension"
     if choice == "sampled" and bed.interior is not None and not across:
         return SampledField.from_bed(bed, intervals=modes), "sampled"
     return bed.extension(modes=modes, **across), "extension"

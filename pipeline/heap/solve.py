@@ -238,7 +238,7 @@ def grow(stepper: StepByStep, problem: HeapProblem, bar: tqdm | None) -> Evoluti
         return replace(first, moved=np.zeros(first.t.size))
     onset, h_onset = float(first.t[-1]), first.h[-1]
     after = Avalanching(stepper, relaxation, [(onset, 0.0)])
-    settle: list[StopRule] = [p.past_repose] if p.t_end is None and p.past_repose else []
+    settle: list[StopRule] = [p.past_repose] if p.t_end is None else []
     second = integrate(after, [*settle, *plate, *end], start=(onset, h_onset), **common)
     at, volume = np.array(after.moved).T
     return replace(

@@ -72,5 +72,5 @@ def bed_height(grid: tuple[Array, ...], h: Array, W: float) -> Callable[..., Arr
 
 def suction(scene: Scene, p_s: Array) -> Array:
     """The surface pressure the heap's field fits: |p_s| under a bending plate, whose bed
-    fails in each part under its own suction (as `heap.run.bed_field` rectifies it)."""
+    fails in each part under its own suction (as `heap.problem` rectifies its bed field)."""
     return np.abs(p_s) if scene.plate.kind == "flexible" else p_s
