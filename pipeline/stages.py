@@ -25,7 +25,8 @@ import xarray as xr
 from pipeline import __version__, archive, plots, report, tiers
 from pipeline.bed import BedPressure
 from pipeline.errors import OptionError, RecordError
-from pipeline.heap.run import bed_pressure, heap_field, run_heap
+from pipeline.heap.problem import HeapProblem, field_choice
+from pipeline.heap.run import run_heap
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene
 from pipeline.tiers import Setting
@@ -62,6 +63,32 @@ def _not_periodic(scene: Scene, folder: RunFolder, path: Path) -> None:
     )
 
 
+def bed_pressure(scene: Scene, pressure: str, folder: RunFolder) -> BedPressure:
+    """The bed pressure of tier `pressure`: read from its archive in the run folder, or
+    computed at its default resolution by a tier that keeps none (eq. 2.1, the paper's forms).
+    An archive of other flow values than the scene's (`flow_sha256`), or damaged, is refused
+    with the command that extracts it again."""
+    tier = tiers.get(pressure)
+    tier.check(scene)
+    if tier.archive is None:
+        return tier.compute(scene, tier.default(scene), folder)
+    path = folder.pressure(tier.archive)
+    again = scene.again("extract", "--tier", pressure, runs=folder.runs)
+    if not path.is_file():
+        raise OptionError(f"--pressure {pressure} needs {path}; make it with `{again}`")
+    ds = _sound(path, again)
+    if ds.attrs.get("periodic") == "no":
+        _not_periodic(scene, folder, path)
+    if ds.attrs.get("flow_sha256") != scene.flow_sha256:
+        raise RecordError(
+            f"{path} was made from other values than scene {scene.name!r} has now; "
+            f"extract it again: `{again}`"
+        )
+    bed = BedPressure.from_dataset(ds)
+    bed.check(scene)
+    return bed
+
+
 def heap_path(folder: RunFolder, pressure: str, field: str = "sampled") -> Path:
     """Where `heap` archives the heap of tier `pressure` on bed field `field` (in the heap
     setting's folder: its regime and feedback are the folder's)."""
@@ -69,8 +96,8 @@ def heap_path(folder: RunFolder, pressure: str, field: str = "sampled") -> Path:
     return folder.heap(pressure, extension=extension)
 
 
-def as_grown(scene: Scene, pressure: str) -> Scene:
-    """The scene a run grows the heap of tier `pressure` with: `[heap] feedback` only where
+def heap_scene(scene: Scene, pressure: str) -> Scene:
+    """The scene a run grows the heap of tier `pressure` from: `[heap] feedback` only where
     that tier's flow is solved again on the grown bed (`tiers.FeedsBack`); on the others ((2.1),
     the paper's forms) without, so that `run --feedback` feeds back what it can."""
     if scene.heap.feedback == "on" and tiers.able(pressure, tiers.FeedsBack) is None:
@@ -96,9 +123,7 @@ def heap(
     if out is not None and Path(out).suffix != ".nc":
         raise OptionError(f"--out {out}: the archive must end in .nc")
     bed = bed_pressure(scene, pressure, folder)
-    if bed.attrs.get("periodic") == "no":
-        _not_periodic(scene, folder, folder.pressure(tiers.get(pressure).archive or ""))
-    field = heap_field(scene, field)
+    field = field_choice(scene, field)
     path = heap_path(folder, pressure, field) if out is None else Path(out)
     pressure_sha256 = pressure_digest(bed)
     key = inputs_digest(scene, pressure_sha256, field)
@@ -106,7 +131,7 @@ def heap(
         kept = archive.read_sound(path)
         if kept is not None and kept.attrs.get("inputs_sha256") == key:
             return kept
-    ds = run_heap(scene, bed, field=field, progress=progress, folder=folder)
+    ds = run_heap(HeapProblem.of(scene, bed, field=field, folder=folder), progress=progress)
     ds.attrs |= {
         "inputs_sha256": key,
         "flow_sha256": scene.flow_sha256,
@@ -118,26 +143,20 @@ def heap(
     plots.save((plots.plan_view if plan else plots.heap_profiles)(ds), path.with_suffix(".png"))
     archive.write_heap_surface(ds, path.with_suffix(".xdmf"))
     if "t_onset" in ds.attrs:  # figure 7a: this heap and its twin with(out) feedback, if grown
-        _regimes_figure(scene, folder, path, pressure, field, ds, out is None)
+        _regimes_figure(scene, folder if out is None else None, path, pressure, field, ds)
     if out is None:
         folder.record(f"heap-{pressure}", {"wall_s": ds.attrs["wall_time_s"], "path": str(path)})
     return ds
 
 
 def _regimes_figure(
-    scene: Scene,
-    folder: RunFolder,
-    path: Path,
-    pressure: str,
-    field: str,
-    ds: xr.Dataset,
-    in_folder: bool,
+    scene: Scene, folder: RunFolder | None, path: Path, pressure: str, field: str, ds: xr.Dataset
 ) -> None:
     """regimes-<pressure>.png beside the archive: the centre height through both regimes,
     with the heaps past the repose slope with and without feedback of the same flow (each
-    in its heap setting's folder)."""
-    heaps = {}
-    for feedback, label in {"off": "no feedback", "on": "feedback"}.items() if in_folder else ():
+    in its heap setting's folder; none without a run folder)."""
+    heaps, twins = {}, {"off": "no feedback", "on": "feedback"} if folder is not None else {}
+    for feedback, label in twins.items():
         twin_scene = scene.replace("heap", regime="past-repose", feedback=feedback)
         twin = heap_path(folder.for_heap(twin_scene), pressure, field)
         kept = ds if twin == path else archive.read_sound(twin)
@@ -180,12 +199,12 @@ def compare(scene: Scene, folder: RunFolder, *, upto: str | None = None) -> Path
             read[path] = _sound(path, scene.again("extract", "--tier", t.name, runs=folder.runs))
             pressures[t.name] = BedPressure.from_dataset(read[path])
 
-    def grown(pressure: str) -> Path:  # a run past the repose slope compares its own heaps
-        return heap_path(folder, pressure, heap_field(as_grown(scene, pressure), "sampled"))
+    def heap_file(pressure: str) -> Path:  # a run past the repose slope compares its own heaps
+        return heap_path(folder, pressure, field_choice(heap_scene(scene, pressure), "sampled"))
 
     heaps = {}
-    for t in [*rungs, *(tiers.paper_forms() if scene.plate.kind == "flexible" else ())]:
-        if (path := grown(t.name)).is_file():
+    for t in _heaped(scene, rungs):
+        if (path := heap_file(t.name)).is_file():
             again = scene.again("heap", "--pressure", t.name, runs=folder.runs)
             heaps[t.name] = read[path] = _sound(path, again)
     if not pressures or not heaps:
@@ -203,7 +222,9 @@ def compare(scene: Scene, folder: RunFolder, *, upto: str | None = None) -> Path
     if flexible and any("w_plate" in bed.extra for bed in pressures.values()):
         driven = heaps[list(heaps)[-1]]  # the highest tier run
         plots.save(plots.flexible_plate(pressures, driven, scene=scene), folder.figure("flexible"))
-    made_from = {str(p.relative_to(folder.root)): _content_sha256(p) for p in read}
+    made_from = {
+        str(p.relative_to(folder.root)): hashlib.sha256(p.read_bytes()).hexdigest() for p in read
+    }
     folder.record("compare", {"wall_s": time.perf_counter() - start, "made_from": made_from})
     across = across_slices(scene, pressures, folder)
     text = report.summary(scene, reference, pressures, heaps, folder.recorded(), across)
@@ -223,24 +244,17 @@ def _sound(path: Path, again: str) -> xr.Dataset:
     return ds
 
 
-def _content_sha256(path: Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
 def check_made_from(
-    scene: Scene,
-    folder: RunFolder,
-    pressures: dict[str, BedPressure],
-    heaps: dict[str, xr.Dataset],
+    scene: Scene, folder: RunFolder, pressures: dict[str, BedPressure], heaps: dict[str, xr.Dataset]
 ) -> None:
     """Refuse (RecordError) a heap archive grown from other inputs than the scene's today:
     other flow or heap values, or another content of the pressure archive it read."""
     for name, ds in heaps.items():
-        grown = as_grown(scene, name)
-        path = heap_path(folder, name, heap_field(grown, "sampled"))
-        again = f"`{grown.again('heap', '--pressure', name, runs=folder.runs)}`"
+        own = heap_scene(scene, name)
+        path = heap_path(folder, name, field_choice(own, "sampled"))
+        again = f"`{own.again('heap', '--pressure', name, runs=folder.runs)}`"
         a = ds.attrs
-        if a.get("flow_sha256") != scene.flow_sha256 or a.get("heap_sha256") != grown.heap_sha256:
+        if a.get("flow_sha256") != scene.flow_sha256 or a.get("heap_sha256") != own.heap_sha256:
             raise RecordError(
                 f"{path} was grown from other scene values than {scene.name!r} has now; "
                 f"grow it again: {again}"
@@ -266,6 +280,12 @@ def across_slices(
         if twin is not None and twin.dims == 2 and twin in tiers.ladder():
             out[twin.name] = twin.compute(turned, twin.default(turned), folder)
     return out
+
+
+def _heaped(scene: Scene, rungs: list[tiers.Rung]) -> list[tiers.Tier]:
+    """The tiers a run grows heaps on: the rungs, and under a bending plate the paper's forms
+    (for their table)."""
+    return [*rungs, *(tiers.paper_forms() if scene.plate.kind == "flexible" else ())]
 
 
 def _rungs(upto: str | None) -> list[tiers.Rung]:
@@ -305,9 +325,6 @@ def run(
             if isinstance(t, tiers.RunsCase):
                 t.prepare(scene, chosen, folder, ranks=ranks, progress=progress, replace=replace)
             extract(scene, folder, tier=t.name, setting=chosen)
-    for t in rungs:
-        heap(as_grown(scene, t.name), folder, pressure=t.name, progress=progress)
-    if scene.plate.kind == "flexible":
-        for t in tiers.paper_forms():
-            heap(as_grown(scene, t.name), folder, pressure=t.name, progress=False)
+    for t in _heaped(scene, rungs):
+        heap(heap_scene(scene, t.name), folder, pressure=t.name, progress=progress and t in rungs)
     return compare(scene, folder, upto=top.name)
