@@ -28,6 +28,8 @@ from __future__ import annotations
 
 import math
 import shutil
+import sys
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -240,7 +242,8 @@ def recorded_parameters(scene: Scene, case: FoamCase) -> dict[str, Any]:
 
 
 def progress_bar(scene: Scene, latest: float, *, progress: bool) -> tqdm:
-    """Simulated seconds of pimpleFoam against the longest run, from `latest` [s]."""
+    """Simulated seconds of pimpleFoam against the longest run, from `latest` [s]; drawn on
+    a terminal only (`period_lines` writes a log's progress)."""
     period = 1.0 / scene.forcing.frequency
     return tqdm(
         total=round(scene.mesh.max_periods * period, 12),
@@ -253,10 +256,48 @@ def progress_bar(scene: Scene, latest: float, *, progress: bool) -> tqdm:
     )
 
 
+def period_line(scene: Scene, periods: Periods, elapsed: float) -> str:
+    """One line for a log when a period ends: how far the run is, the wall time since the
+    solve began [s], the cycle-to-cycle change c_k against the tolerance (periodic state)."""
+    m = scene.mesh
+    simulated = periods.done / scene.forcing.frequency
+    if not periods.changes:
+        state = "change: after the second period"
+    else:
+        verdict = "periodic" if periods.converged else "not periodic yet"
+        state = f"change {periods.changes[-1]:.2e} against {m.periodic_tolerance:.0e}: {verdict}"
+    return (
+        f"pimpleFoam {scene.name}: period {periods.done} of at most {m.max_periods}, "
+        f"{simulated:.4g} s simulated, {elapsed:.1f} s elapsed, {state}"
+    )
+
+
+def period_lines(scene: Scene, *, progress: bool) -> Callable[[Periods], None] | None:
+    """A log's progress: `period_line` on stderr after each period when stderr is not a
+    terminal (a batch job's log, a pipe), where the bar would go; None on a terminal (the
+    bar is drawn there) or without progress. Elapsed time counts from this call."""
+    if not progress or sys.stderr.isatty():
+        return None
+    started = time.perf_counter()
+
+    def say(periods: Periods) -> None:
+        line = period_line(scene, periods, time.perf_counter() - started)
+        print(line, file=sys.stderr, flush=True)
+
+    return say
+
+
 def run_periods(
-    scene: Scene, case: FoamCase, periods: Periods, ranks: int, delta_t: float, bar: tqdm
+    scene: Scene,
+    case: FoamCase,
+    periods: Periods,
+    ranks: int,
+    delta_t: float,
+    bar: tqdm,
+    say: Callable[[Periods], None] | None = None,
 ) -> float:
-    """pimpleFoam one period at a time until periodic or max_periods; solver wall seconds."""
+    """pimpleFoam one period at a time until periodic or max_periods; solver wall seconds.
+    `say` hears of each period as it ends."""
     period = 1.0 / scene.forcing.frequency
 
     def on_output(chunk: bytes) -> None:
@@ -282,6 +323,8 @@ def run_periods(
         )
         if change is not None:
             bar.set_postfix_str(f"change {change:.2g}")
+        if say is not None:
+            say(periods)
     return seconds
 
 
@@ -361,6 +404,7 @@ def solve(
         decompose_for(case.path, ranks)
     dt = float(params["deltaT"])
     stages: dict[str, float] = {}
+    say = period_lines(scene, progress=progress)
     with sigterm_as_interrupt():
         if not case.mesh_ready:
             build_mesh(case, stages)
@@ -374,7 +418,7 @@ def solve(
             lay_out(case, ranks, latest, root, stages, cwd=tool_cwd(case.path, scene))
         bar = progress_bar(scene, latest, progress=progress)
         try:
-            solver_seconds = run_periods(scene, case, periods, ranks, dt, bar)
+            solver_seconds = run_periods(scene, case, periods, ranks, dt, bar, say=say)
         finally:
             bar.close()
         if solver_seconds:
