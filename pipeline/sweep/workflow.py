@@ -67,9 +67,20 @@ rule point:
         tasks=RANKS,
         cpus_per_task=1,
         mem_mb=2000 * RANKS,
-        runtime={runtime},
-    shell: "{{params.python:q}} -m pipeline.sweep point . {{wildcards.point:q}} > {{log:q}} 2>&1"
+        runtime={runtime},{mpi}
+    shell: {shell!r}
 """
+POINT_SHELL = "{params.python:q} -m pipeline.sweep point . {wildcards.point:q} > {log:q} 2>&1"
+# A point on several ranks is an MPI job to the Slurm executor (resource `mpi`): its sbatch
+# asks for `tasks` tasks, and its command runs in the batch step rather than in a one-task
+# srun (where mpirun would find one slot). That step lacks the allocation's SLURM_* variables
+# mpirun reads, so in a Slurm job the ranks are started by srun, which finds the allocation by
+# SLURM_JOB_ID; a HEAPFOAM_MPIRUN the user exported (another MPI's launcher) wins.
+SLURM_LAUNCHER = "srun --mpi=pmix"
+MPI_SHELL = (
+    'if [ -n "${{SLURM_JOB_ID:-}}" ]; then export '
+    'HEAPFOAM_MPIRUN="${{HEAPFOAM_MPIRUN:-{resources.mpi} -n {resources.tasks}}}"; fi; '
+)
 # Minutes a point may take on a cluster: the cheap tiers take seconds, the CFD hours.
 RUNTIME_CHEAP, RUNTIME_CFD = 30, 24 * 60
 
@@ -109,6 +120,8 @@ def write_workflow(spec: SweepSpec, folder: Path) -> Path:
         points=points,
         ranks=spec.ranks,
         runtime=RUNTIME_CFD if cfd else RUNTIME_CHEAP,
+        mpi=f"\n        mpi={SLURM_LAUNCHER!r}," if spec.ranks > 1 else "",
+        shell=(MPI_SHELL if spec.ranks > 1 else "") + POINT_SHELL,
     )
     write_if_changed(folder / SPEC_FILE, spec.to_json() + "\n")
     snakefile = folder / "Snakefile"
