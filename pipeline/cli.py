@@ -9,6 +9,7 @@ what it runs: `heapfoam --help` and `show` load no tier, no xarray and no matplo
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -21,6 +22,7 @@ from pipeline.runfolder import DEFAULT_RUNS, RunFolder, bench_folder
 from pipeline.scene import (
     GRAVITY,
     MESH_LEVELS,
+    SECTIONS,
     Scene,
     builtin_names,
     load_scene,
@@ -98,23 +100,91 @@ def show_data(scene: Scene) -> dict[str, Any]:
     return out
 
 
-def _print_tree(data: dict[str, Any], indent: str = "") -> None:
-    for key, value in data.items():
-        if isinstance(value, dict):
-            print(f"{indent}{key}:")
-            _print_tree(value, indent + "  ")
-        elif isinstance(value, list) and all(isinstance(item, dict) for item in value):
-            print(f"{indent}{key}:")
-            for item in value:
-                print(f"{indent}  - " + ", ".join(f"{k} = {_fmt(v)}" for k, v in item.items()))
-        elif isinstance(value, list):
-            print(f"{indent}{key} = [{', '.join(_fmt(v) for v in value)}]")
-        else:
-            print(f"{indent}{key} = {_fmt(value)}")
+# The unit `show` prints after a derived number, by its key: the suffix of the key's name,
+# else this table (a scene value's unit is its field's, `scene_unit`). "-": dimensionless.
+UNIT_SUFFIXES = {"_pa": "Pa", "_s": "s", "_m": "m", "_hz": "Hz", "_cycles": "plate cycles"}
+UNITS = {
+    "repose_onset_t": "tau",  # t~ = t / tau
+    "phase_start": "period",  # a fraction of the plate's period
+    "phase_end": "period",
+    **dict.fromkeys(
+        (
+            "epsilon",
+            "darcy_factor",
+            "forcing_to_resistance",
+            "gap_to_half_width",
+            "amplitude_to_gap",
+            "lid_parameter",
+            "weight_ratio",
+            "rod_to_amplitude",
+            "mode",
+            "nearest_beam_mode",
+            "accuracy",
+            "measured_error",
+            "slice_error",
+            "cells_per_half_width",
+            "steps_per_period",
+        ),
+        "-",
+    ),
+}
+
+
+def scene_unit(section: str, key: str) -> str:
+    """A scene key's unit, from its field's metadata ("-" for a number without one)."""
+    cls = SECTIONS.get(section)
+    meta = {f.name: f.metadata for f in dataclasses.fields(cls)}.get(key, {}) if cls else {}
+    unit = meta.get("unit", "")
+    return "-" if unit == "1" else unit
+
+
+def unit_of(path: tuple[str, ...], key: str) -> str:
+    """The unit of the number at `path` + `key` in `show_data`'s tree ("" if none known)."""
+    if path[:1] == ("scene",) and len(path) == 2:
+        if path[1] == "overrides":  # "section.key" = value
+            return scene_unit(*key.split(".", 1)) if "." in key else ""
+        return scene_unit(path[1], key)
+    if key in UNITS:
+        return UNITS[key]
+    return next((unit for end, unit in UNIT_SUFFIXES.items() if key.endswith(end)), "")
 
 
 def _fmt(value: Any) -> str:
     return f"{value:.6g}" if isinstance(value, float) else str(value)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _shown(path: tuple[str, ...], key: str, value: Any) -> str:
+    """A value as `show` prints it: a number or a list of numbers with its unit in brackets,
+    a table inline, anything else as it is."""
+    if isinstance(value, dict):
+        inner = ", ".join(f"{k} = {_shown((*path, key), k, v)}" for k, v in value.items())
+        return f"{{{inner}}}"
+    if isinstance(value, list):
+        text = f"[{', '.join(_fmt(v) for v in value)}]"
+        numbers = all(_is_number(v) for v in value)
+    else:
+        text, numbers = _fmt(value), _is_number(value)
+    unit = unit_of(path, key) if numbers else ""
+    return f"{text} [{unit}]" if unit else text
+
+
+def _print_tree(data: dict[str, Any], path: tuple[str, ...] = ()) -> None:
+    indent = "  " * len(path)
+    for key, value in data.items():
+        if isinstance(value, dict):
+            print(f"{indent}{key}:")
+            _print_tree(value, (*path, key))
+        elif value and isinstance(value, list) and all(isinstance(v, dict) for v in value):
+            print(f"{indent}{key}:")
+            for item in value:
+                fields = ", ".join(f"{k} = {_shown((*path, key), k, v)}" for k, v in item.items())
+                print(f"{indent}  - {fields}")
+        else:
+            print(f"{indent}{key} = {_shown(path, key, value)}")
 
 
 def cmd_scenes(args: argparse.Namespace) -> None:
@@ -218,6 +288,17 @@ def check_plate_figure(scene: Scene, path: str) -> None:
 
 def cmd_show(args: argparse.Namespace) -> None:
     scene = scene_of(args)
+    if args.template:
+        from pipeline.scene import template
+
+        given = [
+            k for k in ("json", "accuracy", "plate_figure") if getattr(args, k) not in (None, False)
+        ]
+        if given:
+            other = "--" + given[0].replace("_", "-")
+            raise OptionError(f"--template and {other} both given; allowed: one of them")
+        print(template(scene), end="")
+        return
     if args.plate_figure:
         check_plate_figure(scene, args.plate_figure)
     data = show_data(scene)
@@ -429,6 +510,12 @@ def show_options(show: argparse.ArgumentParser) -> None:
     with_set(show)
     with_json(show)
     show.add_argument("--accuracy", type=float, help=ACCURACY_HELP)
+    show.add_argument(
+        "--template",
+        action="store_true",
+        help="print the scene as a scene file: every key with its value, and its meaning, "
+        "unit, allowed values and default as comments (loadable as it is)",
+    )
     show.add_argument(
         "--plate-figure",
         metavar="PATH",

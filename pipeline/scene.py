@@ -687,13 +687,6 @@ _OTHER_KEYS = (
     ("`name`", "", "letters, digits, `_`, `-`; at most 64", "required", "the scene's name"),
     ("`description`", "", "text", '`""`', "one line about the scene"),
     (
-        "`[forcing] amplitude_diameters`",
-        "d_p",
-        "a number",
-        "not given",
-        "A in particle diameters, A = n d_p (instead of `amplitude`)",
-    ),
-    (
         "`[assumptions]`",
         "",
         '`"section.key" = "reason"`',
@@ -716,12 +709,32 @@ def _shown(value: float) -> str:
     return re.sub(r"e([+-])0*(\d)", lambda m: "e" + m[1].replace("+", "") + m[2], text)
 
 
-def reference_table() -> str:
-    """The scene format as a markdown table, from the sections' field metadata: every key,
-    its unit, the values allowed, its default and what it means. README.md holds this table
-    between its scene-reference markers; tests/test_docs.py fails when the two differ."""
-    rows = ["| key | unit | allowed | default | meaning |", "|---|---|---|---|---|"]
-    rows += [f"| {' | '.join(row)} |" for row in _OTHER_KEYS[:2]]
+@dataclass(frozen=True)
+class KeyReference:
+    """One scene key as the reference shows it (markdown: `code` in backticks)."""
+
+    section: str
+    name: str
+    unit: str  # "-": dimensionless; "": not a number
+    allowed: str
+    default: str
+    meaning: str
+
+
+_AMPLITUDE_DIAMETERS = KeyReference(
+    "forcing",
+    "amplitude_diameters",
+    "d_p",
+    "a number",
+    "not given",
+    "A in particle diameters, A = n d_p (instead of `amplitude`)",
+)
+
+
+def key_references() -> list[KeyReference]:
+    """Every key of the sections, from its field's metadata (the validation's own), and
+    [forcing] amplitude_diameters: the one source of `reference_table` and `template`."""
+    out = []
     for section, cls in SECTIONS.items():
         for f in dataclasses.fields(cls):
             meta = f.metadata
@@ -743,9 +756,79 @@ def reference_table() -> str:
             else:
                 default = _shown(f.default)
             doc = re.sub(r"\s*\[(m|Pa|Hz|m\^2|kg/m\^3|m\^2/s|-|degrees)\]$", "", meta["doc"])
-            doc = doc.replace("|", "\\|")  # a bar would end the markdown cell
-            rows.append(f"| `[{section}] {f.name}` | {unit} | {allowed} | {default} | {doc} |")
-        if section == "forcing":
-            rows.append(f"| {' | '.join(_OTHER_KEYS[2])} |")
-    rows += [f"| {' | '.join(row)} |" for row in _OTHER_KEYS[3:]]
+            out.append(KeyReference(section, f.name, unit, allowed, default, doc))
+        if section == "forcing":  # read by scene_from_dict, not a field
+            out.append(_AMPLITUDE_DIAMETERS)
+    return out
+
+
+def reference_table() -> str:
+    """The scene format as a markdown table, from the sections' field metadata: every key,
+    its unit, the values allowed, its default and what it means. README.md holds this table
+    between its scene-reference markers; tests/test_docs.py fails when the two differ."""
+    rows = ["| key | unit | allowed | default | meaning |", "|---|---|---|---|---|"]
+    rows += [f"| {' | '.join(row)} |" for row in _OTHER_KEYS[:2]]
+    for key in key_references():
+        meaning = key.meaning.replace("|", "\\|")  # a bar would end the markdown cell
+        rows.append(
+            f"| `[{key.section}] {key.name}` | {key.unit} | {key.allowed} | {key.default} | "
+            f"{meaning} |"
+        )
+    rows += [f"| {' | '.join(row)} |" for row in _OTHER_KEYS[2:]]
     return "\n".join(rows) + "\n"
+
+
+# --- a scene as a commented TOML file (`heapfoam show SCENE --template`) -------------------
+
+
+def _toml(value: Any) -> str:
+    """A scene value as TOML: a finite float exactly (repr), a string JSON-escaped (a TOML
+    basic string), a list of numbers."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    return "[" + ", ".join(_toml(v) for v in value) + "]"
+
+
+def _comment(*parts: str) -> str:
+    return "# " + "; ".join(p.replace("`", "") for p in parts if p)
+
+
+def template(scene: Scene) -> str:
+    """`scene` as a scene file listing every key: its value, and above it as a comment its
+    meaning, unit, allowed values and default (`key_references`, the validation's metadata).
+    A key the scene does not give (no value: NaN or an empty list) is written commented out.
+    Loaded as it is, it gives `scene` again."""
+    data = scene.to_dict()
+    lines = [
+        f"# Scene {scene.name}: every key with its meaning, unit, allowed values and default;",
+        "# SI units. Written by `heapfoam show --template`; load it as it is, or edit it (a key",
+        "# left out takes its default; a required one must stay).",
+    ]
+    for (_, _, allowed, default, meaning), key in zip(
+        _OTHER_KEYS[:2], ("name", "description"), strict=True
+    ):
+        lines += [_comment(meaning, f"allowed: {allowed}", f"default: {default}")]
+        lines += [f"{key} = {_toml(data[key])}"]
+    section = None
+    for key in key_references():
+        if key.section != section:
+            section = key.section
+            lines += ["", f"[{section}]"]
+        unit = f"unit {key.unit}" if key.unit else ""
+        lines.append(
+            _comment(key.meaning, unit, f"allowed: {key.allowed}", f"default: {key.default}")
+        )
+        value = data[section].get(key.name)
+        lines.append(f"# {key.name} =" if value is None else f"{key.name} = {_toml(value)}")
+    for table, (_, _, allowed, _, meaning) in zip(
+        ("assumptions", "overrides"), _OTHER_KEYS[2:], strict=True
+    ):
+        lines += ["", _comment(meaning, f"allowed: {allowed}"), f"[{table}]"]
+        lines += [f"{_toml(k)} = {_toml(v)}" for k, v in data.get(table, {}).items()]
+    return "\n".join(lines) + "\n"

@@ -1,3 +1,4 @@
+import dataclasses
 import json
 import math
 import re
@@ -170,3 +171,100 @@ def test_set_changes_the_scene_of_every_command_and_its_run_folder(tmp_path):
     assert scene["overrides"] == {"forcing.frequency": 20, "heap.cells": 40}
     bad = heapfoam("show", "square-15hz", "--set", "forcing.frequency=2000", cwd=tmp_path)
     assert bad.returncode == 2 and "frequency = 2000 Hz is outside" in bad.stderr
+
+
+def numbers_in(tree, path=()):
+    """(path, key, value) of every number or list of numbers in `show`'s data tree."""
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            yield from numbers_in(value, (*path, key))
+        elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+            for item in value:
+                yield from numbers_in(item, (*path, key))
+        elif isinstance(value, list) or (
+            isinstance(value, int | float) and not isinstance(value, bool)
+        ):
+            yield path, key, value
+
+
+@pytest.mark.parametrize("name", builtin_names())
+def test_show_gives_every_number_its_unit(name, capsys):
+    from pipeline.cli import main, show_data, unit_of
+    from pipeline.scene import SECTIONS
+
+    scene = load_scene(name)
+    for path, key, _ in numbers_in(show_data(scene)):
+        assert unit_of(path, key), f"{'.'.join(path)}.{key} has no unit"
+    assert main(["show", name]) == 0
+    out = capsys.readouterr().out
+    for section, cls in SECTIONS.items():  # a scene value's unit is its field's, "1" as "-"
+        for field in dataclasses.fields(cls):
+            value = getattr(getattr(scene, section), field.name)
+            if isinstance(value, bool | str | tuple) or math.isnan(value):
+                continue  # not a number, or not given (not shown)
+            unit = "-" if field.metadata["unit"] == "1" else field.metadata["unit"]
+            line = rf"^    {field.name} = \S+ \[{re.escape(unit)}\]$"
+            assert re.search(line, out, re.M), (section, field.name)
+    assert re.search(r"^  p0_pa = [0-9.]+ \[Pa\]$", out, re.M)
+    assert re.search(r"^  repose_onset_t = [0-9.]+ \[tau\]$", out, re.M)
+
+
+def test_show_gives_units_to_overrides_and_fidelity(capsys):
+    from pipeline.cli import main
+
+    args = ["show", "square-15hz", "--set", "forcing.frequency=20", "--accuracy", "0.05"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"^    forcing\.frequency = 20 \[Hz\]$", out, re.M), out
+    assert re.search(r"^  measured_wall_s = [0-9.]+ \[s\]$", out, re.M), out
+    assert re.search(r"^  measured_error = [0-9.e-]+ \[-\]$", out, re.M), out
+
+
+@pytest.mark.parametrize("name", builtin_names())
+def test_a_template_loads_as_its_scene(name, tmp_path, capsys):
+    from pipeline.cli import main
+
+    assert main(["show", name, "--template"]) == 0
+    path = tmp_path / "scene.toml"
+    path.write_text(capsys.readouterr().out)
+    assert load_scene(str(path)).to_dict() == load_scene(name).to_dict()
+
+
+def test_a_template_of_a_changed_scene_keeps_its_changes(tmp_path):
+    from pipeline.scene import with_overrides
+
+    out = heapfoam("show", "square-15hz", "--set", "heap.cells=40", "--template")
+    assert out.returncode == 0, out.stderr
+    (tmp_path / "mine.toml").write_text(out.stdout)
+    again = heapfoam("show", "mine.toml", "--json", cwd=tmp_path)
+    assert again.returncode == 0, again.stderr
+    changed = with_overrides(load_scene("square-15hz"), {"heap.cells": 40})
+    assert json.loads(again.stdout)["scene"] == changed.to_dict()
+
+
+def test_a_template_comments_every_key_as_the_readme_documents_it(capsys):
+    """Above each key: its meaning, unit, allowed values and default, as the README's scene
+    table (tests/test_docs.py holds it to the validation's metadata) gives them."""
+    from pathlib import Path
+
+    from pipeline.cli import main
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    rows = re.findall(r"^\| `\[(\w+)\] (\w+)` \| (.*?) \| (.*?) \| (.*?) \| (.*) \|$", readme, re.M)
+    assert len(rows) > 40
+    assert main(["show", "flexible-60hz", "--template"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    section = None
+    where = {}
+    for k, line in enumerate(lines):
+        if line.startswith("["):
+            section = line.strip("[]")
+        found = re.match(r"^(?:# )?(\w+) =", line)
+        if found and section:
+            where[(section, found[1])] = lines[k - 1]
+    for section, key, unit, allowed, default, meaning in rows:
+        comment = where[(section, key)]
+        plain = [t.replace("`", "").replace("\\|", "|") for t in (allowed, default, meaning)]
+        assert comment.startswith(f"# {plain[2]};"), comment
+        assert f"; allowed: {plain[0]};" in comment and comment.endswith(f"; default: {plain[1]}")
+        assert (f"; unit {unit};" in comment) == bool(unit), comment
