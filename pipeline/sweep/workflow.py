@@ -14,7 +14,7 @@ jobs whose output is missing, or whose inputs (the point's overrides, the base s
 tiers) changed since (its `params` rerun trigger); `--retry` forces the failed points' jobs
 (`--forcerun`), and so the collect after them. Locally it runs on `cores`; with a profile
 (`--profile DIR`, e.g. pipeline/sweeps/slurm-profile) on its executor, each point's OpenFOAM
-ranks asked for as Slurm tasks (resources `tasks`, `ranks`).
+ranks asked for as Slurm tasks (resources `tasks`, `ranks`; `mpi` for ranks > 1, MPI_SHELL).
 """
 
 from __future__ import annotations
