@@ -130,5 +130,8 @@ def test_a_cfd_point_runs_on_the_tasks_its_job_asked_for(slurm, tmp_path):
     (log,) = (folder / "points" / "forcing_frequency-15.0").rglob("log.pimpleFoam")
     ranks = set(re.findall(r"^nProcs : (\d+)$", log.read_text(), re.MULTILINE))
     assert ranks == {"2"}, ranks  # every chunk of the run on the job's 2 tasks
+    job_log = (folder / "points" / "forcing_frequency-15.0" / "job.log").read_text()
+    for k in (1, 2):  # the batch job's log shows the CFD's progress, a line a period
+        assert f"pimpleFoam square-15hz: period {k} of at most 2, " in job_log, job_log
     ds = archive.read(folder / "sweep.nc")
     assert ds["status"].values.tolist() == [0]

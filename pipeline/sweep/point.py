@@ -92,7 +92,8 @@ def run_stages(spec: SweepSpec, scene: Scene, folder: RunFolder) -> dict[str, fl
             start = time.perf_counter()
             setting = tier.default(scene)
             if isinstance(tier, tiers.RunsCase):
-                tier.prepare(scene, setting, folder, ranks=spec.ranks, progress=False)
+                # progress: the CFD's line a period in job.log (never a terminal)
+                tier.prepare(scene, setting, folder, ranks=spec.ranks, progress=True)
             stages.extract(scene, folder, tier=name, setting=setting)
             walls[f"extract-{name}"] = time.perf_counter() - start
         start = time.perf_counter()
