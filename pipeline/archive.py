@@ -1,8 +1,8 @@
 """netCDF archives: CF attributes, provenance, atomic writes.
 
 Every archive goes through `write`, which makes it CF-1.10 clean as it writes (`conform`):
-no _FillValue on coordinates, an `axis` on the coordinates of space and time, zlib on the
-data variables large enough for it to pay. The checker (`compliance-checker --test cf:1.10`)
+no _FillValue on coordinates, one coordinate claiming each axis of space and time, zlib on
+the data variables large enough for it to pay. The checker (`compliance-checker --test cf:1.10`)
 passes every archive the pipeline writes (tests/test_compliance.py).
 """
 
@@ -76,37 +76,64 @@ def command_line() -> str:
     return " ".join([head or "python", *map(shlex.quote, sys.argv[1:])])
 
 
-# The project's x runs along the plate, z across it, y up (depth down): CF's X, Y and Z. The
-# heap's t~ is dimensionless: no axis T for it, which CF (and the checker) would read as a
-# claim of time units; its seconds are the variable time_s.
-AXES = {"X": r"x(_\w+)?", "Y": r"z(_\w+)?", "Z": r"depth|y_\w+", "T": r"time"}
-STANDARD_NAMES = {"time": "time", "depth": "depth"}
-# CF's time is counted from an epoch; the pipeline's from the plate's start, which the file
-# states as this one (archive.read gives the seconds back, not dates)
-TIME_UNITS = "s since 1970-01-01 00:00:00"
+# One coordinate claims each of CF's axes, so that a client asking for an axis (cf_xarray's
+# ds.cf["X"]) gets one answer: per axis, the first coordinate matching the first of its
+# patterns that matches any. x runs along the plate, z across it, y up (depth down): X, Y and
+# Z; the other x- and y-like coordinates (x_gap, x_plate, x_bed, y_bed) keep their values but
+# claim no axis. The heap's t~ is dimensionless: its time axis is the seconds, time_s.
+AXES = {
+    "X": (r"x", r"x_\w+"),
+    "Y": (r"z", r"z_\w+"),
+    "Z": (r"depth", r"y_\w+"),
+    "T": (r"time_s",),
+}
+# How each axis is claimed. CF's `axis` (CF-1.10, 4) means longitude (X), latitude (Y), the
+# vertical (Z) and a time with a date (T); only Z fits a laboratory tank. Given `axis` X and Y
+# on a grid, CF (5.6) and its checker ask for true latitudes and longitudes; given `axis` T, a
+# reference date (4.4), and an invented epoch made xarray decode dates (microsecond steps, a
+# to_netcdf that fails on "s"). So time stays seconds, `units = "s"`, a plain number to every
+# reader, and X, Y and T are claimed the Unidata CDM way, which cf_xarray and netCDF-Java read.
+CLAIMS = {
+    "X": {"_CoordinateAxisType": "GeoX"},
+    "Y": {"_CoordinateAxisType": "GeoY"},
+    "Z": {"axis": "Z"},
+    "T": {"_CoordinateAxisType": "Time"},
+}
+STANDARD_NAMES = {"depth": "depth"}
 COMPRESS_FROM = 1024  # values: below this zlib saves less than its own header
 
 
+def axis_coordinates(ds: xr.Dataset) -> dict[str, str]:
+    """The one coordinate of `ds` (a 1D one) that claims each CF axis it has (`AXES`)."""
+    names = [str(n) for n, c in ds.coords.items() if c.ndim == 1]
+    claims = {}
+    for axis, patterns in AXES.items():
+        for pattern in patterns:
+            found = [n for n in names if re.fullmatch(pattern, n)]
+            if found:
+                claims[axis] = found[0]
+                break
+    return claims
+
+
 def conform(ds: xr.Dataset) -> xr.Dataset:
-    """`ds` ready for a CF-1.10 archive: coordinates without _FillValue, with their `axis`
-    (and the standard names the checker expects of `time` and `depth`; time counted from
-    TIME_UNITS' epoch), no standard name of time on a dimensionless time, zlib on the large
-    data variables. `provenance` gives the global attributes; a producer without them gets
-    Conventions here."""
+    """`ds` ready for a CF-1.10 archive: coordinates without _FillValue, one coordinate per
+    axis claiming it (`axis_coordinates`, as `CLAIMS` says) and no other claim, the
+    standard name of `depth`, none of time, zlib on the large data variables. `provenance`
+    gives the global attributes; a producer without them gets Conventions here."""
     ds = ds.copy()
     ds.attrs.setdefault("Conventions", "CF-1.10")
+    claims = {name: axis for axis, name in axis_coordinates(ds).items()}
     for name, coord in ds.coords.items():
         coord.encoding["_FillValue"] = None
-        dimensional = coord.attrs.get("units", "1") != "1"
-        if not dimensional and coord.attrs.get("standard_name") == "time":
+        for key in ("axis", "_CoordinateAxisType"):
+            coord.attrs.pop(key, None)
+        if coord.attrs.get("standard_name") == "time":  # no coordinate here has a date
             del coord.attrs["standard_name"]
-        axis = next((a for a, pattern in AXES.items() if re.fullmatch(pattern, str(name))), None)
-        if axis and name in ds.dims and (dimensional or axis != "T"):
-            coord.attrs.setdefault("axis", axis)
-            if name in STANDARD_NAMES:
-                coord.attrs.setdefault("standard_name", STANDARD_NAMES[name])
-            if axis == "T" and coord.attrs["units"] == "s":
-                coord.attrs["units"] = TIME_UNITS
+        if str(name) in claims:
+            coord.attrs.update(CLAIMS[claims[str(name)]])
+        if name in STANDARD_NAMES:
+            coord.attrs.setdefault("standard_name", STANDARD_NAMES[name])
     for var in ds.data_vars.values():
         if var.size >= COMPRESS_FROM and var.dtype.kind in "fiub":
             for layout in ("contiguous", "chunksizes"):  # as read from a file: zlib needs chunks
@@ -138,6 +165,23 @@ def replacing(path: Path) -> Iterator[Path]:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+@contextlib.contextmanager
+def replacing_together(paths: list[Path]) -> Iterator[Path]:
+    """A new temporary folder beside the first of `paths` (files in one folder), in which the
+    block writes each of them by its name; when the block ends, each is renamed onto its path,
+    the first last (the file that names the others), and the folder removed. A crash leaves
+    the old files."""
+    paths = [Path(p) for p in paths]
+    paths[0].parent.mkdir(parents=True, exist_ok=True)
+    folder = Path(tempfile.mkdtemp(prefix=f".{paths[0].stem}-", dir=paths[0].parent))
+    try:
+        yield folder
+        for path in reversed(paths):
+            os.replace(folder / path.name, path)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def write_if_changed(path: Path, text: str) -> None:
@@ -176,10 +220,11 @@ def read_sound(path: Path) -> xr.Dataset | None:
 
 
 def write_heap_surface(ds: xr.Dataset, path: Path) -> Path:
-    """The heap as ParaView opens it: a time series (XDMF, `path` with the suffix .xdmf, data
-    inline, via meshio) of the bed at rest, points (x~, z~, 0) joined by quads, or for a slice
-    h~(t~, x~) points (x~, 0, 0) joined by lines; point data h carries h~ at every archived
-    t~ (ParaView's Warp By Scalar raises the surface by it). Written atomically."""
+    """The heap as ParaView opens it: a time series (XDMF, `path` with the suffix .xdmf, its
+    arrays in HDF5 beside it, the same name with .h5; via meshio) of the bed at rest, points
+    (x~, z~, 0) joined by quads, or for a slice h~(t~, x~) points (x~, 0, 0) joined by lines;
+    point data h carries h~ at every archived t~ (ParaView's Warp By Scalar raises the surface
+    by it). Both files written atomically (`replacing_together`)."""
     import meshio
     import numpy as np
 
@@ -197,8 +242,15 @@ def write_heap_surface(ds: xr.Dataset, path: Path) -> Path:
         cells = [("line", np.column_stack([np.arange(x.size - 1), np.arange(1, x.size)]))]
     points = np.column_stack([X.ravel(), Z.ravel(), np.zeros(X.size)])
     path = Path(path).with_suffix(".xdmf")
-    with replacing(path) as tmp, meshio.xdmf.TimeSeriesWriter(tmp, data_format="XML") as writer:
-        writer.write_points_cells(points, cells)
-        for t, row in zip(ds["t"].values, h, strict=True):
-            writer.write_data(float(t), point_data={"h": row.ravel()})
+    # meshio opens the .h5 in the working directory and names it in the XDMF without a folder
+    with replacing_together([path, path.with_suffix(".h5")]) as folder, contextlib.chdir(folder):
+        with meshio.xdmf.TimeSeriesWriter(path.name, data_format="HDF") as writer:
+            writer.write_points_cells(points, cells)
+            # meshio 5.3 writes lines as an XDMF Polyline without NodesPerElement, which XDMF
+            # requires of a Polyline: ParaView 5.11's reader aborts without it. Ours have 2.
+            for topology in writer.domain.iter("Topology"):
+                if topology.get("TopologyType") == "Polyline":
+                    topology.set("NodesPerElement", "2")
+            for t, row in zip(ds["t"].values, h, strict=True):
+                writer.write_data(float(t), point_data={"h": row.ravel()})
     return path

@@ -14,6 +14,7 @@ import xarray as xr
 from matplotlib import colormaps
 from matplotlib.figure import Figure
 
+from pipeline import theory
 from pipeline.bed import BedPressure
 
 PROFILES = 8  # profiles drawn in figure 2
@@ -42,8 +43,8 @@ def heap_profiles(ds: xr.Dataset) -> Figure:
         ax_a.plot(x, ref, color=colour, ls="--", lw=0.9)
         ax_b.plot(x, h / h[0], color=colour, label=label)
         ax_b.plot(x, ref / ref[0], color=colour, ls="--", lw=0.9)
-    ax_a.set(xlabel="x/W", ylabel="h/W", title="(a) heap profiles (dashed: eq. 2.12)")
-    ax_b.set(xlabel="x/W", ylabel="h / h(0)", title="(b) divided by the centre height")
+    ax_a.set(xlabel="x / W", ylabel="h / W", title="(a) heap profiles (dashed: eq. 2.12)")
+    ax_b.set(xlabel="x / W", ylabel="h / h(0)", title="(b) divided by the centre height")
     a = ds.attrs
     return _heap_finish(fig, (ax_a, ax_b), a, f"{a['cells']} cells, {_stop(a)}")
 
@@ -52,16 +53,26 @@ def _stop(a: dict) -> str:
     return f"stop at {a['stop']} (t~ = {a['t_stop']:.4f})"
 
 
+def scales(p0_pa: float, tau_s: float) -> str:
+    """The two scales every heap and pressure figure is drawn in: p / P0 and t~ = t / tau."""
+    return f"P0 = {p0_pa:.4g} Pa, tau = {tau_s:.4g} s"
+
+
+def _heap_scales(a: dict) -> str:
+    """`scales` of a heap archive's attributes."""
+    return scales(a["p0_pa"], a["tau_s"])
+
+
 def _heap_finish(fig: Figure, axes: tuple[Any, ...], a: dict, detail: str) -> Figure:
     """A heap run's figure finished: each panel's zero line and grid, the first one's legend,
-    the title naming its scene, model, pressure and scheme, then `detail`."""
+    the title naming its scene, model, pressure and scheme, then `detail` and the scales."""
     for ax in axes:
         ax.axhline(0.0, color="0.6", lw=0.6)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7, ncol=2)
     fig.suptitle(
         f"{a['scene_name']}: model {a['model']}, pressure {a['pressure']}, scheme {a['scheme']}, "
-        f"{detail}",
+        f"{detail}; {_heap_scales(a)}",
         fontsize=9,
     )
     return fig
@@ -196,19 +207,28 @@ def along_x(ds: xr.Dataset) -> np.ndarray:
     return (h.isel(z=0) if "z" in h.dims else h).transpose("t", "x").values
 
 
+def common_time(heaps: dict[str, xr.Dataset]) -> float:
+    """The latest t~ every heap archived (their outputs fall on the same multiples of the
+    output interval), else the earliest stop."""
+    times = [ds["t"].values for ds in heaps.values()]
+    shared = times[0]
+    for t in times[1:]:
+        shared = np.intersect1d(shared, t)
+    shared = shared[shared > 0.0]
+    return float(shared[-1]) if shared.size else min(float(t[-1]) for t in times)
+
+
 def _heap_panel(ax, heaps: dict[str, xr.Dataset]) -> None:
-    """Heap profiles driven by each pressure tier at the same t~ (the earliest stop time)."""
-    t_common = min(float(ds["t"].values[-1]) for ds in heaps.values())
+    """Heap profiles driven by each pressure tier at one t~ (`common_time`), named in the
+    title; a heap that did not archive it is drawn at its nearest time, named in its label."""
+    t_common = common_time(heaps)
     for tier, ds in heaps.items():
         i = int(np.argmin(np.abs(ds["t"].values - t_common)))
-        ax.plot(
-            ds["x"].values,
-            along_x(ds)[i],
-            label=f"{tier} pressure, t~ = {float(ds['t'][i]):.4f}",
-            **_style(tier),
-        )
+        t_i = float(ds["t"].values[i])
+        label = f"{tier} pressure" + ("" if t_i == t_common else f", t~ = {t_i:.4g}")
+        ax.plot(ds["x"].values, along_x(ds)[i], label=label, **_style(tier))
     ax.axhline(0.0, color="0.6", lw=0.6)
-    ax.set(xlabel="x / W", ylabel="h / W", title="(c) heap profiles at the same t~")
+    ax.set(xlabel="x / W", ylabel="h / W", title=f"(c) heap profiles at t~ = {t_common:.4g}")
 
 
 def comparison(
@@ -232,7 +252,10 @@ def comparison(
     for ax in axes.flat:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    fig.suptitle(f"{scene.name}: bed pressure and heaps by tier", fontsize=10)
+    fig.suptitle(
+        f"{scene.name}: bed pressure and heaps by tier; {scales(reference.p0, theory.tau(scene))}",
+        fontsize=10,
+    )
     return fig
 
 
@@ -247,7 +270,8 @@ def centre_height(heaps: dict[str, xr.Dataset]) -> Figure:
         ax.set(xlabel=label, ylabel="h(0) / W")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    fig.suptitle("centre height of the heap", fontsize=10)
+    a = next(iter(heaps.values())).attrs  # one scene's heaps: one P0, one tau
+    fig.suptitle(f"{a['scene_name']}: centre height of the heap; {_heap_scales(a)}", fontsize=10)
     return fig
 
 
@@ -301,6 +325,7 @@ def flexible_plate(pressures: dict[str, BedPressure], heap: xr.Dataset, *, scene
         ax.grid(alpha=0.3)
     ax_p.legend(fontsize=8)
     ax_h.legend(fontsize=7, ncol=2)
+    fig.suptitle(f"{scene.name}; {scales(p0, theory.tau(scene))}", fontsize=9)
     return fig
 
 
@@ -335,7 +360,8 @@ def plan_view(ds: xr.Dataset) -> Figure:
     x, z, t = ds["x"].values, ds["z"].values, ds["t"].values
     h = ds["h"].transpose("t", "x", "z").values
     filled = ax_c.contourf(x, z, h[-1].T, levels=16, cmap="viridis")
-    fig.colorbar(filled, ax=ax_c, label="h / W")
+    # the bar's name on top: at its side it ran into panel (b)'s axis label ("h / W h / W")
+    fig.colorbar(filled, ax=ax_c).ax.set_title("h / W", fontsize=8)
     half_span = float(ds.attrs["plate_half_span_w"])
     ax_c.plot([0.0, 1.0, 1.0], [half_span, half_span, 0.0], "w--", lw=1.2, label="plate")
     ax_c.set(xlabel="x / W", ylabel="z / W", aspect="equal", title=f"(a) h at t~ = {t[-1]:.4f}")
@@ -378,5 +404,8 @@ def regimes(heaps: dict[str, xr.Dataset]) -> Figure:
     axes[0].set_title("(a) centre height (shaded: before the first avalanche; o: onset)")
     axes[1].set_title("(b) the same in seconds")
     a = next(iter(heaps.values())).attrs
-    fig.suptitle(f"{a['scene_name']}: model {a['model']}, pressure {a['pressure']}", fontsize=9)
+    fig.suptitle(
+        f"{a['scene_name']}: model {a['model']}, pressure {a['pressure']}; {_heap_scales(a)}",
+        fontsize=9,
+    )
     return fig

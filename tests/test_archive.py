@@ -1,5 +1,6 @@
 import os
 import stat
+import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
@@ -66,7 +67,11 @@ def read_series(path):
 
 def test_heap_surface_is_a_time_series(tmp_path, heap_ds):
     path = archive.write_heap_surface(heap_ds, tmp_path / "heap.vtu")
-    assert path == tmp_path / "heap.xdmf" and [p.name for p in tmp_path.iterdir()] == [path.name]
+    assert path == tmp_path / "heap.xdmf"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["heap.h5", "heap.xdmf"]
+    # the arrays are binary, in the HDF5 file: the XDMF only names them
+    formats = {e.get("Format") for e in ET.parse(path).iter("DataItem")}
+    assert formats == {"HDF"} and path.stat().st_size < (tmp_path / "heap.h5").stat().st_size
     points, cells, steps = read_series(path)
     nt, nx = heap_ds["h"].shape
     np.testing.assert_array_equal(points[:, 0], heap_ds["x"].values)  # x~ along, not t~
@@ -99,3 +104,12 @@ def test_archives_are_readable_as_the_umask_allows(tmp_path, heap_ds):
     finally:
         os.umask(old)
     assert stat.S_IMODE(path.stat().st_mode) == 0o644
+
+
+def test_a_failed_surface_write_leaves_the_earlier_pair(tmp_path, heap_ds):
+    """The XDMF and its HDF5 are replaced together or not at all."""
+    path = archive.write_heap_surface(heap_ds, tmp_path / "heap.xdmf")
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    with pytest.raises(KeyError):
+        archive.write_heap_surface(heap_ds.drop_vars("h"), path)
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before

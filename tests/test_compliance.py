@@ -102,9 +102,9 @@ def test_cf_xarray_finds_the_axes(written):
 
     pressure = archive.read(written["pressure foam"])
     assert {"X", "Z", "T"} <= set(pressure.cf.axes)
-    assert pressure.cf["T"].name == "time" and pressure["time"].values[0] > 0  # seconds
+    assert pressure.cf["T"].name == "time_s" and pressure["time_s"].values[0] > 0  # seconds
     plan = archive.read(written["heap potential3d"])
-    assert plan.cf.axes == {"X": ["x"], "Y": ["z"]}  # t~ is dimensionless: no T
+    assert plan.cf.axes == {"X": ["x"], "Y": ["z"], "T": ["time_s"]}  # t~ is dimensionless
     assert "standard_name" not in plan["t"].attrs
 
 

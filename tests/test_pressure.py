@@ -104,7 +104,7 @@ def first_harmonic_signal(mean: float, s: float, c: float) -> Signal:
 
 def test_layout_follows_design_section_8(sample):
     dims = {
-        "p_bed": ("time", "x"),
+        "p_bed": ("time_s", "x"),
         "p_s": ("x",),
         "p_c": ("x",),
         "p_mean": ("x",),
@@ -116,12 +116,12 @@ def test_layout_follows_design_section_8(sample):
         "p_s_bed": ("y_bed", "x_bed"),
     }
     assert {name: sample[name].dims for name in sample.data_vars} == dims
-    assert sample.sizes == {"time": 30, "x": 61, "depth": 41, "y_bed": 5, "x_bed": 61}
+    assert sample.sizes == {"time_s": 30, "x": 61, "depth": 41, "y_bed": 5, "x_bed": 61}
     np.testing.assert_allclose(sample["y_bed"], [-0.75 * D, -0.5 * D, -0.25 * D, -D / 8, -1e-6])
     # p_bed is rho times the raw file, read here without the package's reader.
     raw = np.loadtxt(SAMPLE / "postProcessing" / "bedSampling" / "0.2" / "bedSurface_p.xy")
     np.testing.assert_array_equal(sample["x"], raw[:, 0])
-    np.testing.assert_array_equal(sample["p_bed"].sel(time=0.2), RHO * raw[:, 1])
+    np.testing.assert_array_equal(sample["p_bed"].sel(time_s=0.2), RHO * raw[:, 1])
     # The surface row of the bed field is p_s itself.
     np.testing.assert_array_equal(sample["p_s_bed"].isel(y_bed=-1), sample["p_s"])
 
@@ -314,7 +314,7 @@ def test_committed_sample_gives_the_prototypes_projection(sample):
     assert from_first_point == pytest.approx(PROTOTYPE_PROJECTION, abs=5e-5)
 
     ours = sample.attrs["projection_ratio"]
-    t = sample["time"].values
+    t = sample["time_s"].values
     earlier = bedfit.fit(t, sample["p_bed"].values, F, bedfit.fit_window(t, F, back=1))
     scatter = abs(ours - projection_ratio(sample["x"].values, earlier.p_s, W, P0))
     assert 1e-4 < scatter < 0.01  # a measured spread, not a degenerate one

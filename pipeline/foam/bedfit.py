@@ -275,7 +275,7 @@ def bed_dataset(
     ds = xr.Dataset(
         {
             "p_bed": (
-                ("time", "x"),
+                ("time_s", "x"),
                 bed.surface,
                 cf(pa, "dynamic pressure at the bed surface (rho_f times OpenFOAM's p)"),
             ),
@@ -317,7 +317,7 @@ def bed_dataset(
             ),
         },
         coords={
-            "time": ("time", bed.times, cf("s", "time since the plate started")),
+            "time_s": ("time_s", bed.times, cf("s", "time since the plate started")),
             "x": ("x", x, cf("m", "distance from the plate centre along the bed surface")),
             "depth": (
                 "depth",

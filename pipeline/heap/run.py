@@ -293,9 +293,8 @@ def heap_dataset(
         {
             **data,
             "slope_max": ("t", np.array(slopes), cf("1", steepest)),
-            **_in_seconds(scene, ev.t),
         },
-        coords=coords,
+        coords=coords | _in_seconds(scene, ev.t),  # h.set_xindex("time_s").sel(time_s=...)
     )
     title = f"heap of {scene.name}" + (" in plan view" if plan else "")
     ds.attrs = archive.provenance(scene, wall_time_s=ev.wall_s, title=title)

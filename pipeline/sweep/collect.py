@@ -19,7 +19,9 @@ archives' regime attributes are columns too (NaN for a heap that stops at the on
 h_centre_onset, h_centre_final, t_final, t_final_s, cycles_final, avalanche_volume,
 feedback_updates (..., tier); onset_t is the archive's t_onset.
 
-Missing values are NaN (counts too: a float variable), so a failed point leaves a hole.
+Missing values are NaN, so a failed point leaves a hole; the counts (heap_count,
+feedback_updates) are whole numbers on disk, int16 with the fill value -1 there (`COUNTS`;
+xarray shows it as NaN). `reason` and `scene_name` are netCDF strings of any length.
 """
 
 from __future__ import annotations
@@ -113,11 +115,13 @@ PER_TIER = {
     "onset_s": cf("s", "time the heap reaches the repose slope, t~ tau"),
     "onset_cycles": cf("1", "plate cycles until the heap reaches the repose slope"),
     "centre_height": cf("1", "bed height at the plate centre when the heap stopped, h/W"),
-    "heap_count": cf("1", "heaps beneath the plate, |x~| <= 1 (NaN: no value)"),
+    "heap_count": cf("1", "heaps beneath the plate, |x~| <= 1"),
     "heap_wall_time_s": cf("s", "wall time of the heap stage"),
     "extract_wall_time_s": cf("s", "wall time of the bed-pressure stage (prepare, extract)"),
     **REGIME,
 }
+COUNTS = ("heap_count", "feedback_updates")  # whole numbers, stored as integers
+COUNT_FILL = np.int16(-1)  # where a point left no value: no count is negative
 
 
 def sweep_dataset(sweep_dir: Path) -> xr.Dataset:
@@ -186,6 +190,8 @@ def sweep_dataset(sweep_dir: Path) -> xr.Dataset:
     data["reason"] = (dims, reason, cf("1", "why the point failed (empty: it did not)"))
     data["scene_name"] = (dims, scene_name, cf("1", "the point's scene (base-<8 hex>)"))
     ds = xr.Dataset(data, coords=coords)
+    for key in COUNTS:  # NaN is written as the fill value
+        ds[key].encoding.update(dtype="int16", _FillValue=COUNT_FILL)
     base = load_scene(spec.base)
     ds.attrs = archive.provenance(
         base, wall_time_s=float(np.nansum(wall)), title=f"sweep {spec.name}"
