@@ -36,6 +36,7 @@ import filecmp
 import importlib.util
 import json
 import math
+import re
 import shutil
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -606,7 +607,7 @@ def _write_case(
     case_dir.mkdir(parents=True, exist_ok=True)
     flexible = scene.plate.kind == "flexible"
     template = TEMPLATES[dims]
-    _copy_tree(template, case_dir, overlay=FLEXIBLE_OVERLAYS[dims] if flexible else None)
+    _copy_tree(template, case_dir, params, overlay=FLEXIBLE_OVERLAYS[dims] if flexible else None)
     write_if_changed(case_dir / PARAMETERS, parameters_text(params))
     write_if_changed(case_dir / PROBE_LOCATIONS, probe_locations_text(params))
     if flexible:
@@ -730,9 +731,31 @@ def clean_outputs(case_dir: Path) -> None:
     (case_dir / "0" / "U.initial").unlink(missing_ok=True)
 
 
-def _copy_tree(source: Path, target: Path, *, overlay: Path | None = None) -> None:
+START_TIME = "0"  # the template's one time folder
+MACRO = re.compile(r"\$(\w+)")
+
+
+def expand_macros(text: str, params: dict[str, Any]) -> str:
+    """`text` with every `$name` replaced by the number `parameters` gives it, as written
+    there. The files of a time folder are read by other programs than OpenFOAM: VTK's
+    OpenFOAM reader (ParaView's) expands no macro inside a list, `(0 $amplitude 0)`."""
+
+    def value(match: re.Match[str]) -> str:
+        name = match.group(1)
+        number = params.get(name)
+        if isinstance(number, bool) or not isinstance(number, int | float):
+            raise OptionError(f"template macro ${name}: no number of that name in parameters")
+        return str(number)
+
+    return MACRO.sub(value, text)
+
+
+def _copy_tree(
+    source: Path, target: Path, params: dict[str, Any], *, overlay: Path | None = None
+) -> None:
     """Copy the template, skipping its own prototype `parameters` and `system/bedProbes` (each
-    case writes its own) and files already equal.
+    case writes its own) and files already equal; the files of its time folder with their
+    macros expanded (`expand_macros`).
 
     A file of `overlay` at the same relative path replaces the template's (the overlay holds
     no new paths), so a file is written at most once and an unchanged case is left alone.
@@ -744,9 +767,11 @@ def _copy_tree(source: Path, target: Path, *, overlay: Path | None = None) -> No
             path = overlay / rel
         if path.is_dir():
             dest.mkdir(parents=True, exist_ok=True)
-        elif rel.as_posix() not in (PARAMETERS, PROBE_LOCATIONS.as_posix()) and not (
-            dest.is_file() and filecmp.cmp(path, dest, shallow=False)
-        ):
+        elif rel.as_posix() in (PARAMETERS, PROBE_LOCATIONS.as_posix()):
+            continue
+        elif rel.parts[0] == START_TIME:
+            write_if_changed(dest, expand_macros(path.read_text(), params))
+        elif not (dest.is_file() and filecmp.cmp(path, dest, shallow=False)):
             shutil.copy2(path, dest)
 
 
