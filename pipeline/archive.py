@@ -52,6 +52,15 @@ def cf(units: str, long_name: str) -> dict[str, str]:
     return {"units": units, "long_name": long_name}
 
 
+# The paper whose heap model heapfoam implements, by its title as the paper gives it. The copy
+# the project was built from names no authors, journal, year or DOI: none is claimed here.
+PAPER_TITLE = (
+    "Particle motion in a bed under a rigid plate, submerged and oscillated over its surface, "
+    "and bed morphologies induced by flexible plates"
+)
+REFERENCES = f"{PAPER_TITLE} (the paper whose heap model and equations heapfoam implements)"
+
+
 def provenance(scene: Scene, *, wall_time_s: float, title: str) -> dict[str, str | float]:
     """Global attributes every archive carries."""
     return {
@@ -60,7 +69,7 @@ def provenance(scene: Scene, *, wall_time_s: float, title: str) -> dict[str, str
         "institution": "heapfoam",
         "source": f"heapfoam {__version__}",
         "history": f"{dt.datetime.now(dt.UTC).isoformat(timespec='seconds')} {command_line()}",
-        "references": "particle motion in a bed under an oscillated plate (J. Fluid Mech.)",
+        "references": REFERENCES,
         "heapfoam_version": __version__,
         "openfoam_version": openfoam_version(),
         "scene_name": scene.name,

@@ -85,3 +85,65 @@ def the_run_folder(runs: Path):
     heaps = [p.name for p in root.glob("heap-*/")]
     assert len(heaps) <= 1, heaps
     return RunFolder(Path(runs), root.name, heaps[0] if heaps else "")
+
+
+SAMPLE = Path(__file__).parent / "data" / "square-15hz-c1"  # a CFD run's mesh and samples
+
+
+def _sampled_tiers():
+    """Every tier but a 3D CFD, whose case has no committed sample (the 2D CFD's stands for
+    its): the ones `written` makes an archive of."""
+    from pipeline import tiers
+
+    return [t for t in tiers.ladder() if not (isinstance(t, tiers.RunsCase) and t.dims == 3)]
+
+
+def _archive_kinds() -> list[str]:
+    from pipeline import tiers
+
+    sampled = _sampled_tiers()
+    return [
+        *(f"pressure {t.name}" for t in sampled if t.archive is not None),
+        *(f"heap {t.name}" for t in sampled),
+        *(f"heap {t.name}" for t in tiers.paper_forms()),
+        "bench heap-schemes",
+        "bench gap-to-width",
+        "pareto",
+    ]
+
+
+ARCHIVE_KINDS = _archive_kinds()
+
+
+@pytest.fixture(scope="session")
+def written(tmp_path_factory) -> dict[str, Path]:
+    """One archive of every kind (`ARCHIVE_KINDS`), each written by the stage that writes it:
+    the bed pressure of every sampled tier (the CFD's from the committed sample case), the
+    heaps on every tier in 1D and in plan view (each with its .xdmf beside it), the paper's
+    forms on a flexible scene, the bench studies and the packaged Pareto data."""
+    from pipeline import archive, bench, stages, tiers
+    from pipeline.runfolder import RunFolder
+    from pipeline.scene import load_scene
+
+    runs = tmp_path_factory.mktemp("runs")
+    square = load_scene("square-15hz").replace("heap", cells=40, plan_cells=16)
+    folder = RunFolder.of(square, runs)
+    shutil.copytree(SAMPLE, folder.case)  # the CFD's case: the committed sample
+    out = {}
+    for tier in _sampled_tiers():
+        if tier.archive is not None:
+            out[f"pressure {tier.name}"] = stages.extract(square, folder, tier=tier.name)
+    for tier in _sampled_tiers():
+        stages.heap(square, folder, pressure=tier.name, progress=False)
+        out[f"heap {tier.name}"] = stages.heap_path(folder, tier.name)
+    flexible = load_scene("flexible-60hz").replace("heap", cells=40)
+    for tier in tiers.paper_forms():
+        stages.heap(flexible, RunFolder.of(flexible, runs), pressure=tier.name, progress=False)
+        out[f"heap {tier.name}"] = stages.heap_path(RunFolder.of(flexible, runs), tier.name)
+    studies = runs / "bench"
+    out["bench heap-schemes"] = archive.write(bench.heap_schemes(quick=True), studies / "a.nc")
+    out["bench gap-to-width"] = archive.write(bench.gap_study(quick=True), studies / "b.nc")
+    packaged = resources.files("pipeline") / "data" / "pressure-pareto.nc"
+    out["pareto"] = archive.write(archive.read(packaged), studies / "pressure-pareto.nc")
+    assert sorted(out) == sorted(ARCHIVE_KINDS)
+    return out

@@ -10,22 +10,12 @@ What the checker still warns about (medium priority, not errors) is listed in th
 from __future__ import annotations
 
 import json
-import shutil
-from importlib import resources
 from pathlib import Path
 
 import pytest
 
-from pipeline import archive, bench, stages, tiers
-from pipeline.runfolder import RunFolder
-from pipeline.scene import load_scene
-
-SAMPLE = Path(__file__).parent / "data" / "square-15hz-c1"
-# every tier but a 3D CFD, whose case has no committed sample (the 2D CFD's stands for its)
-SAMPLED = [t for t in tiers.ladder() if not (isinstance(t, tiers.RunsCase) and t.dims == 3)]
-PRESSURES = [t.name for t in SAMPLED if t.archive is not None]
-HEAPS = [t.name for t in SAMPLED]
-FORMS = [t.name for t in tiers.paper_forms()]
+from pipeline import archive
+from tests.conftest import ARCHIVE_KINDS as KINDS
 
 
 def cf_errors(path: Path) -> list[str]:
@@ -42,40 +32,6 @@ def cf_errors(path: Path) -> list[str]:
     report.unlink()
     failed = [c for c in result["high_priorities"] if c["value"][0] < c["value"][1]]
     return [f"{c['name']}: {msg}" for c in failed for msg in c["msgs"]]
-
-
-@pytest.fixture(scope="module")
-def written(tmp_path_factory) -> dict[str, Path]:
-    """One archive of every kind, each written by the stage that writes it."""
-    runs = tmp_path_factory.mktemp("runs")
-    square = load_scene("square-15hz").replace("heap", cells=40, plan_cells=16)
-    folder = RunFolder.of(square, runs)
-    shutil.copytree(SAMPLE, folder.case)  # the CFD's case: the committed sample
-    out = {}
-    for tier in PRESSURES:
-        out[f"pressure {tier}"] = stages.extract(square, folder, tier=tier)
-    for tier in HEAPS:
-        stages.heap(square, folder, pressure=tier, progress=False)
-        out[f"heap {tier}"] = stages.heap_path(folder, tier)
-    flexible = load_scene("flexible-60hz").replace("heap", cells=40)
-    for tier in FORMS:
-        stages.heap(flexible, RunFolder.of(flexible, runs), pressure=tier, progress=False)
-        out[f"heap {tier}"] = stages.heap_path(RunFolder.of(flexible, runs), tier)
-    studies = runs / "bench"
-    out["bench heap-schemes"] = archive.write(bench.heap_schemes(quick=True), studies / "a.nc")
-    out["bench gap-to-width"] = archive.write(bench.gap_study(quick=True), studies / "b.nc")
-    packaged = resources.files("pipeline") / "data" / "pressure-pareto.nc"
-    out["pareto"] = archive.write(archive.read(packaged), studies / "pressure-pareto.nc")
-    return out
-
-
-KINDS = [
-    *(f"pressure {t}" for t in PRESSURES),
-    *(f"heap {t}" for t in HEAPS + FORMS),
-    "bench heap-schemes",
-    "bench gap-to-width",
-    "pareto",
-]
 
 
 @pytest.mark.parametrize("kind", KINDS)

@@ -5,19 +5,23 @@ log name); an interruption of Python (KeyboardInterrupt, or SIGTERM and SIGHUP t
 by `sigterm_as_interrupt`) stops exactly that group, mpirun and its ranks included. A tool never
 outlives heapfoam unseen: it is sent SIGTERM when heapfoam dies (even of `kill -9`), and it
 inherits the locks heapfoam holds (`pipeline.locks`), so a case stays locked while any process
-of it runs. A failing tool raises `SolverError` with the tail of its log.
+of it runs. A failing tool raises `SolverError` with the tail of its log, and so does an
+OpenFOAM release heapfoam does not support (`check_openfoam`), before any tool runs.
 """
 
 from __future__ import annotations
 
 import ctypes
 import os
+import re
+import shutil
 import signal
 import subprocess
 import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +35,13 @@ POLL_SECONDS = 0.2  # how often a running tool's log is read for `on_output`
 # HEAPFOAM_MPIRUN="mpirun --hostfile hosts -np {ranks}" or, in a Slurm allocation,
 # HEAPFOAM_MPIRUN="srun -n {ranks}" (README "One large case across machines").
 MPIRUN_ENV = "HEAPFOAM_MPIRUN"
+# The OpenFOAM releases heapfoam runs, by the API number their tools print: openfoam.com's
+# v1912, Debian's `openfoam` package (bookworm), the one every test runs. The case template's
+# dictionaries and boundary conditions are v1912's; other releases rename or drop some.
+SUPPORTED_OPENFOAM = {"1912": "v1912"}
+# `blockMesh -help` ends with "Using: OpenFOAM-<version> (<api>) ..." (openfoam.com; Debian
+# leaves <version> empty) or "Using: OpenFOAM-<n> (see https://openfoam.org)"
+USING = re.compile(r"Using: OpenFOAM-(?P<version>\S*) \((?P<api>[^)]*)\)")
 
 
 def foam_env() -> dict[str, str]:
@@ -41,6 +52,38 @@ def foam_env() -> dict[str, str]:
         env.setdefault("OMPI_ALLOW_RUN_AS_ROOT", "1")
         env.setdefault("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
     return env
+
+
+@cache
+def openfoam_release() -> tuple[str, str] | None:
+    """(version, api) of the OpenFOAM on PATH as its `blockMesh -help` names them, ("", "")
+    if it names none; None without a blockMesh (running a tool then says it is not found)."""
+    tool = shutil.which("blockMesh")
+    if tool is None:
+        return None
+    try:
+        out = subprocess.run(
+            [tool, "-help"], capture_output=True, text=True, env=foam_env(), timeout=60
+        ).stdout
+    except (OSError, subprocess.SubprocessError):
+        return ("", "")
+    found = USING.search(out)
+    return (found["version"], found["api"]) if found else ("", "")
+
+
+def check_openfoam() -> None:
+    """Refuse an OpenFOAM release heapfoam does not support (`SUPPORTED_OPENFOAM`)."""
+    release = openfoam_release()
+    if release is None or release[1] in SUPPORTED_OPENFOAM:
+        return
+    version, api = release
+    found = f"OpenFOAM-{version} ({api})" if api else "an OpenFOAM whose version it does not name"
+    supported = ", ".join(f"{v} (API {a})" for a, v in SUPPORTED_OPENFOAM.items())
+    raise SolverError(
+        f"blockMesh on PATH ({shutil.which('blockMesh')}) is {found}; heapfoam supports "
+        f"OpenFOAM {supported} only, Debian's openfoam package: install it "
+        "(bash scripts/setup.sh) or put its tools first on PATH"
+    )
 
 
 def tool_command(args: list[str], *, ranks: int = 1, case_dir: Path | None = None) -> list[str]:
@@ -80,6 +123,7 @@ def run_tool(
     pipeline.foam.mappedplate.tool_cwd). `on_output` receives every new chunk of the log while
     the tool runs (progress bars).
     """
+    check_openfoam()
     case_dir = Path(case_dir)
     cmd = tool_command(args, ranks=ranks, case_dir=None if cwd is None else case_dir)
     path = case_dir / log
