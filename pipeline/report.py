@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from pipeline import plots, tiers
+from pipeline import plots, theory, tiers
 from pipeline.bed import BedPressure
 from pipeline.heap.peaks import heap_count, heap_peaks
 from pipeline.scene import Scene
@@ -48,7 +48,8 @@ def summary(
     if len(pressures) > 0:
         lines += ["", decomposition_table(reference, pressures)]
     notes = [n for tier, bed in pressures.items() for n in _described(tier).notes(bed)]
-    lines += ["", " ".join([f"P0 = {reference.p0:.2f} Pa.", *notes])]
+    scales = plots.scales(reference.p0, theory.tau(scene))  # as every figure prints them
+    lines += ["", " ".join([f"{scales}.", *notes])]
     lines += ["", *heap_table(heaps)]
     if sliced := slice_table(pressures, heaps, across):
         lines += ["", "The 2D slice against the plate as it is (3D):", "", sliced]
