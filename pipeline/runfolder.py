@@ -11,7 +11,7 @@ runs/<scene>-<flow8>/               the flow of one scene's values
     pressure*.nc                    a tier's bed pressure (the tier names its file)
     stages.json                     what generate, solve and extract did, and their wall times
     heap-<heap8>/                   the heaps of one [heap] setting on those pressures:
-        heap-<pressure>.nc          a heap archive, with its .png and .xdmf + .h5 (ParaView) beside it
+        heap-<pressure>.nc          a heap archive; its .png, .xdmf, .h5 (ParaView) beside it
         case-grown/, case3d-grown/  the CFD on the grown bed (the heap's feedback)
         summary.md, compare.png, centre-height.png, flexible.png, regimes-<pressure>.png
         stages.json                 what heap and compare did
