@@ -5,10 +5,11 @@ not with the package's own reader:
   its File > Open picks (`pvbatch --force-offscreen-rendering tests/paraview_surfaces.py`),
   with the archive's points, time steps and values of h;
 - the OpenFOAM cases (the slice and the quarter tank as generated and meshed, a flexible
-  plate's, a solved slice) in VTK's OpenFOAM reader, ParaView's `.foam` reader (the `vtk`
-  wheel), at every written time, zero included, with no error or warning;
-- every netCDF archive (each tier's pressure, the heaps in 1D and plan view, the paper's
-  forms, the bench studies, the Pareto data, a sweep's sweep.nc) in xarray with its default
+  plate's, both solved on tiny meshes) in VTK's OpenFOAM reader, ParaView's `.foam` reader
+  (the `vtk` wheel), at every written time, zero included, with no error or warning;
+- every netCDF archive (each tier's pressure, the 3D CFD's from the tiny quarter tank, the
+  heaps in 1D and plan view, the paper's forms, the bench studies, the Pareto data, a sweep's
+  sweep.nc) in xarray with its default
   decoding, its time in seconds, written back with `to_netcdf` and read again identical;
 - the same archives in cf_xarray: one coordinate for each of the axes X, Y, Z and T the
   archive has, and none claimed for the others.
@@ -101,8 +102,9 @@ TINY = {"steps_per_period": 24, "max_periods": 2, "periodic_tolerance": 1e-8}  #
 
 @pytest.fixture(scope="module")
 def solved(tmp_path_factory):
-    """The slice of square-15hz on a tiny mesh (6 cells across W), solved for two periods in
-    its run folder, and its bed pressure extracted: (scene, folder, pressure.nc)."""
+    """square-15hz's slice (6 cells across W) and quarter tank (2) on tiny meshes, each solved
+    for two periods in the run folder, and their bed pressures extracted: (scene, folder,
+    {"pressure foam": pressure.nc, "pressure foam3d": pressure-foam3d.nc})."""
     require_openfoam()
     from pipeline import stages
     from pipeline.foam.case import generate
@@ -112,16 +114,20 @@ def solved(tmp_path_factory):
 
     scene = load_scene("square-15hz").replace("mesh", **TINY)
     folder = RunFolder.of(scene, tmp_path_factory.mktemp("solved"))
-    generate(scene, folder.case, cells_per_half_width=6)
-    solve(scene, folder.case, ranks=1, progress=False)
-    return scene, folder, stages.extract(scene, folder, tier="foam")
+    archives = {}
+    for tier, cells, dims in (("foam", 6, 2), ("foam3d", 2, 3)):
+        case = folder.root / ("case" if dims == 2 else "case3d")
+        generate(scene, case, cells_per_half_width=cells, dims=dims)
+        solve(scene, case, ranks=1, progress=False)
+        archives[f"pressure {tier}"] = stages.extract(scene, folder, tier=tier)
+    return scene, folder, archives
 
 
 @pytest.fixture(scope="module")
 def cases(tmp_path_factory, solved) -> dict[str, Path]:
     """The cases ParaView opens by their case.foam: the slice and the quarter tank as
     generated and meshed (blockMesh, topoSet: time 0 only), a flexible plate's slice, and the
-    solved slice."""
+    solved slice and quarter tank."""
     from pipeline.foam.case import generate
     from pipeline.foam.foamcase import FoamCase
     from pipeline.foam.runner import build_mesh
@@ -137,7 +143,7 @@ def cases(tmp_path_factory, solved) -> dict[str, Path]:
     }
     for path in out.values():
         build_mesh(FoamCase(path), {})
-    return out | {"solved slice": solved[1].case}
+    return out | {"solved slice": solved[1].case, "solved quarter tank": solved[1].root / "case3d"}
 
 
 def read_foam_case(case: Path) -> tuple[list[float], list[dict], str]:
@@ -182,7 +188,9 @@ def read_foam_case(case: Path) -> tuple[list[float], list[dict], str]:
     return times, steps, log.GetOutput()
 
 
-@pytest.mark.parametrize("name", ["slice", "quarter tank", "flexible slice", "solved slice"])
+@pytest.mark.parametrize(
+    "name", ["slice", "quarter tank", "flexible slice", "solved slice", "solved quarter tank"]
+)
 def test_vtk_openfoam_reader_reads_every_written_time(cases, name):
     from pipeline.foam.foamcase import FoamCase
 
@@ -191,7 +199,7 @@ def test_vtk_openfoam_reader_reads_every_written_time(cases, name):
     assert printed == ""  # no error, no warning
     written = [0.0] + [folder.time for folder in case.times()]
     np.testing.assert_allclose(times, written, rtol=1e-12, atol=0)  # the folder names
-    assert len(written) > 1 if name == "solved slice" else written == [0.0]
+    assert len(written) > 1 if name.startswith("solved") else written == [0.0]
     for step in steps:
         assert step["cells"] == case.cells
         assert {"p", "U"} <= step["cell arrays"]
@@ -219,11 +227,17 @@ def swept(tmp_path_factory) -> Path:
     return sweep_folder(tmp / "runs", "two") / "sweep.nc"
 
 
-NETCDF = [*ARCHIVE_KINDS, "sweep"]
+NETCDF = [*ARCHIVE_KINDS, "pressure foam3d", "sweep"]
 
 
-def archive_path(kind: str, written, swept) -> Path:
-    return swept if kind == "sweep" else written[kind]
+def archive_path(kind: str, request) -> Path:
+    """The archive of `kind`: the session's (`written`), the solved quarter tank's pressure
+    (`solved`, which needs OpenFOAM), or the sweep's (`swept`)."""
+    if kind == "sweep":
+        return request.getfixturevalue("swept")
+    if kind == "pressure foam3d":
+        return request.getfixturevalue("solved")[2][kind]
+    return request.getfixturevalue("written")[kind]
 
 
 # The coordinate each archive kind's axes are, and no other: X along the plate, Y across it,
@@ -232,6 +246,7 @@ AXES = {
     **{k: {"X": "x", "T": "time_s"} for k in NETCDF if k.startswith("heap ")},
     "heap potential3d": {"X": "x", "Y": "z", "T": "time_s"},
     "pressure foam": {"X": "x", "Z": "depth", "T": "time_s"},
+    "pressure foam3d": {"X": "x", "Y": "z", "Z": "depth", "T": "time_s"},
     "pressure potential": {"X": "x", "Z": "depth"},
     "pressure potential3d": {"X": "x", "Y": "z", "Z": "depth"},
     "pareto": {"X": "x_over_w"},
@@ -242,8 +257,8 @@ AXES = {
 
 
 @pytest.mark.parametrize("kind", NETCDF)
-def test_xarray_opens_writes_back_and_reopens_every_archive(tmp_path, written, swept, kind):
-    with xr.open_dataset(archive_path(kind, written, swept)) as ds:  # default decoding
+def test_xarray_opens_writes_back_and_reopens_every_archive(tmp_path, request, kind):
+    with xr.open_dataset(archive_path(kind, request)) as ds:  # default decoding
         opened = ds.load()
     for name in opened.variables:
         assert opened[name].dtype.kind not in "mM", f"{name} decoded as a date or a duration"
@@ -260,8 +275,8 @@ def test_the_cfd_pressure_time_is_uniform_to_a_nanosecond(solved):
     timePrecision 10 significant digits, within 5e-12 s of n dt for t < 1 s; decoded as
     datetime64 at microseconds they were up to 5e-7 s off (steps of 1.111 and 1.112 ms).
     (The committed sample's names have 6 digits: 5e-9 s, too coarse for this check.)"""
-    scene, _, path = solved
-    with xr.open_dataset(path) as ds:
+    scene, _, archives = solved
+    with xr.open_dataset(archives["pressure foam"]) as ds:
         t = ds["time_s"].values
     assert t.dtype == np.float64
     dt = 1.0 / (scene.forcing.frequency * scene.mesh.steps_per_period)
@@ -281,11 +296,11 @@ def test_the_heap_time_is_a_coordinate_of_h_in_seconds(written):
 
 
 @pytest.mark.parametrize("kind", NETCDF)
-def test_cf_xarray_finds_one_coordinate_per_axis(written, swept, kind):
+def test_cf_xarray_finds_one_coordinate_per_axis(request, kind):
     import cf_xarray  # noqa: F401  (the .cf accessor)
 
     want = AXES[kind]
-    with xr.open_dataset(archive_path(kind, written, swept)) as ds:
+    with xr.open_dataset(archive_path(kind, request)) as ds:
         assert ds.cf.axes == {axis: [name] for axis, name in want.items()}
         for axis in "XYZT":
             if axis in want:
@@ -295,9 +310,16 @@ def test_cf_xarray_finds_one_coordinate_per_axis(written, swept, kind):
                     ds.cf[axis]
 
 
+def test_the_3d_cfd_pressure_passes_the_cf_checker(solved):
+    """The one archive kind tests/test_compliance.py has no committed sample for."""
+    from tests.test_compliance import cf_errors
+
+    assert cf_errors(solved[2]["pressure foam3d"]) == []
+
+
 @pytest.mark.parametrize("kind", NETCDF)
-def test_every_archive_names_the_paper(written, swept, kind):
-    with xr.open_dataset(archive_path(kind, written, swept)) as ds:
+def test_every_archive_names_the_paper(request, kind):
+    with xr.open_dataset(archive_path(kind, request)) as ds:
         assert archive.PAPER_TITLE in ds.attrs["references"]
 
 
