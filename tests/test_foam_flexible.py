@@ -17,6 +17,7 @@ import pytest
 from pipeline.foam.case import (
     BOUNDARY_DATA,
     TEMPLATE,
+    expand_macros,
     generate,
     plate_motion_times,
     read_record,
@@ -158,8 +159,9 @@ def test_regeneration_leaves_the_table_alone_and_rigid_drops_it(tmp_path):
     rigid = load_scene("square-15hz")
     generate(rigid, case, cells_per_half_width=TINY_CELLS)
     assert not (case / "constant" / "boundaryData").exists()
-    template = (TEMPLATE / "0" / "pointDisplacement").read_bytes()
-    assert (case / "0" / "pointDisplacement").read_bytes() == template
+    template = (TEMPLATE / "0" / "pointDisplacement").read_text()  # the rigid plate's again
+    rigid_file = expand_macros(template, read_record(case)["parameters"])
+    assert (case / "0" / "pointDisplacement").read_text() == rigid_file
 
 
 @pytest.mark.foam
