@@ -96,9 +96,8 @@ def heap_dataset(problem: HeapProblem, ev: Evolution) -> xr.Dataset:
         {
             **data,
             "slope_max": ("t", np.array(slopes), cf("1", steepest)),
-            **_in_seconds(o, ev.t),
         },
-        coords=coords,
+        coords=coords | _in_seconds(o, ev.t),  # h.set_xindex("time_s").sel(time_s=...)
     )
     ds.attrs = {**o.attrs, "wall_time_s": float(ev.wall_s)}
     # the attributes every heap archive carries (docs/design.md, "Contracts and the command line")
