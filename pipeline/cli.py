@@ -358,9 +358,10 @@ def cmd_run(args: argparse.Namespace) -> None:
 
 
 def cmd_bench(args: argparse.Namespace) -> None:
-    from pipeline import bench  # matplotlib-heavy studies load only when asked for
+    from pipeline import studies  # matplotlib-heavy studies load only when asked for
 
-    path = bench.run(bench_folder(runs_of(args)), quick=args.quick, ranks=args.np)
+    out = bench_folder(runs_of(args))
+    path = studies.run(out, args.study, quick=args.quick, ranks=args.np, pages=args.pages)
     print(path.read_text())
 
 
@@ -544,8 +545,10 @@ def compare_options(compare: argparse.ArgumentParser) -> None:
 
 
 def bench_options(bench: argparse.ArgumentParser) -> None:
+    bench.add_argument("--study", action="append", default=[], help="one study (default: all)")
     bench.add_argument("--quick", action="store_true", help="CI-sized studies")
     bench.add_argument("--np", type=ranks, default=2, help="MPI ranks of the CFD runs")
+    bench.add_argument("--pages", metavar="DIR", help="rewrite the studies' blocks in DIR/*.md")
 
 
 def sweep_options(sweep: argparse.ArgumentParser) -> None:
@@ -581,7 +584,7 @@ def parser() -> argparse.ArgumentParser:
         ("extract", extract_options, cmd_extract, "bed pressure archive runs/<scene>/pressure*.nc"),
         ("heap", heap_options, cmd_heap, "grow the heap on a bed pressure and archive it"),
         ("compare", compare_options, cmd_compare, "compare.png and summary.md from the archives"),
-        ("bench", bench_options, cmd_bench, "speed against error; writes runs/bench/"),
+        ("bench", bench_options, cmd_bench, "the studies: runs/bench/ and the results pages"),
         ("sweep", sweep_options, cmd_sweep, "a parameter sweep through Snakemake: runs/sweeps/"),
         ("collect", collect_options, cmd_collect, "a sweep's points into runs/sweeps/<name>/"),
     ):

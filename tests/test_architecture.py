@@ -24,7 +24,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("foam",),
     ("tiers",),
     ("heap",),
-    ("plots", "report", "stages", "fidelity", "bench", "sweep"),
+    ("plots", "report", "stages", "fidelity", "studies", "sweep"),
     ("cli", "__main__", "__init__"),
 ]
 
@@ -109,6 +109,12 @@ def test_the_cycle_finder_finds_a_cycle(monkeypatch):
     monkeypatch.setitem(GRAPH, "scene", GRAPH["scene"] | {"theory"})
     with pytest.raises(AssertionError, match="import cycle"):
         test_no_import_cycles()
+
+
+def test_only_the_command_line_imports_the_studies():
+    """The studies measure the pipeline; the pipeline never runs them itself."""
+    users = {n for n, found in GRAPH.items() if "studies" in found and not n.startswith("studies")}
+    assert users <= {"cli"}, f"the studies are imported by {sorted(users)}"
 
 
 def test_tier_names_appear_only_in_the_registry_and_their_own_modules():

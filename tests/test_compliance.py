@@ -1,8 +1,9 @@
 """Every archive the pipeline writes passes the IOOS compliance checker's CF-1.10 test with no
 error (`compliance-checker --test cf:1.10`): the bed pressure of every archived tier (the CFD's
 from the committed sample case), the heaps on every tier in 1D and in plan view, the paper's
-forms, the bench studies and the packaged Pareto data. The quick bench's and a sweep's own
-archives are checked where they are made (tests/test_fidelity.py, tests/test_sweep.py).
+forms, the studies that need no OpenFOAM (quick) and the packaged data of the two that do. The
+quick bench's and a sweep's own archives are checked where they are made
+(tests/test_fidelity.py, tests/test_sweep.py).
 
 What the checker still warns about (medium priority, not errors) is listed in the README's
 "Archives" section, with why."""
@@ -16,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from pipeline import archive, bench, stages, tiers
+from pipeline import archive, stages, studies, tiers
 from pipeline.runfolder import RunFolder
 from pipeline.scene import load_scene
 
@@ -44,6 +45,9 @@ def cf_errors(path: Path) -> list[str]:
     return [f"{c['name']}: {msg}" for c in failed for msg in c["msgs"]]
 
 
+CHEAP_STUDIES = ("heap", "gap-to-width", "convergence3d", "slice-error", "cli-start")
+
+
 @pytest.fixture(scope="module")
 def written(tmp_path_factory) -> dict[str, Path]:
     """One archive of every kind, each written by the stage that writes it."""
@@ -61,20 +65,21 @@ def written(tmp_path_factory) -> dict[str, Path]:
     for tier in FORMS:
         stages.heap(flexible, RunFolder.of(flexible, runs), pressure=tier, progress=False)
         out[f"heap {tier}"] = stages.heap_path(RunFolder.of(flexible, runs), tier)
-    studies = runs / "bench"
-    out["bench heap-schemes"] = archive.write(bench.heap_schemes(quick=True), studies / "a.nc")
-    out["bench gap-to-width"] = archive.write(bench.gap_study(quick=True), studies / "b.nc")
-    packaged = resources.files("pipeline") / "data" / "pressure-pareto.nc"
-    out["pareto"] = archive.write(archive.read(packaged), studies / "pressure-pareto.nc")
+    bench = runs / "bench"
+    studies.run(bench, CHEAP_STUDIES, quick=True, ranks=1)
+    out |= {f"study {name}": bench / f"{name}.nc" for name in CHEAP_STUDIES}
+    for name in ("pareto.nc", "cfd3d.nc"):
+        packaged = resources.files("pipeline") / "data" / name
+        out[f"packaged {name}"] = archive.write(archive.read(packaged), bench / f"packaged-{name}")
     return out
 
 
 KINDS = [
     *(f"pressure {t}" for t in PRESSURES),
     *(f"heap {t}" for t in HEAPS + FORMS),
-    "bench heap-schemes",
-    "bench gap-to-width",
-    "pareto",
+    *(f"study {name}" for name in CHEAP_STUDIES),
+    "packaged pareto.nc",
+    "packaged cfd3d.nc",
 ]
 
 

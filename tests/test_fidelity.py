@@ -12,6 +12,7 @@ import pytest
 from pipeline import archive, fidelity
 from pipeline.errors import OptionError
 from pipeline.scene import load_scene
+from pipeline.studies.pareto import rigid_scenes
 from tests.conftest import heapfoam, require_openfoam, the_run_folder
 
 SQUARE = load_scene("square-15hz")
@@ -36,15 +37,21 @@ def rows(ds):
     return {fidelity.setting_of(ds, i).label: i for i in range(ds.sizes["run"])}
 
 
+def settings(*, quick: bool = False) -> set[str]:
+    """The labels of every setting of every 2D rung: what the Pareto study measures."""
+    return {s.label for tier in fidelity.flat_ladder() for s in tier.settings(quick=quick)}
+
+
 @pytest.mark.foam
 def test_quick_bench_writes_its_archives_and_tables(quick):
-    names = ("heap-schemes", "gap-to-width", "pressure-pareto")
+    names = ("heap", "gap-to-width", "pareto")
     for name in [f"{n}.{ext}" for n in names for ext in ("nc", "png")]:
         assert (quick / name).stat().st_size > 1000, name
     text = (quick / "bench.md").read_text()
-    assert "### square-15hz" in text and "| potential 64 |" in text and "reference" in text
+    assert "### square-15hz" in text and "| potential 64 |" in text and "| reference |" in text
+    assert text.count("Not measured by the quick bench.") == 2  # cfd3d, cfd-speed
     ds = archive.read(quick / fidelity.FILE)
-    assert set(rows(ds)) == {s.label for s in fidelity.settings(quick=True)}
+    assert set(rows(ds)) == settings(quick=True)
     assert ds.attrs["reference"] == "foam coarse backward 60"
     assert ds["error"].values[rows(ds)["foam coarse backward 60"]] == 0.0
 
@@ -132,9 +139,9 @@ def test_the_front_holds_exactly_the_undominated_points():
 def test_packaged_pareto_data_is_the_full_bench():
     ds = archive.read(fidelity.PACKAGED)
     assert not ds.attrs["quick"]
-    assert ds.attrs["reference"] == fidelity.reference().label
-    assert set(ds["scene"].values) == set(fidelity.rigid_scenes())
-    assert len(rows(ds)) == len(fidelity.settings())
+    assert ds.attrs["reference"] == fidelity.flat_ladder()[-1].reference().label
+    assert set(ds["scene"].values) == set(rigid_scenes())
+    assert set(rows(ds)) == settings() and ds.sizes["run"] == len(settings()) * len(rigid_scenes())
 
 
 @pytest.mark.parametrize("accuracy", [0.0, 1.5, -0.02])
@@ -149,7 +156,7 @@ def test_a_scene_not_benchmarked_gets_the_worst_case():
     choice = fidelity.choose(load_scene("flexible-60hz"), 0.05, ds)
     assert choice.basis.startswith("worst case over")
     label = choice.setting.label
-    worst = max(credited(ds, name)[label][1] for name in fidelity.rigid_scenes())
+    worst = max(credited(ds, name)[label][1] for name in rigid_scenes())
     assert choice.error == worst <= 0.05
 
 
@@ -220,7 +227,8 @@ def test_the_bench_archives_pass_the_cf_checker(quick):
     from tests.test_compliance import cf_errors
 
     written = sorted(quick.glob("*.nc"))
-    assert len(written) >= 5  # heap schemes, gap, 3D convergence, slice error, Pareto
+    cheap = {"heap", "gap-to-width", "convergence3d", "slice-error", "cli-start"}
+    assert {p.stem for p in written} == cheap | {"pareto"}  # the 3D CFD's: not in the quick
     for path in written:
         assert cf_errors(path) == [], path.name
 

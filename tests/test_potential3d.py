@@ -14,6 +14,7 @@ from pipeline import archive, theory, tiers
 from pipeline.bed import BedPressure
 from pipeline.errors import OptionError, SceneError
 from pipeline.scene import Scene, load_scene
+from pipeline.studies.convergence3d import convergence
 from pipeline.tiers import Setting
 from pipeline.tiers import potential3d as p3
 from pipeline.tiers.potential import bed_pressure as bed_pressure_2d
@@ -94,7 +95,7 @@ def test_grid_convergence_on_small_grids():
     as the grid is refined (measured up to 48 cells), so these grids are not yet in the
     asymptotic range. What holds: monotone convergence, an order between 4/3 and 2 (10 %
     either side), errors shrinking by 2^p per halving as Richardson's formula implies."""
-    study = p3.convergence(SQUARE, (6, 12, 24), repeats=1)
+    study = convergence(SQUARE, (6, 12, 24), repeats=1)
     order = study.attrs["observed_order"]
     assert 0.9 * p3.EDGE_ORDER <= order <= 1.1 * p3.DESIGN_ORDER
     assert np.all(np.diff(study["projection_ratio"].values) < 0.0)
@@ -107,7 +108,7 @@ def test_grading_by_one_reaches_the_edge_limited_order(monkeypatch):
     """With a mild grading (cell size doubling one W from an edge) the same small grids are in
     the asymptotic range, and the order is the plate edge's 2 lambda = 4/3 within 10 %."""
     monkeypatch.setattr(p3, "GROWTH", 1.0)
-    study = p3.convergence(SQUARE, (6, 12, 24), repeats=1)
+    study = convergence(SQUARE, (6, 12, 24), repeats=1)
     assert study.attrs["observed_order"] == pytest.approx(p3.EDGE_ORDER, rel=0.1)
 
 
@@ -119,7 +120,7 @@ def test_too_few_cells_are_refused(cells):
 
 def test_convergence_needs_three_ascending_grids():
     with pytest.raises(OptionError, match=r"grids = \(16, 8, 32\): need at least three"):
-        p3.convergence(SQUARE, (16, 8, 32))
+        convergence(SQUARE, (16, 8, 32))
 
 
 def test_the_tier_writes_the_schema_with_its_attributes(tmp_path):

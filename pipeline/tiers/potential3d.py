@@ -30,12 +30,12 @@ Finite volumes, cell-centred (seven-point), on a rectilinear grid graded away fr
 edges: cell size h(d) = h_f (1 + GROWTH d / l) at a distance d from the nearest plate edge
 (l = W along x, b across, min(W, b) up), capped at CAP times the coarser edge size, h_f such
 that n cells span W (and n span b). A grid of n = n0 2^k cells is the graded grid of
-n0 >= BASE_CELLS with every cell bisected k times, so the grids of a convergence study are
-nested. The scheme is second order for a smooth solution; the plate's edges are re-entrant
-270 degree wedges where phi ~ r^(2/3), which limits a value on the bed to O(h^(4/3))
-asymptotically (`convergence`). The symmetric positive definite system is solved by conjugate
-gradients preconditioned with classical (Ruge-Stuben) algebraic multigrid (pyamg), to a
-relative residual of TOLERANCE.
+n0 >= BASE_CELLS with every cell bisected k times, so the grids of a convergence study
+(`pipeline.studies.convergence3d`) are nested. The scheme is second order for a smooth
+solution; the plate's edges are re-entrant 270 degree wedges where phi ~ r^(2/3), which limits
+a value on the bed to O(h^(4/3)) asymptotically. The symmetric positive definite system is
+solved by conjugate gradients preconditioned with classical (Ruge-Stuben) algebraic multigrid
+(pyamg), to a relative residual of TOLERANCE.
 """
 
 from __future__ import annotations
@@ -72,7 +72,6 @@ from pipeline.scene import Scene
 from pipeline.tiers import (
     Grown,
     Wets,
-    median_time,
     register,
 )
 from pipeline.tiers.grown import bed_height, suction, surface_fit
@@ -572,57 +571,6 @@ def centreline_projection(scene: Scene, sol: Potential3DSolution) -> float:
     """Pi of the centreline z = 0 (`bed.projection_ratio`) [-]."""
     P0 = theory.pressure_amplitude(scene)
     return projection_ratio(sol.x, sol.centreline, scene.plate.half_width, P0)
-
-
-def convergence(scene: Scene, grids: tuple[int, ...] = GRIDS, *, repeats: int = 3) -> xr.Dataset:
-    """The grid-convergence study of the centreline projection Pi.
-
-    Per grid (cells across W, ascending, at least three): Pi, cells, CG iterations, the median
-    wall time of `repeats` solves and its split (assemble, multigrid setup, solve) [s]; then
-    the observed order p of the three finest (`observed_order`, h = W / cells), the
-    Richardson extrapolation Pi_inf = Pi_3 + (Pi_3 - Pi_2) / ((h_2/h_3)^p - 1), and each
-    grid's relative error (Pi - Pi_inf) / Pi_inf.
-    """
-    if len(grids) < 3 or list(grids) != sorted(set(grids)):
-        raise OptionError(f"grids = {grids!r}: need at least three, strictly ascending")
-    runs = []
-    for n in grids:
-        wall, sol = median_time(lambda n=n: solve(scene, cells_per_half_width=n), repeats)
-        runs.append((wall, sol))
-    pi = np.array([centreline_projection(scene, sol) for _, sol in runs])
-    h = scene.plate.half_width / np.asarray(grids, float)
-    order = observed_order(h, pi)
-    extrapolated = pi[-1] + (pi[-1] - pi[-2]) / ((h[-2] / h[-1]) ** order - 1.0)
-    dim = "cells_per_half_width"
-
-    def per_grid(values: Any, unit: str, name: str) -> tuple[str, Any, dict[str, str]]:
-        return (dim, np.asarray(values), cf(unit, name))
-
-    steps = {
-        f"{step}_s": per_grid([sol.times[step] for _, sol in runs], "s", f"{step} time (last)")
-        for step in runs[0][1].times
-    }
-    return xr.Dataset(
-        {
-            "projection_ratio": per_grid(pi, "1", "centreline projection on the mode of (2.1)"),
-            "cells": per_grid([sol.cells for _, sol in runs], "1", "fluid cells, quarter tank"),
-            "iterations": per_grid([sol.iterations for _, sol in runs], "1", "CG iterations"),
-            "wall_s": per_grid([w for w, _ in runs], "s", f"median wall time of {repeats}"),
-            **steps,
-            "error": per_grid(
-                (pi - extrapolated) / extrapolated, "1", "relative error against Pi_inf"
-            ),
-        },
-        coords={dim: (dim, np.asarray(grids), cf("1", "cells across the plate half-width W"))},
-        attrs={
-            "scene_name": scene.name,
-            "observed_order": order,
-            "design_order": DESIGN_ORDER,
-            "edge_limited_order": EDGE_ORDER,
-            "extrapolated_projection_ratio": float(extrapolated),
-            "solver_tolerance": TOLERANCE,
-        },
-    )
 
 
 class Potential3D(Potential, Wets):
