@@ -2,8 +2,7 @@
 package, registered in STUDIES by its name (`gap_to_width`: `gap-to-width`). A study has a
 TITLE, COLUMNS (each variable's units, long name and table format; None: archived only),
 `measure(out, *, quick, ranks)` (its dataset; None: not measured by the quick bench; a costly
-run keeps its cases under `out`), optionally `table(ds)`
-(its Markdown; by default its COLUMNS) and `figure(ds)`.
+run keeps its cases under `out`), optionally `table(ds)` (default: its COLUMNS) and `figure`.
 
 `run` (`heapfoam bench`) writes each study's archive and figure into runs/bench/, stamped
 with the commit, the machine and the command, and its block into runs/bench/bench.md and
@@ -57,12 +56,12 @@ def by_run(rows: list[dict[str, Any]], columns: Columns, labels: tuple[str, ...]
 
 def markdown(ds: xr.Dataset, columns: Columns, dim: str = "run") -> str:
     """A Markdown table of `ds`, a row an index of `dim`: the `columns` with a format, headed
-    by their long names and units; numbers right-aligned, NaN an empty cell."""
+    by their long names and units in `ds`; numbers right-aligned, NaN an empty cell."""
     shown = {k: c[2] for k, c in columns.items() if c[2] is not None}
-    heads = [columns[k][1] + ("" if columns[k][0] == "1" else f" [{columns[k][0]}]") for k in shown]
+    heads = [f"{ds[k].long_name} [{ds[k].units}]".removesuffix(" [1]") for k in shown]
     rule = ["---:" if ds[k].dtype.kind in "iuf" else "---" for k in shown]
     cells = [
-        ["" if v != v else format(v, f) for k, f in shown.items() for v in [ds[k].values[i]]]
+        ["" if v != v else format(v, f) for k, f in shown.items() for v in [ds[k].values[i]]]  # NaN
         for i in range(ds.sizes[dim])
     ]
     return "\n".join("| " + " | ".join(row) + " |" for row in [heads, rule, *cells])
@@ -106,17 +105,14 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores"
 
 
-def digest(body: str) -> str:
-    return hashlib.sha256(body.encode()).hexdigest()[:16]
-
-
 def block(name: str, ds: xr.Dataset) -> str:
     """The study's block: who measured it where, then its tables."""
     a = ds.attrs
     body = f"Measured by `{a['command']}` at {a['commit']} on {a['machine']}.\n\n"
     study = STUDIES.get(name)  # a study without `table` shows its COLUMNS
     body += getattr(study, "table", lambda ds: markdown(ds, study.COLUMNS))(ds).rstrip() + "\n"
-    return f"<!-- begin: study {name} -->\n{body}<!-- end: study {name} sha256:{digest(body)} -->"
+    digest = hashlib.sha256(body.encode()).hexdigest()[:16]
+    return f"<!-- begin: study {name} -->\n{body}<!-- end: study {name} sha256:{digest} -->"
 
 
 def run(

@@ -18,16 +18,14 @@ from pipeline.studies import SQUARE, by_run, markdown
 
 TITLE = "The CFD's start and solver settings"
 REPEATS = 2
+LOOSE = {"pTolerance": 1e-6, "pcorrTolerance": 1e-6, "UTolerance": 1e-7}
 # name: the scene's [mesh] start, the solver controls replaced (foam.case.SOLVER_CONTROLS)
 VARIANTS: dict[str, tuple[str, dict[str, float]]] = {
     "today": ("rest", {}),
     "potential-flow start": ("potential-flow", {}),
     "1 outer corrector": ("rest", {"nOuterCorrectors": 1}),
     "no non-orthogonal corrector": ("rest", {"nNonOrthCorr": 0}),
-    "looser tolerances (1e-6)": (
-        "rest",
-        {"pTolerance": 1e-6, "pcorrTolerance": 1e-6, "UTolerance": 1e-7},
-    ),
+    "looser tolerances (1e-6)": ("rest", LOOSE),
 }
 # every variant on the 2D default, those that differ there on the 3D coarse case and on the
 # other plate kinds: (scene, dims, variants)
@@ -45,9 +43,9 @@ COLUMNS = {
     "periods": ("1", "periods run", "d"),
     "converged": ("1", "periodic (1)", "d"),
     "change_2": ("1", "cycle-to-cycle change of p_s after period 2", ".2e"),
-    "change_last": ("1", "... after the last", ".2e"),
+    "change_last": ("1", "cycle-to-cycle change of p_s after the last period", ".2e"),
     "solver_s": ("s", "pimpleFoam wall time, median of the repeats", ".3g"),
-    "s_per_period": ("s", "per period", ".3g"),
+    "s_per_period": ("s", "pimpleFoam wall time per period", ".3g"),
     "us_per_cell_step": ("us", "core time per cell and time step", ".3g"),
     "projection": ("1", "projection / P0 of the fitted p_s", ".4f"),
     "against_first": ("1", "against the case's first variant", "+.2%"),

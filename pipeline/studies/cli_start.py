@@ -11,7 +11,7 @@ from typing import Any
 import xarray as xr
 
 from pipeline import tiers
-from pipeline.studies import SQUARE, by_run, markdown
+from pipeline.studies import SQUARE, by_run
 
 TITLE = "The command line's start-up, in a fresh process"
 COMMANDS = (("--help",), ("show", SQUARE))
@@ -24,8 +24,6 @@ def measure(out: Any, *, quick: bool, ranks: int) -> xr.Dataset:
         fresh = partial(subprocess.run, [sys.executable, "-m", "pipeline", *args], check=True)
         wall, _ = tiers.median_time(partial(fresh, capture_output=True), repeats)
         rows.append({"command": " ".join(("heapfoam", *args)), "wall_s": wall})
-    return by_run(rows, COLUMNS, ("command",)).assign_attrs(repeats=repeats)
-
-
-def table(ds: xr.Dataset) -> str:
-    return f"The median of {ds.attrs['repeats']} runs each.\n\n{markdown(ds, COLUMNS)}"
+    ds = by_run(rows, COLUMNS, ("command",))
+    ds["wall_s"].attrs["long_name"] += f" of {repeats}"
+    return ds

@@ -52,21 +52,22 @@ def convergence(scene: Scene, grids: tuple[int, ...], *, repeats: int = 3) -> xr
     limit = pi[-1] + (pi[-1] - pi[-2]) / ((h[-2] / h[-1]) ** order - 1.0)
     for r in rows:
         r["error"] = (r["projection_ratio"] - limit) / limit
-    return by_run(rows, COLUMNS | steps, ("cells_per_half_width",)).assign_attrs(
+    ds = by_run(rows, COLUMNS | steps, ("cells_per_half_width",))
+    ds["wall_s"].attrs["long_name"] += f" of {repeats}"
+    return ds.assign_attrs(
         scene_name=scene.name,
         observed_order=order,
         design_order=p3.DESIGN_ORDER,
         edge_limited_order=p3.EDGE_ORDER,
         extrapolated_projection_ratio=float(limit),
         solver_tolerance=p3.TOLERANCE,
-        repeats=repeats,
     )
 
 
 def table(ds: xr.Dataset) -> str:
     a = ds.attrs
     return (
-        f"Wall time: the median of {a['repeats']} solves.\n\n{markdown(ds, COLUMNS)}\n\n"
+        f"{markdown(ds, COLUMNS)}\n\n"
         f"Observed order {a['observed_order']:.3f} (the plate edge's wedge limits it to "
         f"{a['edge_limited_order']:.3f}, the scheme's is {a['design_order']:g}), Pi_inf = "
         f"{a['extrapolated_projection_ratio']:.5f}; a run's grid is {p3.DEFAULT_CELLS} cells "

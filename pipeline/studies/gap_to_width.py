@@ -14,7 +14,7 @@ import xarray as xr
 from pipeline import fidelity, plots, theory
 from pipeline.bed import projection_ratio
 from pipeline.scene import load_scene
-from pipeline.studies import SQUARE, by_run, markdown
+from pipeline.studies import SQUARE, by_run
 from pipeline.tiers import potential
 
 TITLE = "Bed pressure over H/W: from (2.1) to the tank"
@@ -44,10 +44,6 @@ def measure(out: Any, *, quick: bool, ranks: int) -> xr.Dataset:
             p = np.interp(fidelity.XW, sol.x / W, sol.p_s) / P0
             rows[-1][setting] = projection_ratio(fidelity.XW, p, 1.0, 1.0)
     return by_run(rows, COLUMNS, ("gap_to_width",))
-
-
-def table(ds: xr.Dataset) -> str:
-    return f"(2.1) is 1 at every H/W.\n\n{markdown(ds, COLUMNS)}"
 
 
 def figure(ds: xr.Dataset) -> Any:

@@ -55,6 +55,7 @@ def measure(out: Any, *, quick: bool, ranks: int) -> xr.Dataset:
             error = np.max(np.abs(ev.h[-1] - theory.heap_linear(ev.x, T_END)))
             rows.append({"scheme": name, "cells": n, "wall_s": wall, "max_error": error})
     ds = by_run(rows, COLUMNS, ("scheme", "cells"))
+    ds["wall_s"].attrs["long_name"] = f"median wall time of {repeats} runs to t~ = {T_END}"
     n, slope = 100 if quick else 400, math.tan(math.radians(REPOSE_DEG))
     own = {m: grow(make_model(m, field), SCHEME, n, None, slope) for m in MODELS}
     at_paper = {m: grow(make_model(m, field), SCHEME, n, own["paper"].t[-1]).h[-1] for m in MODELS}
@@ -70,16 +71,14 @@ def measure(out: Any, *, quick: bool, ranks: int) -> xr.Dataset:
         for m, ev in own.items()
     ]
     models = by_run(rows, MODEL_COLUMNS, ("model",)).swap_dims(run="model")
-    return ds.merge(models).assign_attrs(repeats=repeats, model_cells=n, repose_deg=REPOSE_DEG)
+    return ds.merge(models).assign_attrs(model_cells=n, repose_deg=REPOSE_DEG)
 
 
 def table(ds: xr.Dataset) -> str:
-    return (
-        f"Schemes: `paper-linear`, the median of {ds.attrs['repeats']} runs each.\n\n"
-        f"{markdown(ds, COLUMNS)}\n\nModels: {ds.attrs['model_cells']} cells, `{SCHEME}`, "
-        f"repose angle {REPOSE_DEG:g} degrees.\n\n{markdown(ds, MODEL_COLUMNS, 'model')}\n\n"
-        f"(2.12)'s closed-form onset: t~ = {theory.repose_onset(REPOSE_DEG):.5f}."
-    )
+    models = f"{ds.attrs['model_cells']} cells, `{SCHEME}`, repose angle {REPOSE_DEG:g} degrees"
+    onset = f"(2.12)'s closed-form onset: t~ = {theory.repose_onset(REPOSE_DEG):.5f}"
+    tables = (markdown(ds, COLUMNS), f"{models}:", markdown(ds, MODEL_COLUMNS, "model"), onset)
+    return "\n\n".join(tables) + "."
 
 
 def figure(ds: xr.Dataset) -> Any:

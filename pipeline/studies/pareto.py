@@ -38,7 +38,7 @@ COLUMNS = {
     "fit_periods": ("1", "CFD periods fitted (the last two of a run never periodic)", "d"),
     "change": ("1", "CFD: max abs change of p_s from the fit window before", ".2e"),
     "repeats": ("1", "timed repeats", "d"),
-    "wall_s": ("s", "wall time (median of the repeats)", ".4g"),
+    "wall_s": ("s", f"wall time (median of {REPEATS}; the CFD: one run)", ".4g"),
     "projection": ("1", "projection of p_s on cos(pi x/2W) / P0", ".4f"),
     "error": ("1", "max abs(p_s - p_ref) / max abs(p_ref) on 0 <= x <= W", ".2%"),
     "role": ("1", "reference, or on the Pareto front", ""),  # the table's
@@ -81,10 +81,7 @@ def measure(out: Path, *, quick: bool, ranks: int) -> xr.Dataset:
 def table(ds: xr.Dataset) -> str:
     """Each scene's settings by wall time, the Pareto front marked (the reference, whose error
     is 0 by construction, is not on it)."""
-    text = [
-        f"Error: {ds['error'].attrs['long_name']}. The CFD is timed once (mesh tools and "
-        f"solver, {ds.attrs['ranks']} rank(s))."
-    ]
+    text = [f"The CFD is timed once: mesh tools and solver, {ds.attrs['ranks']} rank(s)."]
     ref = ds.attrs["reference"]
     for scene in dict.fromkeys(ds["scene"].values.tolist()):
         v = ds.isel(run=ds["scene"].values == scene).sortby("wall_s")
