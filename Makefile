@@ -4,7 +4,7 @@ VENV := .venv
 HEAPFOAM := $(VENV)/bin/heapfoam
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo case solve extract heap compare test lint bench reliability
+.PHONY: setup demo case solve extract heap compare test lint bench data reliability
 
 setup: $(STAMP)
 
@@ -42,10 +42,16 @@ lint: setup
 test: lint
 	$(VENV)/bin/python -m pytest -q
 
-# The benchmark tables, then the studies too slow for `make test` (pytest -m slow).
+# Every study (pipeline/studies) into runs/bench/ and its block in docs/results/, then the
+# tests too slow for `make test` (pytest -m slow).
 bench: setup
-	$(HEAPFOAM) bench
+	$(HEAPFOAM) bench --pages docs/results
 	$(VENV)/bin/python -m pytest -q -m slow
+
+# The data `--accuracy` reads in a fresh clone: the studies pareto and cfd3d, packaged.
+data: setup
+	$(HEAPFOAM) bench --study pareto --study cfd3d --pages docs/results
+	cp runs/bench/pareto.nc runs/bench/cfd3d.nc pipeline/data/
 
 # docs/reliability.md: every bad input and injected fault the tests drive, as they saw it.
 RELIABILITY_LOG := $(CURDIR)/runs/reliability.jsonl
