@@ -24,7 +24,7 @@ SOURCE = re.compile(r"^(Measured by\b|Command not recorded\b)")
 # with local changes cannot be checked out again), or with since when it was not regenerated.
 STAMP = re.compile(
     r"^Measured by `(heapfoam|python -m pipeline) bench [^`]*--pages [^`]+` "
-    r"at commit [0-9a-f]{12} on .+, \d+ cores\.$"
+    r"at commit [0-9a-f]{12} on .+, \d+ cores \(load [\d.]+ at the start\)\.$"
 )
 KEPT = re.compile(r"^Not regenerated since commit [0-9a-f]{7,40}\b")
 

@@ -96,13 +96,13 @@ def commit() -> str:
 
 
 def machine() -> str:
-    """What bounds the timings, not the host's name: the CPU model and the cores."""
+    """What bounds the timings, not the host's name: CPU, cores, their 1-minute load."""
     try:
         info = Path("/proc/cpuinfo").read_text().splitlines()
         cpu = next(line.split(":", 1)[1].strip() for line in info if "model name" in line)
     except (OSError, StopIteration):
         cpu = platform.processor() or platform.machine()
-    return f"{cpu}, {os.cpu_count()} cores"
+    return f"{cpu}, {os.cpu_count()} cores (load {os.getloadavg()[0]:.1f} at the start)"
 
 
 def block(name: str, ds: xr.Dataset) -> str:
