@@ -95,8 +95,8 @@ def block_errors(text: str) -> list[str]:
     study not registered, a first line that is neither a stamp nor since when it was kept, a
     stamped block whose text no longer has the digest it was written with."""
     errors = []
-    if text.count("<!-- begin: study") != len(BLOCK.findall(text)):
-        errors.append("a begin marker without its end marker")
+    if len(re.findall(r"^<!-- (begin|end): study", text, re.M)) != 2 * len(BLOCK.findall(text)):
+        errors.append("a marker without its pair")
     for m in BLOCK.finditer(text):
         name, body = m["name"], m["body"]
         first = body.split("\n", 1)[0]
