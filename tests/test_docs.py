@@ -102,11 +102,11 @@ def block_errors(text: str) -> list[str]:
         first = body.split("\n", 1)[0]
         if name not in STUDIES:
             errors.append(f"study {name}: no such study")
-        elif m["digest"] is None and not KEPT.match(first):
+        if m["digest"] is None and not KEPT.match(first):
             errors.append(f"study {name}: unstamped, and not 'Not regenerated since commit ...'")
-        elif m["digest"] is not None and not STAMP.match(first):
+        if m["digest"] is not None and not STAMP.match(first):
             errors.append(f"study {name}: the stamp {first!r} names no clean commit")
-        elif m["digest"] not in (None, hashlib.sha256(body.encode()).hexdigest()[:16]):
+        if m["digest"] not in (None, hashlib.sha256(body.encode()).hexdigest()[:16]):
             errors.append(f"study {name}: edited by hand; rerun its `heapfoam bench --study`")
     return errors
 
@@ -126,7 +126,7 @@ def test_a_block_edited_by_hand_or_unstamped_is_caught():
     changes, a block with no stamp at all."""
     stamped = next(m[0] for p in _pages() for m in BLOCK.finditer(p.read_text()) if m["digest"])
     edited = re.sub(r"\d(?=\.\d)", lambda d: str((int(d[0]) + 1) % 10), stamped, count=1)
-    assert edited != stamped and "edited by hand" in block_errors(edited)[0]
+    assert edited != stamped and "edited by hand" in block_errors(edited)[-1]
     dirty = stamped.replace(" on ", " with local changes on ", 1)
     assert "names no clean commit" in block_errors(dirty)[0]
     bare = "<!-- begin: study heap -->\n| a |\n<!-- end: study heap -->"
