@@ -38,7 +38,8 @@ MOBILE_DEPTHS = ("half-width", "failure", "bed")
 HEAP_REGIMES = ("linear", "past-repose")
 PLATE_KINDS = ("rigid", "flexible")
 PLATE_MODELS = ("beam", "fem")  # a flexible plate's shape: the half-plate beam or the plate FEM
-# Limits of the CFD, measured on the square plate (docs/results/hard-cases.md, tests/test_hard_cases.py).
+# Limits of the CFD, measured on the square plate (docs/results/hard-cases.md,
+# tests/test_hard_cases.py).
 # Above A/H = 0.3 the moving mesh shears the cells beside the plate edge: non-orthogonality 50-58
 # degrees at A/H = 0.5, where the bed pressure changes by half between 6 and 12 cells across W;
 # checkMesh fails at 0.55 and pimpleFoam dies of a floating-point exception at 0.6.
@@ -161,8 +162,8 @@ class Heap:
     output_interval: float = _num("1", 1e-5, 10.0, "t~ between archived profiles", 0.01)
     mobile_depth: str = _choice(MOBILE_DEPTHS, "depth of the moving layer (exner)", "half-width")
     cfl: float = _num("1", 1e-3, 10.0, "Courant number (NaN: the scheme's default)", math.nan)
-    # Past the repose slope (docs/design.md, "Past the repose slope"): the avalanche regime to a steady shape;
-    # the default keeps the first regime only.
+    # Past the repose slope (docs/design.md, "Past the repose slope"): the avalanche regime to a
+    # steady shape; the default keeps the first regime only.
     regime: str = _choice(HEAP_REGIMES, "stop at the repose slope, or go past it", "linear")
     steady_tolerance: float = _num(
         "1", 1e-8, 0.1, "past repose: steady when max|dh~| over steady_cycles is below [W]", 1e-4

@@ -98,6 +98,11 @@ def _sampled_tiers():
     return [t for t in tiers.ladder() if not (isinstance(t, tiers.RunsCase) and t.dims == 3)]
 
 
+# The studies that need no OpenFOAM (run quick), and the packaged data of the two that do.
+CHEAP_STUDIES = ("heap", "gap-to-width", "convergence3d", "slice-error", "cli-start")
+PACKAGED = ("pareto.nc", "cfd3d.nc")
+
+
 def _archive_kinds() -> list[str]:
     from pipeline import tiers
 
@@ -106,9 +111,8 @@ def _archive_kinds() -> list[str]:
         *(f"pressure {t.name}" for t in sampled if t.archive is not None),
         *(f"heap {t.name}" for t in sampled),
         *(f"heap {t.name}" for t in tiers.paper_forms()),
-        "bench heap-schemes",
-        "bench gap-to-width",
-        "pareto",
+        *(f"study {name}" for name in CHEAP_STUDIES),
+        *(f"packaged {name}" for name in PACKAGED),
     ]
 
 
@@ -120,8 +124,8 @@ def written(tmp_path_factory) -> dict[str, Path]:
     """One archive of every kind (`ARCHIVE_KINDS`), each written by the stage that writes it:
     the bed pressure of every sampled tier (the CFD's from the committed sample case), the
     heaps on every tier in 1D and in plan view (each with its .xdmf beside it), the paper's
-    forms on a flexible scene, the bench studies and the packaged Pareto data."""
-    from pipeline import archive, bench, stages, tiers
+    forms on a flexible scene, the cheap studies (quick) and the packaged data."""
+    from pipeline import archive, stages, studies, tiers
     from pipeline.runfolder import RunFolder
     from pipeline.scene import load_scene
 
@@ -140,10 +144,11 @@ def written(tmp_path_factory) -> dict[str, Path]:
     for tier in tiers.paper_forms():
         stages.heap(flexible, RunFolder.of(flexible, runs), pressure=tier.name, progress=False)
         out[f"heap {tier.name}"] = stages.heap_path(RunFolder.of(flexible, runs), tier.name)
-    studies = runs / "bench"
-    out["bench heap-schemes"] = archive.write(bench.heap_schemes(quick=True), studies / "a.nc")
-    out["bench gap-to-width"] = archive.write(bench.gap_study(quick=True), studies / "b.nc")
-    packaged = resources.files("pipeline") / "data" / "pressure-pareto.nc"
-    out["pareto"] = archive.write(archive.read(packaged), studies / "pressure-pareto.nc")
+    bench = runs / "bench"
+    studies.run(bench, CHEAP_STUDIES, quick=True, ranks=1)
+    out |= {f"study {name}": bench / f"{name}.nc" for name in CHEAP_STUDIES}
+    for name in PACKAGED:
+        packaged = resources.files("pipeline") / "data" / name
+        out[f"packaged {name}"] = archive.write(archive.read(packaged), bench / f"packaged-{name}")
     assert sorted(out) == sorted(ARCHIVE_KINDS)
     return out

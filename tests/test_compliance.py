@@ -1,8 +1,8 @@
 """Every archive the pipeline writes passes the IOOS compliance checker's CF-1.10 test with no
 error (`compliance-checker --test cf:1.10`): the bed pressure of every archived tier (the CFD's
 from the committed sample case), the heaps on every tier in 1D and in plan view, the paper's
-forms, the bench studies and the packaged Pareto data. The quick bench's and a sweep's own
-archives are checked where they are made (tests/test_fidelity.py, tests/test_sweep.py).
+forms, the studies that need no OpenFOAM (quick) and the packaged data of the two that do. A
+sweep's own archives are checked where they are made (tests/test_sweep.py).
 
 What the checker still warns about (medium priority, not errors) is listed in the README's
 "Archives" section, with why."""
