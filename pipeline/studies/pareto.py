@@ -41,7 +41,7 @@ COLUMNS = {
     "wall_s": ("s", f"wall time (median of {REPEATS}; the CFD: one run)", ".4g"),
     "projection": ("1", "projection of p_s on cos(pi x/2W) / P0", ".4f"),
     "error": ("1", "max abs(p_s - p_ref) / max abs(p_ref) on 0 <= x <= W", ".2%"),
-    "role": ("1", "reference, or on the Pareto front", ""),  # the table's
+    "role": ("1", "the reference, or on the Pareto front of the others", ""),
     "p_s": ("1", "in-phase bed pressure / P0 under the plate", None),
 }
 
@@ -69,9 +69,14 @@ def measure(out: Path, *, quick: bool, ranks: int) -> xr.Dataset:
             here[-1] |= {"converged": int(m.converged), "projection": projection_ratio(XW, p, 1, 1)}
             bar.update()
         p_ref = next(r["p_s"] for r in here if r["label"] == ref.label)
-        rows += [
-            r | {"error": np.max(np.abs(r["p_s"] - p_ref)) / np.max(np.abs(p_ref))} for r in here
-        ]
+        for r in here:
+            r["error"] = np.max(np.abs(r["p_s"] - p_ref)) / np.max(np.abs(p_ref))
+        is_ref = np.array([r["label"] == ref.label for r in here])  # its 0: by construction
+        wall, error = (np.array([r[k] for r in here]) for k in ("wall_s", "error"))
+        edge = fidelity.front(wall, np.where(is_ref, np.inf, error))
+        for i, r in enumerate(here):
+            r["role"] = "reference" if is_ref[i] else "front" if i in edge else ""
+        rows += here
     bar.close()
     ds = by_run(rows, COLUMNS, LABELS)
     ds["error"].attrs["long_name"] += f", p_ref: {ref.label}"
@@ -79,18 +84,11 @@ def measure(out: Path, *, quick: bool, ranks: int) -> xr.Dataset:
 
 
 def table(ds: xr.Dataset) -> str:
-    """Each scene's settings by wall time, the Pareto front marked (the reference, whose error
-    is 0 by construction, is not on it)."""
+    """Each scene's settings by wall time, the reference and the Pareto front marked."""
     text = [f"The CFD is timed once: mesh tools and solver, {ds.attrs['ranks']} rank(s)."]
-    ref = ds.attrs["reference"]
     for scene in dict.fromkeys(ds["scene"].values.tolist()):
         v = ds.isel(run=ds["scene"].values == scene).sortby("wall_s")
-        rows = v.isel(run=v["label"].values != ref)
-        edge = rows["label"].values[fidelity.front(rows["wall_s"].values, rows["error"].values)]
-        role = [
-            "reference" if n == ref else "front" if n in edge else "" for n in v["label"].values
-        ]
-        text += [f"### {scene}", markdown(v.assign(role=("run", role)), COLUMNS)]
+        text += [f"### {scene}", markdown(v, COLUMNS)]
     return "\n\n".join(text)
 
 
