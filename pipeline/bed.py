@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 from numpy.typing import ArrayLike, NDArray
+from scipy.special import ive
 
 from pipeline.errors import OptionError
 from pipeline.scene import Scene
@@ -232,6 +233,10 @@ class PlanField:
     kz: Array
     coefficients: Array
     depth: float = math.inf
+    # the `GridTable` of each tensor grid and horizontal derivative read
+    _grids: dict[tuple, GridTable] = member(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
 
     @property
     def wavenumbers(self) -> Array:
@@ -290,7 +295,8 @@ class PlanField:
         dy: int = 0,
     ) -> Array:
         x, z, y = (np.asarray(v, float) for v in (x, z, y))
-        if _outer(x, z) and y.ndim <= 2:
+        grid = np.broadcast_shapes(x.shape, z.shape)
+        if _outer(x, z) and np.broadcast_shapes(grid, y.shape) == grid:  # y on the grid
             return self._on_grid(x, z, y, dx, dz, dy)
         x, z, y = np.broadcast_arrays(x, z, y)
         flat = [v.ravel() for v in (x, z, y)]
@@ -307,28 +313,18 @@ class PlanField:
 
     def _on_grid(self, x: Array, z: Array, y: Array, dx: int, dz: int, dy: int) -> Array:
         """The field on a tensor grid: x varying along one axis of a 2D result, z along the
-        other, y on the grid or constant. The horizontal tables are (points, modes) per axis;
-        only the vertical factor needs every point and mode (and none for a constant y, the
-        floor or the surface: a matrix product then)."""
-        along = _cosine_derivative(np.multiply.outer(x.ravel(), self.kx), self.kx, dx)
-        across = _cosine_derivative(np.multiply.outer(z.ravel(), self.kz), self.kz, dz)
-        rows, cols = (along, across) if x.shape[1] == 1 else (across, along)
-        shape = np.broadcast_shapes(x.shape, z.shape, y.shape)
-        k, c = self.wavenumbers, self.coefficients
+        other, y of the grid's shape or constant, read from the grid's `GridTable` (made on
+        the first read: the heap reads the same grid at every stage of every step)."""
+        key = (x.shape, x.tobytes(), z.shape, z.tobytes(), dx, dz)
+        grid = self._grids.get(key)
+        if grid is None:
+            along = _cosine_derivative(np.multiply.outer(x.ravel(), self.kx), self.kx, dx)
+            across = _cosine_derivative(np.multiply.outer(z.ravel(), self.kz), self.kz, dz)
+            rows, cols = (along, across) if x.shape[1] == 1 else (across, along)
+            grid = self._grids[key] = GridTable(self, rows, cols)
         if y.size == 0 or np.all(y == y.flat[0]):
-            level = y.flat[0] if y.size else 0.0
-            weight = c * _vertical(np.asarray(level), k, self.depth, dy)
-            return np.broadcast_to((rows * weight) @ cols.T, shape).copy()
-        y = np.broadcast_to(y, shape)
-        out = np.empty(shape)
-        rows = np.broadcast_to(rows, (shape[0], k.size)) * (c * _vertical_scale(k, self.depth, dy))
-        block = max(1, BLOCK // max(1, shape[1] * k.size))
-        for start in range(0, shape[0], block):
-            part = slice(start, start + block)
-            down = _vertical_shape(y[part], k, self.depth, dy)
-            down *= cols
-            out[part] = np.einsum("abq,aq->ab", down, rows[part])
-        return out
+            return grid.level(float(y.flat[0]) if y.size else 0.0, dy).copy()
+        return grid.heights(np.broadcast_to(y, grid.shape), dy)
 
 
 def _vertical_scale(k: Array, depth: float, dy: int) -> Array:
@@ -339,23 +335,156 @@ def _vertical_scale(k: Array, depth: float, dy: int) -> Array:
     return k**dy / norm
 
 
-def _vertical_shape(y: Array, k: Array, depth: float, dy: int) -> Array:
-    """`_vertical` without its per-mode factor: e^{k y} -+ e^{-k (y + 2D)}, computed in place
-    (the (points, modes) arrays are the cost of a field read at y = h)."""
-    rising = np.multiply.outer(y, k)
-    if math.isinf(depth):
-        return np.exp(rising, out=rising)
-    if np.min(rising) > -600.0:  # e^{k y} far from underflow: e^{-k(y+2D)} = e^{-2kD} / e^{k y}
-        np.exp(rising, out=rising)
-        falling = np.divide(np.exp(-2.0 * k * depth), rising)
-    else:
-        falling = np.add(rising, 2.0 * k * depth)
-        np.negative(falling, out=falling)
-        np.exp(falling, out=falling)
-        np.exp(rising, out=rising)
-    if dy in (1, -1):
-        return np.subtract(rising, falling, out=rising)
-    return np.add(rising, falling, out=rising)
+# The plan-view heap reads the field at y = h on the same grid at every stage of every step:
+# only the heights change. At a point the field is F(y) = sum_q H_q c_q Y_q(y), H_q the
+# horizontal factor, an entire function of y; a `GridTable` holds it on height panels of
+# width w as Chebyshev series, read by Clenshaw's recurrence in at most TERMS_MAX steps a point
+# instead of an exponential per mode. The series of each mode is known in closed form (Bessel):
+# on y = m + r t, |t| <= 1, e^{k y} = e^{k m} (I_0(k r) + 2 sum_n I_n(k r) T_n(t)), so the
+# table's coefficients are matrix products like the field's own.
+#
+# The error bound (tests/test_bed.py checks it against the direct sum). I_{n+1}(x) <=
+# x/(2(n+1)) I_n(x) term by term in I_n's power series, so the terms dropped past N sum to at
+# most tau_N(x) = 2 e^{-x} I_N(x) / (1 - x/(2(N+1))), x = k r, times the mode's largest
+# factor on the panel [a, b], e^{k b} + e^{-k(a + 2D)}. A table keeps the fewest terms N for
+# which sum_q M_q tau_N(k_q r) <= eps sum_q M_q, M_q the mode's largest term |H_q c_q Y_q| on
+# the panel: the truncation is below the rounding of the direct sum itself (eps sum_q M_q),
+# so the heaps on the table and on the direct sum differ by round-off, not by the scheme's
+# error (tests/test_plan.py).
+PANEL = 0.5  # [W] the height panels' width: panel 0, |y~| < 1/4, holds square-15hz's heap
+# to its onset
+SPAN = 8  # panels at most between a read's lowest and highest height: past it (a blown-up
+# step, NaN) the heights are summed directly, as the run's checks expect them
+STRETCH = 6.0  # k w / 2 <= STRETCH for every mode: a field of higher k gets narrower panels
+TERMS_MAX = 28  # tau_28(6) = 5.6e-19 < eps: any field's panel needs no more terms
+
+
+@dataclass
+class GridTable:
+    """A `PlanField` read on one tensor grid, one horizontal derivative: its horizontal factors
+    `rows` and `cols` (points, modes) along the result's two axes, computed once; the values
+    at each constant level y~ read (the surface, the mobile layer's floor), computed once;
+    and at varying heights, per y-order dy, Chebyshev series on panels [(j - 1/2) w,
+    (j + 1/2) w] of y~ (centred on the flat bed: its heights straddle 0), each built when a
+    height first falls in it (the error bound above)."""
+
+    field: PlanField
+    rows: Array
+    cols: Array
+    shape: tuple[int, int] = member(init=False)  # the grid's: (rows, cols)
+    width: float = member(init=False)  # PANEL, halved until k w / 2 <= STRETCH for every k
+    levels: dict[tuple[float, int], Array] = member(default_factory=dict, repr=False)
+    panels: dict[tuple[int, int], Array] = member(default_factory=dict, repr=False)
+    stacks: dict[tuple[int, int, int], Array] = member(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        self.shape = (self.rows.shape[0], self.cols.shape[0])
+        k = float(np.max(self.field.wavenumbers, initial=0.0))
+        self.width = PANEL
+        while k * self.width / 2.0 > STRETCH:
+            self.width /= 2.0
+
+    def level(self, y: float, dy: int) -> Array:
+        """The field at y~ = y everywhere on the grid: a matrix product."""
+        if (y, dy) not in self.levels:
+            f = self.field
+            weight = f.coefficients * _vertical(np.asarray(y), f.wavenumbers, f.depth, dy)
+            self.levels[y, dy] = (self.rows * weight) @ self.cols.T
+        return self.levels[y, dy]
+
+    def heights(self, y: Array, dy: int) -> Array:
+        """The field at the heights y~ (the grid's shape), from the panels' series."""
+        scaled = y / self.width + 0.5
+        panel = np.floor(scaled)
+        low, high = np.min(panel), np.max(panel)
+        if not (np.isfinite(low) and np.isfinite(high)) or high - low > SPAN:
+            f = self.field
+            down = f.coefficients * _vertical(y, f.wavenumbers, f.depth, dy)
+            return np.einsum("aq,bq,abq->ab", self.rows, self.cols, down)
+        first, last = int(low), int(high)
+        t = 2.0 * (scaled - panel) - 1.0  # on [-1, 1] in each height's panel
+        if first == last:
+            return _clenshaw(self._panel(first, dy), t)
+        series = self._stack(first, last, dy)  # (terms, panels, points)
+        index = (panel - first).astype(np.intp).ravel()
+        points = series[:, index, np.arange(index.size)].reshape(-1, *y.shape)
+        return _clenshaw(points, t)
+
+    def _panel(self, j: int, dy: int) -> Array:
+        """The coefficients (terms, *grid) of panel j."""
+        if (j, dy) not in self.panels:
+            self.panels[j, dy] = self._build((j - 0.5) * self.width, (j + 0.5) * self.width, dy)
+        return self.panels[j, dy]
+
+    def _stack(self, first: int, last: int, dy: int) -> Array:
+        """Panels first..last side by side, (terms, panels, points), the shorter series padded
+        with zeros (which leave Clenshaw's sum as it was)."""
+        if (first, last, dy) not in self.stacks:
+            series = [
+                self._panel(j, dy).reshape(-1, math.prod(self.shape))
+                for j in range(first, last + 1)
+            ]
+            terms = max(s.shape[0] for s in series)
+            stack = np.zeros((terms, len(series), series[0].shape[1]))
+            for i, s in enumerate(series):
+                stack[: s.shape[0], i] = s
+            self.stacks[first, last, dy] = stack
+        return self.stacks[first, last, dy]
+
+    def _build(self, low: float, high: float, dy: int) -> Array:
+        """The fewest terms of the panel [low, high] that the error bound (above) allows."""
+        f = self.field
+        series, largest, dropped = vertical_series(f.wavenumbers, f.depth, dy, low, high)
+        reach = np.max(np.abs(self.rows), axis=0) * np.max(np.abs(self.cols), axis=0)
+        size = np.abs(f.coefficients) * reach * largest  # M_q
+        live = size > 0  # (a mode of no weight drops nothing, and inf * 0 is no bound)
+        bound = dropped[:, live] @ size[live]
+        enough = np.nonzero(bound <= np.finfo(float).eps * np.sum(size))[0]
+        if enough.size == 0:  # excluded by STRETCH and TERMS_MAX (above)
+            raise AssertionError(f"a height table needs more than {TERMS_MAX} terms")
+        weight = f.coefficients * series[: enough[0]]
+        return np.stack([(self.rows * w) @ self.cols.T for w in weight])
+
+
+def vertical_series(
+    k: Array, depth: float, dy: int, low: float, high: float
+) -> tuple[Array, Array, Array]:
+    """Each mode's vertical factor Y_k (`_vertical`, order dy) on [low, high] as a Chebyshev
+    series in t = (2 y - low - high) / (high - low): its coefficients (TERMS_MAX + 1, modes);
+    the factor's bound max |Y_k| <= largest_k there; and dropped[N] (N = 0..TERMS_MAX), the
+    bound on the series' terms past the first N, sum_{n >= N} |a_n| <= dropped[N] largest_k
+    (infinite where the bound does not hold, and for N = 0)."""
+    x = 0.5 * (high - low) * k
+    order = np.arange(TERMS_MAX + 1)[:, None]
+    bessel = ive(order, x)  # I_n(x) e^{-x}, (terms, modes)
+    rising = np.exp(k * high)  # e^{k m} I_n(k r) = e^{k b} ive(n, k r)
+    series = rising * bessel
+    largest = rising
+    if not math.isinf(depth):
+        # e^{-k(y + 2D)}: the series of e^{-k r t}, with (-1)^n, from e^{-k(a + 2D)}
+        falling = np.exp(-k * (low + 2.0 * depth))
+        sign = -1.0 if dy in (1, -1) else 1.0
+        series = series + sign * (-1.0) ** order * falling * bessel
+        largest = rising + falling
+    series[1:] *= 2.0
+    scale = _vertical_scale(k, depth, dy)
+    ratio = x / (2.0 * (order + 1.0))  # I_{n+1}/I_n <= ratio for n >= N
+    dropped = np.where(ratio < 1.0, 2.0 * bessel / np.maximum(1.0 - ratio, 1e-300), np.inf)
+    dropped[0] = np.inf
+    return scale * series, np.abs(scale) * largest, dropped
+
+
+def _clenshaw(coefficients: Array, t: Array) -> Array:
+    """sum_n coefficients[n] T_n(t), Clenshaw's recurrence b_n = 2 t b_{n+1} - b_{n+2} + a_n,
+    for each point (the trailing axes), in place."""
+    two_t = 2.0 * t
+    latest, later, spare = np.zeros(t.shape), np.zeros(t.shape), np.empty(t.shape)
+    for a in coefficients[:0:-1]:
+        np.multiply(two_t, latest, out=spare)
+        spare -= later
+        spare += a
+        latest, later, spare = spare, latest, later
+    return t * latest - later + coefficients[0]
 
 
 def _outer(x: Array, z: Array) -> bool:

@@ -12,7 +12,16 @@ import pytest
 import xarray as xr
 
 from pipeline import archive, theory
-from pipeline.bed import BedPressure, ModalField, PlanField, modes_across, modes_for
+from pipeline.bed import (
+    TERMS_MAX,
+    BedPressure,
+    ModalField,
+    PlanField,
+    _vertical,
+    modes_across,
+    modes_for,
+    vertical_series,
+)
 from pipeline.errors import OptionError
 from pipeline.foam import bedfit
 from pipeline.scene import load_scene
@@ -260,3 +269,91 @@ def test_the_rows_inside_the_bed_are_the_column_where_they_cross():
     column = solid.extension_column(0.0, -heights, modes=8, modes_z=4)
     assert rows.shape == (2, z.size, x.size)
     np.testing.assert_allclose(rows[:, 0, 0], column, rtol=1e-13)
+
+
+# --- the field read at the heap's heights: Chebyshev tables in height ------------------------
+
+
+def random_plan_field(depth: float, seed: int = 3) -> PlanField:
+    """A plan field of 6 x 5 modes up to k = 7.9 (square-15hz's plan field reaches 16.7)."""
+    rng = np.random.default_rng(seed)
+    m, n = np.meshgrid(np.arange(6), np.arange(5), indexing="ij")
+    keep = (m + n > 0).ravel()
+    kx, kz = (m.ravel() * np.pi / 2.0)[keep], (n.ravel() * np.pi / 1.5)[keep]
+    return PlanField(4.0, 3.0, kx, kz, rng.normal(size=keep.sum()), depth)
+
+
+@pytest.mark.parametrize("depth", [1.3, math.inf])
+@pytest.mark.parametrize("dy", [1, 0, -1, -2])
+@pytest.mark.parametrize("k", [0.8, 5.0, 16.7])
+def test_a_modes_series_drops_what_its_bound_says(k, dy, depth):
+    """The Chebyshev series of one mode's vertical factor on a height panel, cut after N terms,
+    misses the factor by no more than the bound (`vertical_series`), and by no less than a
+    quarter of it: the bound is neither wrong nor idle. Rounding of the sum: 64 eps of the
+    factor."""
+    kk = np.array([k])
+    for low in (-0.25, 0.25, -0.875):
+        high = low + 0.5
+        series, largest, dropped = vertical_series(kk, depth, dy, low, high)
+        t = np.linspace(-1.0, 1.0, 401)
+        exact = _vertical(low + 0.5 * (high - low) * (t + 1.0), kk, depth, dy)[:, 0]
+        rounding = 64 * np.finfo(float).eps * largest[0]
+        assert np.max(np.abs(exact)) <= largest[0] * (1 + 1e-15)
+        for terms in range(1, TERMS_MAX + 1):
+            cut = np.polynomial.chebyshev.chebval(t, series[:terms, 0])
+            miss, bound = np.max(np.abs(cut - exact)), dropped[terms, 0] * largest[0]
+            assert miss <= bound + rounding, (terms, miss, bound)
+            if 1e3 * rounding < bound < np.inf:
+                assert miss >= 0.25 * bound, (terms, miss, bound)
+
+
+@pytest.mark.parametrize("depth", [1.3, math.inf])
+def test_a_plan_field_read_at_heights_is_its_direct_sum(depth):
+    """On a tensor grid the field at varying heights comes from the height tables; at every
+    derivative, heights across five panels, it is the direct sum over the modes to round-off:
+    (Q + TERMS_MAX^2) eps of the largest sum of |terms| (Q modes summed, Clenshaw's recurrence of
+    up to TERMS_MAX terms, the series' truncation below eps by construction)."""
+    field = random_plan_field(depth)
+    rng = np.random.default_rng(5)
+    x, z = rng.uniform(0, 4, 17), rng.uniform(0, 3, 11)
+    X, Z = np.meshgrid(x, z)
+    heights = rng.uniform(-1.2, 1.2, X.shape)
+    heights[0, :3] = [-0.25, 0.25, 0.75]  # on panel boundaries
+    k, c = field.wavenumbers, field.coefficients
+    tolerance = (k.size + TERMS_MAX**2) * np.finfo(float).eps
+    for d in ({}, {"dx": 1}, {"dz": 1}, {"dx": 2}, {"dz": 2}):
+        along = np.abs(np.cos(np.multiply.outer(X, field.kx))) * field.kx ** d.get("dx", 0)
+        across = np.abs(np.cos(np.multiply.outer(Z, field.kz))) * field.kz ** d.get("dz", 0)
+        for dy in (1, 0, -1, -2):
+            terms = along * across * np.abs(c * _vertical(heights, k, depth, dy))
+            scale = float(np.max(np.sum(terms, axis=-1)))
+            direct = field(X.ravel(), Z.ravel(), heights.ravel(), dy=dy, **d).reshape(X.shape)
+            rows = field(x[None, :], z[:, None], heights, dy=dy, **d)
+            cols = field(x[:, None], z[None, :], heights.T, dy=dy, **d)
+            np.testing.assert_allclose(rows, direct, rtol=0, atol=tolerance * scale)
+            np.testing.assert_allclose(cols, direct.T, rtol=0, atol=tolerance * scale)
+            kept = rows.copy()
+            rows[:] = 0.0  # a caller's changes reach no table
+            np.testing.assert_array_equal(field(x[None, :], z[:, None], heights, dy=dy, **d), kept)
+        level = np.full(X.shape, -0.4)  # a constant level: one matrix product, kept
+        direct = field(X.ravel(), Z.ravel(), level.ravel(), dx=1).reshape(X.shape)
+        for _ in range(2):
+            read = field(x[None, :], z[:, None], level, dx=1)
+            np.testing.assert_allclose(read, direct, rtol=1e-13, atol=1e-13)
+            read[:] = 0.0
+
+
+def test_heights_past_the_tables_reach_are_summed_directly():
+    """A blown-up step's heights (NaN, or spread over more than SPAN panels) are summed over
+    the modes, so the run's own checks see what the direct sum gives: NaN where the height
+    is, the field elsewhere."""
+    field = random_plan_field(1.3)
+    x, z = np.linspace(0, 4, 9), np.linspace(0, 3, 7)
+    X, Z = np.meshgrid(x, z)
+    heights = np.full(X.shape, 0.1)
+    heights[2, 3], heights[4, 5] = np.nan, 30.0
+    direct = field(X.ravel(), Z.ravel(), heights.ravel(), dx=1).reshape(X.shape)
+    read = field(x[None, :], z[:, None], heights, dx=1)
+    assert np.isnan(read[2, 3]) and np.isnan(direct[2, 3])
+    fine = ~np.isnan(direct)
+    np.testing.assert_allclose(read[fine], direct[fine], rtol=1e-13, atol=0)

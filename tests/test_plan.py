@@ -13,12 +13,13 @@ import pytest
 from pipeline import theory
 from pipeline.bed import BedPressure, ModalField, PlanField
 from pipeline.errors import OptionError
+from pipeline.heap.avalanche import RATE, RESIDUAL
 from pipeline.heap.field import Extruded
 from pipeline.heap.grid import Grid
 from pipeline.heap.model import MODELS, make_model
 from pipeline.heap.schemes import SCHEMES
 from pipeline.heap.slope import steepest_face_slope
-from pipeline.heap.solve import evolve
+from pipeline.heap.solve import PastRepose, evolve
 
 GRID_SCHEMES = [s.name for s in SCHEMES.values() if s.faces is not None]
 REPOSE = math.tan(math.radians(17.0))
@@ -264,3 +265,56 @@ def test_bad_options_are_refused_naming_the_value():
         make_model("exnr", field)
     with pytest.raises(OptionError, match="'characteristics' follows characteristics along one"):
         plan_run("exner", "characteristics", field, cells_x=16, cells_z=16)
+
+
+# --- the field's height tables --------------------------------------------------------------
+
+
+class DirectSum:
+    """A plan field read point by point: the direct sum over its modes at every point, as
+    every read was before the height tables (`pipeline.bed.GridTable`)."""
+
+    def __init__(self, field: PlanField) -> None:
+        self.field, self.length, self.breadth = field, field.length, field.breadth
+
+    def __call__(self, x, z, y, **order) -> np.ndarray:
+        return self.field(*np.broadcast_arrays(*(np.asarray(v, float) for v in (x, z, y))), **order)
+
+
+def same_heaps(tables, direct, atol: float = 0.0) -> None:
+    """The same steps and stop, times to 1e-12 and heights to 1e-12 of the largest (the fields
+    agree to round-off, tests/test_bed.py; 1e-12 is the golden values' bound for the same
+    arithmetic reordered), or to `atol` [W] where a solve's own tolerance is wider."""
+    assert tables.stop == direct.stop and tables.steps == direct.steps
+    np.testing.assert_allclose(tables.t, direct.t, rtol=1e-12, atol=0)
+    scale = float(np.max(np.abs(direct.h)))
+    np.testing.assert_allclose(tables.h, direct.h, rtol=0, atol=max(1e-12 * scale, atol))
+
+
+@pytest.mark.parametrize("model", ["paper", "exner"])
+def test_the_heap_on_the_height_tables_is_the_direct_sums(model):
+    """The plan-view heap to the repose onset grown on the tables and on the direct sum."""
+    same_heaps(
+        *(
+            plan_run(model, "weno5", f, cells_x=24, cells_z=18)
+            for f in (plate_field(), DirectSum(plate_field()))
+        )
+    )
+
+
+def test_past_the_onset_the_heap_on_the_height_tables_is_the_direct_sums():
+    """Past the repose onset (exner and its avalanches, to t~ = 0.3, three times the onset):
+    the same onset to 1e-12; after it each avalanche step is a Newton solve that stops within
+    its residual floor, RESIDUAL + 32 eps S nu dt / d^2 (`avalanche.Relaxation._newton`), so
+    two runs whose fluid steps differ by round-off may stop a floor apart on either side: the
+    heights agree to 2 floors a step, dt at most the output interval."""
+    past = PastRepose(1e-3, 0.05)
+    tables, direct = (
+        plan_run("exner", "weno5", f, cells_x=16, cells_z=12, past_repose=past, t_end=0.3)
+        for f in (plate_field(), DirectSum(plate_field()))
+    )
+    assert tables.onset < 0.15
+    assert tables.onset == pytest.approx(direct.onset, rel=1e-12, abs=0)
+    d = min(tables.grid.spacing)
+    floor = RESIDUAL + 32 * np.finfo(float).eps * REPOSE * RATE * 0.02 / d**2
+    same_heaps(tables, direct, atol=2 * floor * tables.steps)
