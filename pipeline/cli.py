@@ -68,13 +68,24 @@ def derived(scene: Scene) -> dict[str, Any]:
     }
 
 
-def show_data(scene: Scene) -> dict[str, Any]:
+def plate_water(scene: Scene, shapes: Any, **options: Any) -> Any:
+    """The added mass of the plate FEM's water (`tiers.water()`), the tiers loaded only when
+    a plate is solved: `show` of a plate its run folder keeps starts without them."""
+    from pipeline import tiers
+
+    wet = tiers.water()
+    assert wet is not None, "a built-in tier wets the plate (potential3d)"
+    return wet(scene, shapes, **options)
+
+
+def show_data(scene: Scene, folder: RunFolder | None = None) -> dict[str, Any]:
+    """What `show` prints; `folder`: the run folder that keeps the solved plate FEM."""
     out: dict[str, Any] = {"scene": scene.to_dict(), "derived": derived(scene)}
     if scene.plate.kind != "flexible":
         return out
-    from pipeline import plate, tiers  # the FEM loads scipy: only a bending plate needs it
+    from pipeline import plate  # the FEM loads scipy: only a bending plate needs it
 
-    water = tiers.water()  # the plate FEM's
+    water, kept = plate_water, None if folder is None else folder.plate_fem
 
     f = scene.forcing.frequency
     out["drive"] = {
@@ -82,7 +93,7 @@ def show_data(scene: Scene) -> dict[str, Any]:
         "shape": "measured (deflection_x, deflection_w)"
         if scene.plate.measured
         else scene.plate.model,
-        "shape_nodes_m": plate.shape_nodes(scene, water=water),
+        "shape_nodes_m": plate.shape_nodes(scene, water=water, kept=kept),
     }
     if scene.plate.has_material:
         out["plate_modes"] = [vars(m) for m in plate.paper_modes(scene)]
@@ -93,8 +104,8 @@ def show_data(scene: Scene) -> dict[str, Any]:
             for k, (d, w) in enumerate(zip(dry, wet, strict=True))
         ]
         out["drive"]["nearest_beam_mode"] = 1 + min(range(len(wet)), key=lambda k: abs(wet[k] - f))
-        out["plate_fem_modes"] = plate.fem_modes(scene, water)  # the plate held by the rod, wet
-        out["drive"]["plate_fem"] = plate.fem_drive(scene, water)
+        out["plate_fem_modes"] = plate.fem_modes(scene, water, kept=kept)  # held by the rod, wet
+        out["drive"]["plate_fem"] = plate.fem_drive(scene, water, kept=kept)
     return out
 
 
@@ -220,7 +231,7 @@ def cmd_show(args: argparse.Namespace) -> None:
     scene = scene_of(args)
     if args.plate_figure:
         check_plate_figure(scene, args.plate_figure)
-    data = show_data(scene)
+    data = show_data(scene, folder_of(scene, args))
     from pipeline import theory  # derived() clips the depth at the bed: say whether it did
 
     data["derived"]["failure"]["depth_clipped_at_bed"] = theory.failure(scene).depth_clipped_at_bed
@@ -230,9 +241,9 @@ def cmd_show(args: argparse.Namespace) -> None:
             **fidelity_data(choose(scene, args.accuracy, runs_of(args))),
         }
     if args.plate_figure:
-        from pipeline import plate, plots, tiers
+        from pipeline import plate, plots
 
-        shapes = plate.fem_shapes(scene, tiers.water())
+        shapes = plate.fem_shapes(scene, plate_water, kept=folder_of(scene, args).plate_fem)
         plots.save(plots.plate_shapes(shapes), args.plate_figure)
     if args.json:
         print(json_text(data))

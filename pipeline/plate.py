@@ -10,16 +10,22 @@ table (`deflection_x`, `deflection_w`) wins over both.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from pipeline import __version__, archive
 from pipeline.scene import Scene
 
 if TYPE_CHECKING:  # the FEM loads scikit-fem and scipy: imported where it is used
     from pipeline import platefem
 
+EPS = 2.0**-52  # float64's relative spacing
 # The paper's coefficients, mode 1 and mode 2 (Appendix B).
 PAPER_LAMBDA = (3.5, 9.5)
 PAPER_XI = (1.5, 1.0)
@@ -71,13 +77,21 @@ def paper_modes(scene: Scene) -> list[PlateMode]:
 
 def cantilever_roots(count: int) -> list[float]:
     """The first roots lambda_k of cos(lambda) cosh(lambda) = -1 (clamped-free beam):
-    1.8751, 4.6941, 7.8548, ...; omega_k = lambda_k^2 sqrt(EI / (m W^4))."""
-    from scipy.optimize import brentq
-
-    def f(lam: float) -> float:
-        return math.cos(lam) * math.cosh(lam) + 1.0
-
-    return [brentq(f, (k + 0.5) * math.pi - 1.2, (k + 0.5) * math.pi + 1.2) for k in range(count)]
+    1.8751, 4.6941, 7.8548, ...; omega_k = lambda_k^2 sqrt(EI / (m W^4)). Newton's method
+    from (k + 1/2) pi, where cos vanishes (each root lies within 0.31 of it, f monotone
+    between), to round-off: `show` then loads no scipy.optimize."""
+    roots = []
+    for k in range(count):
+        lam = (k + 0.5) * math.pi
+        for _ in range(50):
+            f = math.cos(lam) * math.cosh(lam) + 1.0
+            slope = math.cos(lam) * math.sinh(lam) - math.sin(lam) * math.cosh(lam)
+            step = f / slope
+            lam -= step
+            if abs(step) <= 4 * EPS * lam:
+                break
+        roots.append(lam)
+    return roots
 
 
 @dataclass(frozen=True)
@@ -132,12 +146,20 @@ class Beam:
         return coef @ np.array([np.cos(bx), np.sin(bx), np.cosh(bx), np.sinh(bx)])
 
 
-def deflection(scene: Scene, x, *, frequency: float | None = None, water: Water | None = None):
+def deflection(
+    scene: Scene,
+    x,
+    *,
+    frequency: float | None = None,
+    water: Water | None = None,
+    kept: Path | None = None,
+):
     """The plate's displacement amplitude along x [m]: rigid plates move as a whole (A), a
     flexible one takes its measured shape if the scene gives one, else its model's forced
     shape at the drive frequency (the beam's, or the plate FEM's on the centreline z = 0);
     scaled so that the largest displacement of the plate is A (the paper's definition of the
-    amplitude). `water`: the added mass of the plate FEM (`WetPlate.build`)."""
+    amplitude). `water`: the added mass of the plate FEM (`WetPlate.build`); `kept`: where
+    the solved plate FEM is kept (`WetPlate.of`)."""
     import numpy as np
 
     x = np.asarray(x, float)
@@ -149,21 +171,23 @@ def deflection(scene: Scene, x, *, frequency: float | None = None, water: Water 
         return A * np.interp(np.abs(x), scene.plate.deflection_x, w) / w[np.argmax(np.abs(w))]
     f = scene.forcing.frequency if frequency is None else frequency
     if scene.plate.model == "fem":
-        return WetPlate.of(scene, water).deflection(x, np.zeros_like(x), f, A)
+        return WetPlate.of(scene, water, kept).deflection(x, np.zeros_like(x), f, A)
     beam = Beam.of(scene)
     dense = beam.forced_shape(np.linspace(0.0, beam.length, 2001), f)
     peak = dense[np.argmax(np.abs(dense))]
     return A * beam.forced_shape(x, f) / peak
 
 
-def shape_nodes(scene: Scene, *, water: Water | None = None) -> list[float]:
+def shape_nodes(
+    scene: Scene, *, water: Water | None = None, kept: Path | None = None
+) -> list[float]:
     """Positions x [m] along the half plate where the forced shape changes sign."""
     import numpy as np
 
     from pipeline.platefem import sign_changes
 
     x = np.linspace(0.0, scene.plate.half_width, 4001)
-    return sign_changes(x, deflection(scene, x, water=water))
+    return sign_changes(x, deflection(scene, x, water=water, kept=kept))
 
 
 def deflection_xz(
@@ -206,11 +230,13 @@ class WetPlate:
     added: Any  # [kg], (n + 1) x (n + 1)
 
     @classmethod
-    def of(cls, scene: Scene, water: Water | None) -> WetPlate:
-        """Cached per plate, gap, tank and water: the added mass costs n + 1 3D solves."""
-        key = (scene.plate, scene.gap, scene.tank, scene.fluid, water)
+    def of(cls, scene: Scene, water: Water | None, kept: Path | None = None) -> WetPlate:
+        """Cached per plate, gap, tank and water: the added mass costs n + 1 3D solves. With
+        `kept` (the run folder's `RunFolder.plate_fem`) the plate is also kept on disk, solved
+        once for its inputs (`kept_plate`)."""
+        key = (scene.plate, scene.gap, scene.tank, scene.fluid, water, kept)
         if key not in _wet:
-            _wet[key] = cls.build(scene, water)
+            _wet[key] = cls.build(scene, water) if kept is None else kept_plate(scene, water, kept)
         return _wet[key]
 
     @classmethod
@@ -278,12 +304,75 @@ class WetPlate:
         return amplitude * self.fe.values(shape, x, z)[0] / peak
 
 
-def fem_modes(scene: Scene, water: Water | None) -> list[dict[str, Any]]:
+# --- the solved plate kept in the run folder ---------------------------------------------
+# A kept plate holds what a solve makes (the matrices, the dry modes, the water's added mass);
+# its mesh is made again (it costs nothing), with a basis that only reads values.
+
+
+def plate_inputs(scene: Scene) -> str:
+    """What `WetPlate.of` solves the plate from, as one SHA-256: the scene's plate, gap, tank
+    and fluid values, the FEM's defaults (its mesh and modes kept) and the package version
+    (the code, the water's added mass included: the tier that `Wets`)."""
+    from pipeline import platefem
+
+    data = scene.to_dict()
+    parts = {name: data[name] for name in ("plate", "gap", "tank", "fluid")}
+    parts |= {"cells": platefem.DEFAULT_CELLS, "modes": FEM_MODES, "version": __version__}
+    return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def kept_plate(scene: Scene, water: Water | None, path: Path) -> WetPlate:
+    """The plate kept at `path` when it was solved from the inputs `plate_inputs` names;
+    else (none there, another plate's, damaged) the plate solved again and kept there,
+    written through a temporary file and a rename (a crash leaves the old file)."""
+    import numpy as np
+
+    digest = plate_inputs(scene)
+    found = read_plate(scene, path, digest)
+    if found is not None:
+        return found
+    solved = WetPlate.build(scene, water)
+    arrays = {
+        **solved.fe.arrays(),
+        "frequency_hz": solved.dry.frequency_hz,
+        "vectors": solved.dry.vectors,
+        "symmetry": np.array(solved.dry.symmetry, dtype=str),
+        "added": np.asarray(solved.added, float),
+        "inputs_sha256": np.array(digest),
+    }
+    with archive.replacing(path) as tmp, open(tmp, "wb") as out:
+        np.savez(out, **arrays)
+    return solved
+
+
+def read_plate(scene: Scene, path: Path, digest: str) -> WetPlate | None:
+    """The plate kept at `path` if the file is sound and holds the plate of the inputs
+    `digest`; None otherwise."""
+    import numpy as np
+
+    from pipeline import platefem
+
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if str(data["inputs_sha256"]) != digest:
+                return None
+            arrays = {name: data[name] for name in data.files}
+        fe = platefem.PlateFE.from_arrays(platefem.rod_mesh(scene.plate), arrays)
+    except (OSError, EOFError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+    symmetry = tuple(str(s) for s in arrays["symmetry"])
+    dry = platefem.Modes(arrays["frequency_hz"], arrays["vectors"], symmetry)
+    return WetPlate(fe, dry, arrays["added"])
+
+
+def fem_modes(
+    scene: Scene, water: Water | None, *, kept: Path | None = None
+) -> list[dict[str, Any]]:
     """The rod-driven modes (symmetric in x and z): dry and wet frequencies [Hz], and where
     the wet mode's nodal lines cross the quarter plate's sides (`platefem.nodal_lines`)."""
     from pipeline import platefem
 
-    wet_plate = WetPlate.of(scene, water)
+    wet_plate = WetPlate.of(scene, water, kept)
     f_wet, shapes = wet_plate.wet()
     lines = platefem.nodal_lines(wet_plate.fe, shapes, scene.plate)
     return [
@@ -292,14 +381,20 @@ def fem_modes(scene: Scene, water: Water | None) -> list[dict[str, Any]]:
     ]
 
 
-def fem_drive(scene: Scene, water: Water | None, frequency: float | None = None) -> dict[str, Any]:
+def fem_drive(
+    scene: Scene,
+    water: Water | None,
+    frequency: float | None = None,
+    *,
+    kept: Path | None = None,
+) -> dict[str, Any]:
     """The forced shape at the drive: its nodal lines and the rod's motion against the
     largest displacement of the plate (the amplitude A) [-]."""
     import numpy as np
 
     from pipeline import platefem
 
-    wet_plate = WetPlate.of(scene, water)
+    wet_plate = WetPlate.of(scene, water, kept)
     f = scene.forcing.frequency if frequency is None else frequency
     shape = wet_plate.shape(f)
     nodal = wet_plate.fe.nodal_values(shape)
@@ -316,6 +411,7 @@ def fem_shapes(
     frequencies: tuple[float, ...] = (30.0, 60.0, 90.0),
     *,
     count=3,
+    kept: Path | None = None,
 ):
     """The figure's data (`plots.plate_shapes`): the first `count` wet rod-driven modes and
     the forced shapes at `frequencies` [Hz] over the whole plate, each scaled to a largest
@@ -325,7 +421,7 @@ def fem_shapes(
 
     from pipeline.archive import cf
 
-    wet_plate = WetPlate.of(scene, water)
+    wet_plate = WetPlate.of(scene, water, kept)
     p = scene.plate
     x = np.linspace(-p.half_width, p.half_width, 121)
     z = np.linspace(-0.5 * p.span, 0.5 * p.span, 41)

@@ -95,6 +95,31 @@ class PlateFE:
         """w at the mesh's nodes [m]: the largest |w| of a shape is among them or near."""
         return vector[self.basis.nodal_dofs[0]]
 
+    def arrays(self) -> dict[str, Array]:
+        """The assembled plate as arrays (`from_arrays`): its matrices' CSR parts, the free
+        dofs."""
+        out = {"free": self.free}
+        for name in ("stiffness", "mass"):
+            matrix = getattr(self, name)
+            for part in ("data", "indices", "indptr"):
+                out[f"{name}_{part}"] = getattr(matrix, part)
+        return out
+
+    @classmethod
+    def from_arrays(cls, mesh: MeshTri, arrays: dict[str, Array]) -> PlateFE:
+        """The plate `arrays` holds, on its `mesh`, with a basis that reads values at points
+        (`values`) and assembles nothing: the quadrature of assembly, INTORDER, is most of
+        the cost of building a basis (1.3 s of 1.4 s on the default mesh, measured)."""
+        basis = Basis(mesh, ElementTriArgyris(), intorder=1)
+        size = (basis.N, basis.N)
+        matrices = [
+            sp.csr_matrix(
+                tuple(arrays[f"{name}_{part}"] for part in ("data", "indices", "indptr")), size
+            )
+            for name in ("stiffness", "mass")
+        ]
+        return cls(basis, *matrices, np.asarray(arrays["free"]))
+
 
 @BilinearForm
 def _bending(u, v, w):
@@ -121,14 +146,19 @@ def _axis(half: float, rod: float, cells: int) -> Array:
     return np.concatenate([-side[::-1], side[1:]])
 
 
-def rod_held(plate: Plate, *, cells: int = DEFAULT_CELLS) -> PlateFE:
-    """The whole plate (2W x span) held over the rod's disc at its centre (module docstring)."""
+def rod_mesh(plate: Plate, *, cells: int = DEFAULT_CELLS) -> MeshTri:
+    """The whole plate (2W x span) in crisscrossed rectangles, `cells` along W: the mesh is
+    its own mirror image in x and in z, so are the modes."""
     W, b, r = plate.half_width, 0.5 * plate.span, plate.rod_radius
     across = max(2, round(cells * b / W))
-    # crisscrossed rectangles: the mesh is its own mirror image in x and in z, so are the modes
-    mesh = MeshQuad.init_tensor(_axis(W, r, cells), _axis(b, r, across)).to_meshtri(style="x")
+    return MeshQuad.init_tensor(_axis(W, r, cells), _axis(b, r, across)).to_meshtri(style="x")
+
+
+def rod_held(plate: Plate, *, cells: int = DEFAULT_CELLS) -> PlateFE:
+    """The whole plate held over the rod's disc at its centre (module docstring)."""
+    mesh = rod_mesh(plate, cells=cells)
     basis = Basis(mesh, ElementTriArgyris(), intorder=INTORDER)
-    inside = r * (1.0 + 1e-9)
+    inside = plate.rod_radius * (1.0 + 1e-9)
     nodes = np.nonzero(np.hypot(*mesh.p) <= inside)[0]
     facets = np.nonzero(np.all(np.hypot(*mesh.p[:, mesh.facets]) <= inside, axis=0))[0]
     held = np.concatenate([basis.get_dofs(nodes=nodes).all(), basis.get_dofs(facets=facets).all()])

@@ -9,6 +9,7 @@ invalidates a pressure.
 runs/<scene>-<flow8>/               the flow of one scene's values
     case/, case3d/                  the OpenFOAM cases (slice, quarter tank), case.lock beside
     pressure*.nc                    a tier's bed pressure (the tier names its file)
+    plate-fem.npz                   the solved plate FEM of a flexible plate (`plate.kept_plate`)
     stages.json                     what generate, solve and extract did, and their wall times
     heap-<heap8>/                   the heaps of one [heap] setting on those pressures:
         heap-<pressure>.nc          a heap archive, with its .png and .xdmf (ParaView) beside it
@@ -65,6 +66,11 @@ class RunFolder:
     @property
     def case(self) -> Path:
         return self.root / "case"
+
+    @property
+    def plate_fem(self) -> Path:
+        """The solved plate FEM, kept for the inputs it was solved from (`plate.kept_plate`)."""
+        return self.root / "plate-fem.npz"
 
     def pressure(self, archive: str) -> Path:
         """A tier's bed-pressure archive, by the file name the tier gives (Tier.archive)."""

@@ -16,11 +16,17 @@ def test_scenes_lists_every_builtin():
     assert [line.split()[0] for line in out.stdout.splitlines()] == builtin_names()
 
 
-def test_show_json_has_the_contract_keys():
+def test_show_json_has_the_contract_keys(tmp_path):
     data = json.loads(heapfoam("show", "square-15hz", "--json").stdout)
     assert {"p0_pa", "tau_s", "epsilon", "repose_onset_t"} <= set(data["derived"])
     assert "plate_modes" not in data
-    flexible = json.loads(heapfoam("show", "flexible-60hz", "--json").stdout)
+    first = heapfoam("show", "flexible-60hz", "--json", cwd=tmp_path)
+    kept = RunFolder.of(load_scene("flexible-60hz"), tmp_path / "runs").plate_fem
+    solved = kept.stat()
+    again = heapfoam("show", "flexible-60hz", "--json", cwd=tmp_path)  # the plate FEM read back
+    assert again.stdout == first.stdout
+    assert (kept.stat().st_ino, kept.stat().st_mtime_ns) == (solved.st_ino, solved.st_mtime_ns)
+    flexible = json.loads(first.stdout)
     modes = flexible["plate_modes"]
     assert [m["mode"] for m in modes] == [1, 2]
     assert all({"f_dry_hz", "f_wet_hz"} <= set(m) for m in modes)
@@ -30,10 +36,10 @@ def test_show_json_has_the_contract_keys():
     assert len(flexible["drive"]["shape_nodes_m"]) == 1
 
 
-def test_show_prints_derived_numbers():
+def test_show_prints_derived_numbers(tmp_path):
     out = heapfoam("show", "square-15hz").stdout
     assert "p0_pa = 352.98" in out and "repose_onset_t = 0.1934" in out
-    flexible = heapfoam("show", "flexible-90hz")
+    flexible = heapfoam("show", "flexible-90hz", cwd=tmp_path)  # the plate FEM kept in its runs/
     assert flexible.returncode == 0, flexible.stderr
     assert "nearest_beam_mode = 1" in flexible.stdout
     assert "shape_nodes_m = [0.0489" in flexible.stdout

@@ -11,6 +11,7 @@ import pytest
 from pipeline import plate, platefem, plots, tiers
 from pipeline.cli import show_data
 from pipeline.errors import SceneError
+from pipeline.runfolder import RunFolder
 from pipeline.scene import load_scene
 
 FLEX = load_scene("flexible-90hz")
@@ -161,6 +162,43 @@ def test_show_lists_the_modes_and_the_drive_and_the_figure_draws(wet, tmp_path):
     path = tmp_path / "plate.png"
     plots.save(plots.plate_shapes(plate.fem_shapes(FEM, WATER)), path)
     assert path.stat().st_size > 10_000
+
+
+def test_the_solved_plate_is_kept_for_its_inputs(tmp_path, monkeypatch):
+    """`WetPlate.of` with a path keeps the solved plate there, and reads it back for the same
+    inputs: the plate is then found without the water (nothing solved: a solve needs it),
+    equal to the solved one in every array and value. A kept plate of other inputs, or a
+    damaged file, is not read: the plate is solved again and the file holds its digest."""
+    path = RunFolder.of(FEM, tmp_path).plate_fem
+    monkeypatch.setattr(plate, "_wet", {})  # the process's memo: each call below its own
+    solved = plate.WetPlate.of(FEM, WATER, path)
+    with np.load(path) as kept:
+        assert str(kept["inputs_sha256"]) == plate.plate_inputs(FEM)
+    monkeypatch.setattr(plate, "_wet", {})
+    read = plate.WetPlate.of(FEM, None, path)
+    np.testing.assert_array_equal(read.added, solved.added)
+    np.testing.assert_array_equal(read.dry.vectors, solved.dry.vectors)
+    np.testing.assert_array_equal(read.dry.frequency_hz, solved.dry.frequency_hz)
+    assert read.dry.symmetry == solved.dry.symmetry
+    assert (read.fe.mass != solved.fe.mass).nnz == 0 and np.all(read.fe.free == solved.fe.free)
+    W, b = FEM.plate.half_width, 0.5 * FEM.plate.span
+    x, z = np.linspace(-W, W, 7)[None, :], np.linspace(-b, b, 5)[:, None]
+    shape = solved.shape(90.0)
+    np.testing.assert_array_equal(read.fe.values(shape, x, z), solved.fe.values(shape, x, z))
+    thicker = FEM.replace("plate", thickness=1.01 * FEM.plate.thickness)
+    assert plate.plate_inputs(thicker) != plate.plate_inputs(FEM)
+    monkeypatch.setattr(plate, "_wet", {})
+    with pytest.raises(SceneError, match="needs the water's added mass"):
+        plate.WetPlate.of(thicker, None, path)  # another plate's file: solved, not read
+    path.write_bytes(path.read_bytes()[:1000])  # damaged
+    monkeypatch.setattr(plate, "_wet", {})
+    with pytest.raises(SceneError, match="needs the water's added mass"):
+        plate.WetPlate.of(FEM, None, path)
+    again = plate.WetPlate.of(FEM, WATER, path)  # solved again (ARPACK: not to the bit)
+    with np.load(path) as kept:
+        assert str(kept["inputs_sha256"]) == plate.plate_inputs(FEM)
+    monkeypatch.setattr(plate, "_wet", {})
+    np.testing.assert_array_equal(plate.WetPlate.of(FEM, None, path).added, again.added)
 
 
 @pytest.mark.parametrize(
