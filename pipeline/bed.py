@@ -31,7 +31,6 @@ from typing import Any
 import numpy as np
 import xarray as xr
 from numpy.typing import ArrayLike, NDArray
-from scipy.special import ive
 
 from pipeline.errors import OptionError
 from pipeline.scene import Scene
@@ -454,6 +453,8 @@ def vertical_series(
     the factor's bound max |Y_k| <= largest_k there; and dropped[N] (N = 0..TERMS_MAX), the
     bound on the series' terms past the first N, sum_{n >= N} |a_n| <= dropped[N] largest_k
     (infinite where the bound does not hold, and for N = 0)."""
+    from scipy.special import ive  # loaded by the plan view's heap only
+
     x = 0.5 * (high - low) * k
     order = np.arange(TERMS_MAX + 1)[:, None]
     bessel = ive(order, x)  # I_n(x) e^{-x}, (terms, modes)
