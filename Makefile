@@ -39,8 +39,10 @@ lint: setup
 	$(VENV)/bin/ruff check pipeline tests
 	$(VENV)/bin/ruff format --check pipeline tests
 
+# Every test, on every core (pytest-xdist): a module's tests stay on one worker, so its
+# fixtures (a solved case) are made once.
 test: lint
-	$(VENV)/bin/python -m pytest -q
+	$(VENV)/bin/python -m pytest -q -n auto --dist loadscope
 
 # The benchmark tables, then the studies too slow for `make test` (pytest -m slow).
 bench: setup

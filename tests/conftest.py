@@ -76,6 +76,32 @@ def reliability(request):
     return record
 
 
+def session_folder(tmp_path_factory) -> Path:
+    """A folder of this test session that every pytest-xdist worker shares (each worker's
+    own temporary root is a folder in it)."""
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
+@pytest.fixture(scope="session")
+def potential_run(tmp_path_factory) -> Path:
+    """A runs folder holding `heapfoam run square-15hz --tier potential`, made once per test
+    session: the first worker to ask runs it under a file lock, the others wait for it and
+    find it done. Never changed: a test copies it (`shutil.copytree`) into its own."""
+    from filelock import FileLock
+
+    root = session_folder(tmp_path_factory) / "potential-run"
+    root.mkdir(exist_ok=True)
+    runs, done = root / "runs", root / "done"
+    with FileLock(str(root / "lock")):
+        if not done.is_file():
+            shutil.rmtree(runs, ignore_errors=True)
+            out = heapfoam("run", "square-15hz", "--tier", "potential", "--runs", str(runs))
+            assert out.returncode == 0, out.stderr
+            done.touch()
+    return runs
+
+
 def the_run_folder(runs: Path):
     """The one run folder under `runs`, with its one heap folder (a test that ran one scene
     at one heap setting): a RunFolder whose paths say where each file went."""

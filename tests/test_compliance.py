@@ -114,4 +114,5 @@ def test_large_variables_are_compressed_and_history_names_the_command(written):
     with netCDF4.Dataset(written["pressure foam"]) as nc:
         assert nc["p_bed"].filters()["zlib"] and not nc["x"].filters()["zlib"]
         assert "_FillValue" not in nc["x"].ncattrs()
-        assert "pytest" in nc.getncattr("history")  # the command that wrote it
+        # the command that wrote it: this process's (pytest, or a pytest-xdist worker's)
+        assert nc.getncattr("history").endswith(archive.command_line())

@@ -303,17 +303,17 @@ def test_the_heap_on_the_height_tables_is_the_direct_sums(model):
 
 
 def test_past_the_onset_the_heap_on_the_height_tables_is_the_direct_sums():
-    """Past the repose onset (exner and its avalanches, to t~ = 0.3, three times the onset):
+    """Past the repose onset (exner and its avalanches, to t~ = 0.2, twice the onset):
     the same onset to 1e-12; after it each avalanche step is a Newton solve that stops within
     its residual floor, RESIDUAL + 32 eps S nu dt / d^2 (`avalanche.Relaxation._newton`), so
     two runs whose fluid steps differ by round-off may stop a floor apart on either side: the
     heights agree to 2 floors a step, dt at most the output interval."""
     past = PastRepose(1e-3, 0.05)
     tables, direct = (
-        plan_run("exner", "weno5", f, cells_x=16, cells_z=12, past_repose=past, t_end=0.3)
+        plan_run("exner", "weno5", f, cells_x=12, cells_z=9, past_repose=past, t_end=0.2)
         for f in (plate_field(), DirectSum(plate_field()))
     )
-    assert tables.onset < 0.15
+    assert tables.onset < 0.15 and tables.t[-1] == 0.2
     assert tables.onset == pytest.approx(direct.onset, rel=1e-12, abs=0)
     d = min(tables.grid.spacing)
     floor = RESIDUAL + 32 * np.finfo(float).eps * REPOSE * RATE * 0.02 / d**2

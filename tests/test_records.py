@@ -144,10 +144,8 @@ def test_a_solved_case_whose_record_is_unreadable_is_never_cleaned(tmp_path, rel
 
 
 @pytest.mark.parametrize("damage", [b"", b"{not json", b"[1, 2]", b"\xff\xfe"])
-def test_a_damaged_stages_json_is_one_line(tmp_path, reliability, damage):
-    runs = tmp_path / "runs"
-    rc, _, err = run("run", "square-15hz", "--tier", "potential", runs=runs)
-    assert rc == 0, err
+def test_a_damaged_stages_json_is_one_line(tmp_path, reliability, damage, potential_run):
+    runs = shutil.copytree(potential_run, tmp_path / "runs")
     (flow,) = runs.iterdir()
     (flow / "stages.json").write_bytes(damage)
     for command in (
@@ -162,9 +160,8 @@ def test_a_damaged_stages_json_is_one_line(tmp_path, reliability, damage):
     reliability(f"stages.json holding {damage!r}", 1, "every archive and the summary")
 
 
-def test_a_damaged_archive_is_grown_again_or_named(tmp_path, reliability):
-    runs = tmp_path / "runs"
-    assert run("run", "square-15hz", "--tier", "potential", runs=runs)[0] == 0
+def test_a_damaged_archive_is_grown_again_or_named(tmp_path, reliability, potential_run):
+    runs = shutil.copytree(potential_run, tmp_path / "runs")
     folder = RunFolder.of(SQUARE, runs)
     heap = folder.heap("theory")
     heap.write_bytes(heap.read_bytes()[:200])  # truncated
@@ -181,9 +178,8 @@ def test_a_damaged_archive_is_grown_again_or_named(tmp_path, reliability):
     reliability("`heap` on an empty pressure archive", 1, "the heap archives")
 
 
-def test_compare_never_summarises_a_heap_of_another_pressure(tmp_path, reliability):
-    runs = tmp_path / "runs"
-    assert run("run", "square-15hz", "--tier", "potential", runs=runs)[0] == 0
+def test_compare_never_summarises_a_heap_of_another_pressure(tmp_path, reliability, potential_run):
+    runs = shutil.copytree(potential_run, tmp_path / "runs")
     folder = RunFolder.of(SQUARE, runs)
     summary = folder.summary.read_text()
     assert "| pressure-potential.nc |" in summary and "| heap-" in summary
