@@ -354,6 +354,8 @@ PANEL = 0.5  # [W] the height panels' width: panel 0, |y~| < 1/4, holds square-1
 # to its onset
 SPAN = 8  # panels at most between a read's lowest and highest height: past it (a blown-up
 # step, NaN) the heights are summed directly, as the run's checks expect them
+TABLE_BYTES = 1 << 28  # a field's tables at most (256 MiB: 100 x 100 cells take 40 MiB); a
+# read that would need more is summed directly
 STRETCH = 6.0  # k w / 2 <= STRETCH for every mode: a field of higher k gets narrower panels
 TERMS_MAX = 28  # tau_28(6) = 5.6e-19 < eps: any field's panel needs no more terms
 
@@ -397,10 +399,10 @@ class GridTable:
         panel = np.floor(scaled)
         low, high = np.min(panel), np.max(panel)
         if not (np.isfinite(low) and np.isfinite(high)) or high - low > SPAN:
-            f = self.field
-            down = f.coefficients * _vertical(y, f.wavenumbers, f.depth, dy)
-            return np.einsum("aq,bq,abq->ab", self.rows, self.cols, down)
+            return self._direct(y, dy)
         first, last = int(low), int(high)
+        if not self._affords(first, last, dy):
+            return self._direct(y, dy)
         t = 2.0 * (scaled - panel) - 1.0  # on [-1, 1] in each height's panel
         if first == last:
             return _clenshaw(self._panel(first, dy), t)
@@ -408,6 +410,33 @@ class GridTable:
         index = (panel - first).astype(np.intp).ravel()
         points = series[:, index, np.arange(index.size)].reshape(-1, *y.shape)
         return _clenshaw(points, t)
+
+    def _direct(self, y: Array, dy: int) -> Array:
+        """The direct sum over the modes at the heights y, in blocks of rows that stay in
+        cache (BLOCK)."""
+        f = self.field
+        out = np.empty(self.shape)
+        step = max(1, BLOCK // max(1, self.shape[1] * f.wavenumbers.size))
+        for start in range(0, self.shape[0], step):
+            part = slice(start, start + step)
+            down = f.coefficients * _vertical(y[part], f.wavenumbers, f.depth, dy)
+            out[part] = np.einsum("aq,bq,abq->ab", self.rows[part], self.cols, down)
+        return out
+
+    def _affords(self, first: int, last: int, dy: int) -> bool:
+        """Whether the panels first..last (and their stack) are built or fit in what the
+        field's tables may still take (TABLE_BYTES), at TERMS_MAX terms a panel."""
+        new = sum((j, dy) not in self.panels for j in range(first, last + 1))
+        if last > first and (first, last, dy) not in self.stacks:
+            new += last - first + 1
+        if new == 0:
+            return True
+        held = sum(
+            a.nbytes
+            for grid in self.field._grids.values()
+            for a in (*grid.panels.values(), *grid.stacks.values())
+        )
+        return held + new * (TERMS_MAX + 1) * math.prod(self.shape) * 8 <= TABLE_BYTES
 
     def _panel(self, j: int, dy: int) -> Array:
         """The coefficients (terms, *grid) of panel j."""

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from pipeline import archive, theory
+from pipeline import archive, bed, theory
 from pipeline.bed import (
     TERMS_MAX,
     BedPressure,
@@ -357,3 +357,17 @@ def test_heights_past_the_tables_reach_are_summed_directly():
     assert np.isnan(read[2, 3]) and np.isnan(direct[2, 3])
     fine = ~np.isnan(direct)
     np.testing.assert_allclose(read[fine], direct[fine], rtol=1e-13, atol=0)
+
+
+def test_reads_past_the_tables_budget_are_summed_directly(monkeypatch):
+    """A field whose tables would outgrow TABLE_BYTES reads the heights by the direct sum,
+    and reads the same values."""
+    field = random_plan_field(1.3)
+    x, z = np.linspace(0, 4, 9), np.linspace(0, 3, 7)
+    X, Z = np.meshgrid(x, z)
+    heights = np.random.default_rng(2).uniform(-0.3, 0.6, X.shape)
+    direct = field(X.ravel(), Z.ravel(), heights.ravel(), dz=1).reshape(X.shape)
+    monkeypatch.setattr(bed, "TABLE_BYTES", 0)
+    read = field(x[None, :], z[:, None], heights, dz=1)
+    assert not any(grid.panels for grid in field._grids.values())
+    np.testing.assert_allclose(read, direct, rtol=1e-13, atol=1e-13 * np.max(np.abs(direct)))
