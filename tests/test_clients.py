@@ -32,7 +32,7 @@ import pytest
 import xarray as xr
 
 from pipeline import archive
-from tests.conftest import ARCHIVE_KINDS, IN_CI, require_openfoam
+from tests.conftest import ARCHIVE_KINDS, CHEAP_STUDIES, IN_CI, PACKAGED, require_openfoam
 
 HERE = Path(__file__).parent
 
@@ -249,9 +249,8 @@ AXES = {
     "pressure foam3d": {"X": "x", "Y": "z", "Z": "depth", "T": "time_s"},
     "pressure potential": {"X": "x", "Z": "depth"},
     "pressure potential3d": {"X": "x", "Y": "z", "Z": "depth"},
-    "pareto": {"X": "x_over_w"},
-    "bench heap-schemes": {},
-    "bench gap-to-width": {},
+    **{f"packaged {name}": {"X": "x_over_w"} for name in PACKAGED},
+    **{f"study {name}": {} for name in CHEAP_STUDIES},  # tables over settings, no axes
     "sweep": {},
 }
 
