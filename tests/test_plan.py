@@ -20,7 +20,8 @@ from pipeline.heap.model import MODELS, make_model
 from pipeline.heap.problem import HeapProblem
 from pipeline.heap.schemes import SCHEMES
 from pipeline.heap.slope import steepest_face_slope
-from pipeline.heap.solve import PastRepose, evolve
+from pipeline.heap.solve import evolve
+from pipeline.heap.stop import SteadyShape
 
 GRID_SCHEMES = [s.name for s in SCHEMES.values() if s.faces is not None]
 REPOSE = math.tan(math.radians(17.0))
@@ -313,7 +314,7 @@ def test_past_the_onset_the_heap_on_the_height_tables_is_the_direct_sums():
     its residual floor, RESIDUAL + 32 eps S nu dt / d^2 (`avalanche.Relaxation._newton`), so
     two runs whose fluid steps differ by round-off may stop a floor apart on either side: the
     heights agree to 2 floors a step, dt at most the output interval."""
-    past = PastRepose(1e-3, 0.05)
+    past = SteadyShape(1e-3, 0.05)
     tables, direct = (
         plan_run("exner", "weno5", f, cells_x=12, cells_z=9, past_repose=past, t_end=0.2)
         for f in (plate_field(), DirectSum(plate_field()))
