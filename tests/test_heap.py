@@ -18,19 +18,21 @@ GRID_SCHEMES = [s.name for s in SCHEMES.values() if s.faces is not None]
 GRIDS = {"upwind": (50, 100, 200, 400), "muscl": (50, 100, 200, 400), "weno5": (25, 50, 100, 200)}
 
 
-def max_error(scheme: str, cells: int, *, t_end: float = 0.2, cfl: float | None = None) -> float:
-    model = make_model("paper-linear", THEORY)
-    ev = evolve(
+def grow(model: str, scheme: str, cells: int, *, field=THEORY, mobile_depth=1.0, **options):
+    """The heap of `model` on `field` by `scheme` on `cells` cells across the field's domain;
+    `options` are HeapProblem's, with no repose stop unless a `repose_slope` is given."""
+    return evolve(
         HeapProblem(
-            model,
+            make_model(model, field, mobile_depth=mobile_depth),
             SCHEMES.get(scheme),
-            Grid.cells(2.0, cells),
-            repose_slope=np.inf,
-            t_end=t_end,
-            output_interval=t_end,
-            cfl=cfl,
+            Grid.cells(field.length, cells),
+            **{"repose_slope": np.inf, **options},
         )
     )
+
+
+def max_error(scheme: str, cells: int, *, t_end: float = 0.2, cfl: float | None = None) -> float:
+    ev = grow("paper-linear", scheme, cells, t_end=t_end, output_interval=t_end, cfl=cfl)
     assert ev.t[-1] == pytest.approx(t_end, rel=1e-12)
     return float(np.max(np.abs(ev.h[-1] - theory.heap_linear(ev.x, t_end))))
 
@@ -118,17 +120,7 @@ def test_exner_conserves_volume_to_round_off(name):
     """A long run (t~ = 2) on a two-mode field of moderate strength (the cosine at full
     strength reaches the plate before t~ = 1 once exp(pi h/2) is kept)."""
     field = ModalField(2.0, np.pi / 2 * np.array([1.0, 3.0]), np.array([0.1, 0.025]))
-    model = make_model("exner", field, mobile_depth=1.0)
-    ev = evolve(
-        HeapProblem(
-            model,
-            SCHEMES.get(name),
-            Grid.cells(2.0, 400),
-            repose_slope=np.inf,
-            t_end=2.0,
-            output_interval=0.5,
-        )
-    )
+    ev = grow("exner", name, 400, field=field, t_end=2.0, output_interval=0.5)
     dx = ev.x[1] - ev.x[0]
     volume = ev.h.sum(axis=1) * dx
     assert ev.steps > 90
@@ -138,30 +130,14 @@ def test_exner_conserves_volume_to_round_off(name):
 
 def test_paper_models_do_not_conserve_volume():
     """The contrast that makes the exner test meaningful: (2.10) changes the bed volume."""
-    ev = evolve(
-        HeapProblem(
-            make_model("paper", THEORY),
-            SCHEMES.get("weno5"),
-            Grid.cells(2.0, 96),
-            repose_slope=np.inf,
-            t_end=0.15,
-            output_interval=0.15,
-        )
-    )
+    ev = grow("paper", "weno5", 96, t_end=0.15, output_interval=0.15)
     assert abs(ev.h[-1].sum() * (2.0 / 96)) > 1e-3
 
 
 @pytest.mark.parametrize("name", list(SCHEMES))
 def test_repose_stop_lands_on_the_onset(name):
     """paper-linear stops where the steepest slope of (2.12) reaches tan 17 degrees."""
-    ev = evolve(
-        HeapProblem(
-            make_model("paper-linear", THEORY),
-            SCHEMES.get(name),
-            Grid.cells(2.0, 400),
-            repose_slope=math.tan(math.radians(17)),
-        )
-    )
+    ev = grow("paper-linear", name, 400, repose_slope=math.tan(math.radians(17)))
     assert ev.stop == "repose"
     tolerance = {"upwind": 2e-2, "muscl": 1e-3}.get(name, 1e-4)
     assert ev.t[-1] == pytest.approx(theory.repose_onset(17.0), rel=tolerance)
@@ -174,71 +150,27 @@ def test_heap_reaching_the_plate_is_refused_before_it_runs():
     h_max = 0.53
     reach = 2 / np.pi * (1 - np.exp(-np.pi * h_max / 2))
     with pytest.raises(StabilityError, match=r"would reach the plate .* at t~ = 0.3597") as info:
-        evolve(
-            HeapProblem(
-                make_model("paper", THEORY),
-                SCHEMES.get("weno5"),
-                Grid.cells(2.0, 64),
-                repose_slope=np.inf,
-                t_end=3.0,
-                h_max=h_max,
-            )
-        )
+        grow("paper", "weno5", 64, t_end=3.0, h_max=h_max)
     assert f"{reach:.4g}" in str(info.value)
     # paper-linear grows like t at the centre and runs to t~ = 3
-    ev = evolve(
-        HeapProblem(
-            make_model("paper-linear", THEORY),
-            SCHEMES.get("characteristics"),
-            Grid.cells(2.0, 64),
-            repose_slope=np.inf,
-            t_end=3.0,
-            h_max=3.5,
-            output_interval=1.0,
-        )
-    )
+    ev = grow("paper-linear", "characteristics", 64, t_end=3.0, h_max=3.5, output_interval=1.0)
     assert np.max(np.abs(ev.h[-1] - theory.heap_linear(ev.x, 3.0))) < 1e-8
 
 
 @pytest.mark.parametrize("name", GRID_SCHEMES)
 def test_time_step_past_the_stability_limit_is_refused(name):
-    scheme = SCHEMES.get(name)
-    model = make_model("paper-linear", THEORY)
-    with pytest.raises(OptionError, match=rf"cfl = {1.2 * scheme.cfl_max:g} is past the stab"):
-        evolve(
-            HeapProblem(
-                model,
-                scheme,
-                Grid.cells(2.0, 64),
-                repose_slope=np.inf,
-                t_end=0.5,
-                cfl=1.2 * scheme.cfl_max,
-            )
-        )
-    ev = evolve(
-        HeapProblem(
-            model,
-            scheme,
-            Grid.cells(2.0, 64),
-            repose_slope=np.inf,
-            t_end=0.5,
-            cfl=scheme.cfl_max,
-            output_interval=0.5,
-        )
-    )
+    top = SCHEMES.get(name).cfl_max
+    with pytest.raises(OptionError, match=rf"cfl = {1.2 * top:g} is past the stab"):
+        grow("paper-linear", name, 64, t_end=0.5, cfl=1.2 * top)
+    ev = grow("paper-linear", name, 64, t_end=0.5, cfl=top, output_interval=0.5)
     assert np.max(np.abs(ev.h[-1] - theory.heap_linear(ev.x, 0.5))) < 0.02
 
 
 def test_bad_options():
-    model = make_model("paper", THEORY)
     with pytest.raises(OptionError, match=r"cells = 4: need at least 8"):
-        evolve(HeapProblem(model, SCHEMES.get("weno5"), Grid.cells(2.0, 4), repose_slope=0.3))
+        grow("paper", "weno5", 4, repose_slope=0.3)
     with pytest.raises(OptionError, match=r"t_end = -1.0: must be a positive number"):
-        evolve(
-            HeapProblem(
-                model, SCHEMES.get("weno5"), Grid.cells(2.0, 64), repose_slope=0.3, t_end=-1.0
-            )
-        )
+        grow("paper", "weno5", 64, repose_slope=0.3, t_end=-1.0)
     with pytest.raises(OptionError, match=r"unknown heap model 'linear'; allowed: paper-linear"):
         make_model("linear", THEORY)
     with pytest.raises(OptionError, match=r"modes = 60: need 1 <= modes <= 50"):
