@@ -37,7 +37,7 @@ PACKAGED = Path(__file__).parent / "data" / FILE
 PACKAGED_3D = Path(__file__).parent / "data" / FILE_3D
 
 
-def flat_ladder() -> list[tiers.Rung]:
+def slice_ladder() -> list[tiers.Rung]:
     """The rungs that solve the 2D slice: measured against the finest of them. A 3D tier is
     measured against its 2D twin instead (`slice_errors`): that difference is the slice's."""
     return [t for t in tiers.ladder() if t.dims == 2]
@@ -49,8 +49,8 @@ class SliceError:
     the centreline of its 3D twin (the same physics, `tiers.twin`), both at their defaults:
     max over 0 <= x <= W of |p_2D - p_3D| / max |p_3D|."""
 
-    flat: str  # the 2D tier
-    solid: Setting  # the 3D tier at its default
+    tier_2d: str  # the 2D tier
+    setting_3d: Setting  # the 3D tier at its default
     error: float
     wall_s: float  # the 3D tier's wall time [s]
     projections: tuple[float, float]  # the 2D tier's and the 3D centreline's, / P0
@@ -71,17 +71,17 @@ def slice_errors(scene: Scene) -> list[SliceError]:
     W = scene.plate.half_width
     folder = RunFolder.of(scene)  # nothing is read or written: the twins keep no case
     out = []
-    for solid in (t for t in tiers.ladder() if t.dims == 3 and t.cheap):
-        twins = [t for t in flat_ladder() if t is tiers.twin(solid)]
+    for tier_3d in (t for t in tiers.ladder() if t.dims == 3 and t.cheap):
+        twins = [t for t in slice_ladder() if t is tiers.twin(tier_3d)]
         if not twins:
             continue
         start = time.perf_counter()
-        p3 = solid.compute(scene, solid.default(scene), folder).centreline()
+        p3 = tier_3d.compute(scene, tier_3d.default(scene), folder).centreline()
         wall = time.perf_counter() - start
         p2 = twins[0].compute(scene, twins[0].default(scene), folder)
         error = slice_error(p2.x, p2.p_s, p3.x, p3.p_s, W)
         projections = (p2.projection(), p3.projection())
-        out.append(SliceError(twins[0].name, solid.default(scene), error, wall, projections))
+        out.append(SliceError(twins[0].name, tier_3d.default(scene), error, wall, projections))
     return out
 
 
@@ -96,7 +96,7 @@ def cfd_3d_slices(scene: Scene, bench: Path | None = None) -> list[SliceError]:
     if path is None:
         return []
     ds = archive.read(path)
-    solid = tiers.cfd(3)
+    cfd_3d = tiers.cfd(3)
     level = scene.mesh.level
     names, levels = ds["scene"].values.tolist(), ds["level"].values.tolist()
     refined = [i for i, n in enumerate(names) if n == "square-15hz"]
@@ -115,7 +115,7 @@ def cfd_3d_slices(scene: Scene, bench: Path | None = None) -> list[SliceError]:
     return [
         SliceError(
             tiers.cfd(2).name,
-            solid.setting(level, "backward", steps),
+            cfd_3d.setting(level, "backward", steps),
             float(v["slice_error"]),
             float(v["wall_s"]),
             (float(v["projection_foam"]), float(v["projection"])),
@@ -227,18 +227,20 @@ def choose(
         error = worst("error", lambda other, s=s: other == s)
         error = max(error, floors.get(s.tier, 0.0)) + cut
         candidates.append((worst("wall_s", lambda other, s=s: other == s), error, s))
-    top = flat_ladder()[-1].name
+    top = slice_ladder()[-1].name
     for sl in slices:
         twin = (
             0.0
-            if sl.flat == top
-            else floors.get(sl.flat, worst("error", lambda s, t=sl.flat: s.tier == t))
+            if sl.tier_2d == top
+            else floors.get(sl.tier_2d, worst("error", lambda s, t=sl.tier_2d: s.tier == t))
         )
-        candidates.append((sl.wall_s, twin + sl.grid_error, sl.solid))
+        candidates.append((sl.wall_s, twin + sl.grid_error, sl.setting_3d))
     if slices:
         basis += (
             f"; the 2D slice's own error {cut:.3g} counted on every 2D setting ("
-            + ", ".join(f"{sl.flat} against {sl.solid.tier}: {sl.error:.3g}" for sl in slices)
+            + ", ".join(
+                f"{sl.tier_2d} against {sl.setting_3d.tier}: {sl.error:.3g}" for sl in slices
+            )
             + ")"
         )
     meeting = [c for c in candidates if c[1] <= accuracy]

@@ -66,11 +66,11 @@ def decomposition_table(reference: BedPressure, pressures: dict[str, BedPressure
         (label, value, None) for label, value in _described(reference.tier).decomposition(reference)
     ]
     notes = []
-    flat = {t: b for t, b in pressures.items() if tiers.get(t).dims == 2}
-    solid = {t: b for t, b in pressures.items() if tiers.get(t).dims == 3}
-    for tier, bed in [*flat.items(), *solid.items()]:
-        twin = tiers.twin(tier) if tier in solid else None  # a 3D step: over its 2D twin
-        over = flat[twin.name].projection() if twin is not None and twin.name in flat else None
+    in_2d = {t: b for t, b in pressures.items() if tiers.get(t).dims == 2}
+    in_3d = {t: b for t, b in pressures.items() if tiers.get(t).dims == 3}
+    for tier, bed in [*in_2d.items(), *in_3d.items()]:
+        twin = tiers.twin(tier) if tier in in_3d else None  # a 3D step: over its 2D twin
+        over = in_2d[twin.name].projection() if twin is not None and twin.name in in_2d else None
         steps += [(label, value, over) for label, value in _described(tier).decomposition(bed)]
         notes += _described(tier).decomposition_notes(bed)
     lines = ["| step | projection / P0 | factor over the step before |", "|---|---:|---:|"]
@@ -173,15 +173,15 @@ def across_notes(pressures: dict[str, BedPressure], across: dict[str, BedPressur
     3D tier's profile on its own axis: which slice comes closer."""
     notes = []
     for reference in (t for t in pressures if tiers.get(t).dims == 3):
-        solid = pressures[reference]
+        tank = pressures[reference]
         for tier, turned in across.items():
             along = pressures[tier].centreline()
-            e_along = _profile_error(along.x, along.p_s, solid.x, solid.p_s[0], solid.half_width)
+            e_along = _profile_error(along.x, along.p_s, tank.x, tank.p_s[0], tank.half_width)
             # the turned plate's half-width is the real plate's half-span
             e_across = _profile_error(
-                turned.x, turned.p_s, solid.z, solid.p_s[:, 0], turned.half_width
+                turned.x, turned.p_s, tank.z, tank.p_s[:, 0], turned.half_width
             )
-            centre = turned.p_s[0] / solid.p_s[0, 0] - 1.0
+            centre = turned.p_s[0] / tank.p_s[0, 0] - 1.0
             closer = "across" if e_across < e_along else "along"
             notes.append(
                 f"{tier} across the plate (the scene turned) against {reference} along z at "
@@ -200,8 +200,8 @@ def slice_table(
     """The error of the 2D slice: every 2D tier beside every 3D one (its centreline z = 0),
     the bed pressure and the heap it grows to its stop ("" without a 3D tier); with `across`
     (2D tiers on the scene turned across a long plate), which slice comes closer."""
-    solid = [t for t in pressures if tiers.get(t).dims == 3]
-    if not solid:
+    in_3d = [t for t in pressures if tiers.get(t).dims == 3]
+    if not in_3d:
         return ""
     lines = [
         "| tier | dims | projection / P0 | centre p_s / P0 | stop t~ | stop [s] | cycles | "
@@ -225,7 +225,7 @@ def slice_table(
             f"{heap} |"
         )
     notes = []
-    for reference in solid:
+    for reference in in_3d:
         ref = values[reference]
         for tier, v in values.items():
             if tiers.get(tier).dims == 3:

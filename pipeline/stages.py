@@ -275,8 +275,8 @@ def across_slices(
         return {}
     turned = scene.turned()
     out = {}
-    for solid in (tiers.get(t) for t in pressures if tiers.get(t).dims == 3):
-        twin = tiers.twin(solid)
+    for tier_3d in (tiers.get(t) for t in pressures if tiers.get(t).dims == 3):
+        twin = tiers.twin(tier_3d)
         if twin is not None and twin.dims == 2 and twin in tiers.ladder():
             out[twin.name] = twin.compute(turned, twin.default(turned), folder)
     return out

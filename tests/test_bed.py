@@ -140,16 +140,16 @@ def test_a_z_independent_surface_extends_as_the_1d_profile():
     profile = P0 * (np.cos(0.5 * np.pi * x / W) + 0.3 * np.cos(3 * np.pi * x / L) ** 3)
     bed = plan(np.tile(profile, (z.size, 1)), x, z)
     modes = modes_for(SQUARE)
-    flat = bed.extension(modes=modes)  # no modes across: the centreline's 2D field, as before
+    field_2d = bed.extension(modes=modes)  # no modes across: the centreline's 2D field, as before
     field = bed.extension(modes=modes, modes_z=6)
-    assert isinstance(flat, ModalField) and isinstance(field, PlanField)
+    assert isinstance(field_2d, ModalField) and isinstance(field, PlanField)
     xs = np.linspace(0.0, L / W, 23)[None, :]
     ys = -np.linspace(0.0, D / W, 9)[:, None]
     zs = np.full_like(xs * ys, 0.83)
     for dx in (0, 1, 2):
         for dy in (1, 0, -1, -2):
             got = field(xs, zs, ys, dx=dx, dy=dy)
-            np.testing.assert_allclose(got, flat(xs, ys, dx=dx, dy=dy), rtol=0, atol=1e-12)
+            np.testing.assert_allclose(got, field_2d(xs, ys, dx=dx, dy=dy), rtol=0, atol=1e-12)
             np.testing.assert_allclose(field(xs, zs, ys, dx=dx, dz=1, dy=dy), 0.0, atol=1e-12)
     column = bed.extension_column(0.0, -ys[:, 0] * W, modes=modes, modes_z=6)
     np.testing.assert_allclose(column, bed.extension_column(0.0, -ys[:, 0] * W, modes=modes))

@@ -39,7 +39,7 @@ def rows(ds):
 
 def settings(*, quick: bool = False) -> set[str]:
     """The labels of every setting of every 2D rung: what the Pareto study measures."""
-    return {s.label for tier in fidelity.flat_ladder() for s in tier.settings(quick=quick)}
+    return {s.label for tier in fidelity.slice_ladder() for s in tier.settings(quick=quick)}
 
 
 @pytest.mark.foam
@@ -139,7 +139,7 @@ def test_the_front_holds_exactly_the_undominated_points():
 def test_packaged_pareto_data_is_the_full_bench():
     ds = archive.read(fidelity.PACKAGED)
     assert not ds.attrs["quick"]
-    assert ds.attrs["reference"] == fidelity.flat_ladder()[-1].reference().label
+    assert ds.attrs["reference"] == fidelity.slice_ladder()[-1].reference().label
     assert set(ds["scene"].values) == set(rigid_scenes())
     assert set(rows(ds)) == settings() and ds.sizes["run"] == len(settings()) * len(rigid_scenes())
 
@@ -204,14 +204,14 @@ def test_the_slice_error_counts_and_the_choice_climbs_to_3d_where_it_must():
     scene = load_scene("rigid-long-40hz")
     before = fidelity.choose(scene, 0.02, pareto)
     assert before.setting.tier == "potential" and before.slice_error == 0.0
-    solid = Setting("potential", 8)  # stands in for a 3D tier's setting: only its label shows
-    tiny = fidelity.SliceError("potential", solid, 1e-6, 1.0, (1.0, 1.0))
+    setting_3d = Setting("potential", 8)  # stands in for a 3D tier's: only its label shows
+    tiny = fidelity.SliceError("potential", setting_3d, 1e-6, 1.0, (1.0, 1.0))
     same = fidelity.choose(scene, 0.02, pareto, slices=[tiny])
     assert same.setting == before.setting
     assert same.error == pytest.approx(before.error + 1e-6, abs=1e-15)
-    large = fidelity.SliceError("potential", solid, 0.05, 1.5, (1.0, 0.95))
+    large = fidelity.SliceError("potential", setting_3d, 0.05, 1.5, (1.0, 0.95))
     climbed = fidelity.choose(scene, 0.02, pareto, slices=[large])
-    assert climbed.setting == solid and climbed.wall_s == 1.5
+    assert climbed.setting == setting_3d and climbed.wall_s == 1.5
     finest = [
         float(pareto["error"].values[i])
         for i in range(pareto.sizes["run"])
@@ -240,13 +240,13 @@ def test_the_choice_climbs_to_the_3d_cfd_where_nothing_cheaper_is_within(tmp_pat
     the 3D CFD, at its measured wall time."""
     pareto, _ = fidelity.load()
     slices = fidelity.slice_errors(SQUARE) + fidelity.cfd_3d_slices(SQUARE, tmp_path)
-    (cfd,) = [s for s in slices if s.solid.tier == "foam3d"]
+    (cfd,) = [s for s in slices if s.setting_3d.tier == "foam3d"]
     assert cfd.grid_error > 0.0 and cfd.error > 0.5  # the slice's error, with the CFD too
     cheap = fidelity.choose(SQUARE, 0.05, pareto, slices=slices)
     assert cheap.setting.tier == "potential3d"
     accuracy = max(cfd.grid_error, reference_change(pareto, "square-15hz")) * 1.01
     assert accuracy < cheap.error  # the measured errors leave room between the two
     chosen = fidelity.choose(SQUARE, accuracy, pareto, slices=slices)
-    assert chosen.setting == cfd.solid
+    assert chosen.setting == cfd.setting_3d
     assert (chosen.error, chosen.wall_s) == (cfd.grid_error, cfd.wall_s)
     assert fidelity.cfd_3d_slices(load_scene("flexible-60hz"), tmp_path) == []  # not measured

@@ -80,16 +80,16 @@ def against(ds: xr.Dataset, pot3d: Any, out: Path) -> xr.Dataset:
     scene = load_scene(SQUARE)
     W, P0 = scene.plate.half_width, theory.pressure_amplitude(scene)
     pareto, _ = fidelity.load(out)
-    flat, solid = (np.nonzero(d["scene"].values == SQUARE)[0] for d in (pareto, ds))
-    labels = [fidelity.setting_of(pareto, i).label for i in flat]
-    walls, profiles = [*pareto["wall_s"].values[flat]], [*pareto["p_s"].values[flat]]
+    in_2d, in_3d = (np.nonzero(d["scene"].values == SQUARE)[0] for d in (pareto, ds))
+    labels = [fidelity.setting_of(pareto, i).label for i in in_2d]
+    walls, profiles = [*pareto["wall_s"].values[in_2d]], [*pareto["p_s"].values[in_2d]]
     for s in pot3d.settings():
         m = pot3d.measure(scene, s, None, x=None, ranks=1, repeats=3)
         labels, walls = [*labels, s.label], [*walls, m.wall_s]
         profiles.append(np.interp(fidelity.XW, np.asarray(m.x) / W, m.p_s) / P0)
-    labels += [f"{tiers.cfd(3).name} {level}" for level in ds["level"].values[solid]]
-    walls += list(ds["wall_s"].values[solid])
-    p = np.array([*profiles, *ds["p_s"].values[solid]])
+    labels += [f"{tiers.cfd(3).name} {level}" for level in ds["level"].values[in_3d]]
+    walls += list(ds["wall_s"].values[in_3d])
+    p = np.array([*profiles, *ds["p_s"].values[in_3d]])
     errors = np.max(np.abs(p - p[-1]), axis=1) / np.max(np.abs(p[-1]))
     rows = [dict(zip(FRONT, row, strict=True)) for row in zip(labels, walls, errors, strict=True)]
     found = by_run(rows, FRONT, ("setting",))

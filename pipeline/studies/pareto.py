@@ -52,8 +52,8 @@ def rigid_scenes() -> list[str]:
 
 def measure(out: Path, *, quick: bool, ranks: int) -> xr.Dataset:
     names = [SQUARE] if quick else rigid_scenes()
-    grid = [s for tier in fidelity.flat_ladder() for s in tier.settings(quick=quick)]
-    ref, rows = fidelity.flat_ladder()[-1].reference(quick=quick), []
+    grid = [s for tier in fidelity.slice_ladder() for s in tier.settings(quick=quick)]
+    ref, rows = fidelity.slice_ladder()[-1].reference(quick=quick), []
     bar = tqdm(total=len(names) * len(grid), desc="pareto", unit="setting", disable=None)
     for name in names:
         scene, here = load_scene(name), []

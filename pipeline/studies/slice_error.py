@@ -25,7 +25,7 @@ COLUMNS = {
 def measure(out: Any, *, quick: bool, ranks: int) -> xr.Dataset:
     cuts = [(n, c) for n in builtin_names() for c in fidelity.slice_errors(load_scene(n))]
     rows = [
-        {"scene": n, "tiers": f"{c.flat} / {c.solid.tier}", "slice_error": c.error}
+        {"scene": n, "tiers": f"{c.tier_2d} / {c.setting_3d.tier}", "slice_error": c.error}
         | dict(zip(("projection_2d", "projection_3d"), c.projections, strict=True))
         | {"ratio": c.projections[1] / c.projections[0]}
         for n, c in cuts
