@@ -10,7 +10,7 @@ in its weak form: the bending energy a(w, v) = D int [(1 - nu) w_,ij v_,ij + nu 
 and the mass m(w, v) = rho h int w v dA; free edges are its natural boundary conditions.
 Discretised by the Argyris triangle (scikit-fem `ElementTriArgyris`): quintic and C1, so the
 discrete space is conforming and its eigenvalues are Rayleigh-Ritz upper bounds, converging
-from above (Leissa's square cantilever: `cantilever`, tests/test_platefem.py).
+from above (Leissa's square cantilever, tests/test_platefem.py).
 
 The drive rod holds the plate over the disc x^2 + z^2 <= rod_radius^2 at its centre: there w
 is the rod's motion and the slopes vanish (a rigid rod, glued). On the mesh every node in the
@@ -41,10 +41,6 @@ Array = NDArray[np.float64]
 DEFAULT_CELLS = 8
 GRADING = 1.5  # node spacing grows as s^GRADING from the rod to the edge: finest at the rod
 INTORDER = 10  # quadrature exact for the quintic mass integrand on straight triangles
-# Leissa (1969, NASA SP-160; 1973, J. Sound Vib. 31, 257-293, 36-term Ritz), square cantilever,
-# nu = 0.3: omega a^2 sqrt(rho h / D) of the first five modes (also Barton 1951 to 4 digits,
-# the code_aster benchmark SDLS01).
-LEISSA_SQUARE_CANTILEVER = (3.4917, 8.5246, 21.429, 27.331, 31.111)
 
 
 @dataclass(frozen=True)
@@ -133,7 +129,8 @@ def _mass(u, v, w):
     return u * v
 
 
-def _assemble(sheet: Sheet, held: NDArray[np.int64], basis: Basis) -> PlateFE:
+def assemble(sheet: Sheet, held: NDArray[np.int64], basis: Basis) -> PlateFE:
+    """The plate of `sheet` on `basis`, its dofs `held` fixed."""
     stiffness = sheet.rigidity * _bending.assemble(basis, nu=sheet.poisson_ratio)
     mass = sheet.areal_mass * _mass.assemble(basis)
     return PlateFE(basis, stiffness.tocsr(), mass.tocsr(), basis.complement_dofs(held))
@@ -164,22 +161,7 @@ def rod_held(plate: Plate, *, cells: int = DEFAULT_CELLS) -> PlateFE:
     nodes = np.nonzero(np.hypot(*mesh.p) <= inside)[0]
     facets = np.nonzero(np.all(np.hypot(*mesh.p[:, mesh.facets]) <= inside, axis=0))[0]
     held = np.concatenate([basis.get_dofs(nodes=nodes).all(), basis.get_dofs(facets=facets).all()])
-    return _assemble(Sheet.of(plate), held, basis)
-
-
-def cantilever(length: float, width: float, sheet: Sheet, *, cells: int) -> PlateFE:
-    """A plate of `length` along x and `width` along z, clamped along x = 0 (w = 0, dw/dx = 0
-    along it), on a uniform mesh of `cells` squares along x, each halved."""
-    across = max(1, round(cells * width / length))
-    mesh = MeshTri.init_tensor(
-        np.linspace(0.0, length, cells + 1), np.linspace(0.0, width, across + 1)
-    )
-    basis = Basis(mesh, ElementTriArgyris(), intorder=INTORDER)
-    edge = mesh.facets_satisfying(lambda p: np.isclose(p[0], 0.0))
-    # along the edge w, its tangential derivatives and the normal slope with its tangential
-    # derivative vanish; w_xx stays free
-    held = basis.get_dofs(edge).all(["u", "u_x", "u_y", "u_yy", "u_xy", "u_n"])
-    return _assemble(sheet, held, basis)
+    return assemble(Sheet.of(plate), held, basis)
 
 
 @dataclass(frozen=True)

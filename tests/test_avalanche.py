@@ -16,7 +16,6 @@ import pytest
 from pipeline.bed import ModalField
 from pipeline.errors import OptionError, StabilityError
 from pipeline.heap.avalanche import Relaxation
-from pipeline.heap.field import Extruded
 from pipeline.heap.grid import Grid
 from pipeline.heap.model import make_model
 from pipeline.heap.problem import HeapProblem
@@ -27,6 +26,7 @@ from pipeline.heap.solve import evolve
 from pipeline.heap.stop import SteadyShape
 from pipeline.scene import load_scene
 from pipeline.tiers import potential3d
+from tests.fields import Extruded
 
 THEORY = ModalField.theory()
 REPOSE = math.tan(math.radians(17.0))

@@ -24,13 +24,13 @@ from pipeline.foam import case as foamcase
 from pipeline.foam.bedfit import surface_grid
 from pipeline.foam.foamcase import FoamCase, read_points
 from pipeline.foam.logs import TIME_LINE
-from pipeline.foam.meshcheck import bed_displacement, check_mesh_at_extremes
 from pipeline.foam.runner import solve
 from pipeline.plate import deflection_xz
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene, load_scene
 from pipeline.tiers import get
 from tests.conftest import heapfoam, last_period_p_s, rel, require_openfoam, the_run_folder
+from tests.meshcheck import bed_displacement, check_mesh_at_extremes
 
 pytestmark = pytest.mark.foam
 

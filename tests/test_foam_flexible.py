@@ -23,11 +23,11 @@ from pipeline.foam.case import (
     read_record,
 )
 from pipeline.foam.foamcase import FoamCase, read_points, time_folders
-from pipeline.foam.meshcheck import bed_displacement, check_mesh_at_extremes
 from pipeline.foam.runner import solve
 from pipeline.plate import deflection
 from pipeline.scene import Scene, load_scene, scene_from_dict
 from tests.conftest import require_openfoam
+from tests.meshcheck import bed_displacement, check_mesh_at_extremes
 
 TINY_CELLS = 6
 PERIODS = 2

@@ -25,12 +25,12 @@ from pipeline.errors import RecordError, SolverError
 from pipeline.foam.case import cell_count, generate, read_record
 from pipeline.foam.foamcase import FoamCase
 from pipeline.foam.logs import TIME_LINE
-from pipeline.foam.meshcheck import bed_displacement, check_mesh_at_extremes
 from pipeline.foam.runner import solve
 from pipeline.harmonic import first_harmonic
 from pipeline.scene import Scene, load_scene
 from pipeline.theory import pressure_amplitude
 from tests.conftest import last_period_p_s, rel, require_openfoam
+from tests.meshcheck import bed_displacement, check_mesh_at_extremes
 
 pytestmark = pytest.mark.foam
 

@@ -18,11 +18,11 @@ import pytest
 from pipeline.errors import SceneError
 from pipeline.foam import bedfit
 from pipeline.foam.case import generate
-from pipeline.foam.meshcheck import bed_displacement, check_mesh_at_extremes
 from pipeline.foam.runner import solve
 from pipeline.scene import load_scene, scene_from_dict
 from pipeline.tiers import potential
 from tests.conftest import builtin_toml, heapfoam, require_openfoam
+from tests.meshcheck import bed_displacement, check_mesh_at_extremes
 
 pytestmark = pytest.mark.foam
 

@@ -14,7 +14,6 @@ from pipeline import theory
 from pipeline.bed import BedPressure, ModalField, PlanField
 from pipeline.errors import OptionError
 from pipeline.heap.avalanche import RATE, RESIDUAL
-from pipeline.heap.field import Extruded
 from pipeline.heap.grid import Grid
 from pipeline.heap.model import MODELS, make_model
 from pipeline.heap.problem import HeapProblem
@@ -22,6 +21,7 @@ from pipeline.heap.schemes import SCHEMES
 from pipeline.heap.slope import steepest_face_slope
 from pipeline.heap.solve import evolve
 from pipeline.heap.stop import SteadyShape
+from tests.fields import Extruded
 
 GRID_SCHEMES = [s.name for s in SCHEMES.values() if s.faces is not None]
 REPOSE = math.tan(math.radians(17.0))

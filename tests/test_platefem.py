@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from skfem import Basis, ElementTriArgyris, MeshTri
 
 from pipeline import plate, platefem, plots, tiers
 from pipeline.cli import show_data
@@ -18,12 +19,31 @@ FLEX = load_scene("flexible-90hz")
 FEM = FLEX.replace("plate", model="fem")
 WATER = tiers.water()  # the added mass of the tier that wets the plate (the 3D potential flow)
 PMMA = platefem.Sheet(0.003, 2.9e9, 0.2, 1180.0)
+# Leissa (1969, NASA SP-160; 1973, J. Sound Vib. 31, 257-293, 36-term Ritz), square cantilever,
+# nu = 0.3: omega a^2 sqrt(rho h / D) of the first five modes (also Barton 1951 to 4 digits,
+# the code_aster benchmark SDLS01).
+LEISSA_SQUARE_CANTILEVER = (3.4917, 8.5246, 21.429, 27.331, 31.111)
+
+
+def cantilever(length: float, width: float, sheet: platefem.Sheet, *, cells: int):
+    """A plate of `length` along x and `width` along z, clamped along x = 0 (w = 0, dw/dx = 0
+    along it), on a uniform mesh of `cells` squares along x, each halved."""
+    across = max(1, round(cells * width / length))
+    mesh = MeshTri.init_tensor(
+        np.linspace(0.0, length, cells + 1), np.linspace(0.0, width, across + 1)
+    )
+    basis = Basis(mesh, ElementTriArgyris(), intorder=platefem.INTORDER)
+    edge = mesh.facets_satisfying(lambda p: np.isclose(p[0], 0.0))
+    # along the edge w, its tangential derivatives and the normal slope with its tangential
+    # derivative vanish; w_xx stays free
+    held = basis.get_dofs(edge).all(["u", "u_x", "u_y", "u_yy", "u_xy", "u_n"])
+    return platefem.assemble(sheet, held, basis)
 
 
 def frequency_parameters(cells: int) -> np.ndarray:
     """omega a^2 sqrt(rho h / D) of the unit square cantilever, nu = 0.3."""
     sheet = platefem.Sheet(0.01, 1.0, 0.3, 1.0)
-    modes = platefem.modes(platefem.cantilever(1.0, 1.0, sheet, cells=cells), 5)
+    modes = platefem.modes(cantilever(1.0, 1.0, sheet, cells=cells), 5)
     return 2.0 * math.pi * modes.frequency_hz * math.sqrt(sheet.areal_mass / sheet.rigidity)
 
 
@@ -33,7 +53,7 @@ def test_square_cantilever_is_leissas_within_one_percent():
     3.4715, 8.5081, 21.288, 27.199, 30.961); Ritz with beam functions is an upper bound too,
     and a loose one for the cantilever's free corners."""
     coarse, fine = frequency_parameters(2), frequency_parameters(4)
-    leissa = np.array(platefem.LEISSA_SQUARE_CANTILEVER)
+    leissa = np.array(LEISSA_SQUARE_CANTILEVER)
     assert np.all(np.abs(fine / leissa - 1.0) < 0.01)
     assert np.all(fine < coarse)
 
@@ -59,7 +79,7 @@ def test_at_nu_zero_the_cantilever_plate_is_the_beam():
     plate is the beam at any width; the quintic elements reproduce it to 2e-8 (measured)."""
     L, w = 0.075, 0.015
     sheet = platefem.Sheet(0.003, 2.9e9, 0.0, 1180.0)
-    fem = bending(platefem.cantilever(L, w, sheet, cells=8), L, w)
+    fem = bending(cantilever(L, w, sheet, cells=8), L, w)
     beam = narrow_beam(L, w, sheet).frequencies(3, wet=False)
     np.testing.assert_allclose(fem, beam, rtol=1e-7)
 
@@ -72,7 +92,7 @@ def test_narrow_cantilever_tends_to_the_beam():
     excess = []
     for aspect in (5, 10, 20):
         w = L / aspect
-        fem = bending(platefem.cantilever(L, w, PMMA, cells=16), L, w)
+        fem = bending(cantilever(L, w, PMMA, cells=16), L, w)
         excess.append(fem / narrow_beam(L, w, PMMA).frequencies(3, wet=False) - 1.0)
     excess = np.array(excess)
     assert np.all(excess > 0.0)

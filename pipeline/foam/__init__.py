@@ -6,7 +6,6 @@ sampling    the bed sampling layout (set names, offsets, bed-line depths), share
 runner      the solve loop: mesh, restart, one period per chunk until periodic
 tools       running one OpenFOAM tool: environment, log, process group, SIGTERM
 logs        the lines read from OpenFOAM's logs
-meshcheck   checkMesh at the extreme plate positions, the bed's displacement
 mappedplate v1912 work-arounds of the bending plate's timeVaryingMappedFixedValue
 bedfit      the bed pressure of a finished run: the first-harmonic fit, pressure.nc's layout
 """

@@ -20,8 +20,7 @@ exists. A case generated from another scene than the one passed is refused (Reco
 regenerate it. A failing tool raises `SolverError` with the tail of its log. Nothing outside
 the case folder is touched.
 
-Running a tool is pipeline.foam.tools, reading the case pipeline.foam.foamcase, the checks of
-the moved mesh pipeline.foam.meshcheck.
+Running a tool is pipeline.foam.tools, reading the case pipeline.foam.foamcase.
 """
 
 from __future__ import annotations

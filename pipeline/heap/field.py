@@ -12,13 +12,11 @@ j-th z-) derivative of
   n = -2: a second y-antiderivative (defined up to a function of x, which the models cancel).
 The fields: `pipeline.bed.ModalField` (a harmonic series: eq. 2.1, the harmonic extension of
 any tier's profile), `pipeline.heap.foamfield.SampledField` (the CFD's sampled bed) and, in
-plan view, `pipeline.bed.PlanField` (the harmonic extension of a 3D tier's p_s(z, x)) and
-`Extruded` (a slice's field taken unchanged across).
+plan view, `pipeline.bed.PlanField` (the harmonic extension of a 3D tier's p_s(z, x)).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -42,26 +40,3 @@ class PlanBedField(Protocol):
     def __call__(
         self, x: ArrayLike, z: ArrayLike, y: ArrayLike, *, dx: int = 0, dz: int = 0, dy: int = 0
     ) -> Array: ...
-
-
-@dataclass(frozen=True)
-class Extruded:
-    """g(x~, z~, y~) = line(x~, y~) on 0 <= z~ <= breadth: a slice's field, the same across.
-
-    Every z-derivative is exactly zero, so the plan-view heap on it is the slice's heap.
-    """
-
-    line: BedField
-    breadth: float
-
-    @property
-    def length(self) -> float:
-        return self.line.length
-
-    def __call__(
-        self, x: ArrayLike, z: ArrayLike, y: ArrayLike, *, dx: int = 0, dz: int = 0, dy: int = 0
-    ) -> Array:
-        x, _, y = np.broadcast_arrays(*(np.asarray(v, float) for v in (x, z, y)))
-        if dz:
-            return np.zeros(x.shape)
-        return self.line(x, y, dx=dx, dy=dy)

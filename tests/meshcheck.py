@@ -1,6 +1,6 @@
-"""Checks of a finished run's moving mesh: checkMesh at the extreme plate positions, and the
-bed, which must not move (docs/design.md, "The OpenFOAM case": frozenPointsZone plus a
-constrained displacement)."""
+"""Checks of a finished run's moving mesh, for the tests of real runs: checkMesh at the
+extreme plate positions, and the bed, which must not move (docs/design.md, "The OpenFOAM
+case": frozenPointsZone plus a constrained displacement)."""
 
 from __future__ import annotations
 
