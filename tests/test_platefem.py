@@ -14,6 +14,7 @@ from pipeline.cli import show_data
 from pipeline.errors import SceneError
 from pipeline.runfolder import RunFolder
 from pipeline.scene import load_scene
+from pipeline.studies import plate_fem
 
 FLEX = load_scene("flexible-90hz")
 FEM = FLEX.replace("plate", model="fem")
@@ -249,19 +250,19 @@ def test_a_rigid_plate_has_no_fem_model():
 
 @pytest.mark.slow
 def test_the_frequencies_converge_in_the_mesh_the_grid_and_the_modes():
-    """The study of README "Plate modes": the dry frequencies fall as the plate's mesh is
+    """The study plate-fem: the dry frequencies fall as the plate's mesh is
     refined (upper bounds); the wet ones rise as the potential grid is (the added mass of a
     coarse grid is too large: it resolves the escape past the plate's edges poorly); both
     by steps that shrink. Keeping 4, 6 or 8 modes moves the first wet frequency < 0.1 %."""
-    rows = plate.fem_convergence(FEM, WATER)
+    rows = plate_fem.convergence(FEM, WATER)
 
-    def series(name, key, mode):
-        return np.array([r[key][mode] for r in rows if r["varied"] == name])
+    def series(name, key):
+        return np.array([r[key] for r in rows if r["varied"] == plate_fem.NAMES[name]])
 
-    for mode in (0, 1):
-        dry = series("cells", "f_dry_hz", mode)
+    for mode in (1, 2):
+        dry = series("cells", f"f_dry_{mode}")
         assert np.all(np.diff(dry) < 0.0) and abs(dry[2] - dry[1]) < abs(dry[1] - dry[0])
-        wet = series("grid", "f_wet_hz", mode)
+        wet = series("grid", f"f_wet_{mode}")
         assert np.all(np.diff(wet) > 0.0) and abs(wet[2] - wet[1]) < abs(wet[1] - wet[0])
-    first = series("count", "f_wet_hz", 0)
+    first = series("count", "f_wet_1")
     assert np.ptp(first) < 1e-3 * first[-1]
