@@ -34,7 +34,7 @@ COLUMNS = {
     "f_dry_2": ("Hz", "f_2 dry", ".2f"),
     "f_wet_1": ("Hz", "f_1 wet", ".3f"),
     "f_wet_2": ("Hz", "f_2 wet", ".2f"),
-    "node_x_m": ("m", "node of the forced shape on the centreline", ".5f"),
+    "node_x_m": ("m", "first node of the forced shape on the centreline", ".5f"),
 }
 
 
@@ -58,7 +58,8 @@ def convergence(scene: Scene, water: Water | None) -> list[dict[str, Any]]:
             row = {"varied": NAMES[name], "value": value, "dofs": int(wet_plate.fe.basis.N)}
             row |= {"f_dry_1": float(dry[0]), "f_dry_2": float(dry[1])}
             row |= {"f_wet_1": float(np.asarray(f_wet)[0]), "f_wet_2": float(np.asarray(f_wet)[1])}
-            rows.append(row | {"node_x_m": line["centreline_x_m"]})
+            nodes = line["centreline_x_m"]  # the forced shape's nodes, from the rod out
+            rows.append(row | {"node_x_m": nodes[0] if nodes else np.nan})
     return rows
 
 
