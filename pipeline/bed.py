@@ -195,12 +195,8 @@ class ModalField:
     def __call__(self, x: ArrayLike, y: ArrayLike, *, dx: int = 0, dy: int = 0) -> Array:
         x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
         k = self.wavenumbers
-        kx = np.multiply.outer(x, k)
-        along = (np.cos, lambda a: -np.sin(a), lambda a: -np.cos(a))[dx](kx) * k**dx
-        return (along * self._vertical(y, dy)) @ self.coefficients
-
-    def _vertical(self, y: Array, dy: int) -> Array:
-        return _vertical(y, self.wavenumbers, self.depth, dy)
+        along = _cosine_derivative(np.multiply.outer(x, k), k, dx)
+        return (along * _vertical(y, k, self.depth, dy)) @ self.coefficients
 
 
 # Points x modes per block of a PlanField evaluation: blocks that stay in cache (measured:

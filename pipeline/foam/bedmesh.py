@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.archive import replacing
 from pipeline.bed import bilinear
 from pipeline.errors import SolverError
 from pipeline.foam.foamcase import POLY_MESH, FoamCase, vector_list_text
@@ -51,9 +52,8 @@ def deform(case: FoamCase) -> bool:
         raise SolverError(f"{path}: no FoamFile header; is it blockMesh's?")
     header = text[: text.index("}", text.index("FoamFile")) + 1]  # ascii: controlDict's
     moved = lifted(parameters, case.points())
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(f"{header}\n\n{vector_list_text(moved.tolist())}")
-    tmp.replace(path)
+    with replacing(path) as tmp:
+        tmp.write_text(f"{header}\n\n{vector_list_text(moved.tolist())}")
     return True
 
 

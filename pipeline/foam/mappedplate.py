@@ -17,6 +17,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from pipeline.archive import replacing
 from pipeline.foam.foamcase import FoamCase
 from pipeline.scene import Scene
 
@@ -56,7 +57,6 @@ def _drop_value(path: Path) -> int:
     fixed = MAPPED_VALUE.sub(b"", block.group(0))
     if fixed == block.group(0):
         return 0
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(data[: block.start()] + fixed + data[block.end() :])
-    tmp.replace(path)
+    with replacing(path) as tmp:
+        tmp.write_bytes(data[: block.start()] + fixed + data[block.end() :])
     return 1

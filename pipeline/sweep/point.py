@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline import stages, tiers
+from pipeline.archive import replacing
 from pipeline.errors import HeapfoamError
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene, load_scene, with_overrides
@@ -66,10 +67,8 @@ def set_aside(sweep_dir: Path, name: str) -> None:
 
 
 def _write_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
+    with replacing(path) as tmp:  # written anew even if unchanged: its time says it finished
+        tmp.write_text(text)
 
 
 def find_point(spec: SweepSpec, name: str) -> Point:

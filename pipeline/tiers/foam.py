@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from pipeline import theory
+from pipeline.archive import write_if_changed
 from pipeline.bed import BedPressure
 from pipeline.errors import OptionError
 from pipeline.runfolder import RunFolder
@@ -315,7 +316,7 @@ class Foam(Rung, RunsCase, FeedsBack, Described):
                 "periods": solved.periods,
                 "converged": solved.converged,
             }
-            _keep(kept, result)
+            write_if_changed(kept, json.dumps(result))
         if "fit_periods" not in result:  # the profile, fitted as pressure.nc fits it
             ds = bedfit.extract(scene, where)
             result |= {
@@ -324,7 +325,7 @@ class Foam(Rung, RunsCase, FeedsBack, Described):
                 "x": ds["x"].values.tolist(),
                 "p_s": ds["p_s"].values.tolist(),
             }
-            _keep(kept, result)
+            write_if_changed(kept, json.dumps(result))
         return Measurement(
             wall_s=result["wall_s"],
             x=result["x"],
@@ -413,12 +414,6 @@ class Foam3D(Foam):
                 bed.projection(),
             )
         ]
-
-
-def _keep(path: Path, result: dict) -> None:
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(result))
-    tmp.replace(path)
 
 
 register(Foam())
