@@ -21,7 +21,6 @@ from pathlib import Path
 from typing import Any
 
 from pipeline import stages, tiers
-from pipeline.archive import replacing
 from pipeline.errors import HeapfoamError
 from pipeline.runfolder import RunFolder
 from pipeline.scene import Scene, load_scene, with_overrides
@@ -67,8 +66,10 @@ def set_aside(sweep_dir: Path, name: str) -> None:
 
 
 def _write_atomic(path: Path, text: str) -> None:
-    with replacing(path) as tmp:  # written anew even if unchanged: its time says it finished
-        tmp.write_text(text)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
 
 
 def find_point(spec: SweepSpec, name: str) -> Point:
