@@ -362,11 +362,12 @@ def cmd_heap(args: argparse.Namespace) -> None:
     )
     if ds.attrs.get("regime") == "past-repose":
         a = ds.attrs
-        ratio = a["h_centre_final"] / a["h_centre_onset"]
         print(
             f"onset t~ = {a['t_onset']:.5f} ({a['t_onset_s']:.1f} s), centre h/W there "
-            f"{a['h_centre_onset']:.5f}; final/onset = {ratio:.4f}; moved by avalanches "
-            f"{a['avalanche_volume']:.4g} (in W units)"
+            f"{a['h_centre_onset']:.5f}; final shape from t~ = {a['t_final']:.5f} "
+            f"({a['t_final_s']:.1f} s), final/onset = {a['final_onset_ratio']:.4f}; moved by "
+            f"avalanches {a['avalanche_volume']:.4g}, at rest off the failed bed "
+            f"{a['volume_at_rest']:.4g} (in W units)\nwhat ended the growth: {a['growth_limit']}"
         )
 
 

@@ -378,31 +378,51 @@ def plan_view(ds: xr.Dataset) -> Figure:
     return _heap_finish(fig, (ax_x, ax_z), ds.attrs, f"{_stop(ds.attrs)}, plan view")
 
 
+# What the paper's experiments show past the onset (sections 4.1 and 5, figure 7a): the first
+# regime reaches about 60 % of the final height, the final shape comes within about two minutes
+PAPER_ONSET_SHARE = 0.6
+PAPER_FINAL_S = 120.0
+
+
 def regimes(heaps: dict[str, xr.Dataset]) -> Figure:
     """The paper's figure 7a: the centre height h(0)/W against t~ (a) and seconds (b) through
     both regimes, the first (to the onset of avalanches) shaded; one line per archive (with
-    and without feedback), the onset marked."""
+    and without feedback), the onset (o) and the final shape (s) marked, beside what section
+    5 reports: the onset at about 60 % of the final height, the final shape within about
+    two minutes."""
     fig, axes = subplots(1, 2, figsize=(11, 4.2))
     onsets = []
     for label, ds in heaps.items():
         h0 = along_x(ds)[:, 0]
-        onset = ds.attrs.get("t_onset", np.nan)
+        a = ds.attrs
+        onset, final = a.get("t_onset", np.nan), a.get("t_final", np.nan)
         scale = float(ds["time_s"].values[-1] / ds["t"].values[-1])  # tau [s]
         for ax, factor in zip(axes, (1.0, scale), strict=True):
             (line,) = ax.plot(ds["t"].values * factor, h0, label=label)
-            if np.isfinite(onset):
-                at = np.interp(onset, ds["t"].values, h0)
-                ax.plot(onset * factor, at, "o", color=line.get_color(), ms=4)
+            for at, mark in ((onset, "o"), (final, "s")):
+                if np.isfinite(at):
+                    height = np.interp(at, ds["t"].values, h0)
+                    ax.plot(at * factor, height, mark, color=line.get_color(), ms=4)
+            if np.isfinite(onset):  # the final height the paper's 60 % implies
+                implied = a["h_centre_onset"] / PAPER_ONSET_SHARE
+                ax.axhline(implied, color=line.get_color(), ls="--", lw=0.7)
         onsets.append((onset, scale))
     first = min((o for o in onsets if np.isfinite(o[0])), default=None)
+    axes[1].axvline(PAPER_FINAL_S, color="0.4", ls=":", lw=0.8)
     for ax, key, unit in zip(axes, ("t~ = t / tau", "t [s]"), (0, 1), strict=True):
         if first is not None:
             ax.axvspan(0.0, first[0] * (first[1] if unit else 1.0), color="0.9", zorder=0)
         ax.set(xlabel=key, ylabel="h(0) / W")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    axes[0].set_title("(a) centre height (shaded: before the first avalanche; o: onset)")
-    axes[1].set_title("(b) the same in seconds")
+    axes[0].set_title(
+        "(a) centre height (shaded: before the first avalanche; o: onset, s: final shape;\n"
+        "dashed: the final height if the onset were at 60 % of it, as in section 5)",
+        fontsize=8,
+    )
+    axes[1].set_title(
+        "(b) the same in seconds (dotted: about two minutes, section 4.1)", fontsize=8
+    )
     a = next(iter(heaps.values())).attrs
     fig.suptitle(
         f"{a['scene_name']}: model {a['model']}, pressure {a['pressure']}; {_heap_scales(a)}",

@@ -51,6 +51,8 @@ def summary(
     scales = plots.scales(reference.p0, theory.tau(scene))  # as every figure prints them
     lines += ["", " ".join([f"{scales}.", *notes])]
     lines += ["", *heap_table(heaps)]
+    if past := final_shape_table(heaps):
+        lines += ["", *past]
     if sliced := slice_table(pressures, heaps, across):
         lines += ["", "The 2D slice against the plate as it is (3D):", "", sliced]
     if chosen := stages.get("run", {}).get("setting"):
@@ -103,6 +105,33 @@ def heap_table(heaps: dict[str, xr.Dataset]) -> list[str]:
             f"| {tier} ({t['bed_field']}) | {t['model']} | {t['scheme']} | {t['stop']} | "
             f"{t['t_stop']:.4f} | {ds['time_s'].values[-1]:.1f} | {ds['cycles'].values[-1]:.0f} | "
             f"{_heap_values(ds)['h']:.4f} | {t['heap_count']} ({t['heap_peaks_x']}) |"
+        )
+    return lines
+
+
+def final_shape_table(heaps: dict[str, xr.Dataset]) -> list[str]:
+    """The heaps grown past the repose slope: onset and final shape in t~ and seconds, the
+    onset's share of the final height beside the paper's (section 5: about 60 %, within
+    about two minutes), the volumes and what ended the growth ([] if none went past)."""
+    past = {tier: ds.attrs for tier, ds in heaps.items() if ds.attrs.get("regime") == "past-repose"}
+    if not past:
+        return []
+    lines = [
+        "Past the repose slope (figure 7a; the experiment: the onset at about "
+        f"{100 * plots.PAPER_ONSET_SHARE:.0f} % of the final height, the final shape within "
+        f"about {plots.PAPER_FINAL_S:.0f} s):",
+        "",
+        "| heap driven by | past the onset | onset t~ (s) | centre h/W at onset | final from "
+        "t~ (s) | final centre h/W | onset / final | volume at rest off the failed bed | "
+        "what ended the growth |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    for tier, a in past.items():
+        lines.append(
+            f"| {tier} | {a['past_onset']} | {a['t_onset']:.4f} ({a['t_onset_s']:.0f}) | "
+            f"{a['h_centre_onset']:.4f} | {a['t_final']:.4f} ({a['t_final_s']:.0f}) | "
+            f"{a['h_centre_final']:.4f} | {100 / a['final_onset_ratio']:.0f} % | "
+            f"{a['volume_at_rest']:.3g} | {a['growth_limit']} |"
         )
     return lines
 

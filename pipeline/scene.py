@@ -36,6 +36,9 @@ TIME_SCHEMES = ("backward", "Euler")  # OpenFOAM ddtSchemes: 2nd and 1st order i
 CFD_STARTS = ("rest", "potential-flow")  # the CFD's initial field: still water, or potential flow
 MOBILE_DEPTHS = ("half-width", "failure", "bed")
 HEAP_REGIMES = ("linear", "past-repose")
+# Past the onset: exner on the failed layer (the bed moves only where it fails, its volume
+# kept), or the first regime's model on (docs/design.md, "The final shape")
+PAST_ONSET = ("failed-layer", "as-before")
 PLATE_KINDS = ("rigid", "flexible")
 PLATE_MODELS = ("beam", "fem")  # a flexible plate's shape: the half-plate beam or the plate FEM
 # Limits of the CFD, measured on the square plate (docs/results/hard-cases.md,
@@ -165,8 +168,14 @@ class Heap:
     # Past the repose slope (docs/design.md, "Past the repose slope"): the avalanche regime to a
     # steady shape; the default keeps the first regime only.
     regime: str = _choice(HEAP_REGIMES, "stop at the repose slope, or go past it", "linear")
+    past_onset: str = _choice(PAST_ONSET, "past repose: the balance past the onset", "failed-layer")
     steady_tolerance: float = _num(
-        "1", 1e-8, 0.1, "past repose: steady when max|dh~| over steady_cycles is below [W]", 1e-4
+        "1",
+        1e-8,
+        0.1,
+        "past repose: steady when max|dh~| over steady_cycles is below [W] "
+        "(NaN: a tenth of one cell's rise at the repose slope)",
+        math.nan,
     )
     steady_cycles: float = _num(
         "1", 1.0, 1e7, "past repose: plate cycles over which the shape is judged", 1000.0

@@ -28,6 +28,7 @@ A model answers `flux(axis, at, h, h_x)` and `speed(axis, at, h, h_x)` along axi
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import math
 from collections.abc import Callable
@@ -38,6 +39,7 @@ from typing import ClassVar, Protocol
 
 import numpy as np
 
+from pipeline.errors import OptionError
 from pipeline.heap.field import Array, BedField, PlanBedField
 from pipeline.heap.grid import AXES
 from pipeline.registry import HEAP_MODELS, Registry
@@ -147,16 +149,65 @@ class Paper(Balance):
         return self.speed(0, (x,), h), TWO_OVER_PI * self.field(x, h, dy=1)
 
 
+@dataclass(frozen=True)
+class FailedFloor:
+    """The floor of the failed layer: at each point, the level y~_f below which the bed holds.
+
+    The bed fails where the upward pressure gradient beats its buoyant weight,
+    -dp'/dy > c (rho_p - rho_f) g; in the field's terms where the uplift (2/pi) g_y [W/tau]
+    exceeds `weight_ratio` Gamma (`theory.failure`: the weight c (rho_p - rho_f) g in the
+    units of (2/pi) P0/W). The failed layer is y~_f < y~ < h~ with y~_f the root of
+    (2/pi) g_y = Gamma, found by bisection on [-depth, top] (the suction, strongest at the
+    surface, weakens downwards); a column that holds to `top` has y~_f = top, one that
+    fails to `depth` has y~_f = -depth (the bed's floor, as `theory.failure` clips it).
+    With the weight in the particles' velocity, (2/pi) g_y - Gamma, the flow through the
+    floor is zero: the exner balance over the failed layer drops no term.
+    """
+
+    field: Field
+    weight_ratio: float  # Gamma [-]
+    depth: float  # [W], the bed's
+    top: float  # [W], the plate's lowest point (H - A)/W
+    _levels: dict = dataclasses.field(default_factory=dict, repr=False, compare=False)
+
+    def __call__(self, at: Points, shape: tuple[int, ...]) -> Array:
+        """y~_f at the points `at`, broadcast to `shape` (cached per point set: the schemes
+        ask at the same faces and centres every step)."""
+        key = (shape, *(a.tobytes() for a in at))
+        if key not in self._levels:
+            self._levels[key] = self._bisect(at, shape)
+        return self._levels[key]
+
+    def _bisect(self, at: Points, shape: tuple[int, ...]) -> Array:
+        def excess(y: Array) -> Array:
+            return TWO_OVER_PI * self.field(*at, y, dy=1) - self.weight_ratio
+
+        low, high = np.full(shape, -self.depth), np.full(shape, self.top)
+        holds_at_top, fails_at_floor = excess(high) <= 0, excess(low) > 0
+        for _ in range(BISECTIONS):
+            mid = 0.5 * (low + high)
+            up = excess(mid) > 0
+            high, low = np.where(up, mid, high), np.where(up, low, mid)
+        floor = 0.5 * (low + high)
+        return np.where(holds_at_top, self.top, np.where(fails_at_floor, -self.depth, floor))
+
+
+BISECTIONS = 48  # halvings of [-depth, top]: below 1e-13 W for a bed of a few W
+
+
 @MODELS.add("exner")
 @dataclass(frozen=True)
 class Exner(Balance):
-    """`exner`: the depth-integrated mass balance h_t + div q = 0, q_i = int_{-d}^{h} U_i dy.
+    """`exner`: the depth-integrated mass balance h_t + div q = 0, q_i = int_{floor}^{h} U_i dy.
 
-    With U~_i = (2/pi) K dg/dx_i: F_i = (2/pi) [G_i(x, h) - G_i(x, -d)], G = int g dy, and
+    With U~_i = (2/pi) K dg/dx_i: F_i = (2/pi) [G_i(x, h) - G_i(x, floor)], G = int g dy, and
     S = 0, so the bed volume over the domain is conserved exactly (no flux through the walls).
-    Characteristic form (one axis): a = (2/pi) g_x(x, h), b = -dF/dx|_h, which for a harmonic
-    field is (2/pi) [g_y(x, h) - g_y(x, -d)] (G_xx = -g_y); computed as -dF/dx so that it holds
-    for sampled fields that are harmonic only approximately.
+    The floor is -d, a layer of fixed depth d~ = `mobile_depth`, or with a `failed` floor
+    the failed layer's (`FailedFloor`): there a column whose surface is below its floor is
+    at rest (F = 0), so what avalanches onto ground that holds stays there.
+    Characteristic form (one axis, fixed depth): a = (2/pi) g_x(x, h), b = -dF/dx|_h, which
+    for a harmonic field is (2/pi) [g_y(x, h) - g_y(x, -d)] (G_xx = -g_y); computed as -dF/dx
+    so that it holds for sampled fields that are harmonic only approximately.
 
     For g = e^{pi y/2} cos(pi x/2):
       h_t - e^{pi h/2} sin(pi x/2) h_x = (e^{pi h/2} - e^{-pi d/2}) cos(pi x/2).
@@ -167,24 +218,36 @@ class Exner(Balance):
 
     field: Field
     mobile_depth: float = 1.0  # d~ = d/W
+    failed: FailedFloor | None = None  # the failed layer's floor instead of -d
+
+    def _floor(self, at: Points, h: Array) -> Array:
+        if self.failed is None:
+            return np.full_like(h, -self.mobile_depth)
+        return np.minimum(self.failed(at, h.shape), h)  # an empty layer where h is below
 
     def speed(self, axis: int, at: Points, h: Array, h_x: Array | None = None) -> Array:
-        return TWO_OVER_PI * self.field(*at, h, **along(axis))
+        a = TWO_OVER_PI * self.field(*at, h, **along(axis))
+        return a if self.failed is None else np.where(self._floor(at, h) < h, a, 0.0)
 
     def flux(self, axis: int, at: Points, h: Array, h_x: Array | None = None) -> Array:
-        return self._column(axis, at, h, np.full_like(h, -self.mobile_depth), -1)
+        return self._column(axis, at, h, self._floor(at, h), -1)
 
     def source(self, at: Points, h: Array) -> Array:
         return np.zeros_like(h)
 
     def rates(self, x: Array, h: Array) -> tuple[Array, Array]:
+        if self.failed is not None:
+            raise OptionError(
+                "exner on the failed layer has no characteristic form (its floor moves with "
+                "x); choose a grid scheme"
+            )
         floor = np.full_like(h, -self.mobile_depth)
         return self.speed(0, (x,), h), -self._column(0, (x,), h, floor, -1, 2)
 
 
-def make_model(name: str, field: Field, *, mobile_depth: float = 1.0) -> Balance:
-    """The variant `name` on `field`; `mobile_depth` d~ goes to a variant that has one."""
+def make_model(name: str, field: Field, **layer: object) -> Balance:
+    """The variant `name` on `field`; of the moving layer's settings `layer` (`mobile_depth`
+    d~, the `failed` floor), each goes to a variant that has it."""
     model = MODELS.get(name)
-    if "mobile_depth" in inspect.signature(model).parameters:
-        return model(field, mobile_depth=mobile_depth)
-    return model(field)
+    takes = inspect.signature(model).parameters
+    return model(field, **{k: v for k, v in layer.items() if k in takes})

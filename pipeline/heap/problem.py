@@ -16,11 +16,11 @@ import numpy as np
 
 from pipeline import archive, theory, tiers
 from pipeline.bed import BedPressure, ModalField, PlanField, modes_across, modes_for
-from pipeline.errors import OptionError, SceneError
+from pipeline.errors import OptionError
 from pipeline.heap.feedback import Feedback
 from pipeline.heap.foamfield import SampledField
 from pipeline.heap.grid import MIN_CELLS, Grid
-from pipeline.heap.model import Balance, Field, make_model
+from pipeline.heap.model import Balance, FailedFloor, Field, make_model
 from pipeline.heap.schemes import SCHEMES, Scheme
 from pipeline.heap.stop import AtTime, SteadyShape
 from pipeline.runfolder import RunFolder
@@ -60,6 +60,8 @@ class HeapProblem:
     t_end: float | None = None
     h_max: float = math.inf
     past_repose: SteadyShape | None = None  # None: the first regime only
+    # the balance past the onset, made on the bed field then in use (None: `model` goes on)
+    past_onset: Callable[[Field], Balance] | None = None
     output_interval: float = 0.01
     cfl: float | None = None  # None: the scheme's own
     feedback: Feedback | None = None  # the bed pressure recomputed on the grown bed
@@ -101,11 +103,15 @@ class HeapProblem:
             grid = Grid.cells((g.length, g.breadth), (h.plan_cells, across))
         else:
             grid = Grid.cells(g.length, h.cells)
-        make = partial(make_model, h.model, mobile_depth=mobile_depth(scene))
+        make = partial(_model_on, scene)
         W, tau, frequency = scene.plate.half_width, theory.tau(scene), scene.forcing.frequency
-        steady = None
+        steady = past_onset = None
         if h.regime == "past-repose":  # the steady rule's interval, given in plate cycles
-            steady = SteadyShape(h.steady_tolerance, h.steady_cycles / (tau * frequency))
+            steady = SteadyShape(steady_tolerance(scene, grid), h.steady_cycles / (tau * frequency))
+            if h.past_onset == "failed-layer":
+                past_onset = partial(
+                    _model_on, scene.replace("heap", model="exner", mobile_depth="failure")
+                )
         title = f"heap of {scene.name}" + (" in plan view" if grid.ndim == 2 else "")
         return cls(
             make(g),
@@ -115,6 +121,7 @@ class HeapProblem:
             t_end=None if math.isnan(h.t_end) else h.t_end,
             h_max=(scene.gap.height - scene.forcing.amplitude) / W,
             past_repose=steady,
+            past_onset=past_onset,
             output_interval=h.output_interval,
             cfl=None if math.isnan(h.cfl) else h.cfl,
             feedback=_feedback(scene, bed, g, grid, make, folder),
@@ -161,21 +168,30 @@ def _bed_field(scene: Scene, bed: BedPressure, choice: str) -> tuple[Field, str]
     return bed.extension(modes=modes, **across), "extension"
 
 
-def mobile_depth(scene: Scene) -> float:
-    """The depth of the moving layer d~ = d/W for `exner`."""
-    W = scene.plate.half_width
-    choice = scene.heap.mobile_depth
-    if choice == "half-width":
-        return 1.0
-    if choice == "bed":
-        return scene.tank.bed_depth / W
+def steady_tolerance(scene: Scene, grid: Grid) -> float:
+    """[heap] steady_tolerance [W], or by default a tenth of the rise of one cell at the repose
+    slope, tan(angle) min(dx): a change the grid does not resolve in the shape's flanks."""
+    given = scene.heap.steady_tolerance
+    if not math.isnan(given):
+        return given
+    return 0.1 * math.tan(math.radians(scene.bed.repose_angle)) * min(grid.spacing)
+
+
+def _model_on(scene: Scene, g: Field) -> Balance:
+    """The scene's heap model on the bed field g, with its moving layer (`exner`'s): of a
+    fixed depth d~ = d/W, or the layer the field `g` fails (`FailedFloor`)."""
+    W, h = scene.plate.half_width, scene.heap
+    if h.mobile_depth != "failure":
+        depth = 1.0 if h.mobile_depth == "half-width" else scene.tank.bed_depth / W
+        return make_model(h.model, g, mobile_depth=depth)
     fail = theory.failure(scene)
-    if not fail.fails:
-        raise SceneError(
-            f"[heap] mobile_depth = 'failure', but the bed of {scene.name!r} does not fail "
-            f"(weight/suction gradient = {fail.weight_ratio:.3g} >= 1); use 'half-width' or 'bed'"
-        )
-    return fail.depth / W
+    floor = FailedFloor(
+        g,
+        fail.weight_ratio,
+        depth=scene.tank.bed_depth / W,
+        top=(scene.gap.height - scene.forcing.amplitude) / W,
+    )
+    return make_model(h.model, g, failed=floor)
 
 
 def _feedback(

@@ -31,31 +31,74 @@ def run_heap(problem: HeapProblem, *, progress: bool = False) -> xr.Dataset:
     return ds if problem.past_repose is None else _past_repose_attrs(ds, problem, ev)
 
 
+# What ended the growth past the onset, by the stop rule and the balance past the onset
+# (docs/design.md, "The final shape")
+GROWTH_LIMITS = {
+    ("steady", True): "the failed layer: only the failed bed moves and its volume is kept; the "
+    "heap gathered it, and what avalanched onto bed that holds stays there",
+    ("steady", False): "the shape settled under the first regime's balance",
+    ("plate", True): "none: the heap reached the plate before the failed layer was gathered",
+    ("plate", False): "none: the balance lifts the surface for as long as it runs, the heap "
+    "filled the gap to the plate",
+    ("t_end", True): "not reached by t_end",
+    ("t_end", False): "not reached by t_end",
+}
+
+
 def _past_repose_attrs(ds: xr.Dataset, problem: HeapProblem, ev: Evolution) -> xr.Dataset:
     """What the regime past the repose slope adds to an archive: the regime, the onset, the
-    final centre height, the time to the final shape and the volume moved by avalanches."""
+    final shape (its centre height, the time it was reached, its ratio to the onset's), the
+    bed's volume budget, the volume moved by avalanches and the volume at rest on bed that
+    does not fail, and what ended the growth."""
     o = problem.origin
     plan = "z" in ds["h"].dims
-    volume = cf("1", f"volume moved by avalanches since the onset, /W^{3 if plan else 2}")
-    ds["avalanche_volume"] = ("t", ev.moved, volume)
+    per = f"/W^{3 if plan else 2}"
+    cell = math.prod(ev.grid.spacing)
+    ds["avalanche_volume"] = (
+        "t",
+        ev.moved,
+        cf("1", f"volume moved by avalanches since the onset, {per}"),
+    )
+    volume = ev.h.reshape(ev.t.size, -1).sum(axis=1) * cell
+    ds["bed_volume"] = ("t", volume, cf("1", f"bed volume above the flat bed, sum of h~ dA, {per}"))
     centre = ds["h"].values[:, 0, 0] if plan else ds["h"].values[:, 0]
     reached = not math.isnan(ev.onset)
     onset_index = int(np.searchsorted(ev.t, ev.onset)) if reached else -1
+    tolerance = float(problem.past_repose.tolerance)
+    final = _settled_index(ev.h, tolerance) if ev.stop == "steady" else ev.t.size - 1
+    failed = getattr(ev.balance, "failed", None)
+    at_rest = 0.0
+    if failed is not None:  # the heap's share on bed that holds: it left the failed region
+        h = ev.h[-1]
+        rest = h <= failed(ev.grid.at_centres(), h.shape)
+        at_rest = float(np.sum(np.maximum(h, 0.0)[rest]) * cell)
     ds.attrs.update(
         regime="past-repose" if reached else "linear",
+        past_onset="failed-layer" if failed is not None else "as-before",
         t_onset=float(ev.onset),
         t_onset_s=float(ev.onset * o.tau),
         h_centre_onset=float(centre[onset_index]) if reached else math.nan,
         h_centre_final=float(centre[-1]),
-        t_final=float(ev.t[-1]),
-        t_final_s=float(ev.t[-1] * o.tau),
-        cycles_final=float(ev.t[-1] * o.tau * o.frequency),
+        final_onset_ratio=float(centre[-1] / centre[onset_index]) if reached else math.nan,
+        t_final=float(ev.t[final]),
+        t_final_s=float(ev.t[final] * o.tau),
+        cycles_final=float(ev.t[final] * o.tau * o.frequency),
         avalanche_volume=float(ev.moved[-1]),
         avalanche_volume_m=float(ev.moved[-1] * o.half_width ** (3 if plan else 2)),
-        steady_tolerance=float(problem.past_repose.tolerance),
+        volume_at_rest=at_rest,
+        growth_limit=GROWTH_LIMITS[(ev.stop, failed is not None)] if reached else "",
+        steady_tolerance=tolerance,
         steady_cycles=float(o.steady_cycles),
     )
     return ds
+
+
+def _settled_index(h: np.ndarray, tolerance: float) -> int:
+    """The first archived profile from which every later one is within `tolerance` [W] of the
+    final shape: when the final shape was reached."""
+    off = np.abs(h - h[-1]).reshape(h.shape[0], -1).max(axis=1)
+    later = np.maximum.accumulate(off[::-1])[::-1]  # the largest departure from then on
+    return int(np.argmax(later < tolerance))
 
 
 def _in_seconds(o: Origin, t: np.ndarray) -> dict[str, tuple]:

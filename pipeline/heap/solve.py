@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -31,6 +31,7 @@ from pipeline.heap.characteristics import reach_time
 from pipeline.heap.feedback import Coupled
 from pipeline.heap.field import Array
 from pipeline.heap.grid import Grid
+from pipeline.heap.model import Balance, Field
 from pipeline.heap.problem import HeapProblem
 from pipeline.heap.stepper import StepByStep, Stepper, make_stepper
 from pipeline.heap.stop import T_GIVE_UP, AtHeight, AtRepose, AtTime, Stop, StopRule, Trial
@@ -47,6 +48,7 @@ class Evolution:
     onset: float = math.nan  # past the repose slope: t~ of the first repose slope
     moved: Array | None = None  # past it: the volume avalanches moved up to each archived t~
     feedback_times: tuple[float, ...] = ()  # with feedback: t~ of each recomputation
+    balance: Balance | None = None  # past the onset: the balance stepped last, on its field
 
     @property
     def x(self) -> Array:
@@ -222,6 +224,15 @@ def _refuse_reaching_the_plate(p: HeapProblem) -> None:
         )
 
 
+def _change_balance(stepper: StepByStep, make: Callable[[Field], Balance]) -> None:
+    """From now on `stepper` (and its feedback, on every field to come) steps the balance
+    `make` on its bed field: the model past the onset (`HeapProblem.past_onset`)."""
+    if isinstance(stepper, Coupled):
+        stepper.feedback = replace(stepper.feedback, make=make)
+        stepper = stepper.inner
+    stepper.model = make(stepper.model.field)
+
+
 def grow(stepper: StepByStep, problem: HeapProblem, bar: tqdm | None) -> Evolution:
     """Both regimes: from a flat bed to the onset (the repose slope, or t_end before it), then
     past it with the avalanche step to the steady shape (`past_repose`) or to t_end (module
@@ -237,9 +248,12 @@ def grow(stepper: StepByStep, problem: HeapProblem, bar: tqdm | None) -> Evoluti
     if first.stop != "repose":
         return replace(first, moved=np.zeros(first.t.size))
     onset, h_onset = float(first.t[-1]), first.h[-1]
+    if p.past_onset is not None:
+        _change_balance(stepper, p.past_onset)
     after = Avalanching(stepper, relaxation, [(onset, 0.0)])
     settle: list[StopRule] = [p.past_repose] if p.t_end is None else []
     second = integrate(after, [*settle, *plate, *end], start=(onset, h_onset), **common)
+    innermost = stepper.inner if isinstance(stepper, Coupled) else stepper
     at, volume = np.array(after.moved).T
     return replace(
         second,
@@ -248,4 +262,5 @@ def grow(stepper: StepByStep, problem: HeapProblem, bar: tqdm | None) -> Evoluti
         wall_s=first.wall_s + second.wall_s,
         onset=onset,
         moved=np.concatenate([np.zeros(first.t.size), np.interp(second.t[1:], at, volume)]),
+        balance=innermost.model,
     )

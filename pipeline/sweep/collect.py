@@ -16,7 +16,8 @@ A sweep past the repose slope or with feedback ([set] "heap.regime" = "past-repo
 "heap.feedback" = "on") reads each point's heap-<tier>[-extension]-past-repose[-feedback].nc
 (a CFD heap with feedback reads the harmonic extension: `heap.problem.field_choice`), and its
 archives' regime attributes are columns too (NaN for a heap that stops at the onset):
-h_centre_onset, h_centre_final, t_final, t_final_s, cycles_final, avalanche_volume,
+h_centre_onset, h_centre_final, final_onset_ratio, t_final, t_final_s, cycles_final,
+avalanche_volume, volume_at_rest,
 feedback_updates (..., tier); onset_t is the archive's t_onset.
 
 Missing values are NaN, so a failed point leaves a hole; the counts (heap_count,
@@ -70,7 +71,9 @@ REGIME = {
     "t_final": cf("1", "past the repose slope: time to the final shape, t~ = t/tau"),
     "t_final_s": cf("s", "past the repose slope: time to the final shape, t~ tau"),
     "cycles_final": cf("1", "past the repose slope: plate cycles to the final shape"),
+    "final_onset_ratio": cf("1", "past the repose slope: final over onset centre height"),
     "avalanche_volume": cf("1", "past the repose slope: volume moved by avalanches, /W^2 or W^3"),
+    "volume_at_rest": cf("1", "past the repose slope: heap volume on bed that holds, /W^2 or W^3"),
     "feedback_updates": cf("1", "feedback: recomputations of the bed pressure on the grown bed"),
 }
 
