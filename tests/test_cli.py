@@ -102,15 +102,19 @@ def test_heap_default_archive_path_and_t_end(tmp_path):
 
 
 def test_heap_past_repose_archives_both_regimes_and_figure_7a(tmp_path):
-    """(2.1) with `exner`, 50 cells: the steady cone, h(0) = S (1 - dx/2) at the first cell
-    centre, reached past the onset; the archive, its figure and figure 7a in the run folder."""
+    """(2.1) with `exner` run on past the onset (`as-before`), 50 cells: the steady cone,
+    h(0) = S (1 - dx/2) at the first cell centre; the archive, its figure and figure 7a in
+    the run folder."""
     out = heapfoam(
-        "heap", "square-15hz", "--model", "exner", "--cells", "50", "--past-repose", cwd=tmp_path
-    )
+        "heap", "square-15hz", "--model", "exner", "--cells", "50", "--past-repose",
+        "--set", "heap.past_onset=as-before", cwd=tmp_path,
+    )  # fmt: skip
     assert out.returncode == 0, out.stderr
     assert re.search(r"onset t~ = 0\.219\d\d \(111\.\d s\)", out.stdout), out.stdout
     scene = load_scene("square-15hz")
-    scene = scene.replace("heap", model="exner", cells=50, regime="past-repose")
+    scene = scene.replace(
+        "heap", model="exner", cells=50, regime="past-repose", past_onset="as-before"
+    )
     folder = RunFolder.of(scene, tmp_path / "runs").heaps
     ds = archive.read(folder / "heap-theory.nc")
     a = ds.attrs
@@ -132,7 +136,10 @@ def test_run_past_repose_compares_the_heaps_past_the_repose_slope(tmp_path):
     assert (folder / "summary.md").is_file() and (folder / "regimes-potential.png").is_file()
     ds = archive.read(folder / "heap-potential.nc")
     assert ds.attrs["regime"] == "past-repose" and ds.attrs["model"] == "exner"
-    assert ds.attrs["stop"] == "plate"  # in the tank the heap fills the gap before it settles
+    # the failed layer, past the onset by default, is gathered before the heap reaches the plate
+    assert ds.attrs["stop"] == "steady" and ds.attrs["past_onset"] == "failed-layer"
+    summary = (folder / "summary.md").read_text()
+    assert "| potential | failed-layer |" in summary and "the failed layer:" in summary
 
 
 def test_bad_options_are_refused(tmp_path):

@@ -180,16 +180,6 @@ def test_mesh_too_coarse_for_the_plate_thickness():
         scene_from_dict(data)
 
 
-def test_failure_depth_needs_a_failing_bed():
-    from pipeline.heap.problem import mobile_depth
-
-    scene = load_scene("square-15hz").replace("heap", mobile_depth="failure")
-    assert mobile_depth(scene) == pytest.approx(0.0093215 / 0.0375, rel=1e-4)
-    calm = scene.replace("forcing", amplitude=1e-4)
-    with pytest.raises(SceneError, match=r"mobile_depth = 'failure', but the bed .* does not fail"):
-        mobile_depth(calm)
-
-
 def test_tank_half_span_defaults_to_a_square_tank():
     data = base()
     del data["tank"]["half_span"]

@@ -64,8 +64,7 @@ def _past_repose_attrs(ds: xr.Dataset, problem: HeapProblem, ev: Evolution) -> x
     centre = ds["h"].values[:, 0, 0] if plan else ds["h"].values[:, 0]
     reached = not math.isnan(ev.onset)
     onset_index = int(np.searchsorted(ev.t, ev.onset)) if reached else -1
-    tolerance = float(problem.past_repose.tolerance)
-    final = _settled_index(ev.h, tolerance) if ev.stop == "steady" else ev.t.size - 1
+    final = _reached(centre) if ev.stop == "steady" else ev.t.size - 1
     failed = getattr(ev.balance, "failed", None)
     at_rest = 0.0
     if failed is not None:  # the heap's share on bed that holds: it left the failed region
@@ -87,18 +86,24 @@ def _past_repose_attrs(ds: xr.Dataset, problem: HeapProblem, ev: Evolution) -> x
         avalanche_volume_m=float(ev.moved[-1] * o.half_width ** (3 if plan else 2)),
         volume_at_rest=at_rest,
         growth_limit=GROWTH_LIMITS[(ev.stop, failed is not None)] if reached else "",
-        steady_tolerance=tolerance,
+        steady_tolerance=float(problem.past_repose.tolerance),
         steady_cycles=float(o.steady_cycles),
     )
     return ds
 
 
-def _settled_index(h: np.ndarray, tolerance: float) -> int:
-    """The first archived profile from which every later one is within `tolerance` [W] of the
-    final shape: when the final shape was reached."""
-    off = np.abs(h - h[-1]).reshape(h.shape[0], -1).max(axis=1)
+# The final shape counts as reached once the centre height stays within this share of its final
+# value: when it was reached is then a property of the heap, not of the steady rule's
+# tolerance, which follows the grid (a measured height is known to a few percent)
+REACHED = 0.01
+
+
+def _reached(centre: np.ndarray) -> int:
+    """The first archived time from which the centre height stays within REACHED of its
+    final value."""
+    off = np.abs(centre - centre[-1]) / abs(centre[-1])
     later = np.maximum.accumulate(off[::-1])[::-1]  # the largest departure from then on
-    return int(np.argmax(later < tolerance))
+    return int(np.argmax(later <= REACHED))
 
 
 def _in_seconds(o: Origin, t: np.ndarray) -> dict[str, tuple]:

@@ -1,0 +1,105 @@
+"""The final shape past the repose slope (docs/design.md, "The final shape"): square-15hz on
+the potential tier's bed pressure, the failed layer past the onset, on nested grids and two
+time steps; the final centre height, its ratio to the onset's and the time it was reached,
+their observed order of convergence in the cells and the Richardson estimate of the grid
+error of the finest; beside it the first regime's balance run on (it fills the gap)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from pipeline import tiers
+from pipeline.heap.problem import HeapProblem
+from pipeline.heap.run import run_heap
+from pipeline.heap.schemes import SCHEMES
+from pipeline.runfolder import RunFolder
+from pipeline.scene import load_scene
+from pipeline.studies import SQUARE, by_run, markdown
+
+TITLE = "The final shape past the repose slope: grid and step convergence"
+TIER = "potential"
+CELLS, QUICK_CELLS = (50, 100, 200, 400), (25, 50, 100)
+COLUMNS = {
+    "past_onset": ("1", "past the onset", ""),
+    "cells": ("1", "cells across the heap domain", "d"),
+    "cfl": ("1", "Courant number", ".2f"),
+    "stop": ("1", "stop", ""),
+    "t_onset_s": ("s", "onset", ".1f"),
+    "h_onset": ("1", "centre h/W at onset", ".5f"),
+    "h_final": ("1", "final centre h/W", ".5f"),
+    "ratio": ("1", "final / onset", ".4f"),
+    "t_final_s": ("s", "final shape reached", ".1f"),
+    "wall_s": ("s", "wall time", ".1f"),
+}
+
+
+def measure(out: Any, *, quick: bool, ranks: int) -> xr.Dataset:
+    cells = QUICK_CELLS if quick else CELLS
+    scene = load_scene(SQUARE).replace("heap", regime="past-repose")
+    tier = tiers.get(TIER)
+    bed = tier.compute(scene, tier.default(scene), RunFolder.of(scene, out / "runs"))
+    cfl = SCHEMES.get(scene.heap.scheme).cfl
+    runs = [("failed-layer", n, cfl) for n in cells]
+    runs += [("failed-layer", cells[-2], cfl / 2), ("as-before", cells[1], cfl)]
+    rows = []
+    for past_onset, n, c in runs:
+        s = scene.replace("heap", past_onset=past_onset, cells=n, cfl=c)
+        a = run_heap(HeapProblem.of(s, bed, field="extension")).attrs
+        rows.append(
+            {
+                "past_onset": past_onset,
+                "cells": n,
+                "cfl": c,
+                "stop": a["stop"],
+                "t_onset_s": a["t_onset_s"],
+                "h_onset": a["h_centre_onset"],
+                "h_final": a["h_centre_final"],
+                "ratio": a["final_onset_ratio"],
+                "t_final_s": a["t_final_s"] if a["stop"] == "steady" else math.nan,
+                "wall_s": a["wall_time_s"],
+            }
+        )
+    return by_run(rows, COLUMNS, ("past_onset", "cells", "cfl"))
+
+
+def observed_order(values: np.ndarray) -> tuple[float, float]:
+    """From three values on grids each twice as fine: the observed order p =
+    log2(|f1 - f2| / |f2 - f3|) and the Richardson estimate of the finest's error,
+    |f2 - f3| / (2^p - 1) (NaN where the differences do not shrink)."""
+    coarse, fine = abs(values[0] - values[1]), abs(values[1] - values[2])
+    if not (fine > 0 and coarse > fine):
+        return math.nan, math.nan
+    p = math.log2(coarse / fine)
+    return p, fine / (2**p - 1)
+
+
+def table(ds: xr.Dataset) -> str:
+    nested = (ds["past_onset"].values == "failed-layer") & (ds["cfl"].values == ds["cfl"].max())
+    lines = [markdown(ds, COLUMNS), ""]
+    for name, label in (("h_final", "final centre height"), ("t_final_s", "time to it [s]")):
+        v = ds[name].values[nested][-3:]
+        p, error = observed_order(v)
+        lines.append(
+            f"- {label}, the three finest grids: observed order {p:.2f}, the finest's grid "
+            f"error about {error:.2g} (Richardson); {v[-1]:.5g} on the finest."
+        )
+    return "\n".join(lines)
+
+
+def figure(ds: xr.Dataset) -> Any:
+    from pipeline import plots
+
+    fig, ax = plots.subplots(1, 1, figsize=(6.5, 4.2))
+    nested = (ds["past_onset"].values == "failed-layer") & (ds["cfl"].values == ds["cfl"].max())
+    n = ds["cells"].values[nested]
+    ax.semilogx(n, ds["h_final"].values[nested], "o-", label="final centre h/W")
+    ax.semilogx(n, ds["h_onset"].values[nested], "s--", label="centre h/W at the onset")
+    ax.set(xlabel="cells across the heap domain", ylabel="h(0) / W")
+    ax.set_title("square-15hz, potential tier, failed layer past the onset")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend()
+    return fig
