@@ -114,13 +114,28 @@ def test_the_steady_tolerance_is_a_tenth_of_a_cells_rise_at_repose():
 
 def test_theory_bed_pressure_runs_past_the_onset_in_process(tmp_path):
     """(2.1) itself: the same failed layer, a steady stop; the final shape is recorded when
-    the centre height came within 1 % of its final value for good, before the rule fired."""
+    the centre height came within REACHED of its final value for good, before the rule fired."""
     scene = SQUARE.replace("heap", regime="past-repose", cells=100)
     bed = stages.bed_pressure(scene, "theory", RunFolder.of(scene, tmp_path))
     ds = run_heap(HeapProblem.of(scene, bed))
     a = ds.attrs
     assert a["stop"] == "steady" and a["t_onset"] < a["t_final"] < a["t_stop"]
-    centre = ds["h"].values[:, 0]
-    settled = np.searchsorted(ds["t"].values, a["t_final"])
+    centre, t = ds["h"].values[:, 0], ds["t"].values
+    settled = np.searchsorted(t, a["t_final"])  # the first archived time at or after it
     assert np.all(np.abs(centre[settled:] / centre[-1] - 1) <= REACHED)
     assert abs(centre[settled - 1] / centre[-1] - 1) > REACHED
+    at = np.interp(a["t_final"], t, centre)  # linear between the archived times
+    assert abs(at / centre[-1] - 1) == pytest.approx(REACHED, abs=1e-12)
+
+
+def test_the_final_height_converges_in_the_grid(potential_bed):
+    """On 25, 50 and 100 cells the final centre height converges (observed order above 1,
+    the first-order Lie splitting of fluid and avalanche step), and the Richardson estimate
+    of the finest grid's error is below 1 % of the height: the final shape is a property of
+    the scene, not of the grid."""
+    from pipeline.studies.final_shape import observed_order
+
+    finals = [_past_repose(potential_bed, cells=n).attrs["h_centre_final"] for n in (25, 50, 100)]
+    order, error = observed_order(np.array(finals))
+    assert order > 1.0
+    assert error < 0.01 * finals[-1]

@@ -64,7 +64,7 @@ def _past_repose_attrs(ds: xr.Dataset, problem: HeapProblem, ev: Evolution) -> x
     centre = ds["h"].values[:, 0, 0] if plan else ds["h"].values[:, 0]
     reached = not math.isnan(ev.onset)
     onset_index = int(np.searchsorted(ev.t, ev.onset)) if reached else -1
-    final = _reached(centre) if ev.stop == "steady" else ev.t.size - 1
+    final = _reached(ev.t, centre) if ev.stop == "steady" else float(ev.t[-1])
     failed = getattr(ev.balance, "failed", None)
     at_rest = 0.0
     if failed is not None:  # the heap's share on bed that holds: it left the failed region
@@ -79,9 +79,9 @@ def _past_repose_attrs(ds: xr.Dataset, problem: HeapProblem, ev: Evolution) -> x
         h_centre_onset=float(centre[onset_index]) if reached else math.nan,
         h_centre_final=float(centre[-1]),
         final_onset_ratio=float(centre[-1] / centre[onset_index]) if reached else math.nan,
-        t_final=float(ev.t[final]),
-        t_final_s=float(ev.t[final] * o.tau),
-        cycles_final=float(ev.t[final] * o.tau * o.frequency),
+        t_final=final,
+        t_final_s=final * o.tau,
+        cycles_final=final * o.tau * o.frequency,
         avalanche_volume=float(ev.moved[-1]),
         avalanche_volume_m=float(ev.moved[-1] * o.half_width ** (3 if plan else 2)),
         volume_at_rest=at_rest,
@@ -94,16 +94,20 @@ def _past_repose_attrs(ds: xr.Dataset, problem: HeapProblem, ev: Evolution) -> x
 
 # The final shape counts as reached once the centre height stays within this share of its final
 # value: when it was reached is then a property of the heap, not of the steady rule's
-# tolerance, which follows the grid (a measured height is known to a few percent)
-REACHED = 0.01
+# tolerance, which follows the grid (a measured height is known to a few percent; the slow
+# creep that follows the end of growth shrinks with the grid, docs/results/heap.md)
+REACHED = 0.02
 
 
-def _reached(centre: np.ndarray) -> int:
-    """The first archived time from which the centre height stays within REACHED of its
-    final value."""
-    off = np.abs(centre - centre[-1]) / abs(centre[-1])
+def _reached(t: np.ndarray, centre: np.ndarray) -> float:
+    """The t~ from which the centre height stays within REACHED of its final value, linear
+    between the archived times around it."""
+    off = np.abs(centre / centre[-1] - 1.0)
     later = np.maximum.accumulate(off[::-1])[::-1]  # the largest departure from then on
-    return int(np.argmax(later <= REACHED))
+    i = int(np.argmax(later <= REACHED))
+    if i == 0:
+        return float(t[0])
+    return float(np.interp(REACHED, [off[i], off[i - 1]], [t[i], t[i - 1]]))
 
 
 def _in_seconds(o: Origin, t: np.ndarray) -> dict[str, tuple]:

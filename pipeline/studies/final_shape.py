@@ -1,8 +1,11 @@
-"""The final shape past the repose slope (docs/design.md, "The final shape"): square-15hz on
-the potential tier's bed pressure, the failed layer past the onset, on nested grids and two
-time steps; the final centre height, its ratio to the onset's and the time it was reached,
-their observed order of convergence in the cells and the Richardson estimate of the grid
-error of the finest; beside it the first regime's balance run on (it fills the gap)."""
+"""The final shape past the repose slope (docs/design.md, "The final shape"), square-15hz:
+every tier's heap past the onset (`heapfoam run --past-repose [--feedback]`: the slices on
+the default grid, the plan views on PLAN_CELLS), with and without feedback where the tier
+has it (the 3D CFD without: each of its recomputations is a 3D case); then on the potential
+tier's bed pressure the failed layer on nested grids and two time steps, the observed order
+of convergence of the final centre height and of the time it was reached, the Richardson
+estimate of the finest grid's error, beside the first regime's balance run on (it fills the
+gap)."""
 
 from __future__ import annotations
 
@@ -12,7 +15,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from pipeline import tiers
+from pipeline import archive, stages, tiers
 from pipeline.heap.problem import HeapProblem
 from pipeline.heap.run import run_heap
 from pipeline.heap.schemes import SCHEMES
@@ -37,7 +40,61 @@ COLUMNS = {
 }
 
 
+PLAN_CELLS = 40  # plan view: the onset is grid-independent to 0.4 % from 40 x 40 (heap.md)
+# (feedback, the highest tier run): the 3D CFD's feedback is left out, its cost
+RUNS, QUICK_RUNS = (("off", "foam3d"), ("on", "foam")), (("off", "potential3d"),)
+TIER_COLUMNS = {
+    "tier": ("1", "bed pressure", ""),
+    "view": ("1", "heap", ""),
+    "feedback": ("1", "feedback", ""),
+    "tier_stop": ("1", "stop", ""),
+    "tier_t_onset_s": ("s", "onset", ".1f"),
+    "tier_h_onset": ("1", "centre h/W at onset", ".5f"),
+    "tier_h_final": ("1", "final centre h/W", ".5f"),
+    "tier_ratio": ("1", "final / onset", ".4f"),
+    "tier_t_final_s": ("s", "final shape reached", ".1f"),
+    "at_rest": ("1", "volume at rest off the failed bed, /W^2 or W^3", ".3g"),
+    "updates": ("1", "feedback recomputations", "d"),
+    "tier_wall_s": ("s", "heap wall time", ".1f"),
+}
+
+
 def measure(out: Any, *, quick: bool, ranks: int) -> xr.Dataset:
+    return _tiers(out, quick=quick, ranks=ranks).merge(_convergence(out, quick=quick))
+
+
+def _tiers(out: Any, *, quick: bool, ranks: int) -> xr.Dataset:
+    rows = []
+    for feedback, top in QUICK_RUNS if quick else RUNS:
+        scene = load_scene(SQUARE).replace(
+            "heap", regime="past-repose", feedback=feedback, plan_cells=PLAN_CELLS
+        )
+        stages.run(scene, out / "final-shape-runs", ranks=ranks, progress=False, tier=top)
+        heaps = RunFolder.of(scene, out / "final-shape-runs").for_heap(scene).heaps
+        for path in sorted(heaps.glob("heap-*.nc")):
+            a = archive.read(path).attrs
+            if a.get("regime") != "past-repose" or a.get("feedback", "off") != feedback:
+                continue  # a heap that never reached the onset, or a tier without feedback
+            rows.append(
+                {
+                    "tier": a["pressure"],
+                    "view": "plan view" if "cells_z" in a else "slice",
+                    "feedback": feedback,
+                    "tier_stop": a["stop"],
+                    "tier_t_onset_s": a["t_onset_s"],
+                    "tier_h_onset": a["h_centre_onset"],
+                    "tier_h_final": a["h_centre_final"],
+                    "tier_ratio": a["final_onset_ratio"],
+                    "tier_t_final_s": a["t_final_s"] if a["stop"] == "steady" else math.nan,
+                    "at_rest": a["volume_at_rest"],
+                    "updates": int(a.get("feedback_updates", 0)),
+                    "tier_wall_s": a["wall_time_s"],
+                }
+            )
+    return by_run(rows, TIER_COLUMNS, ("tier", "view", "feedback")).rename(run="tier_run")
+
+
+def _convergence(out: Any, *, quick: bool) -> xr.Dataset:
     cells = QUICK_CELLS if quick else CELLS
     scene = load_scene(SQUARE).replace("heap", regime="past-repose")
     tier = tiers.get(TIER)
@@ -77,9 +134,17 @@ def observed_order(values: np.ndarray) -> tuple[float, float]:
     return p, fine / (2**p - 1)
 
 
+def _nested(ds: xr.Dataset) -> np.ndarray:
+    """The runs on the nested grids: the failed layer at the scheme's Courant number."""
+    cfl = ds["cfl"].values
+    return (ds["past_onset"].values == "failed-layer") & (cfl == cfl.max())
+
+
 def table(ds: xr.Dataset) -> str:
-    nested = (ds["past_onset"].values == "failed-layer") & (ds["cfl"].values == ds["cfl"].max())
-    lines = [markdown(ds, COLUMNS), ""]
+    nested = _nested(ds)
+    tiers_run = f"Every tier (plan views on {PLAN_CELLS} x {PLAN_CELLS} cells):"
+    lines = [tiers_run, "", markdown(ds, TIER_COLUMNS, "tier_run"), ""]
+    lines += ["On the potential tier's pressure, slice:", "", markdown(ds, COLUMNS), ""]
     for name, label in (("h_final", "final centre height"), ("t_final_s", "time to it [s]")):
         v = ds[name].values[nested][-3:]
         p, error = observed_order(v)
@@ -94,7 +159,7 @@ def figure(ds: xr.Dataset) -> Any:
     from pipeline import plots
 
     fig, ax = plots.subplots(1, 1, figsize=(6.5, 4.2))
-    nested = (ds["past_onset"].values == "failed-layer") & (ds["cfl"].values == ds["cfl"].max())
+    nested = _nested(ds)
     n = ds["cells"].values[nested]
     ax.semilogx(n, ds["h_final"].values[nested], "o-", label="final centre h/W")
     ax.semilogx(n, ds["h_onset"].values[nested], "s--", label="centre h/W at the onset")
