@@ -29,7 +29,7 @@ CELLS, QUICK_CELLS = (50, 100, 200, 400), (25, 50, 100)
 COLUMNS = {
     "past_onset": ("1", "past the onset", ""),
     "cells": ("1", "cells across the heap domain", "d"),
-    "cfl": ("1", "Courant number", ".2f"),
+    "step": ("1", "step, / the default (Courant number and output interval)", ".2f"),
     "stop": ("1", "stop", ""),
     "t_onset_s": ("s", "onset", ".1f"),
     "h_onset": ("1", "centre h/W at onset", ".5f"),
@@ -99,18 +99,22 @@ def _convergence(out: Any, *, quick: bool) -> xr.Dataset:
     scene = load_scene(SQUARE).replace("heap", regime="past-repose")
     tier = tiers.get(TIER)
     bed = tier.compute(scene, tier.default(scene), RunFolder.of(scene, out / "runs"))
-    cfl = SCHEMES.get(scene.heap.scheme).cfl
-    runs = [("failed-layer", n, cfl) for n in cells]
-    runs += [("failed-layer", cells[-2], cfl / 2), ("as-before", cells[1], cfl)]
+    # the step is the Courant limit or the time to the next output, whichever is shorter (the
+    # output interval on the coarser grids): halving both halves the step on every grid
+    every, cfl = scene.heap.output_interval, SCHEMES.get(scene.heap.scheme).cfl
+    runs = [("failed-layer", n, 1.0) for n in cells]
+    runs += [("failed-layer", cells[-2], 0.5), ("as-before", cells[1], 1.0)]
     rows = []
-    for past_onset, n, c in runs:
-        s = scene.replace("heap", past_onset=past_onset, cells=n, cfl=c)
+    for past_onset, n, share in runs:
+        s = scene.replace(
+            "heap", past_onset=past_onset, cells=n, output_interval=share * every, cfl=share * cfl
+        )
         a = run_heap(HeapProblem.of(s, bed, field="extension")).attrs
         rows.append(
             {
                 "past_onset": past_onset,
                 "cells": n,
-                "cfl": c,
+                "step": share,
                 "stop": a["stop"],
                 "t_onset_s": a["t_onset_s"],
                 "h_onset": a["h_centre_onset"],
@@ -120,7 +124,7 @@ def _convergence(out: Any, *, quick: bool) -> xr.Dataset:
                 "wall_s": a["wall_time_s"],
             }
         )
-    return by_run(rows, COLUMNS, ("past_onset", "cells", "cfl"))
+    return by_run(rows, COLUMNS, ("past_onset", "cells", "step"))
 
 
 def observed_order(values: np.ndarray) -> tuple[float, float]:
@@ -135,9 +139,8 @@ def observed_order(values: np.ndarray) -> tuple[float, float]:
 
 
 def _nested(ds: xr.Dataset) -> np.ndarray:
-    """The runs on the nested grids: the failed layer at the scheme's Courant number."""
-    cfl = ds["cfl"].values
-    return (ds["past_onset"].values == "failed-layer") & (cfl == cfl.max())
+    """The runs on the nested grids: the failed layer at the default step."""
+    return (ds["past_onset"].values == "failed-layer") & (ds["step"].values == 1.0)
 
 
 def table(ds: xr.Dataset) -> str:
