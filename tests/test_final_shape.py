@@ -139,3 +139,20 @@ def test_the_final_height_converges_in_the_grid(potential_bed):
     order, error = observed_order(np.array(finals))
     assert order > 1.0
     assert error < 0.01 * finals[-1]
+
+
+def test_the_plan_view_past_the_onset_settles_below_the_plate():
+    """potential3d (8 cells across W), plan view on 20 x 20 cells: the same failed layer stops
+    the heap at a steady shape below 0.9 of the gap within 60-600 s, higher than at the onset,
+    the volume kept to round-off. (Its final/onset ratio depends on the grids: 1.20 here, 1.33
+    on 40 x 40 over 16 cells across W; docs/results/heap.md.)"""
+    from pipeline.tiers import potential3d
+
+    bed = potential3d.bed_pressure(SQUARE, cells_per_half_width=8)
+    ds = _past_repose(bed, plan_cells=20)
+    a = ds.attrs
+    assert (a["stop"], a["past_onset"]) == ("steady", "failed-layer")
+    assert a["h_centre_onset"] < a["h_centre_final"] < 0.9 * TOP
+    assert 60.0 <= a["t_final_s"] <= 600.0
+    after = ds["bed_volume"].values[ds["t"].values >= a["t_onset"]]
+    assert np.ptp(after) <= 1e-12 * np.max(np.abs(after))
