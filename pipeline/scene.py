@@ -163,7 +163,9 @@ class Heap:
     plan_cells: int = _num("1", 8, 2000, "cells along x of a plan-view heap (across: alike)", 100)
     t_end: float = _num("1", 1e-6, 100.0, "end time t~ (NaN: stop at the repose slope)", math.nan)
     output_interval: float = _num("1", 1e-5, 10.0, "t~ between archived profiles", 0.01)
-    mobile_depth: str = _choice(MOBILE_DEPTHS, "depth of the moving layer (exner)", "half-width")
+    mobile_depth: str = _choice(
+        MOBILE_DEPTHS, "moving layer of exner: W deep, the bed, or the failed layer", "half-width"
+    )
     cfl: float = _num("1", 1e-3, 10.0, "Courant number (NaN: the scheme's default)", math.nan)
     # Past the repose slope (docs/design.md, "Past the repose slope"): the avalanche regime to a
     # steady shape; the default keeps the first regime only.
