@@ -24,7 +24,6 @@ from pipeline.scene import load_scene
 from pipeline.studies import SQUARE, by_run, markdown
 
 TITLE = "The final shape past the repose slope: grid and step convergence"
-TIER = "potential"
 CELLS, QUICK_CELLS = (50, 100, 200, 400), (25, 50, 100)
 COLUMNS = {
     "past_onset": ("1", "past the onset", ""),
@@ -41,8 +40,22 @@ COLUMNS = {
 
 
 PLAN_CELLS = 40  # plan view: the onset is grid-independent to 0.4 % from 40 x 40 (heap.md)
-# (feedback, the highest tier run): the 3D CFD's feedback is left out, its cost
-RUNS, QUICK_RUNS = (("off", "foam3d"), ("on", "foam")), (("off", "potential3d"),)
+
+
+def _runs(quick: bool) -> list[tuple[str, tiers.Rung]]:
+    """(feedback, the highest rung run): every rung without feedback, with it all but the top
+    (the 3D CFD: each recomputation is a 3D case); quick, the cheap rungs without."""
+    ladder = tiers.ladder()
+    if quick:
+        return [("off", [t for t in ladder if t.cheap][-1])]
+    return [("off", ladder[-1]), ("on", ladder[-2])]
+
+
+def _slice_tier() -> tiers.Rung:
+    """The convergence's tier: the cheapest slice that solves the flow in the tank."""
+    return next(t for t in tiers.ladder() if t.dims == 2 and isinstance(t, tiers.FeedsBack))
+
+
 TIER_COLUMNS = {
     "tier": ("1", "bed pressure", ""),
     "view": ("1", "heap", ""),
@@ -65,11 +78,11 @@ def measure(out: Any, *, quick: bool, ranks: int) -> xr.Dataset:
 
 def _tiers(out: Any, *, quick: bool, ranks: int) -> xr.Dataset:
     rows = []
-    for feedback, top in QUICK_RUNS if quick else RUNS:
+    for feedback, top in _runs(quick):
         scene = load_scene(SQUARE).replace(
             "heap", regime="past-repose", feedback=feedback, plan_cells=PLAN_CELLS
         )
-        stages.run(scene, out / "final-shape-runs", ranks=ranks, progress=False, tier=top)
+        stages.run(scene, out / "final-shape-runs", ranks=ranks, progress=False, tier=top.name)
         heaps = RunFolder.of(scene, out / "final-shape-runs").for_heap(scene).heaps
         for path in sorted(heaps.glob("heap-*.nc")):
             a = archive.read(path).attrs
@@ -97,7 +110,7 @@ def _tiers(out: Any, *, quick: bool, ranks: int) -> xr.Dataset:
 def _convergence(out: Any, *, quick: bool) -> xr.Dataset:
     cells = QUICK_CELLS if quick else CELLS
     scene = load_scene(SQUARE).replace("heap", regime="past-repose")
-    tier = tiers.get(TIER)
+    tier = _slice_tier()
     bed = tier.compute(scene, tier.default(scene), RunFolder.of(scene, out / "runs"))
     # the step is the Courant limit or the time to the next output, whichever is shorter (the
     # output interval on the coarser grids): halving both halves the step on every grid
