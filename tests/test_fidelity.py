@@ -227,7 +227,7 @@ def test_the_bench_archives_pass_the_cf_checker(quick):
     from tests.test_compliance import cf_errors
 
     written = sorted(quick.glob("*.nc"))
-    cheap = {"heap", "gap-to-width", "convergence3d", "slice-error", "cli-start"}
+    cheap = {"heap", "final-shape", "gap-to-width", "convergence3d", "slice-error", "cli-start"}
     assert {p.stem for p in written} == cheap | {"pareto"}  # the 3D CFD's: not in the quick
     for path in written:
         assert cf_errors(path) == [], path.name

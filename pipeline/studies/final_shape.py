@@ -44,10 +44,10 @@ PLAN_CELLS = 40  # plan view: the onset is grid-independent to 0.4 % from 40 x 4
 
 def _runs(quick: bool) -> list[tuple[str, tiers.Rung]]:
     """(feedback, the highest rung run): every rung without feedback, with it all but the top
-    (the 3D CFD: each recomputation is a 3D case); quick, the cheap rungs without."""
+    (the 3D CFD: each recomputation is a 3D case); quick, the cheap slices without."""
     ladder = tiers.ladder()
     if quick:
-        return [("off", [t for t in ladder if t.cheap][-1])]
+        return [("off", [t for t in ladder if t.cheap and t.dims == 2][-1])]
     return [("off", ladder[-1]), ("on", ladder[-2])]
 
 
