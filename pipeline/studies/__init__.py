@@ -152,6 +152,9 @@ def run(
 
 
 # The registrations, in the order `run` runs them (cfd3d reads pareto's archive).
-MODULES = "heap final_shape gap_to_width convergence3d slice_error pareto cfd3d cfd_speed cli_start"
+MODULES = (
+    "heap final_shape flexible_final gap_to_width convergence3d slice_error pareto cfd3d cfd_speed"
+    " cli_start"
+)
 for _module in MODULES.split():
     STUDIES.register(_module.replace("_", "-"), importlib.import_module(f"{__name__}.{_module}"))

@@ -1,0 +1,204 @@
+"""The flexible plates' final heaps (docs/design.md, "The final shape"): in plan view on the 3D
+potential tier's bed pressure, past the repose slope to the steady shape, the heaps beneath
+the plate at 30, 60 and 90 Hz with the whole plate in water (`[plate] model = "fem"`) at three
+radii of the drive rod, which the paper does not give, and with the half-plate beam, against
+the counts the paper observed (section 4.2, figure 5); rigid-long-30hz beside them, whose one
+heap the paper saw elongated along the plate (section 4.1). Each heap on two plan grids, coarser
+than `[heap] plan_cells`' 100 (the 2D avalanche step's cost): a count is a result where both
+agree. Beside each case its forced shape and the uplift that grows the heap: the rod's motion
+against A, the shape's nodes and where the surface uplift (2/pi) g_y peaks along the centre line.
+"""
+
+from __future__ import annotations
+
+import math
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from pipeline import plate, tiers
+from pipeline.heap.model import TWO_OVER_PI
+from pipeline.heap.peaks import heap_peaks
+from pipeline.heap.problem import HeapProblem
+from pipeline.heap.run import run_heap
+from pipeline.runfolder import RunFolder
+from pipeline.scene import Scene, load_scene
+from pipeline.studies import by_run, markdown
+
+TITLE = "The flexible plates' final heaps in plan view: the plate FEM, the beam, the rod's radius"
+OBSERVED = {"flexible-30hz": 1, "flexible-60hz": 2, "flexible-90hz": 3, "rigid-long-30hz": 1}
+RODS = (0.0025, 0.005, 0.01)  # [m]: the scenes' assumed 2.5 mm, twice and four times it
+CELLS = (40, 50)  # plan cells along x: the onset is grid-independent to 0.4 % from 40
+QUICK = ("flexible-90hz", "fem", RODS[0], 20)  # the quick bench: one scene, one small grid
+UPLIFT_TO = 1.5  # [W]: the uplift's profile reaches past the plate's end to where it falls off
+HALF = 0.5  # the elongation is measured on the heap's half-height contour
+CASE_COLUMNS = {
+    "scene": ("1", "scene", ""),
+    "plate_model": ("1", "plate", ""),
+    "rod_mm": ("mm", "rod radius", ".1f"),
+    "f_wet_hz": ("Hz", "first wet mode", ".1f"),
+    "rod_to_amplitude": ("1", "rod motion / A", ".3f"),
+    "shape_nodes": ("1", "forced shape's nodes x/W", ""),
+    "uplift_peaks": ("1", "surface uplift (2/pi) g_y peaks at x/W", ""),
+    "uplift_centre": ("1", "centre uplift / peak uplift", ".3f"),
+}
+RUN_COLUMNS = {
+    "scene": ("1", "scene", ""),
+    "plate_model": ("1", "plate", ""),
+    "rod_mm": ("mm", "rod radius", ".1f"),
+    "cells": ("1", "plan cells along x", "d"),
+    "stop": ("1", "stop", ""),
+    "heaps": ("1", "final heaps", "d"),
+    "observed": ("1", "observed", "d"),
+    "peaks": ("1", "peaks x/W", ""),
+    "centre_to_tallest": ("1", "centre h / tallest h", ".3f"),
+    "tallest": ("1", "tallest final h/W", ".4f"),
+    "tallest_ratio": ("1", "tallest final / at onset", ".3f"),
+    "t_final_s": ("s", "final shape reached", ".1f"),
+    "elongation": ("1", "half-height length / breadth", ".2f"),
+    "wall_s": ("s", "heap wall time", ".0f"),
+}
+COLUMNS = CASE_COLUMNS | RUN_COLUMNS
+
+
+def cases(quick: bool) -> list[tuple[str, str, float, int]]:
+    """(scene, plate model, rod radius [m], plan cells) of each run, in the table's order: the
+    plate FEM at the assumed radius on both grids, the other radii, the beam and the rigid
+    plate on the coarser."""
+    if quick:
+        return [QUICK]
+    flexible = [n for n in OBSERVED if n.startswith("flexible")]
+    fem = [
+        (n, "fem", r, c) for n in flexible for r in RODS for c in CELLS[: 2 if r == RODS[0] else 1]
+    ]
+    beam = [(n, "beam", math.nan, CELLS[0]) for n in flexible]
+    return [*fem, *beam, ("rigid-long-30hz", "rigid", math.nan, CELLS[0])]
+
+
+def cost(run: tuple[str, str, float, int]) -> tuple[bool, int]:
+    """The order runs start in, the costliest first: 30 Hz (its two early peaks merge slowly),
+    then by cells."""
+    return (not run[0].endswith("-30hz"), -run[3])
+
+
+def scene_of(name: str, model: str, rod: float) -> Scene:
+    """The built-in scene `name` with the plate model and rod radius of the case, past the
+    repose slope."""
+    scene = load_scene(name).replace("heap", regime="past-repose")
+    if scene.plate.kind == "flexible":
+        scene = scene.replace("plate", model=model)
+        if model == "fem":
+            scene = scene.replace("plate", rod_radius=rod)
+    return scene
+
+
+def forced(scene: Scene, problem: HeapProblem) -> dict[str, Any]:
+    """The case's plate and uplift: its first wet mode, the rod's motion against A, the forced
+    shape's nodes, and the surface uplift (2/pi) g_y of the flat bed along the centre line:
+    where it peaks and its centre's share of the peak (it grows the heap and fails the bed)."""
+    p, water, W, A = scene.plate, tiers.water(), scene.plate.half_width, scene.forcing.amplitude
+    if p.kind == "rigid":
+        f_wet = math.nan
+    elif p.model == "fem":
+        f_wet = plate.fem_modes(scene, water)[0]["f_wet_hz"]
+    else:
+        f_wet = plate.Beam.of(scene).frequencies(1)[0]
+    x = np.linspace(0.0, UPLIFT_TO, 601)
+    zero = np.zeros_like(x)
+    uplift = TWO_OVER_PI * problem.model.field(x, zero, zero, dy=1)
+    peaks = heap_peaks(x, uplift)  # as the heaps are found, with their prominence
+    nodes = plate.shape_nodes(scene, water=water)
+    return {
+        "f_wet_hz": f_wet,
+        "rod_to_amplitude": float(plate.deflection(scene, [0.0], water=water)[0]) / A,
+        "shape_nodes": " ".join(f"{n / W:.3f}" for n in nodes) or "none",
+        "uplift_peaks": " ".join(f"{s:.3f}" for s in peaks),
+        "uplift_centre": float(uplift[0] / np.max(uplift)),
+    }
+
+
+def reach(h: np.ndarray, s: np.ndarray, level: float) -> float:
+    """Where the profile h(s), falling from its first point, first drops below `level`
+    (linear between the cells about it); NaN if it does not."""
+    below = np.nonzero(h < level)[0]
+    if below.size == 0 or below[0] == 0:
+        return math.nan
+    i = below[0]
+    return float(np.interp(level, [h[i], h[i - 1]], [s[i], s[i - 1]]))
+
+
+def elongation(h: np.ndarray, x: np.ndarray, z: np.ndarray) -> float:
+    """A heap on the centre: how far its half-height contour reaches along the plate over how
+    far across, on the axes through the centre (h over (x, z)); NaN if it peaks elsewhere."""
+    top = h[0, 0]
+    if top < np.max(h) * (1 - 1e-9):
+        return math.nan
+    return reach(h[:, 0], x, HALF * top) / reach(h[0, :], z, HALF * top)
+
+
+def final(ds: xr.Dataset, observed: int) -> dict[str, Any]:
+    """What a plan-view heap archive says of the final shape."""
+    a, h = ds.attrs, ds["h"].values
+    onset = int(np.searchsorted(ds["t"].values, a["t_onset"]))
+    tallest = float(np.max(h[-1]))
+    return {
+        "stop": a["stop"],
+        "heaps": int(a["heap_count"]),
+        "observed": observed,
+        "peaks": a["heap_peaks_x"] or "none",
+        "centre_to_tallest": float(h[-1, 0, 0]) / tallest,
+        "tallest": tallest,
+        "tallest_ratio": tallest / float(np.max(h[onset])),
+        "t_final_s": a["t_final_s"] if a["stop"] == "steady" else math.nan,
+        "elongation": elongation(h[-1], ds["x"].values, ds["z"].values),
+        "wall_s": a["wall_time_s"],
+    }
+
+
+def measure_run(out: Path, name: str, model: str, rod: float, cells: int) -> dict[str, Any]:
+    """One run's row: its case's bed pressure, forced shape and uplift, and its final heap."""
+    tier = next(t for t in tiers.ladder() if t.dims == 3)  # the cheapest 3D: the potential flow
+    scene = scene_of(name, model, rod).replace("heap", plan_cells=cells)
+    bed = tier.compute(scene, tier.default(scene), RunFolder.of(scene, out / "runs"))
+    problem = HeapProblem.of(scene, bed)
+    row = {"scene": name, "plate_model": model, "rod_mm": rod * 1e3, "cells": cells}
+    return row | forced(scene, problem) | final(run_heap(problem), OBSERVED[name])
+
+
+def measure(out: Any, *, quick: bool, ranks: int) -> xr.Dataset:
+    runs = cases(quick)
+    with ProcessPoolExecutor(max(1, min(ranks, len(runs)))) as pool:  # a run a process
+        order = sorted(range(len(runs)), key=lambda i: cost(runs[i]))
+        started = {i: pool.submit(measure_run, Path(out), *runs[i]) for i in order}
+        rows = [started[i].result() for i in range(len(runs))]
+    ds = by_run(rows, COLUMNS, ("scene", "plate_model", "rod_mm", "cells"))
+    ds.attrs["scene_name"] = QUICK[0]
+    return ds
+
+
+def counts(ds: xr.Dataset, pick: np.ndarray) -> str:
+    """The final counts of the runs `pick` scene by scene on each grid: '2/2/3 on 40 cells',
+    and the counts observed."""
+    grids = []
+    for n in dict.fromkeys(ds["cells"].values[pick]):
+        at = pick & (ds["cells"].values == n)
+        grids.append(f"{'/'.join(str(c) for c in ds['heaps'].values[at])} on {n} cells")
+    observed = ds["observed"].values[pick & (ds["cells"].values == ds["cells"].values[pick][0])]
+    return ", ".join(grids) + f" (observed {'/'.join(str(c) for c in observed)})"
+
+
+def table(ds: xr.Dataset) -> str:
+    first = ds["cells"].values == ds["cells"].values[0]
+    cases = markdown(ds.isel(run=first), CASE_COLUMNS)
+    lines = ["The plate and the uplift of each case:", "", cases, ""]
+    lines += ["The final heaps:", "", markdown(ds, RUN_COLUMNS), ""]
+    model, rod = ds["plate_model"].values, ds["rod_mm"].values
+    for r in RODS:
+        if np.any(pick := (model == "fem") & np.isclose(rod, r * 1e3)):
+            lines.append(f"- fem, rod {r * 1e3:g} mm: {counts(ds, pick)}.")
+    if np.any(model == "beam"):
+        lines.append(f"- beam: {counts(ds, model == 'beam')}.")
+    return "\n".join(lines)
