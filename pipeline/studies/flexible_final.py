@@ -3,10 +3,13 @@ potential tier's bed pressure, past the repose slope to the steady shape, the he
 the plate at 30, 60 and 90 Hz with the whole plate in water (`[plate] model = "fem"`) at three
 radii of the drive rod, which the paper does not give, and with the half-plate beam, against
 the counts the paper observed (section 4.2, figure 5); rigid-long-30hz beside them, whose one
-heap the paper saw elongated along the plate (section 4.1). Each heap on two plan grids, coarser
-than `[heap] plan_cells`' 100 (the 2D avalanche step's cost): a count is a result where both
-agree. Beside each case its forced shape and the uplift that grows the heap: the rod's motion
-against A, the shape's nodes and where the surface uplift (2/pi) g_y peaks along the centre line.
+heap the paper saw elongated along the plate (section 4.1). The grids are coarser than
+`[heap] plan_cells`' 100, for the 2D avalanche step's cost: the plate FEM at the assumed radius
+on 20 and 40 plan cells (a count is a result where both agree), every other case on 20. Beside
+each case its forced shape and the uplift that grows the heap: the rod's motion against A, the
+shape's nodes and where the surface uplift (2/pi) g_y peaks along the centre line; beside each
+heap its count at the repose onset. `python -m pipeline.studies.flexible_final SCENE MODEL`
+prints a case's profiles along the centre line (`profile`).
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ from pipeline.studies import by_run, markdown
 TITLE = "The flexible plates' final heaps in plan view: the plate FEM, the beam, the rod's radius"
 OBSERVED = {"flexible-30hz": 1, "flexible-60hz": 2, "flexible-90hz": 3, "rigid-long-30hz": 1}
 RODS = (0.0025, 0.005, 0.01)  # [m]: the scenes' assumed 2.5 mm, twice and four times it
-CELLS = (40, 50)  # plan cells along x: the onset is grid-independent to 0.4 % from 40
+CELLS = (20, 40)  # plan cells along x: the onset is grid-independent to 0.4 % from 40
 QUICK = ("flexible-90hz", "fem", RODS[0], 20)  # the quick bench: one scene, one small grid
 UPLIFT_TO = 1.5  # [W]: the uplift's profile reaches past the plate's end to where it falls off
 HALF = 0.5  # the elongation is measured on the heap's half-height contour
@@ -51,6 +54,8 @@ RUN_COLUMNS = {
     "rod_mm": ("mm", "rod radius", ".1f"),
     "cells": ("1", "plan cells along x", "d"),
     "stop": ("1", "stop", ""),
+    "onset_peaks": ("1", "at the onset: peaks x/W", ""),
+    "onset_centre": ("1", "at the onset: centre h / tallest h", ".3f"),
     "heaps": ("1", "final heaps", "d"),
     "observed": ("1", "observed", "d"),
     "peaks": ("1", "peaks x/W", ""),
@@ -67,7 +72,7 @@ COLUMNS = CASE_COLUMNS | RUN_COLUMNS
 def cases(quick: bool) -> list[tuple[str, str, float, int]]:
     """(scene, plate model, rod radius [m], plan cells) of each run, in the table's order: the
     plate FEM at the assumed radius on both grids, the other radii, the beam and the rigid
-    plate on the coarser."""
+    plate on the coarser (where the plate FEM's counts are the finer grid's)."""
     if quick:
         return [QUICK]
     flexible = [n for n in OBSERVED if n.startswith("flexible")]
@@ -144,8 +149,11 @@ def final(ds: xr.Dataset, observed: int) -> dict[str, Any]:
     a, h = ds.attrs, ds["h"].values
     onset = int(np.searchsorted(ds["t"].values, a["t_onset"]))
     tallest = float(np.max(h[-1]))
+    at_onset = heap_peaks(ds["x"].values, h[onset, :, 0])
     return {
         "stop": a["stop"],
+        "onset_peaks": " ".join(f"{p:.4f}" for p in at_onset) or "none",
+        "onset_centre": float(h[onset, 0, 0] / np.max(h[onset])),
         "heaps": int(a["heap_count"]),
         "observed": observed,
         "peaks": a["heap_peaks_x"] or "none",
@@ -202,3 +210,40 @@ def table(ds: xr.Dataset) -> str:
     if np.any(model == "beam"):
         lines.append(f"- beam: {counts(ds, model == 'beam')}.")
     return "\n".join(lines)
+
+
+def profile(name: str, model: str, rod: float = RODS[0]) -> str:
+    """A case's profiles along the centre line on the flat bed, x/W from 0 to 1.2: the forced
+    shape w/A, the field |p_s| extended into the bed at the surface and a fifth of W down, the
+    surface uplift (2/pi) g_y, the failed layer's floor y_f and the failed layer's flux
+    q = (2/pi) int_{y_f}^0 g_x dy (negative: toward the centre)."""
+    scene = scene_of(name, model, rod).replace("heap", plan_cells=CELLS[0])
+    tier = next(t for t in tiers.ladder() if t.dims == 3)
+    problem = HeapProblem.of(scene, tier.compute(scene, tier.default(scene), RunFolder.of(scene)))
+    g, floor = problem.model.field, problem.past_onset(problem.model.field).failed
+    x = np.linspace(0.0, 1.2, 13)
+    zero = np.zeros_like(x)
+    w = plate.deflection(scene, x * scene.plate.half_width, water=tiers.water())
+    y_f = floor((x, zero), x.shape)
+    flux = []
+    for xi, yi in zip(x, y_f, strict=True):
+        y = np.linspace(min(yi, 0.0), 0.0, 201)
+        flux.append(TWO_OVER_PI * np.trapezoid(g(np.full_like(y, xi), 0.0 * y, y, dx=1), y))
+    columns = {
+        "x/W": x,
+        "w/A": w / scene.forcing.amplitude,
+        "|p_s| at y=0": g(x, zero, zero),
+        "at y=-0.2W": g(x, zero, zero - 0.2),
+        "uplift": TWO_OVER_PI * g(x, zero, zero, dy=1),
+        "y_f/W": y_f,
+        "flux q": np.array(flux),
+    }
+    rows = [" | ".join(columns), " | ".join("---:" for _ in columns)]
+    rows += [" | ".join(f"{v[i]:.4f}" for v in columns.values()) for i in range(x.size)]
+    return "\n".join(f"| {row} |" for row in rows)
+
+
+if __name__ == "__main__":
+    import sys
+
+    print(profile(*sys.argv[1:3]))
