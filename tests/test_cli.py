@@ -43,7 +43,8 @@ def test_show_prints_derived_numbers(tmp_path):
     flexible = heapfoam("show", "flexible-90hz", cwd=tmp_path)  # the plate FEM kept in its runs/
     assert flexible.returncode == 0, flexible.stderr
     assert "nearest_beam_mode = 1" in flexible.stdout
-    assert "shape_nodes_m = [0.0489" in flexible.stdout
+    assert "shape = fem" in flexible.stdout  # the scene's plate model: the plate FEM
+    assert "shape_nodes_m = [0.0404" in flexible.stdout
 
 
 @pytest.mark.parametrize(

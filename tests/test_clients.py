@@ -135,7 +135,7 @@ def cases(tmp_path_factory, solved) -> dict[str, Path]:
 
     root = tmp_path_factory.mktemp("cases")
     square = load_scene("square-15hz").replace("mesh", **TINY)
-    flexible = load_scene("flexible-60hz").replace("mesh", **TINY)
+    flexible = load_scene("flexible-60hz").replace("plate", model="beam").replace("mesh", **TINY)
     out = {
         "slice": generate(square, root / "slice", cells_per_half_width=6),
         "quarter tank": generate(square, root / "quarter", cells_per_half_width=2, dims=3),

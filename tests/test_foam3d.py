@@ -187,8 +187,10 @@ def test_a_bending_plate_moves_by_its_tabulated_shape_in_3d(tmp_path):
     """flexible-90hz in the quarter tank: the table's points are the plate patch's, and at
     T/4 and 3T/4 the patch sits at +-w(x, z) (`plate.deflection_xz`); the bed stays still."""
     require_openfoam()
-    scene = load_scene("flexible-90hz").replace(
-        "mesh", steps_per_period=24, max_periods=2, periodic_tolerance=1e-8
+    scene = (
+        load_scene("flexible-90hz")
+        .replace("plate", model="beam")  # the plate FEM's table is the same machinery
+        .replace("mesh", steps_per_period=24, max_periods=2, periodic_tolerance=1e-8)
     )
     case = foamcase.generate(scene, tmp_path / "case3d", cells_per_half_width=2, dims=3)
     solve(scene, case, ranks=1, progress=False)

@@ -341,6 +341,8 @@ CLOSED = f"FoamFile\n{{\n    object x;\n}}\n(0 0 0)\n{END_MARK.decode()} * * * /
 )
 def test_parameters_read_back_equal_what_was_written(tmp_path, name, options):
     s = scene() if name == "golden" else load_scene(name)
+    if s.plate.kind == "flexible":  # the beam's table: no plate FEM to solve for a read-back
+        s = s.replace("plate", model="beam")
     case = generate(s, tmp_path / "case", **options)
     written = case_parameters(s, options.get("level"), **_without(options, "level"))
     back = FoamCase(case).parameters

@@ -35,8 +35,11 @@ STEPS = 24
 
 
 def bending_scene() -> Scene:
-    return load_scene("flexible-90hz").replace(
-        "mesh", steps_per_period=STEPS, max_periods=PERIODS, periodic_tolerance=1e-8
+    """The beam's shape: its 3 sign changes, and no plate FEM to solve for a mesh test."""
+    return (
+        load_scene("flexible-90hz")
+        .replace("plate", model="beam")
+        .replace("mesh", steps_per_period=STEPS, max_periods=PERIODS, periodic_tolerance=1e-8)
     )
 
 

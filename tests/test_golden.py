@@ -2,7 +2,10 @@
 issue 9 (tests/golden/values.json, written by the code of commit d46fbc7): the potential
 tier's profiles and projections, the extraction of the committed OpenFOAM sample, every
 heap the scenes grow, and the generated case files, byte for byte but the flexible plate's
-motion table, by value within the bound of the beam's solve (`beam_tolerance`)."""
+motion table, by value within the bound of the beam's solve (`beam_tolerance`). The flexible
+scenes are held to the half-plate beam they were recorded with (`recorded`): their default plate
+FEM takes its added mass from iterative 3D solves, the same from run to run only to about
+1e-9 (7e-10 of p_s measured), and is verified in tests/test_platefem.py instead."""
 
 from __future__ import annotations
 
@@ -30,6 +33,12 @@ SAMPLE = HERE / "data" / "square-15hz-c1"
 SAME = 1e-12  # relative: the same arithmetic, at most reordered
 
 
+def recorded(name: str):
+    """The built-in scene `name`, a flexible plate as the beam (the module docstring)."""
+    built = load_scene(name)
+    return built.replace("plate", model="beam") if built.plate.kind == "flexible" else built
+
+
 def close(got, want) -> None:
     got, want = np.ravel(np.asarray(got, float)), np.ravel(np.asarray(want, float))
     assert got.shape == want.shape
@@ -42,8 +51,8 @@ def runs(tmp_path_factory) -> Path:
     """Each built-in scene's potential archive, and the CFD sample's for square-15hz."""
     root = tmp_path_factory.mktemp("runs")
     for name in builtin_names():
-        folder = RunFolder.of(load_scene(name), root)
-        stages.extract(load_scene(name), folder, tier="potential")
+        folder = RunFolder.of(recorded(name), root)
+        stages.extract(recorded(name), folder, tier="potential")
     square = RunFolder.of(load_scene("square-15hz"), root)
     shutil.copytree(SAMPLE, square.case)
     stages.extract(load_scene("square-15hz"), square, tier="foam")
@@ -52,7 +61,7 @@ def runs(tmp_path_factory) -> Path:
 
 @pytest.mark.parametrize("name", builtin_names())
 def test_potential_tier_unchanged(runs, name):
-    scene = load_scene(name)
+    scene = recorded(name)
     want = GOLDEN[name]["potential"]
     ds = archive.read(RunFolder.of(scene, runs).pressure(tiers.get("potential").archive))
     for key in ("x", "p_s", "p_s_depth"):
@@ -78,7 +87,7 @@ HEAPS = [(n, t) for n in builtin_names() for t in GOLDEN[n]["heap"]]
 
 @pytest.mark.parametrize(("name", "run"), HEAPS)
 def test_heap_unchanged(runs, name, run):
-    scene = load_scene(name)
+    scene = recorded(name)
     pressure = run.removesuffix("-extension")  # foam-extension: foam on its extension
     field = "extension" if run != pressure else "sampled"
     ds = run_heap(
@@ -176,7 +185,7 @@ def test_generated_case_files_unchanged(tmp_path, name):
     displacements differ in their last bits between CPUs: `check_plate_motion`); case.json
     (the resolved scene, which grows with the scene's keys) is left out: its parameters are
     `parameters`, compared here."""
-    scene = load_scene(name)
+    scene = recorded(name)
     folder = case.generate(scene, tmp_path / "case")
     want = GOLDEN[name]["case"]
     assert case_digest(folder) == (want["files"], want["sha256"])
@@ -188,7 +197,7 @@ def test_generated_case_files_unchanged(tmp_path, name):
 
 def test_plate_motion_check_catches_a_change(tmp_path):
     """The table's check fails on one displacement 1e-6 larger, relative."""
-    scene = load_scene("flexible-30hz")
+    scene = recorded("flexible-30hz")
     folder = case.generate(scene, tmp_path / "case")
     want = GOLDEN["flexible-30hz"]["case"]["plate_motion"]
     check_plate_motion(scene, folder, want)

@@ -5,7 +5,7 @@ from pipeline import plate
 from pipeline.errors import SceneError
 from pipeline.scene import load_scene, scene_from_dict
 
-FLEX = load_scene("flexible-90hz")
+FLEX = load_scene("flexible-90hz").replace("plate", model="beam")  # the beam's tests
 
 
 def test_cantilever_roots():
@@ -59,7 +59,7 @@ def test_largest_displacement_is_the_amplitude():
 
 def measured(x, w, **plate_changes):
     """flexible-90hz with a measured deflection table instead of its material."""
-    data = load_scene("flexible-90hz").to_dict()
+    data = FLEX.to_dict()
     for name in ("youngs_modulus", "poisson_ratio", "density"):
         del data["plate"][name]
     data["plate"] |= {"deflection_x": list(x), "deflection_w": list(w), **plate_changes}
@@ -69,7 +69,7 @@ def measured(x, w, **plate_changes):
 def test_a_measured_shape_replaces_the_beam():
     """The beam's own shape, tabulated at 41 points in another unit, drives the plate as the
     beam does, to the error of linear interpolation (measured 3.8e-4 of A)."""
-    beam = load_scene("flexible-90hz")
+    beam = FLEX
     W, A = beam.plate.half_width, beam.forcing.amplitude
     x = np.linspace(0.0, W, 41)
     filmed = measured(x, -7.3 * plate.deflection(beam, x) / A)

@@ -95,7 +95,7 @@ def test_bad_settings():
 def test_a_stiff_bending_plate_presses_like_a_rigid_one():
     """The plate's velocity follows plate.deflection; at E = 1e12 Pa its 90 Hz shape is within
     2.1 % of rigid (tests/test_plate.py), and so is the bed pressure."""
-    flexible = load_scene("flexible-90hz").replace("plate", youngs_modulus=1e12)
+    flexible = load_scene("flexible-90hz").replace("plate", model="beam", youngs_modulus=1e12)
     rigid = flexible.replace("plate", kind="rigid")
     p_flex = potential.solve(flexible, cells_per_half_width=24).p_s
     p_rigid = potential.solve(rigid, cells_per_half_width=24).p_s
@@ -106,7 +106,7 @@ def test_a_stiff_bending_plate_presses_like_a_rigid_one():
 def test_bending_plate_at_60hz_sucks_part_of_the_bed_in_the_other_half_cycle():
     """Past the first beam mode (41 Hz) the centre and the tips move in opposition: p_s changes
     sign along the bed (under (2.1) it never does under the plate)."""
-    scene = load_scene("flexible-60hz")
+    scene = load_scene("flexible-60hz").replace("plate", model="beam")
     sol = potential.solve(scene, cells_per_half_width=24)
     p = sol.p_s[sol.x <= scene.plate.half_width]
     lobes = sorted([np.max(p), -np.min(p)])

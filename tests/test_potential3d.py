@@ -189,7 +189,7 @@ def test_a_plate_velocity_the_same_across_the_span_is_the_beams_extruded():
     arithmetic as before the plate FEM (so today's values are unchanged bit for bit)."""
     from pipeline import plate
 
-    scene = load_scene("flexible-90hz")
+    scene = load_scene("flexible-90hz").replace("plate", model="beam")
     g = p3.grid(scene, 8)
     w = plate.deflection(scene, p3.Grid.centres(g.xf)) / scene.forcing.amplitude
     extruded = np.repeat(w[:, None], g.zf.size - 1, axis=1)

@@ -8,8 +8,7 @@ heap the paper saw elongated along the plate (section 4.1). The grids are coarse
 on 20 and 40 plan cells (a count is a result where both agree), every other case on 20. Beside
 each case its forced shape and the uplift that grows the heap: the rod's motion against A, the
 shape's nodes and where the surface uplift (2/pi) g_y peaks along the centre line; beside each
-heap its count at the repose onset. `python -m pipeline.studies.flexible_final SCENE MODEL`
-prints a case's profiles along the centre line (`profile`).
+heap its count at the repose onset. `profile` gives a case's profiles along the centre line.
 """
 
 from __future__ import annotations
@@ -241,9 +240,3 @@ def profile(name: str, model: str, rod: float = RODS[0]) -> str:
     rows = [" | ".join(columns), " | ".join("---:" for _ in columns)]
     rows += [" | ".join(f"{v[i]:.4f}" for v in columns.values()) for i in range(x.size)]
     return "\n".join(f"| {row} |" for row in rows)
-
-
-if __name__ == "__main__":
-    import sys
-
-    print(profile(*sys.argv[1:3]))
