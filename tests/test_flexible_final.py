@@ -51,4 +51,12 @@ def test_the_elongation_is_that_of_the_half_height_contour():
     a, b = 0.9, 0.3
     h = np.exp(-((x[:, None] / a) ** 2) - (z[None, :] / b) ** 2)
     assert flexible_final.elongation(h, x, z) == pytest.approx(a / b, rel=2e-6)
-    assert math.isnan(flexible_final.elongation(h[::-1], x, z))  # it peaks off the centre
+    assert math.isnan(flexible_final.elongation(h[::-1], x, z))  # the centre is outside it
+    # the top a tenth off the centre: the contour at half of it crosses the axes through the
+    # centre at x = 0.1 + a sqrt(ln 2) and z = b sqrt(ln 2 - (0.1/a)^2)
+    off = np.exp(-(((x[:, None] - 0.1) / a) ** 2) - (z[None, :] / b) ** 2)
+    along, across = (
+        0.1 + a * math.sqrt(math.log(2.0)),
+        b * math.sqrt(math.log(2.0) - (0.1 / a) ** 2),
+    )
+    assert flexible_final.elongation(off, x, z) == pytest.approx(along / across, rel=2e-6)

@@ -135,12 +135,11 @@ def reach(h: np.ndarray, s: np.ndarray, level: float) -> float:
 
 
 def elongation(h: np.ndarray, x: np.ndarray, z: np.ndarray) -> float:
-    """A heap on the centre: how far its half-height contour reaches along the plate over how
-    far across, on the axes through the centre (h over (x, z)); NaN if it peaks elsewhere."""
-    top = h[0, 0]
-    if top < np.max(h) * (1 - 1e-9):
-        return math.nan
-    return reach(h[:, 0], x, HALF * top) / reach(h[0, :], z, HALF * top)
+    """One heap on the centre: how far the contour at half its tallest point reaches along the
+    plate over how far across, on the axes through the centre (h over (x, z)); NaN if the
+    centre lies outside that contour. The top may sit off the centre by a cell or two."""
+    level = HALF * np.max(h)
+    return reach(h[:, 0], x, level) / reach(h[0, :], z, level)
 
 
 def final(ds: xr.Dataset, observed: int) -> dict[str, Any]:
@@ -160,7 +159,11 @@ def final(ds: xr.Dataset, observed: int) -> dict[str, Any]:
         "tallest": tallest,
         "tallest_ratio": tallest / float(np.max(h[onset])),
         "t_final_s": a["t_final_s"] if a["stop"] == "steady" else math.nan,
-        "elongation": elongation(h[-1], ds["x"].values, ds["z"].values),
+        "elongation": (  # of one heap on the centre only
+            elongation(h[-1], ds["x"].values, ds["z"].values)
+            if a["heap_peaks_x"] == "0.0000"
+            else math.nan
+        ),
         "wall_s": a["wall_time_s"],
     }
 
