@@ -27,9 +27,22 @@ splitting, first order in dt) is backward Euler:
 
     h = h* + nu dt sum_a (E_{a,+1/2}(h) - E_{a,-1/2}(h)) / d_a,
 
-solved by semismooth Newton (E is piecewise smooth; its Jacobian is assembled from 3^n
-Jacobian-vector products on a colouring of the cells). The last Newton iterate's fluxes are
-applied to h* as a divergence, so sum h d^n is kept to round-off whatever the Newton residual.
+solved by semismooth Newton. E is piecewise smooth, so its Jacobian is exact on the faces
+where the flux acts (steeper than S) and zero elsewhere: a sparse matrix assembled face by
+face from the acting faces alone (`Relaxation._jacobian`). A Newton iteration moves the edge
+of the acting faces by about a cell, so the solve starts with the faces it will likely end
+with: the first iteration takes every face within `START_MARGIN` of S in h* as acting (its
+flux continued below S). In a slice the linear problem of a given set of acting faces is a
+weighted graph Laplacian plus the identity (an M-matrix), and from that start the set
+settles in one or two iterations (measured on square-15hz past the repose slope: 1.3
+Jacobians a step, none of its 610 steps needing more). In plan view g_t, the mean of
+central differences, makes the Jacobian non-symmetric and the problem non-monotone (the
+symmetric part of the Jacobian is indefinite): from that start the acting set cycles (no
+step of square-15hz converged so, measured), so the plan view, and any step that does not
+converge in `FAST_ITERATIONS`, follows nu dt up from min(d)^2 by factors of 2 (a
+continuation, each stage from the last, with backtracking on the residual). The last Newton
+iterate's fluxes are applied to h* as a divergence, so sum h d^n is kept to round-off
+whatever the Newton residual.
 
 The time-step limit. Explicit, the flux is a diffusion of h with dE_n/dg_n <= 1 where it acts:
 stable only for nu dt <= min(d_a)^2 / (2n), n = 1 or 2, i.e. dt ~ 1e-10 tau at nu = 1e6: why
@@ -58,10 +71,12 @@ from pipeline.heap.stepper import StepByStep, Wrapped
 
 RATE = 1e6  # nu [W^2/tau]: the avalanche's relaxation rate (module docstring)
 TOLERANCE = 1e-4  # a face slope above S (1 + TOLERANCE) after a step is an error
+START_MARGIN = 0.1  # the first Newton iteration takes the faces within 10 % of S as acting
+FAST_ITERATIONS = 10  # a step whose Newton solve converges in these needs no continuation
 NEWTON_ITERATIONS = 60  # per stage of the continuation in nu dt
+BACKTRACKS = 30  # halvings of a Newton step before the stage stops (`Relaxation._newton`)
 HALVINGS = 3  # a step whose Newton solve fails is taken in 2, 4, 8 parts
 SWEEPS = 200_000  # then explicit sweeps at the explicit limit (`Relaxation._sweep`)
-QUICK_ITERATIONS = 40  # a step whose Newton solve converges in these needs no continuation
 RESIDUAL = 1e-11  # [W]: the Newton solve's tolerance on max|h - h* - nu dt div E(h)|, plus
 # the round-off floor of the residual (`Relaxation._newton`)
 
@@ -91,111 +106,142 @@ class Relaxation:
         if not (math.isfinite(self.rate) and self.rate > 0):
             raise OptionError(f"avalanche rate {self.rate!r}: must be a positive number")
 
-    def excess_flux(self, h: Array) -> list[Array]:
-        """E_n(g) = (|g| - S)_+ g_n / |g| at every interior face, per axis."""
+    def _faces(self, h: Array, active: list[Array] | None) -> list[tuple[Array, ...]]:
+        """Per axis at its interior faces: g_n, g_t, |g| and where the flux acts: the faces
+        steeper than S, or those of `active` (faces with |g| > 0, taken as acting whatever
+        their slope, their flux continued below S)."""
         out = []
-        for normal, tangent in face_gradients(h, self.spacing):
+        for axis, (normal, tangent) in enumerate(face_gradients(h, self.spacing)):
             size = np.hypot(normal, tangent)
-            out.append(np.maximum(size - self.slope, 0.0) * normal / np.where(size > 0, size, 1))
+            on = size > self.slope if active is None else active[axis]
+            out.append((normal, tangent, size, on))
         return out
 
-    def _linearised(self, h: Array, v: Array) -> Array:
-        """d/de of sum_a dE_a/d_a at h along v: the Jacobian-vector product."""
-        out = []
-        for (n, t), (dn, dt) in zip(
-            face_gradients(h, self.spacing), face_gradients(v, self.spacing), strict=True
-        ):
-            size = np.hypot(n, t)
-            active = size > self.slope
-            safe = np.where(active, size, 1.0)
-            d = (1 - self.slope / safe) * dn + self.slope * n * (n * dn + t * dt) / safe**3
-            out.append(np.where(active, d, 0.0))
-        return _divergence(out, self.spacing)
+    def active_faces(self, h: Array, margin: float = 0.0) -> list[Array]:
+        """Per axis, the faces steeper than S (1 - margin)."""
+        return [size > self.slope * (1 - margin) for _, _, size, _ in self._faces(h, None)]
 
-    def _jacobian(self, h: Array, lam: float) -> sp.csr_matrix:
-        """I - lam dDiv/dh, from 3^n products on cells coloured (index mod 3) per axis."""
-        shape, size = h.shape, h.size
-        number = np.arange(size).reshape(shape)
-        rows, cols, vals = [], [], []
-        offsets = list(itertools.product((-1, 0, 1), repeat=h.ndim))
-        for colour in itertools.product(range(3), repeat=h.ndim):
-            where = np.ix_(*(np.arange(c, s, 3) for c, s in zip(colour, shape, strict=True)))
-            v = np.zeros(shape)
-            v[where] = 1.0
-            product = v - lam * self._linearised(h, v)
-            centre = np.stack(np.meshgrid(*where, indexing="ij"), axis=-1).reshape(-1, h.ndim)
-            for offset in offsets:
-                row = centre + np.array(offset)
-                inside = np.all((row >= 0) & (row < np.array(shape)), axis=1)
-                r, c = row[inside], centre[inside]
-                rows.append(number[tuple(r.T)])
-                cols.append(number[tuple(c.T)])
-                vals.append(product[tuple(r.T)])
-        return sp.csr_matrix(
-            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), (size, size)
+    def excess_flux(self, h: Array, active: list[Array] | None = None) -> list[Array]:
+        """E_n(g) = (|g| - S)_+ g_n / |g| at every interior face, per axis; on `active` faces
+        (|g| - S) g_n / |g| whatever the sign of |g| - S (`_faces`)."""
+        out = []
+        for normal, _, size, on in self._faces(h, active):
+            out.append(np.where(on, (size - self.slope) * normal / np.where(on, size, 1.0), 0.0))
+        return out
+
+    def _residual(
+        self, h_star: Array, h: Array, lam: float, active: list[Array] | None = None
+    ) -> Array:
+        """h - h* - lam div E(h) [W]."""
+        return h - h_star - lam * _divergence(self.excess_flux(h, active), self.spacing)
+
+    def _jacobian(self, h: Array, lam: float, active: list[Array] | None = None) -> sp.csc_matrix:
+        """I - lam dDiv/dh, assembled from the acting faces alone (the others carry no flux):
+        the flux E_n(g_n, g_t) of a face depends on the two cells across it (g_n) and on
+        their neighbours along the other axes (g_t, central differences; a neighbour past
+        a wall is the cell itself). Its rows are those two cells: the flux leaves the low
+        one (+E/d in its divergence) and enters the high one."""
+        rows, cols, vals = [np.arange(h.size)], [np.arange(h.size)], [np.ones(h.size)]
+        for axis, (n, t, size, on) in enumerate(self._faces(h, active)):
+            low = np.nonzero(on)  # the low cell of each acting face, as array indices
+            high = tuple(i + (a == axis) for a, i in enumerate(low))
+            n, t, size, d = n[low], t[low], size[low], self.spacing[axis]
+            across = 1 - self.slope / size + self.slope * n**2 / size**3  # dE_n/dg_n
+            along = self.slope * n * t / size**3  # dE_n/dg_t
+            terms = [(low, -across / d), (high, across / d)]
+            for other, e in enumerate(self.spacing):
+                if other != axis:  # g_t = (c_low + c_high) / 2, c = (h_+ - h_-) / 2e
+                    for cell, sign in itertools.product((low, high), (1, -1)):
+                        moved = list(cell)
+                        moved[other] = np.clip(cell[other] + sign, 0, h.shape[other] - 1)
+                        terms.append((tuple(moved), sign * along / (4 * e)))
+            into = [np.ravel_multi_index(c, h.shape) for c in (low, high)]
+            for cell, weight in terms:
+                column, w = np.ravel_multi_index(cell, h.shape), lam / d * weight
+                rows += into
+                cols += [column, column]
+                vals += [-w, w]
+        return sp.csc_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), (h.size, h.size)
         )
 
     def _newton(
-        self, h_star: Array, h: Array, lam: float, iterations: int, *, strict: bool = True
-    ) -> Array | None:
-        """Semismooth Newton on h - h* - lam div E(h) = 0 from h, with backtracking on the
-        residual; None if it has not converged in `iterations` (the last iterate if not
-        `strict`)."""
-
-        def residual(h: Array) -> Array:
-            return h - h_star - lam * _divergence(self.excess_flux(h), self.spacing)
-
+        self,
+        h_star: Array,
+        h: Array,
+        lam: float,
+        iterations: int,
+        *,
+        start: list[Array] | None = None,
+    ) -> tuple[Array, bool]:
+        """Semismooth Newton on h - h* - lam div E(h) = 0 from h: the last iterate and
+        whether it converged in `iterations`. With `start`, the faces the first iteration
+        takes as acting (`_faces`), every step is taken in full: the start set is a guess
+        the next iterations correct. Without, each step is backtracked on the residual
+        (faces turning on and off make it kinked: a full step can overshoot); a step cut
+        `BACKTRACKS` times without gain meets a kink its linearisation does not see, and
+        the iterate is returned as it is."""
         # the residual's round-off floor: |g| - S loses eps S, which lam / d^2 magnifies
         floor = RESIDUAL + 32 * np.finfo(float).eps * self.slope * lam / min(self.spacing) ** 2
-        r = residual(h)
+        damped = start is None
+        r = self._residual(h_star, h, lam)
         size = float(np.max(np.abs(r)))
         for _ in range(iterations):
             if size <= floor:
-                return h
-            delta = spsolve(self._jacobian(h, lam).tocsc(), r.ravel()).reshape(h.shape)
-            # faces turning on and off make the residual kinked: a full step can overshoot
-            for _ in range(30):
-                trial, r_trial = h - delta, residual(h - delta)
-                if float(np.max(np.abs(r_trial))) < size:
+                return h, True
+            model = r if start is None else self._residual(h_star, h, lam, start)
+            delta = spsolve(self._jacobian(h, lam, start), model.ravel()).reshape(h.shape)
+            start = None
+            for _ in range(BACKTRACKS if damped else 1):
+                trial, r_trial = h - delta, self._residual(h_star, h - delta, lam)
+                if not damped or float(np.max(np.abs(r_trial))) < size:
                     break
                 delta = 0.5 * delta
+            else:
+                return h, False
             h, r = trial, r_trial
             size = float(np.max(np.abs(r)))
-        return h if size <= floor or not strict else None
+        return h, size <= floor
 
-    def relax(self, h_star: Array, dt: float, guess: Array | None = None) -> tuple[Array, float]:
+    def relax(self, h_star: Array, dt: float) -> tuple[Array, float]:
         """The avalanche step after a fluid step of dt [tau]: the relaxed heights, and the
         volume the avalanches moved, half of sum |dh| times the cell [W^2 per unit span W in
-        a slice, W^3 in plan view]. `guess`: a start for the Newton solve (the previous
-        step's avalanche added to h*, whose over-steep faces are nearly this step's)."""
-        relaxed = self._solve(h_star, self.rate * dt, guess, HALVINGS)
+        a slice, W^3 in plan view]."""
+        relaxed = self._solve(h_star, self.rate * dt, HALVINGS)
         cell = math.prod(self.spacing)  # [W in a slice, W^2 in plan view]
         return relaxed, 0.5 * float(np.sum(np.abs(relaxed - h_star))) * cell
 
-    def _solve(self, h_star: Array, lam: float, guess: Array | None, halvings: int) -> Array:
+    def _solve(self, h_star: Array, lam: float, halvings: int) -> Array:
         """h = h* + lam div E(h) (module docstring); where its Newton solve fails, two
         avalanche steps of lam/2 in turn (up to `halvings` times)."""
         if steepest_face_slope(h_star, self.spacing) <= self.slope:
             return h_star
-        h = None if guess is None else self._newton(h_star, guess, lam, QUICK_ITERATIONS)
-        if h is None:
-            h = self._newton(h_star, h_star, lam, QUICK_ITERATIONS)
-        if h is None:
-            # the over-steep region must spread further than a few cells in this step (each
-            # Newton iteration moves the edge of the active faces by about one cell): solve
-            # for growing nu dt, from min(d)^2 (a spread of one cell) by factors of 2
-            h, start = h_star, min(self.spacing) ** 2
-            stages = max(2, math.ceil(math.log2(max(lam / start, 2.0))) + 1)
-            for stage in np.geomspace(start, lam, stages):
-                h = self._newton(h_star, h, float(stage), NEWTON_ITERATIONS, strict=False)
+        converged = False
+        if len(self.spacing) == 1:  # in plan view the start set cycles (module docstring)
+            start = self.active_faces(h_star, START_MARGIN)
+            h, converged = self._newton(h_star, h_star, lam, FAST_ITERATIONS, start=start)
+        if not converged:
+            h = self._continuation(h_star, lam)
         relaxed = h_star + lam * _divergence(self.excess_flux(h), self.spacing)
         steepest = steepest_face_slope(relaxed, self.spacing)
         if steepest <= self.slope * (1.0 + self.tolerance):
             return relaxed
         if halvings > 0:
-            half = self._solve(h_star, 0.5 * lam, None, halvings - 1)
-            return self._solve(half, 0.5 * lam, None, halvings - 1)
+            half = self._solve(h_star, 0.5 * lam, halvings - 1)
+            return self._solve(half, 0.5 * lam, halvings - 1)
         return self._sweep(relaxed)
+
+    def _continuation(self, h_star: Array, lam: float) -> Array:
+        """Solve for growing nu dt, each stage from the last, from min(d)^2 (a spread of one
+        cell) to lam by factors of 2: the over-steep region must spread further than a few
+        cells in this step. A stage not solved is passed on as it is (the step's outcome is
+        judged by its slopes, `_solve`)."""
+        start = min(self.spacing) ** 2
+        stages = max(2, math.ceil(math.log2(max(lam / start, 2.0))) + 1)
+        h = h_star
+        for stage in np.geomspace(start, lam, stages):
+            h, _ = self._newton(h_star, h, float(stage), NEWTON_ITERATIONS)
+        return h
 
     def _sweep(self, h: Array) -> Array:
         """The last resort: explicit pseudo-time steps of the flux at its stability limit
@@ -225,18 +271,11 @@ class Avalanching(Wrapped):
     inner: StepByStep
     relaxation: Relaxation
     moved: list[tuple[float, float]]
-    last: Array | None = None  # the last accepted avalanche step's change of h
 
     def advance(self, t: float, h: Array, dt: float) -> Array:
-        fluid = self.inner.advance(t, h, dt)
-        relaxed, volume = self.relaxation.relax(fluid, dt, self._guess(fluid))
-        self.last = relaxed - fluid
+        relaxed, volume = self.relaxation.relax(self.inner.advance(t, h, dt), dt)
         self.moved.append((t + dt, self.moved[-1][1] + volume))
         return relaxed
 
     def _step(self, h: Array, dt: float) -> Array:
-        fluid = self.inner._step(h, dt)
-        return self.relaxation.relax(fluid, dt, self._guess(fluid))[0]
-
-    def _guess(self, fluid: Array) -> Array | None:
-        return None if self.last is None else fluid + self.last
+        return self.relaxation.relax(self.inner._step(h, dt), dt)[0]
