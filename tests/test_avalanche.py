@@ -8,21 +8,32 @@ volume kept (zero) the final shape is the cone h = S (1 - x) exactly, whatever t
 time step and the details of the pressure. That is the reference the tests below use.
 """
 
+import itertools
 import math
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
+from scipy.sparse.linalg import spsolve
 
 from pipeline.bed import ModalField
 from pipeline.errors import OptionError, StabilityError
-from pipeline.heap.avalanche import Relaxation
+from pipeline.heap import solve
+from pipeline.heap.avalanche import (
+    HALVINGS,
+    NEWTON_ITERATIONS,
+    RATE,
+    RESIDUAL,
+    Relaxation,
+    _divergence,
+)
 from pipeline.heap.field import Extruded
 from pipeline.heap.grid import Grid
 from pipeline.heap.model import make_model
 from pipeline.heap.problem import HeapProblem
 from pipeline.heap.run import run_heap
 from pipeline.heap.schemes import SCHEMES
-from pipeline.heap.slope import steepest_face_slope
+from pipeline.heap.slope import face_gradients, steepest_face_slope
 from pipeline.heap.solve import evolve
 from pipeline.heap.stop import SteadyShape
 from pipeline.scene import load_scene
@@ -169,3 +180,158 @@ def test_a_steady_shape_never_reached_is_given_up_with_the_reason():
                 output_interval=0.05,
             )
         )
+
+
+class E1271e8(Relaxation):
+    """The avalanche solve as it was at e1271e8 (before issue 25), the reference for the one
+    that replaced it: damped semismooth Newton from h*, its Jacobian from 3^n products on
+    cells coloured by index mod 3 per axis, then the continuation in nu dt by factors of 2,
+    each stage 60 damped iterations passed on converged or not. (Its first try started from
+    the last step's avalanche added to h*: a start only, for the same solve.)"""
+
+    def _product(self, h, v):
+        """d/de of div E(h + e v) at e = 0."""
+        out = []
+        for (n, t), (dn, dt) in zip(
+            face_gradients(h, self.spacing), face_gradients(v, self.spacing), strict=True
+        ):
+            size = np.hypot(n, t)
+            active = size > self.slope
+            safe = np.where(active, size, 1.0)
+            d = (1 - self.slope / safe) * dn + self.slope * n * (n * dn + t * dt) / safe**3
+            out.append(np.where(active, d, 0.0))
+        return _divergence(out, self.spacing)
+
+    def coloured(self, h, lam):
+        """I - lam dDiv/dh, column by column from one product per colour."""
+        number = np.arange(h.size).reshape(h.shape)
+        rows, cols, vals = [], [], []
+        for colour in itertools.product(range(3), repeat=h.ndim):
+            where = np.ix_(*(np.arange(c, s, 3) for c, s in zip(colour, h.shape, strict=True)))
+            v = np.zeros(h.shape)
+            v[where] = 1.0
+            product = v - lam * self._product(h, v)
+            centre = np.stack(np.meshgrid(*where, indexing="ij"), axis=-1).reshape(-1, h.ndim)
+            for offset in itertools.product((-1, 0, 1), repeat=h.ndim):
+                row = centre + np.array(offset)
+                inside = np.all((row >= 0) & (row < np.array(h.shape)), axis=1)
+                r, c = row[inside], centre[inside]
+                rows.append(number[tuple(r.T)])
+                cols.append(number[tuple(c.T)])
+                vals.append(product[tuple(r.T)])
+        size = h.size
+        return sp.csc_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), (size, size)
+        )
+
+    def _damped(self, h_star, h, lam, iterations, strict=True):
+        floor = RESIDUAL + 32 * np.finfo(float).eps * self.slope * lam / min(self.spacing) ** 2
+        r = self._residual(h_star, h, lam)
+        size = float(np.max(np.abs(r)))
+        for _ in range(iterations):
+            if size <= floor:
+                return h
+            delta = spsolve(self.coloured(h, lam), r.ravel()).reshape(h.shape)
+            for _ in range(30):
+                trial, r_trial = h - delta, self._residual(h_star, h - delta, lam)
+                if float(np.max(np.abs(r_trial))) < size:
+                    break
+                delta = 0.5 * delta
+            h, r = trial, r_trial
+            size = float(np.max(np.abs(r)))
+        return h if size <= floor or not strict else None
+
+    def _solve(self, h_star, lam, halvings=HALVINGS):
+        if steepest_face_slope(h_star, self.spacing) <= self.slope:
+            return h_star
+        h = self._damped(h_star, h_star, lam, 40)
+        if h is None:
+            h, start = h_star, min(self.spacing) ** 2
+            stages = max(2, math.ceil(math.log2(max(lam / start, 2.0))) + 1)
+            for stage in np.geomspace(start, lam, stages):
+                h = self._damped(h_star, h, float(stage), NEWTON_ITERATIONS, strict=False)
+        relaxed = h_star + lam * _divergence(self.excess_flux(h), self.spacing)
+        if steepest_face_slope(relaxed, self.spacing) <= self.slope * (1.0 + self.tolerance):
+            return relaxed
+        if halvings > 0:
+            half = self._solve(h_star, 0.5 * lam, halvings - 1)
+            return self._solve(half, 0.5 * lam, halvings - 1)
+        return self._sweep(relaxed)
+
+
+@pytest.mark.parametrize("spacing", [(0.05,), (0.1, 0.07)])
+def test_the_jacobian_of_the_acting_faces_is_the_coloured_products(spacing):
+    """The Jacobian assembled face by face equals e1271e8's, built from the Jacobian-vector
+    products of the flux's own derivative, to round-off (1e-12 of its largest entry), on a
+    rough surface with faces on both sides of S, in a slice and in plan view."""
+    rng = np.random.default_rng(3)
+    shape = (30,) if len(spacing) == 1 else (9, 11)
+    h = np.cumsum(rng.normal(scale=0.03, size=shape), axis=-1) + rng.normal(scale=0.02, size=shape)
+    relaxation = E1271e8(REPOSE, spacing)
+    acting = sum(int(a.sum()) for a in relaxation.active_faces(h))
+    assert 0 < acting < sum(a.size for a in relaxation.active_faces(h))
+    new, old = (m.toarray() for m in (relaxation._jacobian(h, 3.0), relaxation.coloured(h, 3.0)))
+    np.testing.assert_allclose(new, old, rtol=0, atol=1e-12 * np.max(np.abs(old)))
+
+
+def reference_run(monkeypatch, run):
+    """`run()` with e1271e8's avalanche solve in place of today's."""
+    with monkeypatch.context() as m:
+        m.setattr(solve, "Relaxation", E1271e8)
+        return run()
+
+
+def floor(spacing: tuple[float, ...], dt: float) -> float:
+    """The Newton solve's stopping residual at a step of dt [tau] (`Relaxation._newton`)."""
+    return RESIDUAL + 32 * np.finfo(float).eps * REPOSE * RATE * dt / min(spacing) ** 2
+
+
+def square_plan_view(cells: int, t_end: float):
+    """square-15hz on potential3d (8 cells across W), `exner` on cells x cells in plan view."""
+    scene = load_scene("square-15hz").replace(
+        "heap",
+        model="exner",
+        plan_cells=cells,
+        regime="past-repose",
+        t_end=t_end,
+        output_interval=0.05,
+    )
+    return evolve(HeapProblem.of(scene, potential3d.bed_pressure(scene, cells_per_half_width=8)))
+
+
+@pytest.mark.parametrize("view", ["slice", "plan"])
+def test_the_avalanche_step_is_e1271e8s_to_its_newton_tolerance(monkeypatch, view):
+    """Today's avalanche solve against e1271e8's on a small case past the onset: the 1D cone
+    of (2.1) on 50 cells to the steady shape, and square-15hz in plan view on 16 x 16 to
+    t~ = 0.4 (potential3d). Both solves stop within the residual floor of `_newton`, and
+    the relaxed heights h* + lam div E(h) lie within twice the residual of the exact step
+    (|J^-1| <= 1: in a slice J is an M-matrix), so the two are 4 floors apart a step at
+    most, the floor taken at the longest step (the output interval, 0.05): a bound of 1.7e-5
+    in the slice over 63 steps, 6.3e-8 in plan view over 9 (its cells 0.25 wide); measured
+    9.6e-10 and 9.9e-10. A step halved in one solve and not in the other moves the heights
+    by 1e-3 or more (measured 2.5e-3 on square-15hz in plan view at 40 x 40)."""
+    run = (lambda: past(50)) if view == "slice" else (lambda: square_plan_view(16, 0.4))
+    new, old = run(), reference_run(monkeypatch, run)
+    assert (new.stop, new.steps, new.onset) == (old.stop, old.steps, old.onset)
+    np.testing.assert_array_equal(new.t, old.t)
+    bound = 4 * floor(new.grid.array_spacing, 0.05) * new.steps
+    assert np.max(np.abs(new.h - old.h)) <= bound
+
+
+def test_a_slice_past_the_onset_needs_no_continuation(monkeypatch):
+    """In a slice the first Newton iteration started from the faces within 10 % of S
+    settles the acting set (module docstring of heap/avalanche.py): no step of the 1D cone
+    falls to the continuation in nu dt, and the steps take 1.24 Jacobians each (measured:
+    78 for 63 steps)."""
+    calls = {"jacobian": 0, "continuation": 0}
+    for name in calls:
+        method = getattr(Relaxation, f"_{name}")
+
+        def counted(self, *args, _method=method, _name=name, **kwargs):
+            calls[_name] += 1
+            return _method(self, *args, **kwargs)
+
+        monkeypatch.setattr(Relaxation, f"_{name}", counted)
+    ev = past(50)
+    assert calls["continuation"] == 0
+    assert calls["jacobian"] <= 2 * ev.steps
