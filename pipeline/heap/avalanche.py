@@ -135,13 +135,23 @@ class Relaxation:
         """h - h* - lam div E(h) [W]."""
         return h - h_star - lam * _divergence(self.excess_flux(h, active), self.spacing)
 
-    def _jacobian(self, h: Array, lam: float, active: list[Array] | None = None) -> sp.csc_matrix:
-        """I - lam dDiv/dh, assembled from the acting faces alone (the others carry no flux):
-        the flux E_n(g_n, g_t) of a face depends on the two cells across it (g_n) and on
-        their neighbours along the other axes (g_t, central differences; a neighbour past
-        a wall is the cell itself). Its rows are those two cells: the flux leaves the low
-        one (+E/d in its divergence) and enters the high one."""
-        rows, cols, vals = [np.arange(h.size)], [np.arange(h.size)], [np.ones(h.size)]
+    def _jacobian(self, h: Array, lam: float, active: list[Array] | None = None) -> sp.csr_matrix:
+        """I - lam dDiv/dh (`_coupling`)."""
+        rows, cols, vals = self._coupling(h, lam, active)
+        return sp.identity(h.size, format="csr") + sp.csr_matrix(
+            (vals, (rows, cols)), (h.size, h.size)
+        )
+
+    def _coupling(
+        self, h: Array, lam: float, active: list[Array] | None
+    ) -> tuple[Array, Array, Array]:
+        """-lam dDiv/dh as (row, column, value) entries (repeats summed), assembled from the
+        acting faces alone (the others carry no flux): the flux E_n(g_n, g_t) of a face
+        depends on the two cells across it (g_n) and on their neighbours along the other
+        axes (g_t, central differences; a neighbour past a wall is the cell itself). Its
+        rows are those two cells: the flux leaves the low one (+E/d in its divergence) and
+        enters the high one."""
+        rows, cols, vals = [], [], []
         for axis, (n, t, size, on) in enumerate(self._faces(h, active)):
             low = np.nonzero(on)  # the low cell of each acting face, as array indices
             high = tuple(i + (a == axis) for a, i in enumerate(low))
@@ -161,9 +171,32 @@ class Relaxation:
                 rows += into
                 cols += [column, column]
                 vals += [-w, w]
-        return sp.csc_matrix(
-            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), (h.size, h.size)
+        if not rows:
+            return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
+        return np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+
+    def _newton_step(self, h: Array, lam: float, active: list[Array] | None, r: Array) -> Array:
+        """J^-1 r (`_jacobian`). The rows of cells next to no acting face are the
+        identity's: there the step is r, and the rest solve the block of the cells the
+        acting faces couple (a sparse LU of those cells alone, not of the grid)."""
+        rows, cols, vals = self._coupling(h, lam, active)
+        if rows.size == 0:
+            return r
+        r = r.ravel()
+        coupled = np.zeros(r.size, dtype=bool)
+        coupled[rows] = True
+        number = np.cumsum(coupled) - 1  # a coupled cell's index in the block
+        inside = coupled[cols]
+        size = int(number[-1]) + 1
+        rhs = r[coupled] - np.bincount(
+            number[rows[~inside]], vals[~inside] * r[cols[~inside]], minlength=size
         )
+        block = sp.identity(size, format="csc") + sp.csc_matrix(
+            (vals[inside], (number[rows[inside]], number[cols[inside]])), (size, size)
+        )
+        step = r.copy()
+        step[coupled] = spsolve(block, rhs)
+        return step.reshape(h.shape)
 
     def _newton(
         self,
@@ -190,7 +223,7 @@ class Relaxation:
             if size <= floor:
                 return h, True
             model = r if start is None else self._residual(h_star, h, lam, start)
-            delta = spsolve(self._jacobian(h, lam, start), model.ravel()).reshape(h.shape)
+            delta = self._newton_step(h, lam, start, model)
             start = None
             for _ in range(BACKTRACKS if damped else 1):
                 trial, r_trial = h - delta, self._residual(h_star, h - delta, lam)
