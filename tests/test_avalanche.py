@@ -335,3 +335,17 @@ def test_a_slice_past_the_onset_needs_no_continuation(monkeypatch):
     ev = past(50)
     assert calls["continuation"] == 0
     assert calls["jacobian"] <= 2 * ev.steps
+
+
+@pytest.mark.parametrize("spacing", [(0.025,), (0.025, 0.025)])
+def test_a_zero_step_leaves_the_relaxed_heights_as_they_are(spacing):
+    """The first probe of a landing on the plate (`StepByStep.land`) is a step of dt = 0:
+    on heights an avalanche step has relaxed it changes nothing, in a slice and in plan
+    view (the continuation in nu dt has no stage to take there)."""
+    x = (np.arange(24) + 0.5) * 0.025
+    r = np.hypot(*np.meshgrid(x, x)) if len(spacing) == 2 else x
+    relaxation = Relaxation(REPOSE, spacing)
+    relaxed, _ = relaxation.relax(0.3 * np.exp(-((r / 0.2) ** 2) / 2), 0.01)
+    again, moved = relaxation.relax(relaxed, 0.0)
+    np.testing.assert_array_equal(again, relaxed)
+    assert moved == 0.0

@@ -272,7 +272,8 @@ class Relaxation:
         start = min(self.spacing) ** 2
         stages = max(2, math.ceil(math.log2(max(lam / start, 2.0))) + 1)
         h = h_star
-        for stage in np.geomspace(start, lam, stages):
+        # a step shorter than a cell's spread (the zero step `land` tries first) is one stage
+        for stage in np.geomspace(start, lam, stages) if lam > start else [lam]:
             h, _ = self._newton(h_star, h, float(stage), NEWTON_ITERATIONS)
         return h
 
