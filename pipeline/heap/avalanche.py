@@ -74,7 +74,7 @@ TOLERANCE = 1e-4  # a face slope above S (1 + TOLERANCE) after a step is an erro
 START_MARGIN = 0.1  # the first Newton iteration takes the faces within 10 % of S as acting
 FAST_ITERATIONS = 10  # a step whose Newton solve converges in these needs no continuation
 NEWTON_ITERATIONS = 60  # per stage of the continuation in nu dt
-BACKTRACKS = 30  # halvings of a Newton step before the stage stops (`Relaxation._newton`)
+BACKTRACKS = 30  # halvings of a Newton step at most (`Relaxation._newton`)
 HALVINGS = 3  # a step whose Newton solve fails is taken in 2, 4, 8 parts
 SWEEPS = 200_000  # then explicit sweeps at the explicit limit (`Relaxation._sweep`)
 RESIDUAL = 1e-11  # [W]: the Newton solve's tolerance on max|h - h* - nu dt div E(h)|, plus
@@ -210,10 +210,10 @@ class Relaxation:
         """Semismooth Newton on h - h* - lam div E(h) = 0 from h: the last iterate and
         whether it converged in `iterations`. With `start`, the faces the first iteration
         takes as acting (`_faces`), every step is taken in full: the start set is a guess
-        the next iterations correct. Without, each step is backtracked on the residual
-        (faces turning on and off make it kinked: a full step can overshoot); a step cut
-        `BACKTRACKS` times without gain meets a kink its linearisation does not see, and
-        the iterate is returned as it is."""
+        the next iterations correct. Without, each step is halved until the residual falls,
+        `BACKTRACKS` times at most (faces turning on and off make it kinked: a full step can
+        overshoot), and then taken as it is: the next linearisation, a little further on,
+        may see past the kink."""
         # the residual's round-off floor: |g| - S loses eps S, which lam / d^2 magnifies
         floor = RESIDUAL + 32 * np.finfo(float).eps * self.slope * lam / min(self.spacing) ** 2
         damped = start is None
@@ -230,8 +230,6 @@ class Relaxation:
                 if not damped or float(np.max(np.abs(r_trial))) < size:
                     break
                 delta = 0.5 * delta
-            else:
-                return h, False
             h, r = trial, r_trial
             size = float(np.max(np.abs(r)))
         return h, size <= floor
