@@ -62,6 +62,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.linalg import solve_banded
 from scipy.sparse.linalg import spsolve
 
 from pipeline.errors import OptionError, StabilityError
@@ -178,7 +179,9 @@ class Relaxation:
     def _newton_step(self, h: Array, lam: float, active: list[Array] | None, r: Array) -> Array:
         """J^-1 r (`_jacobian`). The rows of cells next to no acting face are the
         identity's: there the step is r, and the rest solve the block of the cells the
-        acting faces couple (a sparse LU of those cells alone, not of the grid)."""
+        acting faces couple: tridiagonal in a slice (a cell couples its neighbours only, and
+        coupled neighbours stay neighbours in the block's numbering), a sparse LU of those
+        cells in plan view, not of the grid."""
         rows, cols, vals = self._coupling(h, lam, active)
         if rows.size == 0:
             return r
@@ -186,16 +189,27 @@ class Relaxation:
         coupled = np.zeros(r.size, dtype=bool)
         coupled[rows] = True
         number = np.cumsum(coupled) - 1  # a coupled cell's index in the block
-        inside = coupled[cols]
-        size = int(number[-1]) + 1
+        size, inside = int(number[-1]) + 1, coupled[cols]
         rhs = r[coupled] - np.bincount(
             number[rows[~inside]], vals[~inside] * r[cols[~inside]], minlength=size
         )
-        block = sp.identity(size, format="csc") + sp.csc_matrix(
-            (vals[inside], (number[rows[inside]], number[cols[inside]])), (size, size)
-        )
+        row, col, vals = number[rows[inside]], number[cols[inside]], vals[inside]
         step = r.copy()
-        step[coupled] = spsolve(block, rhs)
+        if h.ndim == 1:
+            bands = np.zeros((3, size))
+            bands[1] = 1.0
+            np.add.at(bands, (1 + row - col, col), vals)
+            step[coupled] = solve_banded((1, 1), bands, rhs)
+        else:
+            diagonal = np.arange(size)
+            block = sp.csc_matrix(
+                (
+                    np.concatenate([np.ones(size), vals]),
+                    (np.concatenate([diagonal, row]), np.concatenate([diagonal, col])),
+                ),
+                (size, size),
+            )
+            step[coupled] = spsolve(block, rhs)
         return step.reshape(h.shape)
 
     def _newton(
