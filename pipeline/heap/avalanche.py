@@ -33,16 +33,16 @@ face from the acting faces alone (`Relaxation._jacobian`). A Newton iteration mo
 of the acting faces by about a cell, so the solve starts with the faces it will likely end
 with: the first iteration takes every face within `START_MARGIN` of S in h* as acting (its
 flux continued below S). In a slice the linear problem of a given set of acting faces is a
-weighted graph Laplacian plus the identity (an M-matrix), and from that start the set
-settles in one or two iterations (measured on square-15hz past the repose slope: 1.3
-Jacobians a step, none of its 610 steps needing more). In plan view g_t, the mean of
-central differences, makes the Jacobian non-symmetric and the problem non-monotone (the
-symmetric part of the Jacobian is indefinite): from that start the acting set cycles (no
-step of square-15hz converged so, measured), so the plan view, and any step that does not
-converge in `FAST_ITERATIONS`, follows nu dt up from min(d)^2 by factors of 2 (a
-continuation, each stage from the last, with backtracking on the residual). The last Newton
-iterate's fluxes are applied to h* as a divergence, so sum h d^n is kept to round-off
-whatever the Newton residual.
+weighted graph Laplacian plus the identity (an M-matrix, tridiagonal), and from that start
+the set settles in one or two iterations (measured on square-15hz past the repose slope, 200
+cells: 789 Jacobians in 618 avalanche steps, none falling to the continuation below). In
+plan view g_t, the mean of central differences, makes the Jacobian non-symmetric and the
+problem non-monotone (the symmetric part of the Jacobian is indefinite): from that start the
+acting set cycles (measured: none of 46 steps of square-15hz at 40 x 40 converged), so the
+plan view, and any step that does not converge in `FAST_ITERATIONS`, follows nu dt up from
+min(d)^2 by factors of 2 (a continuation, each stage from the last, with backtracking on
+the residual), as the solve did before (e1271e8). The last Newton iterate's fluxes are
+applied to h* as a divergence, so sum h d^n is kept to round-off whatever the residual.
 
 The time-step limit. Explicit, the flux is a diffusion of h with dE_n/dg_n <= 1 where it acts:
 stable only for nu dt <= min(d_a)^2 / (2n), n = 1 or 2, i.e. dt ~ 1e-10 tau at nu = 1e6: why
