@@ -305,11 +305,11 @@ def test_the_avalanche_step_is_e1271e8s_to_its_newton_tolerance(monkeypatch, vie
     of (2.1) on 50 cells to the steady shape, and square-15hz in plan view on 16 x 16 to
     t~ = 0.4 (potential3d). Both solves stop within the residual floor of `_newton`, and
     the relaxed heights h* + lam div E(h) lie within twice the residual of the exact step
-    (|J^-1| <= 1: in a slice J is an M-matrix), so the two are 4 floors apart a step at
-    most, the floor taken at the longest step (the output interval, 0.05): a bound of 1.7e-5
-    in the slice over 63 steps, 6.3e-8 in plan view over 9 (its cells 0.25 wide); measured
-    9.6e-10 and 9.9e-10. A step halved in one solve and not in the other moves the heights
-    by 1e-3 or more (measured 2.5e-3 on square-15hz in plan view at 40 x 40)."""
+    (|J^-1| <= 1: in a slice J is an M-matrix; assumed in plan view), so the two are 4
+    floors apart a step at most, the floor taken at the longest step (the output interval,
+    0.05): a bound of 1.7e-5 in the slice over 63 steps, 6.3e-8 in plan view over 9 (its
+    cells 0.25 wide); measured 9.6e-10 and 9.9e-10. A step halved in one solve and not in the
+    other moves the heights by 1e-3 or more (measured 2.5e-3 on square-15hz at 40 x 40)."""
     run = (lambda: past(50)) if view == "slice" else (lambda: square_plan_view(16, 0.4))
     new, old = run(), reference_run(monkeypatch, run)
     assert (new.stop, new.steps, new.onset) == (old.stop, old.steps, old.onset)
