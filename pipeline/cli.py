@@ -87,15 +87,14 @@ def show_data(scene: Scene, folder: RunFolder | None = None) -> dict[str, Any]:
         return out
     from pipeline import plate  # the FEM loads scipy: only a bending plate needs it
 
-    water, kept = plate_water, None if folder is None else folder.plate_fem
-
+    shown = plate.shown(scene, plate_water, kept=None if folder is None else folder.plate_fem)
     f = scene.forcing.frequency
     out["drive"] = {
         "frequency_hz": f,
         "shape": "measured (deflection_x, deflection_w)"
         if scene.plate.measured
         else scene.plate.model,
-        "shape_nodes_m": plate.shape_nodes(scene, water=water, kept=kept),
+        "shape_nodes_m": shown["shape_nodes_m"],
     }
     if scene.plate.has_material:
         out["plate_modes"] = [vars(m) for m in plate.paper_modes(scene)]
@@ -106,8 +105,8 @@ def show_data(scene: Scene, folder: RunFolder | None = None) -> dict[str, Any]:
             for k, (d, w) in enumerate(zip(dry, wet, strict=True))
         ]
         out["drive"]["nearest_beam_mode"] = 1 + min(range(len(wet)), key=lambda k: abs(wet[k] - f))
-        out["plate_fem_modes"] = plate.fem_modes(scene, water, kept=kept)  # held by the rod, wet
-        out["drive"]["plate_fem"] = plate.fem_drive(scene, water, kept=kept)
+        out["plate_fem_modes"] = shown["plate_fem_modes"]
+        out["drive"]["plate_fem"] = shown["plate_fem_drive"]
     return out
 
 

@@ -211,6 +211,9 @@ def deflection_xz(
 
 # --- the whole plate by finite elements, in water (docs/design.md, "The plate as a plate") ----
 
+# The plate FEM's cells along the half-length W (across: the same spacing); docs/results/
+# flexible.md measures the convergence. Here, not in platefem: `shown` names it unimported.
+FEM_CELLS = 8
 FEM_MODES = 6  # the plate's modes symmetric about x = 0 and z = 0 in the modal basis
 # The water's added mass on plate shapes, (scene, shapes, **options) -> matrix [kg]: a flow
 # solved in a layer above this one (the tier that `Wets`, `pipeline.tiers.water()`), so its
@@ -263,7 +266,7 @@ class WetPlate:
                 "the 3D potential flow; pass `water` (`pipeline.tiers.water()`)"
             )
         p = scene.plate
-        fe = platefem.rod_held(p, cells=cells or platefem.DEFAULT_CELLS)
+        fe = platefem.rod_held(p, cells=cells or FEM_CELLS)
         every = platefem.modes(fe, 4 * count + 4, half=(p.half_width, 0.5 * p.span))
         both = np.array([s == "SS" for s in every.symmetry])
         dry = every.select(both & (np.cumsum(both) <= count))
@@ -313,11 +316,10 @@ def plate_inputs(scene: Scene) -> str:
     """What `WetPlate.of` solves the plate from, as one SHA-256: the scene's plate, gap, tank
     and fluid values, the FEM's defaults (its mesh and modes kept) and the package version
     (the code, the water's added mass included: the tier that `Wets`)."""
-    from pipeline import platefem
 
     data = scene.to_dict()
     parts = {name: data[name] for name in ("plate", "gap", "tank", "fluid")}
-    parts |= {"cells": platefem.DEFAULT_CELLS, "modes": FEM_MODES, "version": __version__}
+    parts |= {"cells": FEM_CELLS, "modes": FEM_MODES, "version": __version__}
     return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()
 
 
@@ -357,7 +359,7 @@ def read_plate(scene: Scene, path: Path, digest: str) -> WetPlate | None:
             if str(data["inputs_sha256"]) != digest:
                 return None
             arrays = {name: data[name] for name in data.files}
-        fe = platefem.PlateFE.from_arrays(platefem.rod_mesh(scene.plate), arrays)
+        fe = platefem.PlateFE.from_arrays(platefem.rod_mesh(scene.plate, cells=FEM_CELLS), arrays)
     except (OSError, EOFError, KeyError, ValueError, zipfile.BadZipFile):
         return None
     symmetry = tuple(str(s) for s in arrays["symmetry"])
@@ -403,6 +405,32 @@ def fem_drive(
         "rod_to_amplitude": float(1.0 / np.max(np.abs(nodal))),
         "nodal_lines": platefem.nodal_lines(wet_plate.fe, shape, scene.plate)[0],
     }
+
+
+def shown(scene: Scene, water: Water | None, *, kept: Path | None = None) -> dict[str, Any]:
+    """What `show` says of a flexible plate's solved shape: the forced shape's nodes along x,
+    and for a plate with a material its FEM's wet modes and drive (`fem_modes`, `fem_drive`).
+    With `kept` the summary is kept beside the solved plate (.json) for the inputs and the
+    forcing it was made from: a second `show` reads it and imports no FEM (the FEM's import
+    and its basis cost more than a second, measured in `show flexible-60hz`)."""
+    inputs = {"plate": plate_inputs(scene), "forcing": scene.to_dict()["forcing"]}
+    digest = hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()
+    path = None if kept is None else kept.with_suffix(".json")
+    if path is not None:
+        try:
+            found = json.loads(path.read_text())
+            if found["inputs_sha256"] == digest:
+                return found["shown"]
+        except (OSError, ValueError, KeyError, TypeError):
+            pass  # none there, another plate's, damaged: made again below
+    out: dict[str, Any] = {"shape_nodes_m": shape_nodes(scene, water=water, kept=kept)}
+    if scene.plate.has_material:
+        out["plate_fem_modes"] = fem_modes(scene, water, kept=kept)  # held by the rod, wet
+        out["plate_fem_drive"] = fem_drive(scene, water, kept=kept)
+    if path is not None:
+        with archive.replacing(path) as tmp:
+            tmp.write_text(json.dumps({"inputs_sha256": digest, "shown": out}))
+    return out
 
 
 def fem_shapes(

@@ -36,9 +36,6 @@ from skfem.helpers import dd, ddot, trace
 from pipeline.scene import Plate
 
 Array = NDArray[np.float64]
-# Cells along the half-length W (across: the same spacing); docs/results/flexible.md measures
-# the convergence.
-DEFAULT_CELLS = 8
 GRADING = 1.5  # node spacing grows as s^GRADING from the rod to the edge: finest at the rod
 INTORDER = 10  # quadrature exact for the quintic mass integrand on straight triangles
 
@@ -145,7 +142,7 @@ def _axis(half: float, rod: float, cells: int) -> Array:
     return np.concatenate([-side[::-1], side[1:]])
 
 
-def rod_mesh(plate: Plate, *, cells: int = DEFAULT_CELLS) -> MeshTri:
+def rod_mesh(plate: Plate, *, cells: int) -> MeshTri:
     """The whole plate (2W x span) in crisscrossed rectangles, `cells` along W: the mesh is
     its own mirror image in x and in z, so are the modes."""
     W, b, r = plate.half_width, 0.5 * plate.span, plate.rod_radius
@@ -153,7 +150,7 @@ def rod_mesh(plate: Plate, *, cells: int = DEFAULT_CELLS) -> MeshTri:
     return MeshQuad.init_tensor(_axis(W, r, cells), _axis(b, r, across)).to_meshtri(style="x")
 
 
-def rod_held(plate: Plate, *, cells: int = DEFAULT_CELLS) -> PlateFE:
+def rod_held(plate: Plate, *, cells: int) -> PlateFE:
     """The whole plate held over the rod's disc at its centre (module docstring)."""
     mesh = rod_mesh(plate, cells=cells)
     basis = Basis(mesh, ElementTriArgyris(), intorder=INTORDER)

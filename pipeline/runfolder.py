@@ -10,6 +10,7 @@ runs/<scene>-<flow8>/               the flow of one scene's values
     case/, case3d/                  the OpenFOAM cases (slice, quarter tank), case.lock beside
     pressure*.nc                    a tier's bed pressure (the tier names its file)
     plate-fem.npz                   the solved plate FEM of a flexible plate (`plate.kept_plate`)
+    plate-fem.json                  what `show` says of it (`plate.shown`)
     stages.json                     what generate, solve and extract did, and their wall times
     heap-<heap8>/                   the heaps of one [heap] setting on those pressures:
         heap-<pressure>.nc          a heap archive; its .png, .xdmf, .h5 (ParaView) beside it

@@ -222,6 +222,29 @@ def test_the_solved_plate_is_kept_for_its_inputs(tmp_path, monkeypatch):
     np.testing.assert_array_equal(plate.WetPlate.of(FEM, None, path).added, again.added)
 
 
+def test_a_second_show_reads_what_the_first_kept(tmp_path, monkeypatch):
+    """`show` keeps its summary of the solved plate beside it: with the solved plate gone and
+    the process's memo empty, a second `show` gives the same data without solving the plate
+    (a solve would need the water and write the plate again). A summary of other inputs, or a
+    damaged one, is made again from the plate."""
+    folder = RunFolder.of(FEM, tmp_path)
+    monkeypatch.setattr(plate, "_wet", {})
+    first = show_data(FEM, folder)
+    summary = folder.plate_fem.with_suffix(".json")
+    assert summary.is_file()
+    folder.plate_fem.unlink()
+    monkeypatch.setattr(plate, "_wet", {})
+    monkeypatch.setattr("pipeline.cli.plate_water", None)  # a solve would raise SceneError
+    assert show_data(FEM, folder) == first
+    assert not folder.plate_fem.exists()
+    summary.write_text(summary.read_text()[:100])  # damaged: the plate is solved again
+    with pytest.raises(SceneError, match="needs the water's added mass"):
+        show_data(FEM, folder)
+    other = FEM.replace("forcing", frequency=61.0)  # its own digest, though the same path
+    with pytest.raises(SceneError, match="needs the water's added mass"):
+        plate.shown(other, None, kept=folder.plate_fem)
+
+
 @pytest.mark.parametrize(
     ("changes", "message"),
     [

@@ -12,14 +12,14 @@ import numpy as np
 import xarray as xr
 
 from pipeline import platefem, tiers
-from pipeline.plate import FEM_MODES, Water, WetPlate
+from pipeline.plate import FEM_CELLS, FEM_MODES, Water, WetPlate
 from pipeline.scene import Scene, load_scene
 from pipeline.studies import by_run, markdown
 from pipeline.tiers.potential3d import DEFAULT_CELLS as WATER_GRID
 
 TITLE = "The plate FEM: convergence in its mesh, the water's grid and the modes kept"
 SCENE = "flexible-90hz"
-DEFAULTS = {"cells": platefem.DEFAULT_CELLS, "grid": WATER_GRID, "count": FEM_MODES}
+DEFAULTS = {"cells": FEM_CELLS, "grid": WATER_GRID, "count": FEM_MODES}
 VARIED = {"cells": (4, 8, 16), "grid": (8, 16, 32), "count": (4, 6, 8)}
 NAMES = {
     "cells": "plate mesh, cells along W",
