@@ -40,8 +40,9 @@ plan view g_t, the mean of central differences, makes the Jacobian non-symmetric
 problem non-monotone (the symmetric part of the Jacobian is indefinite): from that start the
 acting set cycles (measured: none of 46 steps of square-15hz at 40 x 40 converged), so the
 plan view, and any step that does not converge in `FAST_ITERATIONS`, follows nu dt up from
-min(d)^2 by factors of 2 (a continuation, each stage from the last, with backtracking on
-the residual), as the solve did before (e1271e8). The last Newton iterate's fluxes are
+min(d)^2 (a continuation, each stage from the last, with backtracking on the residual): by
+factors of `STRIDE`, and where a stage does not converge in `FAST_ITERATIONS`, in factors of
+2 as the solve did throughout before (e1271e8). The last Newton iterate's fluxes are
 applied to h* as a divergence, so sum h d^n is kept to round-off whatever the residual.
 
 The time-step limit. Explicit, the flux is a diffusion of h with dE_n/dg_n <= 1 where it acts:
@@ -73,6 +74,9 @@ from pipeline.heap.stepper import StepByStep, Wrapped
 RATE = 1e6  # nu [W^2/tau]: the avalanche's relaxation rate (module docstring)
 TOLERANCE = 1e-4  # a face slope above S (1 + TOLERANCE) after a step is an error
 START_MARGIN = 0.1  # the first Newton iteration takes the faces within 10 % of S as acting
+# the continuation's factor in nu dt between stages: 16 takes 1135 Newton steps where factors
+# of 2 took 3028 (square-15hz past the onset, plan view 40 x 40; 100 and 1e4 fall back more)
+STRIDE = 16.0
 FAST_ITERATIONS = 10  # a step whose Newton solve converges in these needs no continuation
 NEWTON_ITERATIONS = 60  # per stage of the continuation in nu dt
 BACKTRACKS = 30  # halvings of a Newton step at most (`Relaxation._newton`)
@@ -278,15 +282,21 @@ class Relaxation:
 
     def _continuation(self, h_star: Array, lam: float) -> Array:
         """Solve for growing nu dt, each stage from the last, from min(d)^2 (a spread of one
-        cell) to lam by factors of 2: the over-steep region must spread further than a few
-        cells in this step. A stage not solved is passed on as it is (the step's outcome is
-        judged by its slopes, `_solve`)."""
-        start = min(self.spacing) ** 2
-        stages = max(2, math.ceil(math.log2(max(lam / start, 2.0))) + 1)
-        h = h_star
+        cell) to lam: by factors of `STRIDE` while a stage converges in `FAST_ITERATIONS`,
+        else that factor again in factors of 2 (as e1271e8 did throughout). A stage not
+        solved is passed on as it is (the step's outcome is judged by its slopes, `_solve`)."""
+        low = min(self.spacing) ** 2
         # a step shorter than a cell's spread (the zero step `land` tries first) is one stage
-        for stage in np.geomspace(start, lam, stages) if lam > start else [lam]:
-            h, _ = self._newton(h_star, h, float(stage), NEWTON_ITERATIONS)
+        h, _ = self._newton(h_star, h_star, min(low, lam), NEWTON_ITERATIONS)
+        while low < lam:
+            high = min(lam, low * STRIDE)
+            trial, converged = self._newton(h_star, h, high, FAST_ITERATIONS)
+            if not converged:
+                halves = max(2, math.ceil(math.log2(high / low)) + 1)
+                for stage in np.geomspace(low, high, halves)[1:]:
+                    h, _ = self._newton(h_star, h, float(stage), NEWTON_ITERATIONS)
+                trial = h
+            h, low = trial, high
         return h
 
     def _sweep(self, h: Array) -> Array:
