@@ -231,6 +231,7 @@ def test_the_bench_archives_pass_the_cf_checker(quick):
         "heap",
         "final-shape",
         "flexible-final",
+        "scaling",
         "gap-to-width",
         "convergence3d",
         "slice-error",

@@ -1,0 +1,217 @@
+"""How a finer grid costs (docs/design.md, "The studies"): the wall time of each stage against
+its cells on square-15hz, and the exponent of the power law fitted to it, so a user sees what
+a grid twice as fine costs before running it; then what a second rank buys the 3D CFD and
+what more ranks would by Amdahl's law: past this machine's two cores the route is a cluster,
+the sweep's Slurm profile (`heapfoam sweep --profile`).
+
+Measured here: the potential flow in 2D and 3D on its grids, the heap to the repose onset and
+past it to the steady shape in a slice and in plan view, and the 3D CFD's coarse case on one
+rank and on two (the full bench only). The CFD's cost against its mesh level is read from the
+packaged archives of the studies `pareto` (2D) and `cfd3d` (3D), which timed every level when
+they ran: its wall time per period, since the periods to the periodic state depend on the
+level and the scene, not on the cost of a step.
+"""
+
+from __future__ import annotations
+
+import math
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from pipeline import archive, tiers
+from pipeline.heap.problem import HeapProblem
+from pipeline.heap.run import run_heap
+from pipeline.runfolder import RunFolder
+from pipeline.scene import load_scene
+from pipeline.studies import SQUARE, by_run, markdown
+from pipeline.tiers import median_time
+
+TITLE = "How a finer grid costs: wall time against cells, and ranks"
+COLUMNS = {
+    "stage": ("1", "stage", ""),
+    "resolution": ("1", "resolution", ""),
+    "cells": ("1", "cells", "d"),
+    "repeats": ("1", "runs (median of)", "d"),
+    "ranks": ("1", "ranks", "d"),
+    "wall_s": ("s", "wall time", ".3g"),
+    "source": ("1", "measured by", ""),
+    "t_onset_s": ("s", "repose onset", ".2f"),
+    "h_onset": ("1", "centre h/W at the onset", ".4f"),
+    "final_ratio": ("1", "final / onset centre height", ".4f"),
+    "t_final_s": ("s", "final shape reached", ".1f"),
+}
+HEAP = ("t_onset_s", "h_onset", "final_ratio", "t_final_s")  # NaN where not a heap's
+SLICE = (100, 200, 400, 800)  # the heap's cells on [0, 2W]
+PLAN = (20, 40, 60, 100)  # plan cells along x, to the onset
+PAST_PLAN = (20, 40, 60)  # past the onset (100 takes minutes: docs/results/speed.md)
+QUICK_SLICE = (100, 200)  # the quick bench's
+REPEATS = 3
+AMDAHL_RANKS = (4, 8, 16, 32)
+MEASURED = "this study"
+
+
+def row(stage: str, resolution: str, cells: int, wall: float, **more: Any) -> dict[str, Any]:
+    """A row of the table: a heap's answers NaN unless `more` gives them."""
+    out = {"stage": stage, "resolution": resolution, "cells": int(cells), "wall_s": wall}
+    out |= {"repeats": REPEATS, "ranks": 1, "source": MEASURED} | dict.fromkeys(HEAP, math.nan)
+    return out | more
+
+
+def potential_rows(quick: bool, work: Path) -> list[dict[str, Any]]:
+    """The cheap tiers on their grids (`GridTier.settings`); the quick bench: the 2D only."""
+    scene, rows = load_scene(SQUARE), []
+    for tier in tiers.ladder():
+        if not (isinstance(tier, tiers.GridTier) and tier.cheap) or (quick and tier.dims == 3):
+            continue
+        for setting in tier.settings(quick=quick):
+            m = tier.measure(scene, setting, work, x=None, ranks=1, repeats=REPEATS)
+            rows.append(row(f"{tier.name} flow", tier.label(setting), m.cells, m.wall_s))
+    return rows
+
+
+def timed_heap(scene: Any, bed: Any, repeats: int) -> tuple[float, int, dict[str, float]]:
+    """The median wall time of `repeats` heaps of `scene` on `bed`, the heap's cells, and
+    where it reached the onset and its final shape (a grid's answers beside its cost)."""
+    problem = HeapProblem.of(scene, bed)
+    wall, ds = median_time(lambda: run_heap(problem), repeats)
+    a = ds.attrs
+    if scene.heap.regime == "past-repose":
+        answers = {"t_onset_s": a["t_onset_s"], "h_onset": a["h_centre_onset"]}
+        answers |= {"final_ratio": a["final_onset_ratio"], "t_final_s": a["t_final_s"]}
+    else:  # it stopped at the onset: its last heights are the onset's, at the centre first
+        answers = {
+            "t_onset_s": a["t_stop"] * a["tau_s"],
+            "h_onset": float(ds["h"].values[-1].flat[0]),
+        }
+    return wall, ds.sizes["x"] * ds.sizes.get("z", 1), answers
+
+
+def heap_rows(quick: bool) -> list[dict[str, Any]]:
+    """The heap on the potential flow's bed pressure, in a slice and in plan view."""
+    scene, rows = load_scene(SQUARE), []
+    past = scene.replace("heap", regime="past-repose")
+    folder = RunFolder.of(scene)  # the potential flow keeps no case: nothing is written
+    flat, plan = (
+        next(t for t in tiers.ladder() if isinstance(t, tiers.GridTier) and t.dims == d)
+        for d in (2, 3)
+    )
+    bed = flat.compute(scene, flat.default(scene), folder)
+    for stage, base in (("to the onset", scene), ("past the onset", past)):
+        for n in QUICK_SLICE if quick else SLICE:
+            wall, cells, answers = timed_heap(base.replace("heap", cells=n), bed, REPEATS)
+            rows.append(row(f"heap in a slice, {stage}", f"{n} cells", cells, wall, **answers))
+    if quick:
+        return rows
+    bed = plan.compute(scene, plan.default(scene), folder)
+    for stage, base, grids, repeats in (
+        ("to the onset", scene, PLAN, REPEATS),
+        ("past the onset", past, PAST_PLAN, 1),
+    ):
+        for n in grids:
+            wall, cells, answers = timed_heap(base.replace("heap", plan_cells=n), bed, repeats)
+            more = {"repeats": repeats} | answers
+            rows.append(row(f"heap in plan view, {stage}", f"{n} plan cells", cells, wall, **more))
+    return rows
+
+
+def packaged_cfd_rows() -> list[dict[str, Any]]:
+    """The CFD on square-15hz at each mesh level, as the packaged studies timed it: the
+    default time scheme and step, a period's wall time (the whole run's over its periods)."""
+    data = resources.files("pipeline") / "data"
+    pareto, cfd3d = (archive.read(data / f"{name}.nc") for name in ("pareto", "cfd3d"))
+    scene, rows = load_scene(SQUARE), []
+    for i in range(pareto.sizes["run"]):
+        s = pareto.isel(run=i)
+        if str(s["scene"].values) != SQUARE or str(s["tier"].values) != tiers.cfd(2).name:
+            continue
+        if str(s["time_scheme"].values) != scene.mesh.time_scheme:
+            continue
+        if int(s["steps_per_period"].values) != scene.mesh.steps_per_period:
+            continue
+        per_period = float(s["wall_s"].values) / int(s["periods"].values)
+        rows.append(
+            row(
+                "CFD in a slice, a period",
+                f"level {s['level'].values}",
+                int(s["cells"].values),
+                per_period,
+                repeats=int(s["repeats"].values),
+                ranks=int(pareto.attrs["ranks"]),
+                source="pareto (packaged)",
+            )
+        )
+    for i in range(cfd3d.sizes["run"]):
+        s = cfd3d.isel(run=i)
+        if str(s["scene"].values) == SQUARE:
+            rows.append(
+                row(
+                    "CFD in 3D, a period",
+                    f"level {s['level'].values}",
+                    int(s["cells"].values),
+                    float(s["wall_s"].values) / int(s["periods"].values),
+                    repeats=1,
+                    ranks=int(cfd3d.attrs["ranks"]),
+                    source="cfd3d (packaged)",
+                )
+            )
+    return rows
+
+
+def rank_rows(work: Path) -> list[dict[str, Any]]:
+    """The 3D CFD's coarse case on one rank and on two: a period's wall time."""
+    scene, foam3d, rows = load_scene(SQUARE), tiers.cfd(3), []
+    setting = foam3d.default(scene)
+    for ranks in (1, 2):
+        m = foam3d.measure(scene, setting, work / f"ranks-{ranks}", x=None, ranks=ranks, repeats=1)
+        stage = "CFD in 3D, a period, by ranks"
+        rows.append(
+            row(stage, foam3d.label(setting), m.cells, m.wall_s / m.periods, repeats=1, ranks=ranks)
+        )
+    return rows
+
+
+def measure(out: Any, *, quick: bool, ranks: int) -> xr.Dataset:
+    work = Path(out) / "scaling-runs"
+    rows = potential_rows(quick, work) + heap_rows(quick) + packaged_cfd_rows()
+    if not quick:
+        rows += rank_rows(work)
+    return by_run(rows, COLUMNS, ("stage", "resolution"))
+
+
+def exponent(cells: np.ndarray, wall: np.ndarray) -> float:
+    """b of wall = a cells^b, fitted by least squares in log-log; NaN from fewer than 2 grids."""
+    if len(cells) < 2:
+        return math.nan
+    return float(np.polyfit(np.log(cells), np.log(wall), 1)[0])
+
+
+def amdahl(one: float, two: float) -> tuple[float, dict[int, float]]:
+    """The parallel share p of a run from its wall times on one and two ranks, t(n) = t(1)
+    ((1 - p) + p / n), and the speed-up 1 / ((1 - p) + p / n) it gives at `AMDAHL_RANKS`."""
+    p = min(1.0, max(0.0, 2.0 * (1.0 - two / one)))
+    return p, {n: 1.0 / ((1.0 - p) + p / n) for n in AMDAHL_RANKS}
+
+
+def table(ds: xr.Dataset) -> str:
+    stage, wall, cells = ds["stage"].values, ds["wall_s"].values, ds["cells"].values
+    lines = [markdown(ds, COLUMNS), "", "The exponent b of wall time ~ cells^b, by stage:", ""]
+    by_ranks = stage == "CFD in 3D, a period, by ranks"
+    for name in dict.fromkeys(stage[~by_ranks]):
+        pick = stage == name
+        lines.append(f"- {name}: b = {exponent(cells[pick], wall[pick]):.2f}")
+    if np.any(by_ranks):
+        one, two = (float(wall[by_ranks & (ds["ranks"].values == r)][0]) for r in (1, 2))
+        share, speedup = amdahl(one, two)
+        projected = ", ".join(f"{n} ranks {s:.2f}" for n, s in speedup.items())
+        lines += [
+            "",
+            f"The 3D CFD's coarse case: {one:.3g} s a period on one rank, {two:.3g} s on two "
+            f"(speed-up {one / two:.2f}); Amdahl's law through them, a parallel share of "
+            f"{share:.2f}, projects a speed-up of {projected}. A projection from two points on "
+            "a small mesh, not a measurement: a finer mesh has a larger parallel share.",
+        ]
+    return "\n".join(lines)
