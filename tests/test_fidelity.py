@@ -49,7 +49,7 @@ def test_quick_bench_writes_its_archives_and_tables(quick):
         assert (quick / name).stat().st_size > 1000, name
     text = (quick / "bench.md").read_text()
     assert "### square-15hz" in text and "| potential 64 |" in text and "| reference |" in text
-    assert text.count("Not measured by the quick bench.") == 3  # cfd3d, cfd-speed, plate-fem
+    assert text.count("Not measured by the quick bench.") == 4  # cfd3d, cfd-speed, plate-fem, since
     ds = archive.read(quick / fidelity.FILE)
     assert set(rows(ds)) == settings(quick=True)
     assert ds.attrs["reference"] == "foam coarse backward 60"

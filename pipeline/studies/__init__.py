@@ -154,7 +154,7 @@ def run(
 # The registrations, in the order `run` runs them (cfd3d reads pareto's archive).
 MODULES = (
     "heap gap_to_width convergence3d slice_error pareto cfd3d cfd_speed cli_start plate_fem "
-    "final_shape flexible_final scaling"
+    "final_shape flexible_final scaling since"
 )
 for _module in MODULES.split():
     STUDIES.register(_module.replace("_", "-"), importlib.import_module(f"{__name__}.{_module}"))

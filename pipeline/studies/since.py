@@ -1,0 +1,159 @@
+"""Today's code against the commit the speed work started from (BASE), side by side in one
+run: each case as a user runs it, `python -m pipeline ...` in a fresh process, on BASE's tree
+(checked out of this clone's git history into the bench folder) and on today's, alternating,
+with the answer each gives beside its time, so a time is compared at an unchanged answer.
+
+The heap's time is the one its archive records (`wall_time_s`: the heap alone, not the bed
+pressure, extracted before it); `show`'s is the second call's, the process's whole wall time.
+The 2D CFD's side by side is the study `cfd-speed`'s.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+import tarfile
+import time
+from io import BytesIO
+from pathlib import Path
+from typing import Any
+
+import xarray as xr
+
+from pipeline import archive
+from pipeline.studies import SQUARE, by_run
+
+TITLE = "Today against e1271e8, side by side: the same cases, the same answers"
+BASE = "e1271e8"  # where issue 25's measurements were taken
+TODAY = Path(__file__).resolve().parents[2]  # the tree `pipeline` is imported from
+REPEATS = 3  # a case under a minute; a longer one runs once
+SLOW = 60.0  # [s]
+COLUMNS = {
+    "case": ("1", "case", ""),
+    "command": ("1", "command", ""),
+    "base_s": ("s", f"{BASE}", ".3g"),
+    "today_s": ("s", "today", ".3g"),
+    "speedup": ("1", "speed-up", ".1f"),
+    "answer": ("1", "answer compared", ""),
+    "base_answer": ("1", f"{BASE}'s answer", ".6g"),
+    "today_answer": ("1", "today's answer", ".6g"),
+}
+PLAN_CELLS = ("--set", "heap.plan_cells=100")
+# (case, the command's arguments, the answer read from the heap archive or None, whether
+# BASE runs it: its plan view past the onset gave no result in 10.5 min, issue 25)
+CASES = (
+    (
+        "plan view 100 x 100, potential3d, to the onset",
+        ("heap", SQUARE, "--pressure", "potential3d", *PLAN_CELLS),
+        "t_stop",
+        True,
+    ),
+    (
+        "slice, potential, past the onset, the first regime's balance on",
+        ("heap", SQUARE, "--pressure", "potential", "--past-repose"),
+        "t_stop",  # it reaches the plate, in both: when
+        True,
+    ),
+    (
+        "slice, potential, past the onset, today's default (the failed layer)",
+        ("heap", SQUARE, "--pressure", "potential", "--past-repose"),
+        "h_centre_final",
+        False,
+    ),
+    (
+        "plan view 100 x 100, potential3d, past the onset (the failed layer)",
+        ("heap", SQUARE, "--pressure", "potential3d", "--past-repose", *PLAN_CELLS),
+        "h_centre_final",
+        False,
+    ),
+    ("show flexible-60hz, the second time", ("show", "flexible-60hz"), None, True),
+)
+# today's spelling of BASE's behaviour, where the default changed since
+AS_BASE = {1: ("--set", "heap.past_onset=as-before")}
+
+
+def checkout(out: Path) -> Path | None:
+    """BASE's tree under `out`, from the git history of this package's clone (None if it is
+    not a clone, as from a wheel)."""
+    tree = out / f"tree-{BASE}"
+    if (tree / "pipeline" / "__init__.py").is_file():
+        return tree
+    try:
+        tar = subprocess.run(
+            ["git", "archive", BASE, "pipeline"], cwd=TODAY, capture_output=True, check=True
+        ).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    with tarfile.open(fileobj=BytesIO(tar)) as files:
+        files.extractall(tree, filter="data")
+    return tree
+
+
+def run(tree: Path, args: tuple[str, ...], runs: Path) -> float:
+    """`python -m pipeline ARGS` on `tree`, its runs under `runs`: the process's wall time."""
+    env = os.environ | {"PYTHONPATH": str(tree)}
+    start = time.perf_counter()
+    subprocess.run(
+        [sys.executable, "-m", "pipeline", *args, "--runs", str(runs)],
+        cwd=runs.parent,
+        env=env,
+        check=True,
+        capture_output=True,
+    )
+    return time.perf_counter() - start
+
+
+def timed(tree: Path, args: tuple[str, ...], answer: str | None, work: Path) -> tuple[float, float]:
+    """The case's time on `tree` and its answer: a heap's archive time and attribute, or the
+    second `show`'s wall time; the median over REPEATS where the first takes under SLOW."""
+    runs = work / "runs"
+    runs.mkdir(parents=True, exist_ok=True)
+    if answer is None:
+        run(tree, args, runs)  # the first `show` solves and keeps what the second reads
+        times = [run(tree, args, runs) for _ in range(REPEATS)]
+        return statistics.median(times), math.nan
+    run(tree, extract(args), runs)
+    times, value, out = [], math.nan, work / "heap.nc"
+    while len(times) < (1 if times and times[0] > SLOW else REPEATS):
+        run(tree, (*args, "--out", str(out)), runs)
+        ds = archive.read(out)
+        times.append(float(ds.attrs["wall_time_s"]))
+        value = float(ds.attrs[answer]) if answer in ds.attrs else centre_final(ds)
+    return statistics.median(times), value
+
+
+def extract(args: tuple[str, ...]) -> tuple[str, ...]:
+    """The `extract` a heap command `args` reads: its tier, and its scene with its --set
+    (e1271e8 names a scene with a --set after it, and looks for its pressure there)."""
+    sets = [a for i, a in enumerate(args) if "--set" in args[max(0, i - 1) : i + 1]]
+    return ("extract", args[1], "--tier", args[args.index("--pressure") + 1], *sets)
+
+
+def centre_final(ds: xr.Dataset) -> float:
+    """The centre's last height h/W (BASE's archive has no h_centre_final)."""
+    return float(ds["h"].values[-1].flat[0])
+
+
+def measure(out: Any, *, quick: bool, ranks: int) -> xr.Dataset | None:
+    if quick:
+        return None
+    out = Path(out) / "since-runs"
+    base, today = checkout(out), TODAY
+    rows = []
+    for i, (case, args, answer, on_base) in enumerate(CASES):
+        row = {"case": case, "command": "heapfoam " + " ".join(args)}
+        now_s, now = timed(today, (*args, *AS_BASE.get(i, ())), answer, out / f"today-{i}")
+        then_s, then = math.nan, math.nan
+        if on_base and base is not None:
+            then_s, then = timed(base, args, answer, out / f"base-{i}")
+        row |= {"base_s": then_s, "today_s": now_s, "speedup": then_s / now_s}
+        row |= {"answer": answer or "", "base_answer": then, "today_answer": now}
+        rows.append(row)
+    ds = by_run(rows, COLUMNS, ("case",))
+    ds.attrs["base"] = BASE if base is not None else f"{BASE} (not in this install's history)"
+    ds.attrs["as_base"] = json.dumps({CASES[i][0]: " ".join(a) for i, a in AS_BASE.items()})
+    return ds
