@@ -73,7 +73,45 @@ def test_serial_run_reports_what_it_did(serial):
     assert len(result.changes) == PERIODS - 1 and result.change == result.changes[-1]
     assert result.cells == cell_count(read_record(case)["parameters"])  # blockMesh's count
     assert set(result.stage_seconds) == {"blockMesh", "topoSet", "checkMesh", "pimpleFoam"}
+    assert (case / "log.pimpleFoam").read_text().count("// heapfoam: pimpleFoam") == 1
+
+
+def test_a_run_stopped_once_periodic_ends_at_that_period(serial, tmp_path):
+    """One solver process runs all periods and is stopped once the periods fitted as they
+    complete are periodic: here with the tolerance just above the serial run's c_3 (and
+    below its c_2) and room for more periods, it stops after period 3, past it (it was
+    stopped, not ended), and the case ends at 3 T: its times, its probes, the changes and
+    p_s of the run that ended there by itself, the same arithmetic."""
+    require_openfoam()
+    c2, c3 = serial[1].changes
+    assert c3 < c2, "the tiny case's changes do not fall: no tolerance stops it at period 3"
+    scene = tiny_scene().replace(
+        "mesh", periodic_tolerance=c3 * (1 + 1e-6), max_periods=PERIODS + 3
+    )
+    case = generate(scene, tmp_path / "case", cells_per_half_width=TINY_CELLS)
+    result = solve(scene, case, ranks=1, progress=False)
+    assert result.converged and result.periods == PERIODS
+    assert result.changes == pytest.approx(serial[1].changes, rel=1e-12)
+    steps = PERIODS * scene.mesh.steps_per_period
+    assert len(TIME_LINE.findall((case / "log.pimpleFoam").read_bytes())) > steps
+    end = PERIODS / scene.forcing.frequency
+    assert max(t.time for t in FoamCase(case).times()) == pytest.approx(end, rel=1e-9)
+    probed, _ = FoamCase(case).read_probes()
+    assert probed.size == steps and probed[-1] == pytest.approx(end, rel=1e-9)
+    assert rel(last_p_s(case), last_p_s(serial[0])) < 1e-12
+
+
+def test_one_process_per_period_ends_where_one_process_does(serial, tmp_path):
+    """`each_period` (a process per period, each restarted from the fields the last one
+    wrote at 15 digits) ends where one process does, within the pressure solver's tolerance
+    (pTolerance 1e-8): a restart perturbs each solve's start by the written digits, and every
+    solve stops anywhere within its tolerance (measured: 1.2e-9)."""
+    require_openfoam()
+    case = tiny_case(tmp_path / "case")
+    result = solve(tiny_scene(), case, ranks=1, progress=False, each_period=True)
+    assert result.periods == PERIODS
     assert (case / "log.pimpleFoam").read_text().count("// heapfoam: pimpleFoam") == PERIODS
+    assert rel(last_p_s(case), last_p_s(serial[0])) < 1e-8
 
 
 def test_serial_and_parallel_agree(serial, parallel):

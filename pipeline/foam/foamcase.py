@@ -379,6 +379,28 @@ class FoamCase:
                 )
         return time, np.concatenate(blocks)
 
+    def cut_probes_after(self, end: float, delta_t: float) -> None:
+        """Remove the bed probes' rows after time `end` [s] (a solver stopped past it): each
+        file is cut after its row at `end`, or after its last row before it, which a row cut
+        short by the stop never precedes."""
+        for _, folder in self.probe_folders():
+            path = folder / PROBE_FILE
+            if not path.is_file():
+                continue
+            lines = path.read_text(errors="replace").splitlines(keepends=True)
+            kept = 0
+            for n, line in enumerate(lines):
+                if line.startswith("#") or not line.strip():
+                    kept = n + 1
+                    continue
+                if not line.endswith("\n") or float(line.split()[0]) > end + 0.5 * delta_t:
+                    break
+                kept = n + 1
+            if kept < len(lines):
+                cut = path.with_name(path.name + ".cut")
+                cut.write_text("".join(lines[:kept]))
+                cut.replace(path)
+
     @property
     def _remake(self) -> str:
         """How to make a case's damaged samples again."""

@@ -1,18 +1,20 @@
-"""Run a generated case: mesh, pimpleFoam one period at a time until the flow is periodic.
+"""Run a generated case: mesh, pimpleFoam until the flow is periodic.
 
 Stages, each logged in the case as `log.<tool>`: blockMesh, topoSet (pointZone bedPoints),
-checkMesh, [decomposePar], pimpleFoam (serial, or `mpirun -np N pimpleFoam -parallel`; every
-one-period chunk appends to `log.pimpleFoam`), [reconstructPar].
+checkMesh, [decomposePar], pimpleFoam (serial, or `mpirun -np N pimpleFoam -parallel`; one
+process for all periods, a resumed run appending to `log.pimpleFoam`), [reconstructPar].
 
-After each period k the first harmonic of the bed-surface pressure over that period is fitted
-(docs/design.md, "Bed pressure analysis"), p ~ mean + p_s sin(2 pi f t) + p_c cos(2 pi f t), and
-the run stops once the
-cycle-to-cycle change
+As each period k completes (the bed probes hold its last step) the first harmonic of the
+bed-surface pressure over that period is fitted (docs/design.md, "Bed pressure analysis"),
+p ~ mean + p_s sin(2 pi f t) + p_c cos(2 pi f t), while the solver goes on; the run stops once
+the cycle-to-cycle change
 
     c_k = max_x |p_s^k - p_s^(k-1)| / max_x |p_s^k|
 
 is below `scene.mesh.periodic_tolerance`, or gives up (converged = False) after
 `scene.mesh.max_periods`; at least two periods are run, so that there is a pair to compare.
+Stopped once periodic, the solver has gone a few steps past the end of period k: what it
+wrote after it is removed, so the case ends at k periods exactly.
 
 A run interrupted by a signal or a killed process resumes from its last complete written time
 (fields are written every quarter period) on the next `solve`; the mesh is not rebuilt once it
@@ -69,12 +71,15 @@ class SolveResult:
 # --- periodicity ------------------------------------------------------------------------
 
 
-def period_fit(case_dir: Path, frequency: float, k: int, delta_t: float) -> Array:
-    """p_s(x) [m^2/s^2, kinematic] of the bed-surface pressure over period k = 1, 2, ..."""
+def period_fit(case_dir: Path, frequency: float, k: int, delta_t: float) -> Array | None:
+    """p_s(x) [m^2/s^2, kinematic] of the bed-surface pressure over period k = 1, 2, ...;
+    None while the probes do not yet hold the period's last step (a running solver's)."""
     period = 1.0 / frequency
     # The sample on the window's start (none for k = 1) only anchors the window: not fitted.
     since = (k - 1) * period - 0.5 * delta_t
     s = FoamCase(case_dir).read_set(SURFACE, since=since)
+    if s.time[-1] < k * period - 0.5 * delta_t:
+        return None
     keep = s.time <= k * period + 0.5 * delta_t
     return first_harmonic(s.time[keep], s.p[keep], frequency).p_s
 
@@ -111,7 +116,10 @@ def periods_in_case(case_dir: Path, scene: Scene, done: int, delta_t: float) -> 
     """The first `done` periods, fitted from the samples already in the case."""
     periods = Periods(0, scene.mesh.periodic_tolerance)
     for k in range(1, done + 1):
-        periods.add(period_fit(case_dir, scene.forcing.frequency, k, delta_t))
+        p_s = period_fit(case_dir, scene.forcing.frequency, k, delta_t)
+        if p_s is None:  # restart_time keeps only written times the probes reach
+            raise RecordError(f"{case_dir}: the bed probes end before period {k} does")
+        periods.add(p_s)
     return periods
 
 
@@ -217,8 +225,8 @@ def build_mesh(case: FoamCase, stages: dict[str, float]) -> None:
 
 
 def write_chunk_control(case: FoamCase, end_time: float) -> None:
-    """The current one-period chunk, written by PyFoam as `parameters` is (full precision);
-    startFrom latestTime makes every chunk a restart."""
+    """The end of the current run, written by PyFoam as `parameters` is (full precision);
+    startFrom latestTime makes every run a restart."""
     content = DictProxy()
     content["startFrom"] = "latestTime"
     content["endTime"] = float(end_time)
@@ -294,19 +302,43 @@ def run_periods(
     delta_t: float,
     bar: tqdm,
     say: Callable[[Periods], None] | None = None,
+    *,
+    each_period: bool = False,
 ) -> float:
-    """pimpleFoam one period at a time until periodic or max_periods; solver wall seconds.
-    `say` hears of each period as it ends."""
+    """pimpleFoam until periodic or max_periods, in one process that is stopped once the
+    periods fitted as they complete are periodic; solver wall seconds. `each_period` runs
+    one process per period instead, each restarted from the last one's end (heapfoam before
+    issue 25; the bench compares the two). `say` hears of each period as it is fitted."""
     period = 1.0 / scene.forcing.frequency
+    longest = scene.mesh.max_periods
+    solver_time = [0.0]  # the last `Time = t` the solver printed [s]
 
     def on_output(chunk: bytes) -> None:
         t = logs.last_time(chunk)
         if t is not None:
+            solver_time[0] = t
             bar.update(max(0.0, t - bar.n))
 
+    def fit_completed(*, running: bool = True) -> bool:
+        """Fit every period the probes hold whole; True once periodic. While the solver
+        runs, a period is looked for once it has begun the step after the period's end."""
+        while not periods.converged and periods.done < longest:
+            k = periods.done + 1
+            if running and solver_time[0] < k * period + 0.5 * delta_t:
+                break
+            p_s = period_fit(case.path, scene.forcing.frequency, k, delta_t)
+            if p_s is None:
+                break
+            change = periods.add(p_s)
+            if change is not None:
+                bar.set_postfix_str(f"change {change:.2g}")
+            if say is not None:
+                say(periods)
+        return periods.converged
+
     seconds = 0.0
-    while not periods.converged and periods.done < scene.mesh.max_periods:
-        write_chunk_control(case, (periods.done + 1) * period)
+    while not periods.converged and periods.done < longest:
+        write_chunk_control(case, (periods.done + 1 if each_period else longest) * period)
         drop_mapped_plate_values(case.path)
         seconds += run_tool(
             case.path,
@@ -315,16 +347,22 @@ def run_periods(
             ranks=ranks,
             append=True,
             on_output=on_output,
+            stop=fit_completed,
             cwd=tool_cwd(case.path, scene) if ranks > 1 else None,
         )
-        change = periods.add(
-            period_fit(case.path, scene.forcing.frequency, periods.done + 1, delta_t)
-        )
-        if change is not None:
-            bar.set_postfix_str(f"change {change:.2g}")
-        if say is not None:
-            say(periods)
+        fit_completed(running=False)
+    end_at(case, periods.done * period, delta_t)
     return seconds
+
+
+def end_at(case: FoamCase, end: float, delta_t: float) -> None:
+    """Remove what a solver stopped past time `end` [s] wrote after it: its later time
+    folders (root and processor*) and probe rows."""
+    for root in (case, *case.processors()):
+        for folder in root.times():
+            if folder.time > end + 0.5 * delta_t:
+                folder.remove()
+    case.cut_probes_after(end, delta_t)
 
 
 def bring_home(scene: Scene, case: FoamCase, stages: dict[str, float]) -> None:
@@ -387,14 +425,15 @@ def solve(
     ranks: int = 2,
     progress: bool = True,
     initial: Callable[[Array], Array] | None = None,
+    each_period: bool = False,
 ) -> SolveResult:
     """Run the generated case until the bed pressure is periodic (module docstring).
 
     `ranks` = 1 runs serially, otherwise decomposePar and `mpirun -np ranks pimpleFoam
     -parallel` (a case generated for another number of subdomains is decomposed again).
     `initial` maps the cell centres (n, 3) [m] to the velocity (n, 3) [m/s] a run from t = 0
-    starts with (default: rest). Resumes whatever an earlier, interrupted call left; a
-    finished case returns at once.
+    starts with (default: rest). `each_period`: one solver process per period (`run_periods`).
+    Resumes whatever an earlier, interrupted call left; a finished case returns at once.
     """
     case = FoamCase(case_dir)
     check_ranks(ranks)
@@ -417,13 +456,15 @@ def solve(
             lay_out(case, ranks, latest, root, stages, cwd=tool_cwd(case.path, scene))
         bar = progress_bar(scene, latest, progress=progress)
         try:
-            solver_seconds = run_periods(scene, case, periods, ranks, dt, bar, say=say)
+            solver_seconds = run_periods(
+                scene, case, periods, ranks, dt, bar, say=say, each_period=each_period
+            )
         finally:
             bar.close()
         if solver_seconds:
             stages["pimpleFoam"] = solver_seconds
         bring_home(scene, case, stages)
-    # The case's own controls again: `./Allrun` in it runs to its endTime, not to the chunk's.
+    # The case's own controls again: `./Allrun` in it runs to its endTime, not to the run's.
     (case.path / CHUNK_CONTROL).unlink(missing_ok=True)
     cells = case.cells
     if cells is None:

@@ -30,7 +30,7 @@ from pipeline.errors import SolverError
 from pipeline.foam.logs import log_tail
 
 FOAM_DIR = "/usr/share/openfoam"
-POLL_SECONDS = 0.2  # how often a running tool's log is read for `on_output`
+POLL_SECONDS = 0.05  # how often a running tool's log is read for `on_output` and `stop`
 # The parallel launcher, `{ranks}` replaced by the rank count. One case across machines:
 # HEAPFOAM_MPIRUN="mpirun --hostfile hosts -np {ranks}" or, in a Slurm allocation,
 # HEAPFOAM_MPIRUN="srun -n {ranks}" (docs/design.md, "Sweeps and scale-out").
@@ -115,13 +115,15 @@ def run_tool(
     ranks: int = 1,
     append: bool = False,
     on_output: Callable[[bytes], None] | None = None,
+    stop: Callable[[], bool] | None = None,
     cwd: Path | None = None,
 ) -> float:
     """Run an OpenFOAM tool in the case with its output in `<case>/<log>`; wall seconds.
 
     `cwd` (a folder inside the case) runs the tool there with `-case <case>` instead (see
     pipeline.foam.mappedplate.tool_cwd). `on_output` receives every new chunk of the log while
-    the tool runs (progress bars).
+    the tool runs (progress bars). `stop`, asked after each chunk, ends the tool early when
+    true (`stop_process_group`): the caller then has what it needs, and no error is raised.
     """
     check_openfoam()
     case_dir = Path(case_dir)
@@ -134,11 +136,11 @@ def run_tool(
         out.flush()
         proc = _start(cmd, out, case_dir if cwd is None else Path(cwd), tool=args[0])
         try:
-            _follow(proc, path, start, on_output)
+            stopped = _follow(proc, path, start, on_output, stop)
         except BaseException:
             stop_process_group(proc)
             raise
-    if proc.returncode != 0:
+    if proc.returncode != 0 and not stopped:
         how = (
             f"was killed by signal {-proc.returncode}"
             if proc.returncode < 0
@@ -190,9 +192,14 @@ def _die_with_parent() -> None:
 
 
 def _follow(
-    proc: subprocess.Popen, path: Path, start: int, on_output: Callable[[bytes], None] | None
-) -> None:
-    """Wait for the process, feeding new log bytes to `on_output` every POLL_SECONDS."""
+    proc: subprocess.Popen,
+    path: Path,
+    start: int,
+    on_output: Callable[[bytes], None] | None,
+    stop: Callable[[], bool] | None = None,
+) -> bool:
+    """Wait for the process, feeding new log bytes to `on_output` every POLL_SECONDS; True if
+    `stop` asked for it to end before it did (it is then stopped)."""
     offset = start
     while True:
         done = proc.poll() is not None
@@ -204,7 +211,10 @@ def _follow(
                 offset += len(new)
                 on_output(new)
         if done:
-            return
+            return False
+        if stop is not None and stop():
+            stop_process_group(proc)
+            return True
         try:
             proc.wait(timeout=POLL_SECONDS)
         except subprocess.TimeoutExpired:
