@@ -99,8 +99,16 @@ EDGE_EXPANSION = 10.0  # cell at x = 0 / cell at the plate edge x = W (the edge 
 Z_FRACTION = 0.05  # one-cell thickness in z / W (any value: the z direction is empty)
 
 # Normalised (dimensionless) linear-solver residuals; OpenFOAM scales each residual by the
-# field's own magnitude, so these do not depend on the scene.
-SOLVER_CONTROLS: dict[str, float | int] = {
+# field's own magnitude, so these do not depend on the scene. The symmetric systems are solved
+# by conjugate gradients: on the moving mesh GAMG builds its levels again at every step, and
+# without correctPhi's flux solve after each mesh motion (the pressure corrector makes the
+# flux conservative in the same step) the 2D default runs in 0.6 of the time, its projection
+# +0.02 % (docs/results/cfd.md, "What the start and the solver settings buy").
+SYMMETRIC_SOLVERS = ("PCG", "GAMG")
+SWITCHES = ("yes", "no")
+SOLVER_CONTROLS: dict[str, float | int | str] = {
+    "symmetricSolver": "PCG",
+    "correctPhi": "no",
     "pTolerance": 1e-8,
     "pRelTol": 0.01,
     "pcorrTolerance": 1e-8,
@@ -149,6 +157,8 @@ DOC: dict[str, str] = {
     "sampleEverySteps": "[-] bed pressure sampling interval in time steps",
     "writePrecision": "[-] significant digits of written fields and points",
     "timePrecision": "[-] significant digits of time-directory names",
+    "symmetricSolver": "[-] solver of p, pcorr and cellDisplacement: PCG (DIC) or GAMG",
+    "correctPhi": "[-] PIMPLE correctPhi: the flux solved again after each mesh motion",
     "pTolerance": "[-] p solver tolerance (normalised residual)",
     "pRelTol": "[-] p relative tolerance of the non-final correctors",
     "pcorrTolerance": "[-] pcorr (correctPhi) tolerance (normalised residual)",
@@ -201,7 +211,11 @@ QUARTER_ONLY = frozenset(
     }
 )
 DECOMPOSITION = ("nSubdomains", "nSubdomainsX", "nSubdomainsZ")
-WORDS: dict[str, tuple[str, ...]] = {"timeScheme": TIME_SCHEMES}
+WORDS: dict[str, tuple[str, ...]] = {
+    "timeScheme": TIME_SCHEMES,
+    "symmetricSolver": SYMMETRIC_SOLVERS,
+    "correctPhi": SWITCHES,
+}
 MAY_BE_ZERO = frozenset({"nNonOrthCorr"})  # counts of which none is a valid choice
 COUNTS = frozenset(
     name
@@ -366,7 +380,7 @@ def case_parameters(
     cells_per_half_width: int | None = None,
     n_subdomains: int = 2,
     dims: int = 2,
-    controls: Mapping[str, float | int] | None = None,
+    controls: Mapping[str, float | int | str] | None = None,
     bed_height: Callable[..., Any] | None = None,
 ) -> dict[str, Any]:
     """Every entry of the template's `parameters` file, computed from the scene.
@@ -470,7 +484,9 @@ def grown_heights(scene: Scene, params: dict[str, Any], bed_height: Callable[...
     )
 
 
-def solver_controls(controls: Mapping[str, float | int] | None) -> dict[str, float | int]:
+def solver_controls(
+    controls: Mapping[str, float | int | str] | None,
+) -> dict[str, float | int | str]:
     """SOLVER_CONTROLS with `controls` in place of some of them (others refused)."""
     unknown = sorted(set(controls or {}) - set(SOLVER_CONTROLS))
     if unknown:

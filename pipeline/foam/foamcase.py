@@ -26,7 +26,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
-from PyFoam.Basics.DataStructures import DictProxy
+from PyFoam.Basics.DataStructures import BoolProxy, DictProxy
 from PyFoam.Error import PyFoamException
 from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
 
@@ -122,7 +122,8 @@ def time_folders(root: Path, *, positive: bool = True) -> list[TimeFolder]:
 def read_dictionary(path: Path) -> dict[str, Any]:
     """A headerless `name value;` dictionary (such as `parameters`) as PyFoam reads it.
 
-    Short lists stay lists (no PyFoam vectors), so values equal what PyFoam was given to write.
+    Short lists stay lists (no PyFoam vectors) and switches their words (`correctPhi no`), so
+    values equal what PyFoam was given to write.
     """
     try:
         parsed = ParsedParameterFile(str(path), noHeader=True, noVectorOrTensor=True)
@@ -132,6 +133,8 @@ def read_dictionary(path: Path) -> dict[str, Any]:
 
 
 def _plain(value: Any) -> Any:
+    if isinstance(value, BoolProxy):
+        return value.textual
     if isinstance(value, DictProxy | dict):
         return {k: _plain(v) for k, v in value.items()}
     if isinstance(value, list):
