@@ -227,7 +227,7 @@ def test_a_case_from_another_scene_is_refused(tmp_path):
 @pytest.mark.parametrize(
     ("file", "old", "new", "tool", "says"),
     [
-        ("system/fvSolution", "GAMG", "noSuchSolver", "pimpleFoam", "noSuchSolver"),
+        ("system/fvSolution", "$symmetricSolver", "noSuchSolver", "pimpleFoam", "noSuchSolver"),
         ("system/blockMeshDict", "hex (0 1 4 3", "hex (0 1 4 99", "blockMesh", "FOAM FATAL"),
     ],
 )
