@@ -43,8 +43,8 @@ VARIANTS: dict[str, tuple[str, dict[str, float | int | str], bool]] = {
 CASES = (
     (SQUARE, 2, tuple(VARIANTS)),
     (SQUARE, 3, (BEFORE, DEFAULT)),
-    ("rigid-long-30hz", 2, (BEFORE, DEFAULT, "1 outer corrector")),
-    ("flexible-60hz", 2, (BEFORE, DEFAULT, "1 outer corrector")),
+    ("rigid-long-30hz", 2, (BEFORE, DEFAULT)),
+    ("flexible-60hz", 2, (BEFORE, DEFAULT)),
 )
 COLUMNS = {
     "scene": ("1", "built-in scene", ""),
