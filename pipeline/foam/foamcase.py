@@ -26,7 +26,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
-from PyFoam.Basics.DataStructures import DictProxy
+from PyFoam.Basics.DataStructures import BoolProxy, DictProxy
 from PyFoam.Error import PyFoamException
 from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
 
@@ -122,7 +122,8 @@ def time_folders(root: Path, *, positive: bool = True) -> list[TimeFolder]:
 def read_dictionary(path: Path) -> dict[str, Any]:
     """A headerless `name value;` dictionary (such as `parameters`) as PyFoam reads it.
 
-    Short lists stay lists (no PyFoam vectors), so values equal what PyFoam was given to write.
+    Short lists stay lists (no PyFoam vectors) and switches their words (`correctPhi no`), so
+    values equal what PyFoam was given to write.
     """
     try:
         parsed = ParsedParameterFile(str(path), noHeader=True, noVectorOrTensor=True)
@@ -132,6 +133,8 @@ def read_dictionary(path: Path) -> dict[str, Any]:
 
 
 def _plain(value: Any) -> Any:
+    if isinstance(value, BoolProxy):
+        return value.textual
     if isinstance(value, DictProxy | dict):
         return {k: _plain(v) for k, v in value.items()}
     if isinstance(value, list):
@@ -378,6 +381,28 @@ class FoamCase:
                     f"step is t = {time[i + 1]:.8g} s): the file is cut short; {self._remake}"
                 )
         return time, np.concatenate(blocks)
+
+    def cut_probes_after(self, end: float, delta_t: float) -> None:
+        """Remove the bed probes' rows after time `end` [s] (a solver stopped past it): each
+        file is cut after its row at `end`, or after its last row before it, which a row cut
+        short by the stop never precedes."""
+        for _, folder in self.probe_folders():
+            path = folder / PROBE_FILE
+            if not path.is_file():
+                continue
+            lines = path.read_text(errors="replace").splitlines(keepends=True)
+            kept = 0
+            for n, line in enumerate(lines):
+                if line.startswith("#") or not line.strip():
+                    kept = n + 1
+                    continue
+                if not line.endswith("\n") or float(line.split()[0]) > end + 0.5 * delta_t:
+                    break
+                kept = n + 1
+            if kept < len(lines):
+                cut = path.with_name(path.name + ".cut")
+                cut.write_text("".join(lines[:kept]))
+                cut.replace(path)
 
     @property
     def _remake(self) -> str:
