@@ -24,7 +24,7 @@ from typing import Any
 
 import xarray as xr
 
-from pipeline import archive
+from pipeline import archive, tiers
 from pipeline.studies import SQUARE, by_run
 
 TITLE = "Today against e1271e8, side by side: the same cases, the same answers"
@@ -43,35 +43,45 @@ COLUMNS = {
     "today_answer": ("1", "today's answer", ".6g"),
 }
 PLAN_CELLS = ("--set", "heap.plan_cells=100")
-# (case, the command's arguments, the answer read from the heap archive or None, whether
-# BASE runs it: its plan view past the onset gave no result in 10.5 min, issue 25)
-CASES = (
-    (
-        "plan view 100 x 100, potential3d, to the onset",
-        ("heap", SQUARE, "--pressure", "potential3d", *PLAN_CELLS),
-        "t_stop",
-        True,
-    ),
-    (
-        "slice, potential, past the onset, the first regime's balance on",
-        ("heap", SQUARE, "--pressure", "potential", "--past-repose"),
-        "t_stop",  # it reaches the plate, in both: when
-        True,
-    ),
-    (
-        "slice, potential, past the onset, today's default (the failed layer)",
-        ("heap", SQUARE, "--pressure", "potential", "--past-repose"),
-        "h_centre_final",
-        False,
-    ),
-    (
-        "plan view 100 x 100, potential3d, past the onset (the failed layer)",
-        ("heap", SQUARE, "--pressure", "potential3d", "--past-repose", *PLAN_CELLS),
-        "h_centre_final",
-        False,
-    ),
-    ("show flexible-60hz, the second time", ("show", "flexible-60hz"), None, True),
-)
+
+
+def cases() -> tuple[tuple[str, tuple[str, ...], str | None, bool], ...]:
+    """(case, the command's arguments, the answer read from the heap archive or None,
+    whether BASE runs it: its plan view past the onset gave no result in 10.5 min, issue 25),
+    on the potential flow of the slice and of the plate as it is."""
+    flat, plan = (
+        next(t.name for t in tiers.ladder() if isinstance(t, tiers.GridTier) and t.dims == d)
+        for d in (2, 3)
+    )
+    return (
+        (
+            f"plan view 100 x 100, {plan}, to the onset",
+            ("heap", SQUARE, "--pressure", plan, *PLAN_CELLS),
+            "t_stop",
+            True,
+        ),
+        (
+            f"slice, {flat}, past the onset, the first regime's balance on",
+            ("heap", SQUARE, "--pressure", flat, "--past-repose"),
+            "t_stop",  # it reaches the plate, in both: when
+            True,
+        ),
+        (
+            f"slice, {flat}, past the onset, today's default (the failed layer)",
+            ("heap", SQUARE, "--pressure", flat, "--past-repose"),
+            "h_centre_final",
+            False,
+        ),
+        (
+            f"plan view 100 x 100, {plan}, past the onset (the failed layer)",
+            ("heap", SQUARE, "--pressure", plan, "--past-repose", *PLAN_CELLS),
+            "h_centre_final",
+            False,
+        ),
+        ("show flexible-60hz, the second time", ("show", "flexible-60hz"), None, True),
+    )
+
+
 # today's spelling of BASE's behaviour, where the default changed since
 AS_BASE = {1: ("--set", "heap.past_onset=as-before")}
 
@@ -144,7 +154,8 @@ def measure(out: Any, *, quick: bool, ranks: int) -> xr.Dataset | None:
     out = Path(out) / "since-runs"
     base, today = checkout(out), TODAY
     rows = []
-    for i, (case, args, answer, on_base) in enumerate(CASES):
+    chosen = cases()
+    for i, (case, args, answer, on_base) in enumerate(chosen):
         row = {"case": case, "command": "heapfoam " + " ".join(args)}
         now_s, now = timed(today, (*args, *AS_BASE.get(i, ())), answer, out / f"today-{i}")
         then_s, then = math.nan, math.nan
@@ -155,5 +166,5 @@ def measure(out: Any, *, quick: bool, ranks: int) -> xr.Dataset | None:
         rows.append(row)
     ds = by_run(rows, COLUMNS, ("case",))
     ds.attrs["base"] = BASE if base is not None else f"{BASE} (not in this install's history)"
-    ds.attrs["as_base"] = json.dumps({CASES[i][0]: " ".join(a) for i, a in AS_BASE.items()})
+    ds.attrs["as_base"] = json.dumps({chosen[i][0]: " ".join(a) for i, a in AS_BASE.items()})
     return ds
