@@ -150,12 +150,30 @@ def written(tmp_path_factory) -> dict[str, Path]:
     """One archive of every kind (`ARCHIVE_KINDS`), each written by the stage that writes it:
     the bed pressure of every sampled tier (the CFD's from the committed sample case), the
     heaps on every tier in 1D and in plan view (each with its .xdmf beside it), the paper's
-    forms on a flexible scene, the cheap studies (quick) and the packaged data."""
+    forms on a flexible scene, the cheap studies (quick) and the packaged data. Made once per
+    test session, as `potential_run` is (the modules that read it run on either worker), and
+    never changed: a test that edits an archive writes its copy into its own folder."""
+    import json
+
+    from filelock import FileLock
+
+    root = session_folder(tmp_path_factory) / "written"
+    root.mkdir(exist_ok=True)
+    index = root / "written.json"
+    with FileLock(str(root / "lock")):
+        if not index.is_file():
+            shutil.rmtree(root / "runs", ignore_errors=True)
+            paths = _write_every_kind(root / "runs")
+            index.write_text(json.dumps({kind: str(path) for kind, path in paths.items()}))
+    return {kind: Path(path) for kind, path in json.loads(index.read_text()).items()}
+
+
+def _write_every_kind(runs: Path) -> dict[str, Path]:
+    """`written`'s archives, into `runs`."""
     from pipeline import archive, stages, studies, tiers
     from pipeline.runfolder import RunFolder
     from pipeline.scene import load_scene
 
-    runs = tmp_path_factory.mktemp("runs")
     square = load_scene("square-15hz").replace("heap", cells=40, plan_cells=16)
     folder = RunFolder.of(square, runs)
     shutil.copytree(SAMPLE, folder.case)  # the CFD's case: the committed sample

@@ -5,6 +5,7 @@ real run that feels the narrowed gap."""
 from __future__ import annotations
 
 import math
+import shutil
 import subprocess
 
 import numpy as np
@@ -22,7 +23,7 @@ from pipeline.heap.run import run_heap
 from pipeline.runfolder import RunFolder
 from pipeline.scene import load_scene
 from pipeline.tiers import foam
-from tests.conftest import require_openfoam
+from tests.conftest import SAMPLE, require_openfoam
 
 SCENE = load_scene("square-15hz")
 W, H, A = SCENE.plate.half_width, SCENE.gap.height, SCENE.forcing.amplitude
@@ -126,8 +127,9 @@ def test_a_heap_fed_back_on_the_cfd_grows_on_the_cfd_of_its_grown_bed(tmp_path):
     require_openfoam()
     scene = SCENE.replace("heap", feedback="on", feedback_change=0.05, t_end=0.12)
     folder = RunFolder(tmp_path, scene.name)
-    foam.generate(scene, folder)
-    foam.solve(scene, folder, progress=False)
+    # the flat bed's CFD: the committed sample of this scene's default case (the golden test
+    # checks its extraction); the grown bed's are solved here, which is what this test is about
+    shutil.copytree(SAMPLE, folder.case)
     stages.extract(scene, folder, tier="foam")
     fed = stages.heap(scene, folder, pressure="foam", progress=False)
     assert fed.attrs["bed_field"] == "extension" and fed.attrs["feedback_updates"] >= 1
