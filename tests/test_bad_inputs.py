@@ -135,15 +135,16 @@ def test_an_unknown_plate_figure_type_is_refused(tmp_path, reliability):
     )
 
 
-def test_json_prints_null_for_nan(tmp_path, reliability):
+def test_json_prints_null_for_nan(tmp_path, reliability, potential_run):
     # a bed that does not fail has no failure phase (NaN)
     still = ["--set", "forcing.amplitude=1e-5"]
     out = heapfoam("show", "square-15hz", *still, "--json", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     failure = strict_json(out.stdout)["derived"]["failure"]
     assert failure["fails"] is False and failure["phase_start"] is None
-    runs = ["--runs", str(tmp_path / "runs"), "--set", "heap.cells=40", "--tier", "potential"]
-    assert heapfoam("run", "square-15hz", *runs, cwd=tmp_path).returncode == 0
+    # a run's record, from the session's potential run: only its change is made NaN here
+    shutil.copytree(potential_run, tmp_path / "runs")
+    runs = ["--runs", str(tmp_path / "runs"), "--tier", "potential"]
     (stages,) = (tmp_path / "runs").glob("*/stages.json")
     recorded = json.loads(stages.read_text())
     stages.write_text(json.dumps(recorded | {"solve": {"change": float("nan")}}))
