@@ -40,9 +40,9 @@ lint: setup
 	$(VENV)/bin/ruff format --check pipeline tests
 
 # Every test, on every core (pytest-xdist): a module's tests stay on one worker, so its
-# fixtures (a solved case) are made once.
+# fixtures (a solved case) are made once; the longest modules start first (tests/conftest.py).
 test: lint
-	$(VENV)/bin/python -m pytest -q -n auto --dist loadscope
+	$(VENV)/bin/python -m pytest -q -n auto --dist loadscope --no-loadscope-reorder
 
 # Every study (pipeline/studies) into runs/bench/ and its block in docs/results/, then the
 # tests too slow for `make test` (pytest -m slow).

@@ -196,3 +196,24 @@ def _write_every_kind(runs: Path) -> dict[str, Path]:
         out[f"packaged {name}"] = archive.write(archive.read(packaged), bench / f"packaged-{name}")
     assert sorted(out) == sorted(ARCHIVE_KINDS)
     return out
+
+
+# pytest-xdist's loadscope gives each module to one worker, by default the modules of most
+# tests first: a long module of few tests (test_slurm's two) then starts last while the other
+# worker idles. These hold the longest runs (a full `--durations` run on 2 cores, longest
+# first): they start first, the rest follow in file order (`make test`: --no-loadscope-reorder).
+LONG_MODULES = (
+    "test_sweep",
+    "test_cli",
+    "test_records",
+    "test_foam3d",
+    "test_fidelity",
+    "test_sweep_records",
+    "test_bad_inputs",
+    "test_slurm",
+)
+
+
+def pytest_collection_modifyitems(items) -> None:
+    rank = {name: i for i, name in enumerate(LONG_MODULES)}
+    items.sort(key=lambda item: rank.get(item.path.stem, len(rank)))  # stable: file order kept
