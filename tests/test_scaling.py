@@ -56,10 +56,10 @@ def test_the_table_names_each_stage_its_exponent_and_the_ranks():
         scaling.row("heap in a slice, to the onset", f"{n} cells", n, 1e-3 * n) for n in (100, 200)
     ]
     rows += [
-        scaling.row("CFD in 3D, a period, by ranks", "coarse", 7509, t, ranks=r, repeats=1)
+        scaling.row(scaling.BY_RANKS, "coarse", 7509, t, ranks=r, repeats=1)
         for r, t in ((1, 6.0), (2, 4.0))
     ]
     text = scaling.table(by_run(rows, scaling.COLUMNS, ("stage", "resolution")))
     assert "- heap in a slice, to the onset: b = 1.00" in text
-    assert "6 s a period on one rank, 4 s on two (speed-up 1.50)" in text
-    assert "parallel share of 0.67" in text
+    assert "- coarse (7509 cells): 6 s a period on one rank, 4 s on two (speed-up 1.50)" in text
+    assert "a parallel share of 0.67" in text

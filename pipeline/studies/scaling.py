@@ -51,6 +51,8 @@ PAST_PLAN = (20, 40, 60)  # past the onset (100 takes minutes: docs/results/spee
 QUICK_SLICE = (100, 200)  # the quick bench's
 REPEATS = 3
 AMDAHL_RANKS = (4, 8, 16, 32)
+RANK_LEVELS = ("coarse", "medium")  # the 3D CFD on one rank and two
+BY_RANKS = "CFD in 3D, a period, by ranks"
 MEASURED = "this study"
 
 
@@ -162,15 +164,17 @@ def packaged_cfd_rows() -> list[dict[str, Any]]:
 
 
 def rank_rows(work: Path) -> list[dict[str, Any]]:
-    """The 3D CFD's coarse case on one rank and on two: a period's wall time."""
+    """The 3D CFD on one rank and on two at its two coarser levels: a period's wall time
+    (the run's, mesh tools and decomposition included, over its periods)."""
     scene, foam3d, rows = load_scene(SQUARE), tiers.cfd(3), []
-    setting = foam3d.default(scene)
-    for ranks in (1, 2):
-        m = foam3d.measure(scene, setting, work / f"ranks-{ranks}", x=None, ranks=ranks, repeats=1)
-        stage = "CFD in 3D, a period, by ranks"
-        rows.append(
-            row(stage, foam3d.label(setting), m.cells, m.wall_s / m.periods, repeats=1, ranks=ranks)
-        )
+    for level in RANK_LEVELS:
+        setting = foam3d.setting(level, scene.mesh.time_scheme, scene.mesh.steps_per_period)
+        for ranks in (1, 2):
+            folder = work / f"ranks-{ranks}"
+            m = foam3d.measure(scene, setting, folder, x=None, ranks=ranks, repeats=1)
+            per_period = m.wall_s / m.periods
+            more = {"repeats": 1, "ranks": ranks}
+            rows.append(row(BY_RANKS, foam3d.label(setting), m.cells, per_period, **more))
     return rows
 
 
@@ -199,19 +203,21 @@ def amdahl(one: float, two: float) -> tuple[float, dict[int, float]]:
 def table(ds: xr.Dataset) -> str:
     stage, wall, cells = ds["stage"].values, ds["wall_s"].values, ds["cells"].values
     lines = [markdown(ds, COLUMNS), "", "The exponent b of wall time ~ cells^b, by stage:", ""]
-    by_ranks = stage == "CFD in 3D, a period, by ranks"
+    by_ranks = stage == BY_RANKS
     for name in dict.fromkeys(stage[~by_ranks]):
         pick = stage == name
         lines.append(f"- {name}: b = {exponent(cells[pick], wall[pick]):.2f}")
+    ranks, resolution = ds["ranks"].values, ds["resolution"].values
     if np.any(by_ranks):
-        one, two = (float(wall[by_ranks & (ds["ranks"].values == r)][0]) for r in (1, 2))
+        lines += ["", "The 3D CFD on one rank and on two, and Amdahl's law through them:", ""]
+    for level in dict.fromkeys(resolution[by_ranks]):
+        at = by_ranks & (resolution == level)
+        one, two = (float(wall[at & (ranks == r)][0]) for r in (1, 2))
         share, speedup = amdahl(one, two)
         projected = ", ".join(f"{n} ranks {s:.2f}" for n, s in speedup.items())
-        lines += [
-            "",
-            f"The 3D CFD's coarse case: {one:.3g} s a period on one rank, {two:.3g} s on two "
-            f"(speed-up {one / two:.2f}); Amdahl's law through them, a parallel share of "
-            f"{share:.2f}, projects a speed-up of {projected}. A projection from two points on "
-            "a small mesh, not a measurement: a finer mesh has a larger parallel share.",
-        ]
+        lines.append(
+            f"- {level} ({int(cells[at][0])} cells): {one:.3g} s a period on one rank, "
+            f"{two:.3g} s on two (speed-up {one / two:.2f}); a parallel share of {share:.2f}, "
+            f"which projects a speed-up of {projected}."
+        )
     return "\n".join(lines)
