@@ -151,7 +151,7 @@ def centre_final(ds: xr.Dataset) -> float:
 def measure(out: Any, *, quick: bool, ranks: int) -> xr.Dataset | None:
     if quick:
         return None
-    out = Path(out) / "since-runs"
+    out = Path(out).resolve() / "since-runs"  # the runs are started in folders of their own
     base, today = checkout(out), TODAY
     rows = []
     chosen = cases()
