@@ -41,7 +41,7 @@ def test_the_plan_view_onset_is_e1271e8s(base, tmp_path):
     """To the onset on 20 x 20 plan cells: the same steps of the same schemes on the same bed
     field, read today from its tables, whose truncation is below the direct sum's rounding
     (pipeline/bed.py, `GridTable`): the same onset to round-off (measured: 8e-16)."""
-    args = (*since.cases()[0][1][:4], "--set", "heap.plan_cells=20")
+    args = (*since.cases()[0].args[:4], "--set", "heap.plan_cells=20")
     then = answers(base, args, "t_stop", tmp_path / "base")
     now = answers(since.TODAY, args, "t_stop", tmp_path / "today")
     assert now == pytest.approx(then, rel=1e-12)
@@ -51,7 +51,8 @@ def test_past_the_onset_on_the_first_regimes_balance_is_e1271e8s(base, tmp_path)
     """The slice past the onset as e1271e8 ran it (`past_onset = "as-before"` today) on 50
     cells: it reaches the plate at the same t~, to the avalanche solve's residual, 1e-11 W a
     step (`avalanche.RESIDUAL`) over its hundreds of steps (measured: 4.4e-12 of t~)."""
-    args = (*since.cases()[1][1], "--cells", "50")
+    case = since.cases()[1]
+    args = (*case.args, "--cells", "50")
     then = answers(base, args, "t_stop", tmp_path / "base")
-    now = answers(since.TODAY, (*args, *since.AS_BASE[1]), "t_stop", tmp_path / "today")
+    now = answers(since.TODAY, (*args, *case.as_base), "t_stop", tmp_path / "today")
     assert now == pytest.approx(then, rel=1e-9)

@@ -47,7 +47,7 @@ def measure(out: Path, *, quick: bool, ranks: int) -> xr.Dataset | None:
     if quick:
         return None
     foam3d, foam2d = tiers.cfd(3), tiers.cfd(2)
-    pot3d = next(t for t in tiers.ladder() if t.dims == 3 and t.cheap)
+    pot3d = tiers.grid(3)
     runs = [(SQUARE, level) for level in foam3d.grid]
     runs += [(n, "coarse") for n in rigid_scenes() if n != SQUARE]
     rows, twins, work = [], {}, out / "cfd3d-runs"

@@ -170,7 +170,7 @@ def final(ds: xr.Dataset, observed: int) -> dict[str, Any]:
 
 def measure_run(out: Path, name: str, model: str, rod: float, cells: int) -> dict[str, Any]:
     """One run's row: its case's bed pressure, forced shape and uplift, and its final heap."""
-    tier = next(t for t in tiers.ladder() if t.dims == 3)  # the cheapest 3D: the potential flow
+    tier = tiers.grid(3)
     scene = scene_of(name, model, rod).replace("heap", plan_cells=cells)
     bed = tier.compute(scene, tier.default(scene), RunFolder.of(scene, out / "runs"))
     problem = HeapProblem.of(scene, bed)
@@ -220,7 +220,7 @@ def profile(name: str, model: str, rod: float = RODS[0]) -> str:
     surface uplift (2/pi) g_y, the failed layer's floor y_f and the failed layer's flux
     q = (2/pi) int_{y_f}^0 g_x dy (negative: toward the centre)."""
     scene = scene_of(name, model, rod).replace("heap", plan_cells=CELLS[0])
-    tier = next(t for t in tiers.ladder() if t.dims == 3)
+    tier = tiers.grid(3)
     problem = HeapProblem.of(scene, tier.compute(scene, tier.default(scene), RunFolder.of(scene)))
     g, floor = problem.model.field, problem.past_onset(problem.model.field).failed
     x = np.linspace(0.0, 1.2, 13)

@@ -97,10 +97,7 @@ def heap_rows(quick: bool) -> list[dict[str, Any]]:
     scene, rows = load_scene(SQUARE), []
     past = scene.replace("heap", regime="past-repose")
     folder = RunFolder.of(scene)  # the potential flow keeps no case: nothing is written
-    flat, plan = (
-        next(t for t in tiers.ladder() if isinstance(t, tiers.GridTier) and t.dims == d)
-        for d in (2, 3)
-    )
+    flat, plan = tiers.grid(2), tiers.grid(3)
     bed = flat.compute(scene, flat.default(scene), folder)
     for stage, base in (("to the onset", scene), ("past the onset", past)):
         for n in QUICK_SLICE if quick else SLICE:
@@ -125,42 +122,32 @@ def packaged_cfd_rows() -> list[dict[str, Any]]:
     default time scheme and step, a period's wall time (the whole run's over its periods)."""
     data = resources.files("pipeline") / "data"
     pareto, cfd3d = (archive.read(data / f"{name}.nc") for name in ("pareto", "cfd3d"))
-    scene, rows = load_scene(SQUARE), []
-    for i in range(pareto.sizes["run"]):
-        s = pareto.isel(run=i)
-        if str(s["scene"].values) != SQUARE or str(s["tier"].values) != tiers.cfd(2).name:
-            continue
-        if str(s["time_scheme"].values) != scene.mesh.time_scheme:
-            continue
-        if int(s["steps_per_period"].values) != scene.mesh.steps_per_period:
-            continue
-        per_period = float(s["wall_s"].values) / int(s["periods"].values)
-        rows.append(
-            row(
-                "CFD in a slice, a period",
-                f"level {s['level'].values}",
-                int(s["cells"].values),
-                per_period,
-                repeats=int(s["repeats"].values),
-                ranks=int(pareto.attrs["ranks"]),
-                source="pareto (packaged)",
-            )
+    mesh = load_scene(SQUARE).mesh
+    slice_runs = (pareto["scene"] == SQUARE) & (pareto["tier"] == tiers.cfd(2).name)
+    slice_runs &= pareto["time_scheme"] == mesh.time_scheme
+    slice_runs &= pareto["steps_per_period"] == mesh.steps_per_period
+    return [
+        *per_period(pareto, slice_runs, "CFD in a slice, a period", "pareto"),
+        *per_period(cfd3d, cfd3d["scene"] == SQUARE, "CFD in 3D, a period", "cfd3d"),
+    ]
+
+
+def per_period(ds: xr.Dataset, pick: xr.DataArray, stage: str, study: str) -> list[dict]:
+    """A row a run `pick` of the packaged study's archive `ds`: its wall time over its
+    periods, on the ranks the study ran."""
+    repeats = ds["repeats"].values if "repeats" in ds else np.ones(ds.sizes["run"], int)
+    return [
+        row(
+            stage,
+            f"level {ds['level'].values[i]}",
+            int(ds["cells"].values[i]),
+            float(ds["wall_s"].values[i]) / int(ds["periods"].values[i]),
+            repeats=int(repeats[i]),
+            ranks=int(ds.attrs["ranks"]),
+            source=f"{study} (packaged)",
         )
-    for i in range(cfd3d.sizes["run"]):
-        s = cfd3d.isel(run=i)
-        if str(s["scene"].values) == SQUARE:
-            rows.append(
-                row(
-                    "CFD in 3D, a period",
-                    f"level {s['level'].values}",
-                    int(s["cells"].values),
-                    float(s["wall_s"].values) / int(s["periods"].values),
-                    repeats=1,
-                    ranks=int(cfd3d.attrs["ranks"]),
-                    source="cfd3d (packaged)",
-                )
-            )
-    return rows
+        for i in np.flatnonzero(pick.values)
+    ]
 
 
 def rank_rows(work: Path) -> list[dict[str, Any]]:

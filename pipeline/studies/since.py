@@ -1,7 +1,7 @@
 """Today's code against the commit the speed work started from (BASE), side by side in one
 run: each case as a user runs it, `python -m pipeline ...` in a fresh process, on BASE's tree
-(checked out of this clone's git history into the bench folder) and on today's, alternating,
-with the answer each gives beside its time, so a time is compared at an unchanged answer.
+(checked out of this clone's git history into the bench folder) and on today's, one after the
+other, with the answer each gives beside its time, so a time is compared at an unchanged answer.
 
 The heap's time is the one its archive records (`wall_time_s`: the heap alone, not the bed
 pressure, extracted before it); `show`'s is the second call's, the process's whole wall time.
@@ -17,7 +17,7 @@ import statistics
 import subprocess
 import sys
 import tarfile
-import time
+from dataclasses import dataclass
 from io import BytesIO
 from pathlib import Path
 from typing import Any
@@ -26,6 +26,7 @@ import xarray as xr
 
 from pipeline import archive, tiers
 from pipeline.studies import SQUARE, by_run
+from pipeline.tiers import median_time
 
 TITLE = "Today against e1271e8, side by side: the same cases, the same answers"
 BASE = "e1271e8"  # where issue 25's measurements were taken
@@ -45,45 +46,44 @@ COLUMNS = {
 PLAN_CELLS = ("--set", "heap.plan_cells=100")
 
 
-def cases() -> tuple[tuple[str, tuple[str, ...], str | None, bool], ...]:
-    """(case, the command's arguments, the answer read from the heap archive or None,
-    whether BASE runs it: its plan view past the onset gave no result in 10.5 min, issue 25),
-    on the potential flow of the slice and of the plate as it is."""
-    flat, plan = (
-        next(t.name for t in tiers.ladder() if isinstance(t, tiers.GridTier) and t.dims == d)
-        for d in (2, 3)
-    )
+@dataclass(frozen=True)
+class Case:
+    name: str
+    args: tuple[str, ...]  # the command's, after `python -m pipeline`
+    answer: str | None  # the heap archive's attribute compared; None: a `show`, timed alone
+    on_base: bool = True  # BASE's plan view past the onset gave no result in 10.5 min (issue 25)
+    as_base: tuple[str, ...] = ()  # today's spelling of BASE's behaviour, where a default changed
+
+
+def cases() -> tuple[Case, ...]:
+    """The cases, on the potential flow of the slice and of the plate as it is."""
+    flat, plan = tiers.grid(2).name, tiers.grid(3).name
     return (
-        (
+        Case(
             f"plan view 100 x 100, {plan}, to the onset",
             ("heap", SQUARE, "--pressure", plan, *PLAN_CELLS),
             "t_stop",
-            True,
         ),
-        (
+        Case(
             f"slice, {flat}, past the onset, the first regime's balance on",
             ("heap", SQUARE, "--pressure", flat, "--past-repose"),
             "t_stop",  # it reaches the plate, in both: when
-            True,
+            as_base=("--set", "heap.past_onset=as-before"),
         ),
-        (
+        Case(
             f"slice, {flat}, past the onset, today's default (the failed layer)",
             ("heap", SQUARE, "--pressure", flat, "--past-repose"),
             "h_centre_final",
-            False,
+            on_base=False,
         ),
-        (
+        Case(
             f"plan view 100 x 100, {plan}, past the onset (the failed layer)",
             ("heap", SQUARE, "--pressure", plan, "--past-repose", *PLAN_CELLS),
             "h_centre_final",
-            False,
+            on_base=False,
         ),
-        ("show flexible-60hz, the second time", ("show", "flexible-60hz"), None, True),
+        Case("show flexible-60hz, the second time", ("show", "flexible-60hz"), None),
     )
-
-
-# today's spelling of BASE's behaviour, where the default changed since
-AS_BASE = {1: ("--set", "heap.past_onset=as-before")}
 
 
 def checkout(out: Path) -> Path | None:
@@ -103,10 +103,9 @@ def checkout(out: Path) -> Path | None:
     return tree
 
 
-def run(tree: Path, args: tuple[str, ...], runs: Path) -> float:
-    """`python -m pipeline ARGS` on `tree`, its runs under `runs`: the process's wall time."""
+def run(tree: Path, args: tuple[str, ...], runs: Path) -> None:
+    """`python -m pipeline ARGS` on `tree`, its runs under `runs`."""
     env = os.environ | {"PYTHONPATH": str(tree)}
-    start = time.perf_counter()
     subprocess.run(
         [sys.executable, "-m", "pipeline", *args, "--runs", str(runs)],
         cwd=runs.parent,
@@ -114,7 +113,6 @@ def run(tree: Path, args: tuple[str, ...], runs: Path) -> float:
         check=True,
         capture_output=True,
     )
-    return time.perf_counter() - start
 
 
 def timed(tree: Path, args: tuple[str, ...], answer: str | None, work: Path) -> tuple[float, float]:
@@ -124,15 +122,14 @@ def timed(tree: Path, args: tuple[str, ...], answer: str | None, work: Path) -> 
     runs.mkdir(parents=True, exist_ok=True)
     if answer is None:
         run(tree, args, runs)  # the first `show` solves and keeps what the second reads
-        times = [run(tree, args, runs) for _ in range(REPEATS)]
-        return statistics.median(times), math.nan
+        return median_time(lambda: run(tree, args, runs), REPEATS)[0], math.nan
     run(tree, extract(args), runs)
     times, value, out = [], math.nan, work / "heap.nc"
     while len(times) < (1 if times and times[0] > SLOW else REPEATS):
         run(tree, (*args, "--out", str(out)), runs)
         ds = archive.read(out)
         times.append(float(ds.attrs["wall_time_s"]))
-        value = float(ds.attrs[answer]) if answer in ds.attrs else centre_final(ds)
+        value = float(ds.attrs[answer])
     return statistics.median(times), value
 
 
@@ -143,28 +140,22 @@ def extract(args: tuple[str, ...]) -> tuple[str, ...]:
     return ("extract", args[1], "--tier", args[args.index("--pressure") + 1], *sets)
 
 
-def centre_final(ds: xr.Dataset) -> float:
-    """The centre's last height h/W (BASE's archive has no h_centre_final)."""
-    return float(ds["h"].values[-1].flat[0])
-
-
 def measure(out: Any, *, quick: bool, ranks: int) -> xr.Dataset | None:
     if quick:
         return None
     out = Path(out).resolve() / "since-runs"  # the runs are started in folders of their own
-    base, today = checkout(out), TODAY
-    rows = []
-    chosen = cases()
-    for i, (case, args, answer, on_base) in enumerate(chosen):
-        row = {"case": case, "command": "heapfoam " + " ".join(args)}
-        now_s, now = timed(today, (*args, *AS_BASE.get(i, ())), answer, out / f"today-{i}")
+    base, rows = checkout(out), []
+    for i, case in enumerate(cases()):
+        row = {"case": case.name, "command": "heapfoam " + " ".join(case.args)}
+        today = (*case.args, *case.as_base)
+        now_s, now = timed(TODAY, today, case.answer, out / f"today-{i}")
         then_s, then = math.nan, math.nan
-        if on_base and base is not None:
-            then_s, then = timed(base, args, answer, out / f"base-{i}")
+        if case.on_base and base is not None:
+            then_s, then = timed(base, case.args, case.answer, out / f"base-{i}")
         row |= {"base_s": then_s, "today_s": now_s, "speedup": then_s / now_s}
-        row |= {"answer": answer or "", "base_answer": then, "today_answer": now}
+        row |= {"answer": case.answer or "", "base_answer": then, "today_answer": now}
         rows.append(row)
     ds = by_run(rows, COLUMNS, ("case",))
     ds.attrs["base"] = BASE if base is not None else f"{BASE} (not in this install's history)"
-    ds.attrs["as_base"] = json.dumps({chosen[i][0]: " ".join(a) for i, a in AS_BASE.items()})
+    ds.attrs["as_base"] = json.dumps({c.name: " ".join(c.as_base) for c in cases() if c.as_base})
     return ds

@@ -277,6 +277,11 @@ def cfd(dims: int) -> Tier:
     return next(t for t in ladder() if isinstance(t, RunsCase) and t.dims == dims)
 
 
+def grid(dims: int) -> GridTier:
+    """The cheapest rung resolved by a grid in `dims` dimensions: the potential flow."""
+    return next(t for t in ladder() if isinstance(t, GridTier) and t.dims == dims)
+
+
 def top() -> Rung:
     """The rung a plain `run` climbs to: the highest not run only on request."""
     return [t for t in ladder() if not t.on_request][-1]
