@@ -323,7 +323,7 @@ def test_a_slice_past_the_onset_needs_no_continuation(monkeypatch):
     settles the acting set (module docstring of heap/avalanche.py): no step of the 1D cone
     falls to the continuation in nu dt, and the steps take 1.24 Jacobians each (measured:
     78 for 63 steps)."""
-    calls = {"jacobian": 0, "continuation": 0}
+    calls = {"newton_step": 0, "continuation": 0}
     for name in calls:
         method = getattr(Relaxation, f"_{name}")
 
@@ -334,7 +334,7 @@ def test_a_slice_past_the_onset_needs_no_continuation(monkeypatch):
         monkeypatch.setattr(Relaxation, f"_{name}", counted)
     ev = past(50)
     assert calls["continuation"] == 0
-    assert calls["jacobian"] <= 2 * ev.steps
+    assert 0 < calls["newton_step"] <= 2 * ev.steps
 
 
 @pytest.mark.parametrize("spacing", [(0.025,), (0.025, 0.025)])

@@ -57,8 +57,8 @@ limit above (slow but sure), and past those raises StabilityError naming the slo
 
 from __future__ import annotations
 
-import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -82,6 +82,7 @@ NEWTON_ITERATIONS = 60  # per stage of the continuation in nu dt
 BACKTRACKS = 30  # halvings of a Newton step at most (`Relaxation._newton`)
 HALVINGS = 3  # a step whose Newton solve fails is taken in 2, 4, 8 parts
 SWEEPS = 200_000  # then explicit sweeps at the explicit limit (`Relaxation._sweep`)
+SAFE = 1e-12  # a relative margin below S for the rounding of a bound on |g| (`_along`)
 RESIDUAL = 1e-11  # [W]: the Newton solve's tolerance on max|h - h* - nu dt div E(h)|, plus
 # the round-off floor of the residual (`Relaxation._newton`)
 
@@ -111,12 +112,14 @@ class Relaxation:
         if not (math.isfinite(self.rate) and self.rate > 0):
             raise OptionError(f"avalanche rate {self.rate!r}: must be a positive number")
 
-    def _faces(self, h: Array, active: list[Array] | None) -> list[tuple[Array, ...]]:
-        """Per axis at its interior faces: g_n, g_t, |g| and where the flux acts: the faces
-        steeper than S, or those of `active` (faces with |g| > 0, taken as acting whatever
-        their slope, their flux continued below S)."""
+    def _faces(
+        self, gradients: list[tuple[Array, Array]], active: list[Array] | None
+    ) -> list[tuple[Array, ...]]:
+        """Per axis at its interior faces, from their gradients (`face_gradients`): g_n, g_t,
+        |g| and where the flux acts: the faces steeper than S, or those of `active` (faces
+        with |g| > 0, taken as acting whatever their slope, their flux continued below S)."""
         out = []
-        for axis, (normal, tangent) in enumerate(face_gradients(h, self.spacing)):
+        for axis, (normal, tangent) in enumerate(gradients):
             size = np.hypot(normal, tangent)
             on = size > self.slope if active is None else active[axis]
             out.append((normal, tangent, size, on))
@@ -124,15 +127,21 @@ class Relaxation:
 
     def active_faces(self, h: Array, margin: float = 0.0) -> list[Array]:
         """Per axis, the faces steeper than S (1 - margin)."""
-        return [size > self.slope * (1 - margin) for _, _, size, _ in self._faces(h, None)]
+        return [np.hypot(n, t) > self.slope * (1 - margin) for n, t in self._gradients(h)]
+
+    def _gradients(self, h: Array) -> list[tuple[Array, Array]]:
+        return face_gradients(h, self.spacing)
 
     def excess_flux(self, h: Array, active: list[Array] | None = None) -> list[Array]:
         """E_n(g) = (|g| - S)_+ g_n / |g| at every interior face, per axis; on `active` faces
         (|g| - S) g_n / |g| whatever the sign of |g| - S (`_faces`)."""
-        out = []
-        for normal, _, size, on in self._faces(h, active):
-            out.append(np.where(on, (size - self.slope) * normal / np.where(on, size, 1.0), 0.0))
-        return out
+        return self._flux(self._faces(self._gradients(h), active))
+
+    def _flux(self, faces: list[tuple[Array, ...]]) -> list[Array]:
+        return [
+            np.where(on, (size - self.slope) * normal / np.where(on, size, 1.0), 0.0)
+            for normal, _, size, on in faces
+        ]
 
     def _residual(
         self, h_star: Array, h: Array, lam: float, active: list[Array] | None = None
@@ -140,53 +149,93 @@ class Relaxation:
         """h - h* - lam div E(h) [W]."""
         return h - h_star - lam * _divergence(self.excess_flux(h, active), self.spacing)
 
+    def _along(
+        self,
+        h_star: Array,
+        h: Array,
+        delta: Array,
+        lam: float,
+        gradients: tuple[list[tuple[Array, Array]], list[tuple[Array, Array]]],
+    ) -> Callable[[float], Array]:
+        """The residual at h - s delta as a function of s in [0, 1], for the line search, from
+        the face gradients of h and of delta: they are linear in h, g(h - s delta) = g(h) -
+        s g(delta); and by the triangle inequality no face with |g(h)| + |g(delta)| <= S acts
+        at any s (`SAFE` covers the rounding of the sum), so the flux is evaluated on the
+        others alone (the heap's steep flanks, not the grid)."""
+        limit = self.slope * (1.0 - SAFE)
+        faces = []
+        for axis, ((n0, t0), (nd, td)) in enumerate(zip(*gradients, strict=True)):
+            near = np.flatnonzero(np.hypot(n0, t0) + np.hypot(nd, td) > limit)
+            low = np.ravel_multi_index(np.unravel_index(near, n0.shape), h.shape)
+            high = low + math.prod(h.shape[axis + 1 :])  # the next cell along the axis
+            g = [a.ravel()[near] for a in (n0, t0, nd, td)]
+            faces.append((low, high, *g, self.spacing[axis]))
+
+        def residual(s: float) -> Array:
+            total = np.zeros(h.size)
+            for low, high, n0, t0, nd, td, d in faces:
+                normal = n0 - s * nd
+                size = np.hypot(normal, t0 - s * td)
+                on = size > self.slope
+                flux = (size[on] - self.slope) * normal[on] / size[on] / d
+                total += np.bincount(low[on], flux, h.size) - np.bincount(high[on], flux, h.size)
+            return h - s * delta - h_star - lam * total.reshape(h.shape)
+
+        return residual
+
     def _jacobian(self, h: Array, lam: float, active: list[Array] | None = None) -> sp.csr_matrix:
         """I - lam dDiv/dh (`_coupling`)."""
-        rows, cols, vals = self._coupling(h, lam, active)
+        faces = self._faces(self._gradients(h), active)
+        rows, cols, vals = self._coupling(h.shape, lam, faces)
         return sp.identity(h.size, format="csr") + sp.csr_matrix(
             (vals, (rows, cols)), (h.size, h.size)
         )
 
     def _coupling(
-        self, h: Array, lam: float, active: list[Array] | None
+        self, shape: tuple[int, ...], lam: float, faces: list[tuple[Array, ...]]
     ) -> tuple[Array, Array, Array]:
-        """-lam dDiv/dh as (row, column, value) entries (repeats summed), assembled from the
-        acting faces alone (the others carry no flux): the flux E_n(g_n, g_t) of a face
-        depends on the two cells across it (g_n) and on their neighbours along the other
-        axes (g_t, central differences; a neighbour past a wall is the cell itself). Its
-        rows are those two cells: the flux leaves the low one (+E/d in its divergence) and
-        enters the high one."""
+        """-lam dDiv/dh as (row, column, value) entries (repeats summed) on a grid of `shape`,
+        assembled from the acting faces alone (`_faces`; the others carry no flux): the flux
+        E_n(g_n, g_t) of a face depends on the two cells across it (g_n) and on their
+        neighbours along the other axes (g_t, central differences; a neighbour past a wall
+        is the cell itself). Its rows are those two cells: the flux leaves the low one
+        (+E/d in its divergence) and enters the high one. Cells by their flat index."""
+        strides = [math.prod(shape[a + 1 :]) for a in range(len(shape))]
         rows, cols, vals = [], [], []
-        for axis, (n, t, size, on) in enumerate(self._faces(h, active)):
-            low = np.nonzero(on)  # the low cell of each acting face, as array indices
-            high = tuple(i + (a == axis) for a, i in enumerate(low))
-            n, t, size, d = n[low], t[low], size[low], self.spacing[axis]
+        for axis, (n, t, size, on) in enumerate(faces):
+            at = np.nonzero(on)
+            low = np.ravel_multi_index(at, shape)  # the low cell of each acting face
+            high = low + strides[axis]
+            n, t, size, d = n[at], t[at], size[at], self.spacing[axis]
             across = 1 - self.slope / size + self.slope * n**2 / size**3  # dE_n/dg_n
             along = self.slope * n * t / size**3  # dE_n/dg_t
-            terms = [(low, -across / d), (high, across / d)]
+            columns, weights = [low, high], [-across / d, across / d]
             for other, e in enumerate(self.spacing):
                 if other != axis:  # g_t = (c_low + c_high) / 2, c = (h_+ - h_-) / 2e
-                    for cell, sign in itertools.product((low, high), (1, -1)):
-                        moved = list(cell)
-                        moved[other] = np.clip(cell[other] + sign, 0, h.shape[other] - 1)
-                        terms.append((tuple(moved), sign * along / (4 * e)))
-            into = [np.ravel_multi_index(c, h.shape) for c in (low, high)]
-            for cell, weight in terms:
-                column, w = np.ravel_multi_index(cell, h.shape), lam / d * weight
-                rows += into
-                cols += [column, column]
-                vals += [-w, w]
+                    for cell in (low, high):
+                        index, stride = (cell // strides[other]) % shape[other], strides[other]
+                        columns += [cell + stride * (index < shape[other] - 1)]
+                        columns += [cell - stride * (index > 0)]
+                        weights += [along / (4 * e), -along / (4 * e)]
+            column = np.concatenate(columns)
+            w = lam / d * np.concatenate(weights)
+            count = len(columns)
+            rows += [np.tile(low, count), np.tile(high, count)]
+            cols += [column, column]
+            vals += [-w, w]
         if not rows:
             return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
         return np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
 
-    def _newton_step(self, h: Array, lam: float, active: list[Array] | None, r: Array) -> Array:
-        """J^-1 r (`_jacobian`). The rows of cells next to no acting face are the
-        identity's: there the step is r, and the rest solve the block of the cells the
-        acting faces couple: tridiagonal in a slice (a cell couples its neighbours only, and
-        coupled neighbours stay neighbours in the block's numbering), a sparse LU of those
-        cells in plan view, not of the grid."""
-        rows, cols, vals = self._coupling(h, lam, active)
+    def _newton_step(
+        self, shape: tuple[int, ...], lam: float, faces: list[tuple[Array, ...]], r: Array
+    ) -> Array:
+        """J^-1 r (`_jacobian`) on the faces `faces` (`_faces`). The rows of cells next to no
+        acting face are the identity's: there the step is r, and the rest solve the block of
+        the cells the acting faces couple: tridiagonal in a slice (a cell couples its
+        neighbours only, and coupled neighbours stay neighbours in the block's numbering), a
+        sparse LU of those cells in plan view, not of the grid."""
+        rows, cols, vals = self._coupling(shape, lam, faces)
         if rows.size == 0:
             return r
         r = r.ravel()
@@ -199,7 +248,7 @@ class Relaxation:
         )
         row, col, vals = number[rows[inside]], number[cols[inside]], vals[inside]
         step = r.copy()
-        if h.ndim == 1:
+        if len(shape) == 1:
             bands = np.zeros((3, size))
             bands[1] = 1.0
             np.add.at(bands, (1 + row - col, col), vals)
@@ -214,7 +263,7 @@ class Relaxation:
                 (size, size),
             )
             step[coupled] = spsolve(block, rhs)
-        return step.reshape(h.shape)
+        return step.reshape(shape)
 
     def _newton(
         self,
@@ -231,24 +280,43 @@ class Relaxation:
         the next iterations correct. Without, each step is halved until the residual falls,
         `BACKTRACKS` times at most (faces turning on and off make it kinked: a full step can
         overshoot), and then taken as it is: the next linearisation, a little further on,
-        may see past the kink."""
+        may see past the kink. The face gradients of each iterate are those of the last and
+        of its step (`_along`), not taken again from the heights."""
         # the residual's round-off floor: |g| - S loses eps S, which lam / d^2 magnifies
         floor = RESIDUAL + 32 * np.finfo(float).eps * self.slope * lam / min(self.spacing) ** 2
         damped = start is None
+        gradients = self._gradients(h)
         r = self._residual(h_star, h, lam)
         size = float(np.max(np.abs(r)))
         for _ in range(iterations):
             if size <= floor:
                 return h, True
-            model = r if start is None else self._residual(h_star, h, lam, start)
-            delta = self._newton_step(h, lam, start, model)
+            faces = self._faces(gradients, start)
+            model = (
+                r
+                if start is None
+                else h - h_star - lam * _divergence(self._flux(faces), self.spacing)
+            )
+            delta = self._newton_step(h.shape, lam, faces, model)
             start = None
-            for _ in range(BACKTRACKS if damped else 1):
-                trial, r_trial = h - delta, self._residual(h_star, h - delta, lam)
-                if not damped or float(np.max(np.abs(r_trial))) < size:
-                    break
-                delta = 0.5 * delta
-            h, r = trial, r_trial
+            if damped:
+                step = self._gradients(delta)
+                along, s = self._along(h_star, h, delta, lam, (gradients, step)), 1.0
+                r = along(s)
+                for _ in range(BACKTRACKS - 1):
+                    if float(np.max(np.abs(r))) < size:
+                        break
+                    s *= 0.5
+                    r = along(s)
+                h = h - s * delta
+                gradients = [
+                    (n - s * dn, t - s * dt)
+                    for (n, t), (dn, dt) in zip(gradients, step, strict=True)
+                ]
+            else:
+                h = h - delta
+                gradients = self._gradients(h)
+                r = self._residual(h_star, h, lam)
             size = float(np.max(np.abs(r)))
         return h, size <= floor
 
