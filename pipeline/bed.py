@@ -467,7 +467,10 @@ class GridTable:
         if enough.size == 0:  # excluded by STRETCH and TERMS_MAX (above)
             raise AssertionError(f"a height table needs more than {TERMS_MAX} terms")
         weight = f.coefficients * series[: enough[0]]
-        return np.stack([(self.rows * w) @ self.cols.T for w in weight])
+        # one matrix product for all the terms: a product per term costs a BLAS call each,
+        # and those of a few thousand entries are what a loaded machine's threads slow most
+        stacked = (self.rows[None] * weight[:, None, :]).reshape(-1, weight.shape[1])
+        return (stacked @ self.cols.T).reshape(weight.shape[0], *self.shape)
 
 
 def vertical_series(

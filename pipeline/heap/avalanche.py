@@ -78,6 +78,11 @@ START_MARGIN = 0.1  # the first Newton iteration takes the faces within 10 % of 
 # of 2 took 3028 (square-15hz past the onset, plan view 40 x 40; 100 and 1e4 fall back more)
 STRIDE = 16.0
 FAST_ITERATIONS = 10  # a step whose Newton solve converges in these needs no continuation
+# a stage of `STRIDE` whose line search falls 8 halvings short (a step 1/256 of Newton's) is
+# given up for factors of 2 at once: square-15hz past the onset, plan view 100 x 100, took
+# 7673 Newton steps and 41,160 residuals where iterating to FAST_ITERATIONS took 8326 and
+# 52,797 (5: 7676 and 41,589; 11: 8364 and 47,909)
+STALLED = 8
 NEWTON_ITERATIONS = 60  # per stage of the continuation in nu dt
 BACKTRACKS = 30  # halvings of a Newton step at most (`Relaxation._newton`)
 HALVINGS = 3  # a step whose Newton solve fails is taken in 2, 4, 8 parts
@@ -94,6 +99,12 @@ def _divergence(fluxes: list[Array], spacing: tuple[float, ...]) -> Array:
         wall = np.zeros_like(np.take(flux, [0], axis))
         total = total + np.diff(np.concatenate([wall, flux, wall], axis=axis), axis=axis) / d
     return total
+
+
+def _magnitude(normal: Array, tangent: Array) -> Array:
+    """|g| at the faces; np.hypot's guard against overflow, three times the cost, is not
+    needed by slopes of order one (in a slice sqrt(g_n^2) is |g_n| exactly)."""
+    return np.sqrt(normal * normal + tangent * tangent)
 
 
 @dataclass(frozen=True)
@@ -120,14 +131,14 @@ class Relaxation:
         with |g| > 0, taken as acting whatever their slope, their flux continued below S)."""
         out = []
         for axis, (normal, tangent) in enumerate(gradients):
-            size = np.hypot(normal, tangent)
+            size = _magnitude(normal, tangent)
             on = size > self.slope if active is None else active[axis]
             out.append((normal, tangent, size, on))
         return out
 
     def active_faces(self, h: Array, margin: float = 0.0) -> list[Array]:
         """Per axis, the faces steeper than S (1 - margin)."""
-        return [np.hypot(n, t) > self.slope * (1 - margin) for n, t in self._gradients(h)]
+        return [_magnitude(n, t) > self.slope * (1 - margin) for n, t in self._gradients(h)]
 
     def _gradients(self, h: Array) -> list[tuple[Array, Array]]:
         return face_gradients(h, self.spacing)
@@ -155,27 +166,29 @@ class Relaxation:
         h: Array,
         delta: Array,
         lam: float,
-        gradients: tuple[list[tuple[Array, Array]], list[tuple[Array, Array]]],
+        faces: list[tuple[Array, ...]],
+        step: list[tuple[Array, Array]],
     ) -> Callable[[float], Array]:
         """The residual at h - s delta as a function of s in [0, 1], for the line search, from
-        the face gradients of h and of delta: they are linear in h, g(h - s delta) = g(h) -
-        s g(delta); and by the triangle inequality no face with |g(h)| + |g(delta)| <= S acts
-        at any s (`SAFE` covers the rounding of the sum), so the flux is evaluated on the
-        others alone (the heap's steep flanks, not the grid)."""
+        the faces of h (`_faces`, none taken as acting) and the face gradients of delta: they
+        are linear in h, g(h - s delta) = g(h) - s g(delta); and by the triangle inequality
+        no face with |g(h)| + |g(delta)| <= S acts at any s (`SAFE` covers the rounding of
+        the sum), so the flux is evaluated on the others alone (the heap's steep flanks, not
+        the grid)."""
         limit = self.slope * (1.0 - SAFE)
-        faces = []
-        for axis, ((n0, t0), (nd, td)) in enumerate(zip(*gradients, strict=True)):
-            near = np.flatnonzero(np.hypot(n0, t0) + np.hypot(nd, td) > limit)
+        steep = []
+        for axis, ((n0, t0, size, _), (nd, td)) in enumerate(zip(faces, step, strict=True)):
+            near = np.flatnonzero(size + _magnitude(nd, td) > limit)
             low = np.ravel_multi_index(np.unravel_index(near, n0.shape), h.shape)
             high = low + math.prod(h.shape[axis + 1 :])  # the next cell along the axis
             g = [a.ravel()[near] for a in (n0, t0, nd, td)]
-            faces.append((low, high, *g, self.spacing[axis]))
+            steep.append((low, high, *g, self.spacing[axis]))
 
         def residual(s: float) -> Array:
             total = np.zeros(h.size)
-            for low, high, n0, t0, nd, td, d in faces:
+            for low, high, n0, t0, nd, td, d in steep:
                 normal = n0 - s * nd
-                size = np.hypot(normal, t0 - s * td)
+                size = _magnitude(normal, t0 - s * td)
                 on = size > self.slope
                 flux = (size[on] - self.slope) * normal[on] / size[on] / d
                 total += np.bincount(low[on], flux, h.size) - np.bincount(high[on], flux, h.size)
@@ -273,6 +286,7 @@ class Relaxation:
         iterations: int,
         *,
         start: list[Array] | None = None,
+        give_up: int | None = None,
     ) -> tuple[Array, bool]:
         """Semismooth Newton on h - h* - lam div E(h) = 0 from h: the last iterate and
         whether it converged in `iterations`. With `start`, the faces the first iteration
@@ -280,8 +294,9 @@ class Relaxation:
         the next iterations correct. Without, each step is halved until the residual falls,
         `BACKTRACKS` times at most (faces turning on and off make it kinked: a full step can
         overshoot), and then taken as it is: the next linearisation, a little further on,
-        may see past the kink. The face gradients of each iterate are those of the last and
-        of its step (`_along`), not taken again from the heights."""
+        may see past the kink; or, after `give_up` halvings, the solve is given up as not
+        converged. The face gradients of each iterate are those of the last and of its step
+        (`_along`), not taken again from the heights."""
         # the residual's round-off floor: |g| - S loses eps S, which lam / d^2 magnifies
         floor = RESIDUAL + 32 * np.finfo(float).eps * self.slope * lam / min(self.spacing) ** 2
         damped = start is None
@@ -301,11 +316,13 @@ class Relaxation:
             start = None
             if damped:
                 step = self._gradients(delta)
-                along, s = self._along(h_star, h, delta, lam, (gradients, step)), 1.0
+                along, s = self._along(h_star, h, delta, lam, faces, step), 1.0
                 r = along(s)
-                for _ in range(BACKTRACKS - 1):
+                for halved in range(BACKTRACKS - 1):
                     if float(np.max(np.abs(r))) < size:
                         break
+                    if halved == give_up:
+                        return h, False
                     s *= 0.5
                     r = along(s)
                 h = h - s * delta
@@ -350,15 +367,16 @@ class Relaxation:
 
     def _continuation(self, h_star: Array, lam: float) -> Array:
         """Solve for growing nu dt, each stage from the last, from min(d)^2 (a spread of one
-        cell) to lam: by factors of `STRIDE` while a stage converges in `FAST_ITERATIONS`,
-        else that factor again in factors of 2 (as e1271e8 did throughout). A stage not
-        solved is passed on as it is (the step's outcome is judged by its slopes, `_solve`)."""
+        cell) to lam: by factors of `STRIDE` while a stage converges in `FAST_ITERATIONS`
+        (and no line search stalls, `STALLED`), else that factor again in factors of 2 (as
+        e1271e8 did throughout). A stage not solved is passed on as it is (the step's outcome
+        is judged by its slopes, `_solve`)."""
         low = min(self.spacing) ** 2
         # a step shorter than a cell's spread (the zero step `land` tries first) is one stage
         h, _ = self._newton(h_star, h_star, min(low, lam), NEWTON_ITERATIONS)
         while low < lam:
             high = min(lam, low * STRIDE)
-            trial, converged = self._newton(h_star, h, high, FAST_ITERATIONS)
+            trial, converged = self._newton(h_star, h, high, FAST_ITERATIONS, give_up=STALLED)
             if not converged:
                 halves = max(2, math.ceil(math.log2(high / low)) + 1)
                 for stage in np.geomspace(low, high, halves)[1:]:
