@@ -80,8 +80,8 @@ STRIDE = 16.0
 FAST_ITERATIONS = 10  # a step whose Newton solve converges in these needs no continuation
 # a stage of `STRIDE` whose line search falls 8 halvings short (a step 1/256 of Newton's) is
 # given up for factors of 2 at once: square-15hz past the onset, plan view 100 x 100, took
-# 7673 Newton steps and 41,160 residuals where iterating to FAST_ITERATIONS took 8326 and
-# 52,797 (5: 7676 and 41,589; 11: 8364 and 47,909)
+# 7673 Newton steps and 41,160 residuals where iterating to FAST_ITERATIONS took 8261 and
+# 51,148 (5: 7676 and 41,589; 11: 8364 and 47,909)
 STALLED = 8
 NEWTON_ITERATIONS = 60  # per stage of the continuation in nu dt
 BACKTRACKS = 30  # halvings of a Newton step at most (`Relaxation._newton`)
