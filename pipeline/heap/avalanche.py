@@ -41,9 +41,12 @@ problem non-monotone (the symmetric part of the Jacobian is indefinite): from th
 acting set cycles (measured: none of 46 steps of square-15hz at 40 x 40 converged), so the
 plan view, and any step that does not converge in `FAST_ITERATIONS`, follows nu dt up from
 min(d)^2 (a continuation, each stage from the last, with backtracking on the residual): by
-factors of `STRIDE`, and where a stage does not converge in `FAST_ITERATIONS`, in factors of
-2 as the solve did throughout before (e1271e8). The last Newton iterate's fluxes are
-applied to h* as a divergence, so sum h d^n is kept to round-off whatever the residual.
+factors of `STRIDE`, and where a stage does not converge in `FAST_ITERATIONS` or its line
+search stalls (`STALLED`), in factors of 2 as the solve did throughout before (e1271e8). The
+line search's trials take the face gradients of the iterate and of the Newton step (they are
+linear in h) and evaluate the flux on the faces that can reach S alone (`_along`). The last
+Newton iterate's fluxes are applied to h* as a divergence, so sum h d^n is kept to round-off
+whatever the residual.
 
 The time-step limit. Explicit, the flux is a diffusion of h with dE_n/dg_n <= 1 where it acts:
 stable only for nu dt <= min(d_a)^2 / (2n), n = 1 or 2, i.e. dt ~ 1e-10 tau at nu = 1e6: why
