@@ -274,6 +274,35 @@ def test_the_jacobian_of_the_acting_faces_is_the_coloured_products(spacing):
     np.testing.assert_allclose(new, old, rtol=0, atol=1e-12 * np.max(np.abs(old)))
 
 
+@pytest.mark.parametrize("spacing", [(0.05,), (0.1, 0.07)])
+def test_the_line_search_residual_is_the_residual_at_the_trial(spacing):
+    """The line search's trials (`Relaxation._along`, from the face gradients of h and of the
+    step, on the faces that can reach S) give the residual of h - s delta, on a rough surface
+    with faces on both sides of S, in a slice and in plan view: to the rounding of the face
+    gradients, eps (|h| + |delta|) / d each, carried by lam / d into the residual (bound: 32
+    times that: 1.1e-12 in plan view; measured 5.7e-14), where a face dropped that can act
+    would leave an error of lam E / d. Along the step faces turn on (66 acting at s = 0, 74 at
+    s = 1 in plan view): the restriction is exercised."""
+    rng = np.random.default_rng(5)
+    shape = (30,) if len(spacing) == 1 else (9, 11)
+    h = np.cumsum(rng.normal(scale=0.03, size=shape), axis=-1) + rng.normal(scale=0.02, size=shape)
+    h_star, delta, lam = (
+        h + rng.normal(scale=0.01, size=shape),
+        rng.normal(scale=0.02, size=shape),
+        3.0,
+    )
+    relaxation = Relaxation(REPOSE, spacing)
+    faces = relaxation._faces(face_gradients(h, spacing), None)
+    along = relaxation._along(h_star, h, delta, lam, faces, face_gradients(delta, spacing))
+    scale = np.max(np.abs(h)) + np.max(np.abs(delta))
+    bound = 32 * np.finfo(float).eps * scale * lam / min(spacing) ** 2
+    for s in (1.0, 0.5, 2.0**-5, 0.0):
+        direct = relaxation._residual(h_star, h - s * delta, lam)
+        assert np.max(np.abs(along(s) - direct)) <= bound
+    acting = [sum(int(a.sum()) for a in relaxation.active_faces(h - s * delta)) for s in (0, 1)]
+    assert acting[0] < acting[1]
+
+
 def reference_run(monkeypatch, run):
     """`run()` with e1271e8's avalanche solve in place of today's."""
     with monkeypatch.context() as m:
@@ -321,8 +350,8 @@ def test_the_avalanche_step_is_e1271e8s_to_its_newton_tolerance(monkeypatch, vie
 def test_a_slice_past_the_onset_needs_no_continuation(monkeypatch):
     """In a slice the first Newton iteration started from the faces within 10 % of S
     settles the acting set (module docstring of heap/avalanche.py): no step of the 1D cone
-    falls to the continuation in nu dt, and the steps take 1.24 Jacobians each (measured:
-    78 for 63 steps)."""
+    falls to the continuation in nu dt, and the steps take 1.24 Newton steps (a Jacobian
+    each) on average (measured: 78 for 63 steps)."""
     calls = {"newton_step": 0, "continuation": 0}
     for name in calls:
         method = getattr(Relaxation, f"_{name}")
