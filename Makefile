@@ -50,10 +50,10 @@ bench: setup
 	$(HEAPFOAM) bench --pages docs/results
 	$(VENV)/bin/python -m pytest -q -m slow
 
-# The data `--accuracy` reads in a fresh clone: the studies pareto and cfd3d, packaged.
+# The data `--accuracy` reads in a fresh clone: the studies pareto, cfd3d and scaling, packaged.
 data: setup
-	$(HEAPFOAM) bench --study pareto --study cfd3d --pages docs/results
-	cp runs/bench/pareto.nc runs/bench/cfd3d.nc pipeline/data/
+	$(HEAPFOAM) bench --study pareto --study cfd3d --study scaling --pages docs/results
+	cp runs/bench/pareto.nc runs/bench/cfd3d.nc runs/bench/scaling.nc pipeline/data/
 
 # docs/reliability.md: every bad input and injected fault the tests drive, as they saw it.
 RELIABILITY_LOG := $(CURDIR)/runs/reliability.jsonl

@@ -215,6 +215,31 @@ def fidelity_data(choice: Any) -> dict[str, Any]:
     }
 
 
+HEAP_ACCURACY_HELP = (
+    "heap-answer error allowed (0.01 = 1 %%): the cheapest heap grid whose onset (and final "
+    "shape, past the onset) is within it of the finest grid the study scaling measured"
+)
+
+
+def heap_grid(scene: Scene, accuracy: float, dims: int, runs: Path) -> tuple[Scene, Any]:
+    """`scene` on the cheapest heap grid within `accuracy` (`fidelity.heap_grid`) for a bed
+    pressure of `dims` dimensions, and that choice."""
+    from pipeline import fidelity
+
+    scaling, path = fidelity.load(bench_folder(runs), fidelity.SCALING)
+    past = scene.heap.regime == "past-repose"
+    grid = fidelity.heap_grid(accuracy, dims, past, scaling, source=str(path))
+    key = "cells" if dims == 2 else "plan_cells"
+    return scene.replace("heap", **{key: grid.cells}), grid
+
+
+def grid_line(accuracy: float, grid: Any) -> str:
+    return (
+        f"--accuracy {accuracy:g}: {grid.stage} on {grid.cells} cells along x (measured "
+        f"change {grid.error:.2%} from {grid.finest} cells, {grid.wall_s:.3g} s)"
+    )
+
+
 def choose(scene: Scene, accuracy: float, runs: Path) -> Any:
     """The cheapest setting within `accuracy`, the 2D slice's error on `scene` counted."""
     from pipeline import fidelity
@@ -348,7 +373,14 @@ def cmd_heap(args: argparse.Namespace) -> None:
     }
     if changes:
         scene = scene.replace("heap", **changes)
-    from pipeline import stages
+    from pipeline import stages, tiers
+
+    if args.accuracy is not None:
+        if args.cells is not None:
+            raise OptionError("--cells and --accuracy both given; allowed: one of them")
+        dims = tiers.TIERS.get(args.pressure).dims
+        scene, grid = heap_grid(scene, args.accuracy, dims, runs_of(args))
+        print(grid_line(args.accuracy, grid))
 
     ds = stages.heap(
         scene, folder_of(scene, args), pressure=args.pressure, field=args.field, out=args.out
@@ -424,19 +456,30 @@ def cmd_run(args: argparse.Namespace) -> None:
         if args.accuracy is not None:
             raise OptionError("--level and --accuracy both given; allowed: one of them")
         scene = scene.replace("mesh", level=args.level)
+    if args.past_repose or args.feedback:
+        regime = "past-repose" if args.past_repose else scene.heap.regime
+        feedback = "on" if args.feedback else scene.heap.feedback
+        scene = scene.replace("heap", regime=regime, feedback=feedback)
     if args.accuracy is not None:
         choice = choose(scene, args.accuracy, runs_of(args))
         setting = choice.setting
         chosen = {"accuracy": args.accuracy, **fidelity_data(choice)}
+        grids = []
+        for dims in (2, 3):  # the slice's heaps and the plan view's
+            try:
+                scene, grid = heap_grid(scene, args.accuracy, dims, runs_of(args))
+            except OptionError as exc:  # a grid as fine as the finest measured: the scene's
+                chosen[f"heap_grid_{dims}d"] = {"kept": str(exc)}
+                grids.append(f"{exc}; the scene's heap grid is kept")
+                continue
+            chosen[f"heap_grid_{dims}d"] = vars(grid)
+            grids.append(grid_line(args.accuracy, grid))
         if not args.json:
             print(
                 f"--accuracy {args.accuracy:g}: {setting.label} (measured error "
                 f"{choice.error:.2%} on {choice.basis}, {choice.wall_s:.3g} s)"
             )
-    if args.past_repose or args.feedback:
-        regime = "past-repose" if args.past_repose else scene.heap.regime
-        feedback = "on" if args.feedback else scene.heap.feedback
-        scene = scene.replace("heap", regime=regime, feedback=feedback)
+            print("\n".join(grids))
     runs = runs_of(args)
     summary = stages.run(
         scene, runs, ranks=args.np, setting=setting, tier=args.tier, replace=args.replace
@@ -576,7 +619,9 @@ def run_options(cmd: argparse.ArgumentParser) -> None:
     with_set(cmd)
     cmd.add_argument("--np", type=ranks, help=f"MPI ranks (1: serial; {NP_DEFAULT})")
     with_json(cmd)
-    cmd.add_argument("--accuracy", type=float, help=ACCURACY_HELP)
+    cmd.add_argument(
+        "--accuracy", type=float, help=f"{ACCURACY_HELP}; the heap grids as `heap --accuracy`"
+    )
     cmd.add_argument("--level", choices=list(MESH_LEVELS), help="CFD mesh level")
     top = [t.name for t in tiers.ladder()]
     cmd.add_argument(
@@ -619,6 +664,7 @@ def heap_options(heap: argparse.ArgumentParser) -> None:
     heap.add_argument("--model", choices=list(MODELS))
     heap.add_argument("--scheme", choices=list(SCHEMES))
     heap.add_argument("--cells", type=int)
+    heap.add_argument("--accuracy", type=float, help=HEAP_ACCURACY_HELP)
     heap.add_argument("--t-end", type=float, help="end time t~ (default: stop at the repose slope)")
     heap.add_argument("--cfl", type=float, help="Courant number (default: the scheme's)")
     heap.add_argument(

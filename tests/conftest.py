@@ -124,9 +124,9 @@ def _sampled_tiers():
     return [t for t in tiers.ladder() if not (isinstance(t, tiers.RunsCase) and t.dims == 3)]
 
 
-# The studies that need no OpenFOAM (run quick), and the packaged data of the two that do.
+# The studies that need no OpenFOAM (run quick), and the packaged data `--accuracy` reads.
 CHEAP_STUDIES = ("heap", "gap-to-width", "convergence3d", "slice-error", "cli-start")
-PACKAGED = ("pareto.nc", "cfd3d.nc")
+PACKAGED = ("pareto.nc", "cfd3d.nc", "scaling.nc")
 
 
 def _archive_kinds() -> list[str]:

@@ -250,6 +250,7 @@ AXES = {
     "pressure potential": {"X": "x", "Z": "depth"},
     "pressure potential3d": {"X": "x", "Y": "z", "Z": "depth"},
     **{f"packaged {name}": {"X": "x_over_w"} for name in PACKAGED},
+    "packaged scaling.nc": {},  # a table over grids, no axes
     **{f"study {name}": {} for name in CHEAP_STUDIES},  # tables over settings, no axes
     "sweep": {},
 }

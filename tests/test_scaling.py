@@ -29,8 +29,8 @@ def test_amdahl_recovers_the_parallel_share_and_projects_from_it():
     assert scaling.amdahl(10.0, 12.0)[0] == 0.0  # slower on two: no parallel share
 
 
-def test_the_packaged_cfd_rows_are_the_default_step_a_period():
-    rows = scaling.packaged_cfd_rows()
+def test_the_packaged_cfd_rows_are_the_default_step_a_period(tmp_path):
+    rows = scaling.packaged_cfd_rows(tmp_path)  # no full bench there: the packaged archives
     pareto = archive.read(resources.files("pipeline") / "data" / "pareto.nc")
     coarse = [
         r for r in rows if r["stage"].startswith("CFD in a slice") and "coarse" in r["resolution"]

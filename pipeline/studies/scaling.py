@@ -15,14 +15,13 @@ level and the scene, not on the cost of a step.
 from __future__ import annotations
 
 import math
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import xarray as xr
 
-from pipeline import archive, tiers
+from pipeline import fidelity, tiers
 from pipeline.heap.problem import HeapProblem
 from pipeline.heap.run import run_heap
 from pipeline.runfolder import RunFolder
@@ -35,6 +34,7 @@ COLUMNS = {
     "stage": ("1", "stage", ""),
     "resolution": ("1", "resolution", ""),
     "cells": ("1", "cells", "d"),
+    "cells_x": ("1", "heap cells along x", None),  # the heap's grid, as `--accuracy` sets it
     "repeats": ("1", "runs (median of)", "d"),
     "ranks": ("1", "ranks", "d"),
     "wall_s": ("s", "wall time", ".3g"),
@@ -44,7 +44,7 @@ COLUMNS = {
     "final_ratio": ("1", "final / onset centre height", ".4f"),
     "t_final_s": ("s", "final shape reached", ".1f"),
 }
-HEAP = ("t_onset_s", "h_onset", "final_ratio", "t_final_s")  # NaN where not a heap's
+HEAP = ("cells_x", *fidelity.HEAP_ANSWERS)  # NaN where not a heap's
 SLICE = (100, 200, 400, 800)  # the heap's cells on [0, 2W]
 PLAN = (20, 40, 60, 100)  # plan cells along x, to the onset
 PAST_PLAN = (20, 40, 60)  # past the onset (100 takes minutes: docs/results/speed.md)
@@ -89,6 +89,7 @@ def timed_heap(scene: Any, bed: Any, repeats: int) -> tuple[float, int, dict[str
             "t_onset_s": a["t_stop"] * a["tau_s"],
             "h_onset": float(ds["h"].values[-1].flat[0]),
         }
+    answers["cells_x"] = ds.sizes["x"]
     return wall, ds.sizes["x"] * ds.sizes.get("z", 1), answers
 
 
@@ -99,40 +100,50 @@ def heap_rows(quick: bool) -> list[dict[str, Any]]:
     folder = RunFolder.of(scene)  # the potential flow keeps no case: nothing is written
     flat, plan = tiers.grid(2), tiers.grid(3)
     bed = flat.compute(scene, flat.default(scene), folder)
-    for stage, base in (("to the onset", scene), ("past the onset", past)):
+    for stage, base in (
+        (fidelity.heap_stage(2, False), scene),
+        (fidelity.heap_stage(2, True), past),
+    ):
         for n in QUICK_SLICE if quick else SLICE:
             wall, cells, answers = timed_heap(base.replace("heap", cells=n), bed, REPEATS)
-            rows.append(row(f"heap in a slice, {stage}", f"{n} cells", cells, wall, **answers))
+            rows.append(row(stage, f"{n} cells", cells, wall, **answers))
     if quick:
         return rows
     bed = plan.compute(scene, plan.default(scene), folder)
     for stage, base, grids, repeats in (
-        ("to the onset", scene, PLAN, REPEATS),
-        ("past the onset", past, PAST_PLAN, 1),
+        (fidelity.heap_stage(3, False), scene, PLAN, REPEATS),
+        (fidelity.heap_stage(3, True), past, PAST_PLAN, 1),
     ):
         for n in grids:
             wall, cells, answers = timed_heap(base.replace("heap", plan_cells=n), bed, repeats)
             more = {"repeats": repeats} | answers
-            rows.append(row(f"heap in plan view, {stage}", f"{n} plan cells", cells, wall, **more))
+            rows.append(row(stage, f"{n} plan cells", cells, wall, **more))
     return rows
 
 
-def packaged_cfd_rows() -> list[dict[str, Any]]:
-    """The CFD on square-15hz at each mesh level, as the packaged studies timed it: the
-    default time scheme and step, a period's wall time (the whole run's over its periods)."""
-    data = resources.files("pipeline") / "data"
-    pareto, cfd3d = (archive.read(data / f"{name}.nc") for name in ("pareto", "cfd3d"))
+def packaged_cfd_rows(out: Path) -> list[dict[str, Any]]:
+    """The CFD on square-15hz at each mesh level, as the studies pareto and cfd3d timed it
+    (their full archives in `out`, else the packaged ones): the default time scheme and
+    step, a period's wall time (the whole run's over its periods)."""
+    (pareto, at_2d), (cfd3d, at_3d) = (
+        fidelity.load(out, f) for f in (fidelity.FILE, fidelity.FILE_3D)
+    )
     mesh = load_scene(SQUARE).mesh
     slice_runs = (pareto["scene"] == SQUARE) & (pareto["tier"] == tiers.cfd(2).name)
     slice_runs &= pareto["time_scheme"] == mesh.time_scheme
     slice_runs &= pareto["steps_per_period"] == mesh.steps_per_period
     return [
-        *per_period(pareto, slice_runs, "CFD in a slice, a period", "pareto"),
-        *per_period(cfd3d, cfd3d["scene"] == SQUARE, "CFD in 3D, a period", "cfd3d"),
+        *per_period(pareto, slice_runs, "CFD in a slice, a period", by("pareto", at_2d)),
+        *per_period(cfd3d, cfd3d["scene"] == SQUARE, "CFD in 3D, a period", by("cfd3d", at_3d)),
     ]
 
 
-def per_period(ds: xr.Dataset, pick: xr.DataArray, stage: str, study: str) -> list[dict]:
+def by(study: str, path: Path) -> str:
+    """Who measured a row read from the archive at `path`: `study`, or its packaged copy."""
+    return f"{study} (packaged)" if path.parent.name == "data" else study
+
+
+def per_period(ds: xr.Dataset, pick: xr.DataArray, stage: str, source: str) -> list[dict]:
     """A row a run `pick` of the packaged study's archive `ds`: its wall time over its
     periods, on the ranks the study ran."""
     repeats = ds["repeats"].values if "repeats" in ds else np.ones(ds.sizes["run"], int)
@@ -144,7 +155,7 @@ def per_period(ds: xr.Dataset, pick: xr.DataArray, stage: str, study: str) -> li
             float(ds["wall_s"].values[i]) / int(ds["periods"].values[i]),
             repeats=int(repeats[i]),
             ranks=int(ds.attrs["ranks"]),
-            source=f"{study} (packaged)",
+            source=source,
         )
         for i in np.flatnonzero(pick.values)
     ]
@@ -167,7 +178,7 @@ def rank_rows(work: Path) -> list[dict[str, Any]]:
 
 def measure(out: Any, *, quick: bool, ranks: int) -> xr.Dataset:
     work = Path(out) / "scaling-runs"
-    rows = potential_rows(quick, work) + heap_rows(quick) + packaged_cfd_rows()
+    rows = potential_rows(quick, work) + heap_rows(quick) + packaged_cfd_rows(Path(out))
     if not quick:
         rows += rank_rows(work)
     return by_run(rows, COLUMNS, ("stage", "resolution"))
