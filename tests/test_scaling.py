@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from pipeline import archive
+from pipeline.scene import load_scene
 from pipeline.studies import by_run, scaling
 
 
@@ -29,20 +30,24 @@ def test_amdahl_recovers_the_parallel_share_and_projects_from_it():
     assert scaling.amdahl(10.0, 12.0)[0] == 0.0  # slower on two: no parallel share
 
 
-def test_the_packaged_cfd_rows_are_the_default_step_a_period(tmp_path):
+def test_the_packaged_cfd_rows_are_the_measured_step_nearest_the_default(tmp_path):
     rows = scaling.packaged_cfd_rows(tmp_path)  # no full bench there: the packaged archives
     pareto = archive.read(resources.files("pipeline") / "data" / "pareto.nc")
+    slice_runs = (
+        (pareto["scene"] == "square-15hz")
+        & (pareto["tier"] == "foam")
+        & (pareto["time_scheme"] == "backward")
+    ).values
+    default = load_scene("square-15hz").mesh.steps_per_period
+    measured = sorted(set(pareto["steps_per_period"].values[slice_runs].tolist()))
+    nearest = min(measured, key=lambda n: abs(n - default))
     coarse = [
         r for r in rows if r["stage"].startswith("CFD in a slice") and "coarse" in r["resolution"]
     ]
     (r,) = coarse
-    pick = (
-        (pareto["scene"] == "square-15hz")
-        & (pareto["tier"] == "foam")
-        & (pareto["level"] == "coarse")
-        & (pareto["time_scheme"] == "backward")
-        & (pareto["steps_per_period"] == 60)
-    ).values
+    assert r["resolution"] == f"level coarse, {nearest} steps a period"
+    pick = slice_runs & (pareto["level"] == "coarse").values
+    pick &= (pareto["steps_per_period"] == nearest).values
     assert r["wall_s"] == float(
         pareto["wall_s"].values[pick][0] / pareto["periods"].values[pick][0]
     )

@@ -123,15 +123,18 @@ def heap_rows(quick: bool) -> list[dict[str, Any]]:
 
 def packaged_cfd_rows(out: Path) -> list[dict[str, Any]]:
     """The CFD on square-15hz at each mesh level, as the studies pareto and cfd3d timed it
-    (their full archives in `out`, else the packaged ones): the default time scheme and
-    step, a period's wall time (the whole run's over its periods)."""
+    (their full archives in `out`, else the packaged ones): the default time scheme and the
+    measured step a period nearest the default, a period's wall time (the whole run's over
+    its periods)."""
     (pareto, at_2d), (cfd3d, at_3d) = (
         fidelity.load(out, f) for f in (fidelity.FILE, fidelity.FILE_3D)
     )
     mesh = load_scene(SQUARE).mesh
     slice_runs = (pareto["scene"] == SQUARE) & (pareto["tier"] == tiers.cfd(2).name)
     slice_runs &= pareto["time_scheme"] == mesh.time_scheme
-    slice_runs &= pareto["steps_per_period"] == mesh.steps_per_period
+    steps = pareto["steps_per_period"].values[slice_runs.values]
+    nearest = steps[np.argmin(np.abs(steps - mesh.steps_per_period))]
+    slice_runs &= pareto["steps_per_period"] == nearest
     return [
         *per_period(pareto, slice_runs, "CFD in a slice, a period", by("pareto", at_2d)),
         *per_period(cfd3d, cfd3d["scene"] == SQUARE, "CFD in 3D, a period", by("cfd3d", at_3d)),
@@ -147,10 +150,12 @@ def per_period(ds: xr.Dataset, pick: xr.DataArray, stage: str, source: str) -> l
     """A row a run `pick` of the packaged study's archive `ds`: its wall time over its
     periods, on the ranks the study ran."""
     repeats = ds["repeats"].values if "repeats" in ds else np.ones(ds.sizes["run"], int)
+    steps = ds["steps_per_period"].values if "steps_per_period" in ds else None
     return [
         row(
             stage,
-            f"level {ds['level'].values[i]}",
+            f"level {ds['level'].values[i]}"
+            + ("" if steps is None else f", {steps[i]} steps a period"),
             int(ds["cells"].values[i]),
             float(ds["wall_s"].values[i]) / int(ds["periods"].values[i]),
             repeats=int(repeats[i]),
