@@ -13,6 +13,7 @@ import dataclasses
 import json
 import math
 import sys
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -375,18 +376,19 @@ def cmd_heap(args: argparse.Namespace) -> None:
         scene = scene.replace("heap", **changes)
     from pipeline import stages, tiers
 
+    pressure = args.pressure or first_rung()
     if args.accuracy is not None:
         if args.cells is not None:
             raise OptionError("--cells and --accuracy both given; allowed: one of them")
-        dims = tiers.TIERS.get(args.pressure).dims
+        dims = tiers.TIERS.get(pressure).dims
         scene, grid = heap_grid(scene, args.accuracy, dims, runs_of(args))
         print(grid_line(args.accuracy, grid))
 
     ds = stages.heap(
-        scene, folder_of(scene, args), pressure=args.pressure, field=args.field, out=args.out
+        scene, folder_of(scene, args), pressure=pressure, field=args.field, out=args.out
     )
     print(
-        f"{ds.attrs['model']} on {args.pressure} pressure ({ds.attrs['bed_field']}), "
+        f"{ds.attrs['model']} on {pressure} pressure ({ds.attrs['bed_field']}), "
         f"{ds.attrs['scheme']}: stopped at {ds.attrs['stop']} t~ = {ds.attrs['t_stop']:.5f} "
         f"({ds['time_s'].values[-1]:.1f} s, {ds['cycles'].values[-1]:.0f} cycles), "
         f"centre h/W = {float(ds['h'].values[-1].flat[0]):.5f}"
@@ -413,14 +415,16 @@ def cmd_generate(args: argparse.Namespace) -> None:
     scene = scene_of(args)
     if args.level is not None:  # another mesh is another scene, in a folder of its own
         scene = scene.replace("mesh", level=args.level)
-    tier = case_tier(args.tier)
+    tier = case_tier(args.tier or cfd_tiers()[0])
     folder = folder_of(scene, args)
     print(tier.generate(scene, folder, ranks=args.np, replace=args.replace))
 
 
 def cmd_solve(args: argparse.Namespace) -> None:
     scene = scene_of(args)
-    entry = case_tier(args.tier).solve(scene, folder_of(scene, args), ranks=args.np)
+    entry = case_tier(args.tier or cfd_tiers()[0]).solve(
+        scene, folder_of(scene, args), ranks=args.np
+    )
     if args.json:
         print(json_text(entry))
         return
@@ -435,7 +439,7 @@ def cmd_extract(args: argparse.Namespace) -> None:
     from pipeline import archive, stages
 
     scene = scene_of(args)
-    path = stages.extract(scene, folder_of(scene, args), tier=args.tier)
+    path = stages.extract(scene, folder_of(scene, args), tier=args.tier or top_tier())
     ds = archive.read(path)
     print(f"{path}: projection on (2.1)'s mode / P0 = {ds.attrs['projection_ratio']:.4f}")
 
@@ -556,6 +560,27 @@ class Deferred(argparse.ArgumentParser):
         return super().format_usage()
 
 
+class Names(Sequence[str]):
+    """A registry's names as an option's `choices`, listed when first checked or shown (the
+    option given, or --help): a command loads the tiers only once it needs them, so a bad
+    scene is refused before they load. An option of `Names` has a metavar (argparse lists
+    the choices of one without) and a default of None, its handler's to resolve."""
+
+    def __init__(self, names: Callable[[], Iterable[str]]) -> None:
+        self._names, self._listed = names, None
+
+    def _list(self) -> list[str]:
+        if self._listed is None:
+            self._listed = list(self._names())
+        return self._listed
+
+    def __getitem__(self, i: Any) -> Any:
+        return self._list()[i]
+
+    def __len__(self) -> int:
+        return len(self._list())
+
+
 def with_json(cmd: argparse.ArgumentParser) -> None:
     cmd.add_argument("--json", action="store_true", help="machine-readable output")
 
@@ -584,12 +609,35 @@ def cfd_tiers() -> list[str]:
     return [t.name for t in tiers.ladder() if isinstance(t, tiers.RunsCase)]
 
 
+def ladder_names() -> list[str]:
+    from pipeline import tiers
+
+    return [t.name for t in tiers.ladder()]
+
+
+def first_rung() -> str:
+    """--pressure's default: the cheapest tier."""
+    return ladder_names()[0]
+
+
+def top_tier() -> str:
+    """extract's default: the CFD of a plain run, not the 3D one asked for by name."""
+    from pipeline import tiers
+
+    return tiers.top().name
+
+
+def with_cfd_tier(cmd: argparse.ArgumentParser, text: str) -> None:
+    cmd.add_argument(
+        "--tier", choices=Names(cfd_tiers), metavar="TIER", help=f"{text}: %(choices)s"
+    )
+
+
 def generate_options(generate: argparse.ArgumentParser) -> None:
     generate.add_argument("scene")
     with_set(generate)
     generate.add_argument("--level", choices=list(MESH_LEVELS), help="mesh level (default: scene)")
-    cfd = cfd_tiers()
-    generate.add_argument("--tier", choices=cfd, default=cfd[0], help="the slice or the 3D tank")
+    with_cfd_tier(generate, "the slice or the 3D tank (default: the slice)")
     generate.add_argument("--np", type=ranks, help=f"MPI ranks to decompose for ({NP_DEFAULT})")
     with_replace(generate)
 
@@ -608,13 +656,10 @@ def solve_options(cmd: argparse.ArgumentParser) -> None:
     with_set(cmd)
     cmd.add_argument("--np", type=ranks, help=f"MPI ranks (1: serial; {NP_DEFAULT})")
     with_json(cmd)
-    cfd = cfd_tiers()
-    cmd.add_argument("--tier", choices=cfd, default=cfd[0], help="the case to run")
+    with_cfd_tier(cmd, "the case to run (default: the slice)")
 
 
 def run_options(cmd: argparse.ArgumentParser) -> None:
-    from pipeline import tiers
-
     cmd.add_argument("scene")
     with_set(cmd)
     cmd.add_argument("--np", type=ranks, help=f"MPI ranks (1: serial; {NP_DEFAULT})")
@@ -623,9 +668,11 @@ def run_options(cmd: argparse.ArgumentParser) -> None:
         "--accuracy", type=float, help=f"{ACCURACY_HELP}; the heap grids as `heap --accuracy`"
     )
     cmd.add_argument("--level", choices=list(MESH_LEVELS), help="CFD mesh level")
-    top = [t.name for t in tiers.ladder()]
     cmd.add_argument(
-        "--tier", choices=top, help="the rung to climb to (default: all but the 3D CFD)"
+        "--tier",
+        choices=Names(ladder_names),
+        metavar="TIER",
+        help="the rung to climb to: %(choices)s (default: all but the 3D CFD)",
     )
     cmd.add_argument(
         "--past-repose", action="store_true", help="the heaps go on past the repose slope"
@@ -636,33 +683,66 @@ def run_options(cmd: argparse.ArgumentParser) -> None:
     with_replace(cmd)
 
 
-def extract_options(extract: argparse.ArgumentParser) -> None:
+def archived_names() -> list[str]:
     from pipeline import tiers
 
+    return [t.name for t in tiers.archived()]
+
+
+def extract_options(extract: argparse.ArgumentParser) -> None:
     extract.add_argument("scene")
     with_set(extract)
-    archived = [t.name for t in tiers.archived()]
-    top = tiers.top().name  # the CFD of a plain run, not the 3D one asked for by name
-    extract.add_argument("--tier", choices=archived, default=top, help=f"default: {top}")
+    extract.add_argument(
+        "--tier",
+        choices=Names(archived_names),
+        metavar="TIER",
+        help="%(choices)s (default: the 2D CFD)",
+    )
+
+
+def tier_names() -> list[str]:
+    from pipeline import tiers
+
+    return list(tiers.TIERS)
+
+
+def field_names() -> list[str]:
+    from pipeline.heap.problem import BED_FIELDS
+
+    return list(BED_FIELDS)
+
+
+def model_names() -> list[str]:
+    from pipeline.heap.model import MODELS
+
+    return list(MODELS)
+
+
+def scheme_names() -> list[str]:
+    from pipeline.heap.schemes import SCHEMES
+
+    return list(SCHEMES)
 
 
 def heap_options(heap: argparse.ArgumentParser) -> None:
-    from pipeline import tiers
-    from pipeline.heap.model import MODELS
-    from pipeline.heap.problem import BED_FIELDS
-    from pipeline.heap.schemes import SCHEMES
-
     heap.add_argument("scene")
     with_set(heap)
-    heap.add_argument("--pressure", choices=list(tiers.TIERS), default=tiers.ladder()[0].name)
+    heap.add_argument(
+        "--pressure",
+        choices=Names(tier_names),
+        metavar="TIER",
+        help="the bed pressure's tier: %(choices)s (default: the first, the cheapest)",
+    )
     heap.add_argument(
         "--field",
-        choices=list(BED_FIELDS),
+        choices=Names(field_names),
+        metavar="FIELD",
         default="sampled",
-        help="a tier that samples the bed: its sampled field or the harmonic extension",
+        help="a tier that samples the bed: its sampled field or the harmonic extension: "
+        "%(choices)s (default: %(default)s)",
     )
-    heap.add_argument("--model", choices=list(MODELS))
-    heap.add_argument("--scheme", choices=list(SCHEMES))
+    heap.add_argument("--model", choices=Names(model_names), metavar="MODEL", help="%(choices)s")
+    heap.add_argument("--scheme", choices=Names(scheme_names), metavar="SCHEME", help="%(choices)s")
     heap.add_argument("--cells", type=int)
     heap.add_argument("--accuracy", type=float, help=HEAP_ACCURACY_HELP)
     heap.add_argument("--t-end", type=float, help="end time t~ (default: stop at the repose slope)")
