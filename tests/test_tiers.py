@@ -112,7 +112,8 @@ def test_the_registered_tiers_and_their_places():
     # a plain run climbs to the 2D CFD: the 3D one runs when asked for (minutes)
     assert tiers.top().name == "foam" and tiers.get("foam3d").on_request
     assert (tiers.cfd(2).name, tiers.cfd(3).name) == ("foam", "foam3d")
-    assert cli.parser().parse_args(["extract", "square-15hz"]).tier == "foam"
+    assert cli.parser().parse_args(["extract", "square-15hz"]).tier is None  # the handler's:
+    assert cli.top_tier() == "foam"
     for tier in tiers.TIERS.values():
         assert tier.dims in (2, 3)
     for tier in tiers.ladder():
