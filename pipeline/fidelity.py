@@ -297,6 +297,8 @@ def heap_grid(
     rows = rows[np.argsort(scaling["cells"].values[rows])]
     answers = np.stack([scaling[k].values[rows] for k in HEAP_ANSWERS], axis=1)
     reached = ~np.isnan(answers[-1])
+    if not reached.any():
+        raise OptionError(f"{source}: no heap answers measured for '{stage}'; run `make data`")
     change = np.abs(answers[:, reached] / answers[-1, reached] - 1.0).max(axis=1)
     along, wall = scaling["cells_x"].values[rows], scaling["wall_s"].values[rows]
     meeting = [i for i in range(len(rows) - 1) if change[i] <= accuracy]

@@ -68,3 +68,29 @@ def test_the_table_names_each_stage_its_exponent_and_the_ranks():
     assert "- heap in a slice, to the onset: b = 1.00" in text
     assert "- coarse (7509 cells): 6 s a period on one rank, 4 s on two (speed-up 1.50)" in text
     assert "a parallel share of 0.67" in text
+
+
+def test_the_table_says_what_heap_accuracy_takes_from_its_rows():
+    """The block lists, for each heap stage with answers on two grids or more, the grid
+    `fidelity.heap_grid` takes at each of a few accuracies, or the bound it refuses with."""
+    answers = {"t_onset_s": 100.0, "h_onset": 0.2, "cells_x": 100}
+    rows = [
+        scaling.row("heap in a slice, to the onset", "100 cells", 100, 0.1, **answers),
+        scaling.row(
+            "heap in a slice, to the onset",
+            "200 cells",
+            200,
+            0.2,
+            **answers | {"cells_x": 200, "t_onset_s": 101.0},
+        ),
+    ]
+    text = scaling.table(by_run(rows, scaling.COLUMNS, ("stage", "resolution")))
+    taken = text.partition("The heap grid `heap --accuracy A` takes")[2]
+    line = next(x for x in taken.splitlines() if x.startswith("| heap in a slice, to the onset |"))
+    cells = [c.strip() for c in line.strip("|").split("|")][1:]
+    accuracies = scaling.ACCURACIES
+    for a, cell in zip(accuracies, cells, strict=True):  # 100 cells is off by 1/101
+        assert cell.startswith("100 (0.99%") if a >= 1 / 101 else cell.startswith("refused"), (
+            a,
+            cell,
+        )

@@ -22,6 +22,7 @@ import numpy as np
 import xarray as xr
 
 from pipeline import fidelity, tiers
+from pipeline.errors import OptionError
 from pipeline.heap.problem import HeapProblem
 from pipeline.heap.run import run_heap
 from pipeline.runfolder import RunFolder
@@ -51,6 +52,7 @@ PAST_PLAN = (20, 40, 60)  # past the onset (100 takes minutes: docs/results/spee
 QUICK_SLICE = (100, 200)  # the quick bench's
 REPEATS = 3
 AMDAHL_RANKS = (4, 8, 16, 32)
+ACCURACIES = (0.001, 0.005, 0.01, 0.02, 0.05)  # the table of what `heap --accuracy` takes
 RANK_LEVELS = ("coarse", "medium")  # the 3D CFD on one rank and two
 BY_RANKS = "CFD in 3D, a period, by ranks"
 MEASURED = "this study"
@@ -223,4 +225,31 @@ def table(ds: xr.Dataset) -> str:
             f"{two:.3g} s on two (speed-up {one / two:.2f}); a parallel share of {share:.2f}, "
             f"which projects a speed-up of {projected}."
         )
+    lines += ["", *accuracy_lines(ds)]
     return "\n".join(lines)
+
+
+def accuracy_lines(ds: xr.Dataset) -> list[str]:
+    """What `heap --accuracy A` takes from these rows (`fidelity.heap_grid`), for a few A."""
+    stages = [(d, past) for d in (2, 3) for past in (False, True)]
+    answered = np.isfinite(ds["t_onset_s"].values)
+    stages = [
+        sd
+        for sd in stages
+        if np.sum(answered & (ds["stage"] == fidelity.heap_stage(*sd)).values) > 1
+    ]
+    if not stages:
+        return []
+    head = " | ".join(f"`--accuracy {a:g}`" for a in ACCURACIES)
+    out = ["The heap grid `heap --accuracy A` takes from these rows:", ""]
+    out += [f"| heap | {head} |", "|---" * (len(ACCURACIES) + 1) + "|"]
+    for dims, past in stages:
+        cells = []
+        for a in ACCURACIES:
+            try:
+                g = fidelity.heap_grid(a, dims, past, ds)
+                cells.append(f"{g.cells} ({g.error:.2%}, {g.wall_s:.3g} s)")
+            except OptionError as exc:
+                cells.append(f"refused ({str(exc).rpartition('; ')[2]})")
+        out.append(f"| {fidelity.heap_stage(dims, past)} | " + " | ".join(cells) + " |")
+    return out
