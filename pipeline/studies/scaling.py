@@ -15,14 +15,14 @@ level and the scene, not on the cost of a step.
 from __future__ import annotations
 
 import math
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import xarray as xr
 
-from pipeline import archive, tiers
+from pipeline import fidelity, tiers
+from pipeline.errors import OptionError
 from pipeline.heap.problem import HeapProblem
 from pipeline.heap.run import run_heap
 from pipeline.runfolder import RunFolder
@@ -35,6 +35,7 @@ COLUMNS = {
     "stage": ("1", "stage", ""),
     "resolution": ("1", "resolution", ""),
     "cells": ("1", "cells", "d"),
+    "cells_x": ("1", "heap cells along x", None),  # the heap's grid, as `--accuracy` sets it
     "repeats": ("1", "runs (median of)", "d"),
     "ranks": ("1", "ranks", "d"),
     "wall_s": ("s", "wall time", ".3g"),
@@ -44,13 +45,14 @@ COLUMNS = {
     "final_ratio": ("1", "final / onset centre height", ".4f"),
     "t_final_s": ("s", "final shape reached", ".1f"),
 }
-HEAP = ("t_onset_s", "h_onset", "final_ratio", "t_final_s")  # NaN where not a heap's
+HEAP = ("cells_x", *fidelity.HEAP_ANSWERS)  # NaN where not a heap's
 SLICE = (100, 200, 400, 800)  # the heap's cells on [0, 2W]
 PLAN = (20, 40, 60, 100)  # plan cells along x, to the onset
 PAST_PLAN = (20, 40, 60)  # past the onset (100 takes minutes: docs/results/speed.md)
 QUICK_SLICE = (100, 200)  # the quick bench's
 REPEATS = 3
 AMDAHL_RANKS = (4, 8, 16, 32)
+ACCURACIES = (0.001, 0.005, 0.01, 0.02, 0.05)  # the table of what `heap --accuracy` takes
 RANK_LEVELS = ("coarse", "medium")  # the 3D CFD on one rank and two
 BY_RANKS = "CFD in 3D, a period, by ranks"
 MEASURED = "this study"
@@ -89,6 +91,7 @@ def timed_heap(scene: Any, bed: Any, repeats: int) -> tuple[float, int, dict[str
             "t_onset_s": a["t_stop"] * a["tau_s"],
             "h_onset": float(ds["h"].values[-1].flat[0]),
         }
+    answers["cells_x"] = ds.sizes["x"]
     return wall, ds.sizes["x"] * ds.sizes.get("z", 1), answers
 
 
@@ -99,52 +102,67 @@ def heap_rows(quick: bool) -> list[dict[str, Any]]:
     folder = RunFolder.of(scene)  # the potential flow keeps no case: nothing is written
     flat, plan = tiers.grid(2), tiers.grid(3)
     bed = flat.compute(scene, flat.default(scene), folder)
-    for stage, base in (("to the onset", scene), ("past the onset", past)):
+    for stage, base in (
+        (fidelity.heap_stage(2, False), scene),
+        (fidelity.heap_stage(2, True), past),
+    ):
         for n in QUICK_SLICE if quick else SLICE:
             wall, cells, answers = timed_heap(base.replace("heap", cells=n), bed, REPEATS)
-            rows.append(row(f"heap in a slice, {stage}", f"{n} cells", cells, wall, **answers))
+            rows.append(row(stage, f"{n} cells", cells, wall, **answers))
     if quick:
         return rows
     bed = plan.compute(scene, plan.default(scene), folder)
     for stage, base, grids, repeats in (
-        ("to the onset", scene, PLAN, REPEATS),
-        ("past the onset", past, PAST_PLAN, 1),
+        (fidelity.heap_stage(3, False), scene, PLAN, REPEATS),
+        (fidelity.heap_stage(3, True), past, PAST_PLAN, 1),
     ):
         for n in grids:
             wall, cells, answers = timed_heap(base.replace("heap", plan_cells=n), bed, repeats)
             more = {"repeats": repeats} | answers
-            rows.append(row(f"heap in plan view, {stage}", f"{n} plan cells", cells, wall, **more))
+            rows.append(row(stage, f"{n} plan cells", cells, wall, **more))
     return rows
 
 
-def packaged_cfd_rows() -> list[dict[str, Any]]:
-    """The CFD on square-15hz at each mesh level, as the packaged studies timed it: the
-    default time scheme and step, a period's wall time (the whole run's over its periods)."""
-    data = resources.files("pipeline") / "data"
-    pareto, cfd3d = (archive.read(data / f"{name}.nc") for name in ("pareto", "cfd3d"))
+def packaged_cfd_rows(out: Path) -> list[dict[str, Any]]:
+    """The CFD on square-15hz at each mesh level, as the studies pareto and cfd3d timed it
+    (their full archives in `out`, else the packaged ones): the default time scheme and the
+    measured step a period nearest the default, a period's wall time (the whole run's over
+    its periods)."""
+    (pareto, at_2d), (cfd3d, at_3d) = (
+        fidelity.load(out, f) for f in (fidelity.FILE, fidelity.FILE_3D)
+    )
     mesh = load_scene(SQUARE).mesh
     slice_runs = (pareto["scene"] == SQUARE) & (pareto["tier"] == tiers.cfd(2).name)
     slice_runs &= pareto["time_scheme"] == mesh.time_scheme
-    slice_runs &= pareto["steps_per_period"] == mesh.steps_per_period
+    steps = pareto["steps_per_period"].values[slice_runs.values]
+    nearest = steps[np.argmin(np.abs(steps - mesh.steps_per_period))]
+    slice_runs &= pareto["steps_per_period"] == nearest
     return [
-        *per_period(pareto, slice_runs, "CFD in a slice, a period", "pareto"),
-        *per_period(cfd3d, cfd3d["scene"] == SQUARE, "CFD in 3D, a period", "cfd3d"),
+        *per_period(pareto, slice_runs, "CFD in a slice, a period", by("pareto", at_2d)),
+        *per_period(cfd3d, cfd3d["scene"] == SQUARE, "CFD in 3D, a period", by("cfd3d", at_3d)),
     ]
 
 
-def per_period(ds: xr.Dataset, pick: xr.DataArray, stage: str, study: str) -> list[dict]:
+def by(study: str, path: Path) -> str:
+    """Who measured a row read from the archive at `path`: `study`, or its packaged copy."""
+    return f"{study} (packaged)" if path.parent.name == "data" else study
+
+
+def per_period(ds: xr.Dataset, pick: xr.DataArray, stage: str, source: str) -> list[dict]:
     """A row a run `pick` of the packaged study's archive `ds`: its wall time over its
     periods, on the ranks the study ran."""
     repeats = ds["repeats"].values if "repeats" in ds else np.ones(ds.sizes["run"], int)
+    steps = ds["steps_per_period"].values if "steps_per_period" in ds else None
     return [
         row(
             stage,
-            f"level {ds['level'].values[i]}",
+            f"level {ds['level'].values[i]}"
+            + ("" if steps is None else f", {steps[i]} steps a period"),
             int(ds["cells"].values[i]),
             float(ds["wall_s"].values[i]) / int(ds["periods"].values[i]),
             repeats=int(repeats[i]),
             ranks=int(ds.attrs["ranks"]),
-            source=f"{study} (packaged)",
+            source=source,
         )
         for i in np.flatnonzero(pick.values)
     ]
@@ -167,7 +185,7 @@ def rank_rows(work: Path) -> list[dict[str, Any]]:
 
 def measure(out: Any, *, quick: bool, ranks: int) -> xr.Dataset:
     work = Path(out) / "scaling-runs"
-    rows = potential_rows(quick, work) + heap_rows(quick) + packaged_cfd_rows()
+    rows = potential_rows(quick, work) + heap_rows(quick) + packaged_cfd_rows(Path(out))
     if not quick:
         rows += rank_rows(work)
     return by_run(rows, COLUMNS, ("stage", "resolution"))
@@ -207,4 +225,31 @@ def table(ds: xr.Dataset) -> str:
             f"{two:.3g} s on two (speed-up {one / two:.2f}); a parallel share of {share:.2f}, "
             f"which projects a speed-up of {projected}."
         )
+    lines += ["", *accuracy_lines(ds)]
     return "\n".join(lines)
+
+
+def accuracy_lines(ds: xr.Dataset) -> list[str]:
+    """What `heap --accuracy A` takes from these rows (`fidelity.heap_grid`), for a few A."""
+    stages = [(d, past) for d in (2, 3) for past in (False, True)]
+    answered = np.isfinite(ds["t_onset_s"].values)
+    stages = [
+        sd
+        for sd in stages
+        if np.sum(answered & (ds["stage"] == fidelity.heap_stage(*sd)).values) > 1
+    ]
+    if not stages:
+        return []
+    head = " | ".join(f"`--accuracy {a:g}`" for a in ACCURACIES)
+    out = ["The heap grid `heap --accuracy A` takes from these rows:", ""]
+    out += [f"| heap | {head} |", "|---" * (len(ACCURACIES) + 1) + "|"]
+    for dims, past in stages:
+        cells = []
+        for a in ACCURACIES:
+            try:
+                g = fidelity.heap_grid(a, dims, past, ds)
+                cells.append(f"{g.cells} ({g.error:.2%}, {g.wall_s:.3g} s)")
+            except OptionError as exc:
+                cells.append(f"refused ({str(exc).rpartition('; ')[2]})")
+        out.append(f"| {fidelity.heap_stage(dims, past)} | " + " | ".join(cells) + " |")
+    return out
