@@ -140,7 +140,9 @@ class Forcing:
 @dataclass(frozen=True)
 class Mesh:
     level: str = _choice(tuple(MESH_LEVELS), "CFD mesh level", "coarse")
-    steps_per_period: int = _num("1", 8, 4000, "CFD time steps per plate period", 60)
+    # the cheapest that keeps the slice's projection within 0.5 % (docs/results/cfd.md, "What
+    # the time step and the correctors buy")
+    steps_per_period: int = _num("1", 8, 4000, "CFD time steps per plate period", 48)
     time_scheme: str = _choice(TIME_SCHEMES, "CFD time scheme (ddtSchemes)", "backward")
     max_periods: int = _num("1", 2, 200, "most periods the CFD runs before giving up", 8)
     periodic_tolerance: float = _num(
@@ -631,7 +633,7 @@ def _check_consistency(source: str, scene: Scene) -> None:
         fail(
             f"[mesh] steps_per_period = {scene.mesh.steps_per_period} is below "
             f"{MIN_STEPS_PER_PERIOD}: the run stays stable but its bed pressure is off by more "
-            f"than 10 %; allowed: {MIN_STEPS_PER_PERIOD} or more (60 is the default)"
+            f"than 10 %; allowed: {MIN_STEPS_PER_PERIOD} or more (48 is the default)"
         )
     if t.half_width <= p.half_width:
         fail(

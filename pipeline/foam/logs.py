@@ -6,6 +6,7 @@ form (`Time = t`, `ExecutionTime = ... ClockTime = N s`, checkMesh's summary lin
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 from pathlib import Path
@@ -16,6 +17,7 @@ CLOCK_TAIL_BYTES = 65536  # ClockTime is searched in the last 64 kB of a solver 
 MESH_OK = "Mesh OK."
 TIME_LINE = re.compile(rb"^Time = ([-+0-9.eE]+)\s*$", re.MULTILINE)
 CLOCK_TIME = re.compile(r"ClockTime\s*=\s*([0-9.eE+-]+)\s*s")
+EXECUTION_TIME = re.compile(r"ExecutionTime\s*=\s*([0-9.eE+-]+)\s*s")
 NON_ORTHOGONALITY = re.compile(r"Mesh non-orthogonality Max:\s*([0-9.eE+-]+)")
 SKEWNESS = re.compile(r"Max skewness = ([0-9.eE+-]+)")
 
@@ -47,6 +49,18 @@ def clock_time(path: Path) -> float:
         tail = fh.read().decode(errors="replace")
     found = CLOCK_TIME.findall(tail)
     return float(found[-1]) if found else math.nan
+
+
+def cpu_seconds(path: Path) -> float:
+    """The CPU seconds of every solver process a log holds (a run appends each process's log
+    to one file): the sum of each process's last `ExecutionTime`, which restarts from 0 with
+    each process (rank 0's in a parallel run); NaN without one."""
+    text = Path(path).read_text(errors="replace") if Path(path).is_file() else ""
+    times = [float(v) for v in EXECUTION_TIME.findall(text)]
+    if not times:
+        return math.nan
+    ends = [a for a, b in itertools.pairwise(times) if b < a]
+    return sum(ends) + times[-1]
 
 
 def mesh_ok(text: str) -> bool:

@@ -43,16 +43,23 @@ QUICK_GRID = {"coarse": (40, 60)}
 GRID_3D = {"coarse": (60,), "medium": (60,), "fine": (60,)}
 QUICK_GRID_3D = {"coarse": (60,)}
 CASES = {2: "case", 3: "case3d"}  # the case folder under runs/<scene> of each geometry
-# MPI ranks when none are asked for: the slice runs faster serial (its cells are too few for
-# two ranks to pay their messages: docs/results/cfd.md, "Serial or two ranks"), the quarter
-# tank on 2.
-DEFAULT_RANKS = {2: 1, 3: 2}
+# MPI ranks when none are asked for, by the case's cells: serial below TWO_RANKS_FROM. The
+# study `scaling` measured the quarter tank's coarse case (7509 cells) faster on one rank than
+# on two and its medium one (26669 cells) faster on two; the slice's 1668 serial too
+# (docs/results/cfd.md, "Serial or two ranks"). The threshold is the two levels' geometric mean.
+TWO_RANKS_FROM = 14_000
 GAP_KEPT = 0.85  # the largest share of H - A, the plate's lowest, a grown bed's CFD ran to
 
 
-def ranks_for(dims: int, ranks: int | None) -> int:
-    """`ranks`, or DEFAULT_RANKS for the geometry when none are asked for."""
-    return DEFAULT_RANKS[dims] if ranks is None else ranks
+def ranks_for(scene: Scene, dims: int, ranks: int | None) -> int:
+    """`ranks`, or when none are asked for 1 or 2 by the cells of the scene's case
+    (TWO_RANKS_FROM)."""
+    if ranks is not None:
+        return ranks
+    from pipeline.foam import case
+
+    cells = case.cell_count(case.case_parameters(scene, dims=dims, n_subdomains=1))
+    return 2 if cells >= TWO_RANKS_FROM else 1
 
 
 def case_dir(folder: RunFolder, dims: int, *, grown: bool = False) -> Path:
@@ -101,12 +108,12 @@ def generate(
     replace: bool = False,
 ) -> Path:
     """runs/<scene>/case (the slice) or case3d (the quarter tank): the case of `scene`,
-    decomposed for `ranks` (default DEFAULT_RANKS; an unchanged case is left untouched),
+    decomposed for `ranks` (default `ranks_for`; an unchanged case is left untouched),
     under the case's lock. A solved case of other inputs is refused, or with `replace` kept
     aside (`case.generate`)."""
     from pipeline.foam import case
 
-    ranks = ranks_for(dims, ranks)
+    ranks = ranks_for(scene, dims, ranks)
     where = case_dir(folder, dims)
     check_case_path(where)
     start = time.perf_counter()
@@ -134,10 +141,10 @@ def solve(
     dims: int = 2,
 ) -> dict[str, Any]:
     """Run the generated case until periodic (a periodic case returns at once), on `ranks`
-    (default DEFAULT_RANKS)."""
+    (default `ranks_for`)."""
     from pipeline.foam import case, runner
 
-    ranks = ranks_for(dims, ranks)
+    ranks = ranks_for(scene, dims, ranks)
     where = case_dir(folder, dims)
     if not (where / case.CASE_JSON).is_file():
         tier = " --tier foam3d" if dims == 3 else ""
@@ -178,7 +185,7 @@ def run_grown(
     from pipeline.foam import case, runner
     from pipeline.foam.foamcase import FoamCase
 
-    ranks = ranks_for(dims, ranks)
+    ranks = ranks_for(scene, dims, ranks)
     where = case_dir(folder, dims, grown=True)
     with folder.solving(where):  # the scratch case of each update: regenerated, then run
         last = FoamCase(where).times() if (where / case.CASE_JSON).is_file() else []
