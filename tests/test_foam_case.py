@@ -43,7 +43,7 @@ from pipeline.foam.foamcase import (
     read_points,
     time_name,
 )
-from pipeline.foam.logs import check_mesh_summary, last_time
+from pipeline.foam.logs import check_mesh_summary, cpu_seconds, last_time
 from pipeline.foam.runner import cell_centres
 from pipeline.foam.sampling import PROBE_DIR, PROBE_LOCATIONS, probe_locations, probed_cells
 from pipeline.foam.tools import foam_env
@@ -165,7 +165,7 @@ def test_delta_t_is_written_at_full_precision(tmp_path):
         ln for ln in (case / PARAMETERS).read_text().splitlines() if ln.startswith("deltaT ")
     )
     value = line.split()[1].rstrip(";")
-    assert float(value) == 1.0 / 900.0  # round trip: all 17 digits are there
+    assert float(value) == 1.0 / 720.0  # 48 steps at 15 Hz, round trip: all 17 digits there
     assert len(value.replace("0.", "", 1).lstrip("0")) >= 15
 
 
@@ -180,11 +180,11 @@ def test_regeneration_is_byte_identical_and_a_change_is_detected(tmp_path):
     assert (case / "0.1").is_dir(), "same inputs: the run's results stay"
 
     # another scene's values: a case that ran is refused, naming what differs; nothing moves
-    with pytest.raises(RecordError, match=r"mesh.steps_per_period: 60 -> 120.*--replace"):
+    with pytest.raises(RecordError, match=r"mesh.steps_per_period: 48 -> 120.*--replace"):
         generate(scene(steps_per_period=120), case)
     assert (case / "0.1").is_dir()
     assert {k: v for k, v in files_of(case).items() if k in first} == first
-    assert json.loads((case / CASE_JSON).read_text())["scene"]["mesh"]["steps_per_period"] == 60
+    assert json.loads((case / CASE_JSON).read_text())["scene"]["mesh"]["steps_per_period"] == 48
     generate(scene(steps_per_period=120), case, on_other="aside")  # --replace
     record = json.loads((case / CASE_JSON).read_text())
     assert record["scene"]["mesh"]["steps_per_period"] == 120
@@ -211,6 +211,9 @@ def test_openfoam_reads_the_generated_dictionaries(tmp_path):
     p = json.loads((case / CASE_JSON).read_text())["parameters"]
     assert float(foam_dictionary(case, "system/controlDict", "deltaT")) == 1.0 / 900.0
     assert float(foam_dictionary(case, "system/controlDict", "writeInterval")) == 15
+    # the default correctors (SOLVER_CONTROLS): PISO, the non-orthogonal correction explicit
+    assert int(foam_dictionary(case, "system/fvSolution", "PIMPLE/nOuterCorrectors")) == 1
+    assert int(foam_dictionary(case, "system/fvSolution", "PIMPLE/nNonOrthogonalCorrectors")) == 0
     assert foam_dictionary(case, "system/fvSchemes", "ddtSchemes/default") == "backward"
     diffusivity = foam_dictionary(
         case, "constant/dynamicMeshDict", "displacementLaplacianCoeffs/diffusivity"
@@ -513,6 +516,35 @@ def test_points_files_are_read_with_and_without_a_header(tmp_path):
     (tmp_path / "binary").write_text(header + "3\x00\x01")
     with pytest.raises(SolverError, match="not an ascii pointField"):
         read_points(tmp_path / "binary")
+
+
+def test_default_ranks_follow_the_cells():
+    """Serial below TWO_RANKS_FROM cells, 2 ranks from there: the slice's levels up to medium
+    and the quarter tank's coarse serial (study `scaling`: 7509 cells faster on one rank), its
+    medium on two (26669 cells faster on two); asked-for ranks win."""
+    from pipeline.tiers.foam import TWO_RANKS_FROM, ranks_for
+
+    square = load_scene("square-15hz")
+    at = {
+        (dims, level): ranks_for(square.replace("mesh", level=level), dims, None)
+        for dims in (2, 3)
+        for level in ("coarse", "medium")
+    }
+    assert at == {(2, "coarse"): 1, (2, "medium"): 1, (3, "coarse"): 1, (3, "medium"): 2}
+    assert 7509 < TWO_RANKS_FROM <= 26669
+    assert ranks_for(square, 2, 3) == 3
+
+
+def test_cpu_seconds_sum_every_process_of_a_log(tmp_path):
+    """A log that holds two solver processes (a run per period appends to one log): each
+    process's last ExecutionTime, summed; ClockTime is not CPU time."""
+    log = tmp_path / "log.pimpleFoam"
+    step = "Time = {t}\nExecutionTime = {e} s  ClockTime = {c} s\n"
+    first = [step.format(t=t, e=e, c=c) for t, e, c in ((1, 0.5, 1), (2, 1.25, 2))]
+    second = [step.format(t=t, e=e, c=c) for t, e, c in ((3, 0.25, 1), (4, 0.75, 1))]
+    log.write_text("".join(first + second))
+    assert cpu_seconds(log) == 1.25 + 0.75
+    assert math.isnan(cpu_seconds(tmp_path / "none"))
 
 
 def test_log_lines():

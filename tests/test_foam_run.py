@@ -24,7 +24,7 @@ import pytest
 from pipeline.errors import RecordError, SolverError
 from pipeline.foam.case import cell_count, generate, read_record
 from pipeline.foam.foamcase import FoamCase
-from pipeline.foam.logs import TIME_LINE
+from pipeline.foam.logs import TIME_LINE, cpu_seconds
 from pipeline.foam.runner import solve
 from pipeline.harmonic import first_harmonic
 from pipeline.scene import Scene, load_scene
@@ -142,6 +142,22 @@ def test_the_bed_does_not_move_and_the_mesh_holds(serial, parallel):
         assert set(checks) == {"T/4", "3T/4"}
         assert checks["T/4"]["time"] == pytest.approx(1 / 60, rel=1e-6)
         assert all(c["ok"] for c in checks.values()), checks
+
+
+def test_the_default_moved_mesh_needs_no_non_orthogonal_corrector(tmp_path):
+    """The default case of square-15hz (coarse, 48 steps) at its extreme plate positions: its
+    cells stay within 7.5 degrees of orthogonal (measured 7.0 at T/4 and 7.1 at 3T/4, the
+    Laplacian motion's shear at the plate edge), where the default's explicit non-orthogonal
+    correction moved the projection by +0.02 % (docs/results/cfd.md). The motion depends
+    only on the plate position, so the first period's extremes are every period's."""
+    require_openfoam()
+    scene = load_scene("square-15hz").replace("mesh", max_periods=2, periodic_tolerance=1e-8)
+    case = generate(scene, tmp_path / "case", n_subdomains=1)
+    solve(scene, case, ranks=1, progress=False)
+    checks = check_mesh_at_extremes(case)
+    assert all(c["ok"] for c in checks.values()), checks
+    assert max(c["max_non_orthogonality"] for c in checks.values()) < 7.5, checks
+    assert cpu_seconds(case / "log.pimpleFoam") > 0.0  # one process: its last ExecutionTime
 
 
 def test_a_finished_case_is_not_run_again(serial):
