@@ -149,7 +149,7 @@ class Mesh:
         "1", 1e-8, 0.1, "cycle-to-cycle change of p_s that counts as periodic", 1e-3
     )
     # rest, or the potential flow at t = 0; measured: the start does not shorten the run
-    # (docs/results/cfd.md, "What the start and the solver settings buy")
+    # (docs/results/cfd.md, "What the time step and the correctors buy")
     start: str = _choice(CFD_STARTS, "the CFD's initial velocity field", "rest")
 
     @property

@@ -103,7 +103,7 @@ Z_FRACTION = 0.05  # one-cell thickness in z / W (any value: the z direction is 
 # by conjugate gradients: on the moving mesh GAMG builds its levels again at every step, and
 # without correctPhi's flux solve after each mesh motion (the pressure corrector makes the
 # flux conservative in the same step) the 2D default runs in 0.6 of the time, its projection
-# +0.02 % (docs/results/cfd.md, "What the start and the solver settings buy"). One outer
+# +0.02 % (docs/results/cfd.md, "What the time step and the correctors buy"). One outer
 # corrector (PISO) and no non-orthogonal corrector (the moved mesh is at most 7 degrees
 # non-orthogonal) are the cheapest correctors whose projection stays within 0.5 % of the finest
 # run (cfd.md, "What the time step and the correctors buy").

@@ -46,6 +46,7 @@ def name(steps: int, outer: int, non_orth: int) -> str:
 
 
 OLD = correctors(2, 1)  # fa73e7e's correctors
+LOOSE = {"pTolerance": 1e-6, "pcorrTolerance": 1e-6, "UTolerance": 1e-7}  # 100 times looser
 BEFORE = "c5eba6e's path (60 steps, 2 outer, 1 non-orth.; GAMG, correctPhi, a process a period)"
 FINEST = name(120, 2, 1)
 PREVIOUS = name(60, 2, 1)  # fa73e7e's default
@@ -59,6 +60,7 @@ VARIANTS: dict[str, Variant] = {
     },
     name(48, 2, 0): Variant(48, correctors(2, 0)),
     name(48, 1, 1): Variant(48, correctors(1, 1)),
+    f"{DEFAULT}, tolerances 1e-6": Variant(48, LOOSE),
     f"{PREVIOUS}, 1 rank": Variant(60, OLD, ranks=1),
     f"{DEFAULT}, 1 rank": Variant(48, ranks=1),
     f"{DEFAULT}, 2 ranks": Variant(48, ranks=2),
