@@ -23,7 +23,7 @@ def test_run_every_stage_then_again_without_openfoam(tmp_path):
         assert (heaps / name).is_file(), name
     assert (heaps / "centre-height.png").is_file() and folder.summary.is_file()
     foam = archive.read(root / "pressure.nc")
-    assert foam.attrs["tier"] == "foam" and foam.sizes["time_s"] > 100
+    assert foam.attrs["tier"] == "foam" and foam.sizes["time_s"] == 2 * 48  # 2 periods fitted
     assert 1.8 < foam.attrs["projection_ratio"] < 2.5  # measured 2.13 on this mesh
     heap = archive.read(heaps / "heap-foam.nc")
     assert heap.attrs["pressure"] == "foam" and heap.attrs["stop"] == "repose"

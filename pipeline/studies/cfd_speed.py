@@ -4,7 +4,7 @@ periodic, the solver's wall and CPU time (medians), and the projection against t
 finest run (the most steps, 2 outer and 1 non-orthogonal corrector) and against fa73e7e's
 default (60 steps, 2 outer, 1 non-orthogonal). The defaults (`[mesh] steps_per_period`,
 `foam.case.SOLVER_CONTROLS`) are the cheapest variant of the 2D square-15hz whose projection is
-within ACCURACY of both. Not measured by the quick bench."""
+within 0.5 % of both (issue 25). Not measured by the quick bench."""
 
 from __future__ import annotations
 
@@ -22,7 +22,6 @@ from pipeline.studies import SQUARE, by_run, markdown
 
 TITLE = "The CFD's run path, time step, correctors and ranks"
 REPEATS = 3
-ACCURACY = 0.005  # issue 25: the 2D default's projection within 0.5 % of today's
 
 
 @dataclass(frozen=True)
