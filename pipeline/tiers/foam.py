@@ -35,12 +35,12 @@ from pipeline.tiers import (
 )
 from pipeline.tiers.grown import bed_height, suction, surface_fit
 
-# Steps per period the fidelity ladder measures at each level, each with every time scheme,
-# the default's among them; the reference is the finest: the last level, backward, the most.
-STEPS = Mesh().steps_per_period  # the default
-GRID = {"coarse": (40, STEPS, 60, 120), "medium": (40, STEPS, 60, 120), "fine": (STEPS, 60, 120)}
+# Steps per period the fidelity ladder measures at each level, each with every time scheme;
+# the reference is the finest: the last level, backward, the most steps.
+GRID = {"coarse": (40, 60, 120), "medium": (40, 60, 120), "fine": (60, 120)}
 QUICK_GRID = {"coarse": (40, 60)}
 # The quarter tank: its levels at the default time step (a fine 3D run takes minutes).
+STEPS = Mesh().steps_per_period
 GRID_3D = {level: (STEPS,) for level in MESH_LEVELS_3D}
 QUICK_GRID_3D = {"coarse": (STEPS,)}
 CASES = {2: "case", 3: "case3d"}  # the case folder under runs/<scene> of each geometry
