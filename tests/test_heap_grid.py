@@ -4,6 +4,8 @@ accuracy of the finest grid the study scaling measured (the packaged archive), t
 
 from __future__ import annotations
 
+from importlib import resources
+
 import numpy as np
 import pytest
 
@@ -11,7 +13,7 @@ from pipeline import archive, fidelity
 from pipeline.errors import OptionError
 from tests.conftest import heapfoam
 
-SCALING, _ = fidelity.load(None, fidelity.SCALING)
+SCALING = archive.read(resources.files("pipeline") / "data" / fidelity.SCALING)  # packaged
 STAGES = [(dims, past) for dims in (2, 3) for past in (False, True)]
 
 

@@ -5,7 +5,7 @@ what more ranks would by Amdahl's law: past this machine's two cores the route i
 the sweep's Slurm profile (`heapfoam sweep --profile`).
 
 Measured here: the potential flow in 2D and 3D on its grids, the heap to the repose onset and
-past it to the steady shape in a slice and in plan view, and the 3D CFD's coarse case on one
+past it to the steady shape in a slice and in plan view, and the 3D CFD's levels on one
 rank and on two (the full bench only). The CFD's cost against its mesh level is read from the
 packaged archives of the studies `pareto` (2D) and `cfd3d` (3D), which timed every level when
 they ran: its wall time per period, since the periods to the periodic state depend on the
@@ -53,7 +53,7 @@ QUICK_SLICE = (100, 200)  # the quick bench's
 REPEATS = 3
 AMDAHL_RANKS = (4, 8, 16, 32)
 ACCURACIES = (0.001, 0.005, 0.01, 0.02, 0.05)  # the table of what `heap --accuracy` takes
-RANK_LEVELS = ("coarse", "medium")  # the 3D CFD on one rank and two
+RANK_LEVELS = ("coarse", "medium", "fine")  # the 3D CFD on one rank and two
 BY_RANKS = "CFD in 3D, a period, by ranks"
 MEASURED = "this study"
 
@@ -169,7 +169,7 @@ def per_period(ds: xr.Dataset, pick: xr.DataArray, stage: str, source: str) -> l
 
 
 def rank_rows(work: Path) -> list[dict[str, Any]]:
-    """The 3D CFD on one rank and on two at its two coarser levels: a period's wall time
+    """The 3D CFD on one rank and on two at each level: a period's wall time
     (the run's, mesh tools and decomposition included, over its periods)."""
     scene, foam3d, rows = load_scene(SQUARE), tiers.cfd(3), []
     for level in RANK_LEVELS:
