@@ -31,7 +31,7 @@ from pipeline.scene import (
     with_overrides,
 )
 
-NP_DEFAULT = "default: serial below 14000 cells, else 2, as tiers.foam.ranks_for"
+NP_DEFAULT = "default: serial, as tiers.foam.ranks_for"
 ACCURACY_HELP = (
     "bed-pressure error allowed (0.02 = 2 %%): the cheapest tier and mesh that meets it in the "
     "measured Pareto data (make bench)"

@@ -518,21 +518,13 @@ def test_points_files_are_read_with_and_without_a_header(tmp_path):
         read_points(tmp_path / "binary")
 
 
-def test_default_ranks_follow_the_cells():
-    """Serial below TWO_RANKS_FROM cells, 2 ranks from there: the slice's levels up to medium
-    and the quarter tank's coarse serial (study `scaling`: 7509 cells faster on one rank), its
-    medium on two (26669 cells faster on two); asked-for ranks win."""
-    from pipeline.tiers.foam import TWO_RANKS_FROM, ranks_for
+def test_default_ranks_are_serial_and_asked_for_ranks_win():
+    """Serial when no ranks are asked for (the study `scaling`: no level of the quarter tank
+    faster on two ranks); asked-for ranks win."""
+    from pipeline.tiers.foam import ranks_for
 
-    square = load_scene("square-15hz")
-    at = {
-        (dims, level): ranks_for(square.replace("mesh", level=level), dims, None)
-        for dims in (2, 3)
-        for level in ("coarse", "medium")
-    }
-    assert at == {(2, "coarse"): 1, (2, "medium"): 1, (3, "coarse"): 1, (3, "medium"): 2}
-    assert 7509 < TWO_RANKS_FROM <= 26669
-    assert ranks_for(square, 2, 3) == 3
+    assert ranks_for(None) == 1
+    assert ranks_for(3) == 3
 
 
 def test_cpu_seconds_sum_every_process_of_a_log(tmp_path):

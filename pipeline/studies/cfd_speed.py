@@ -108,7 +108,7 @@ def measure(out: Path, *, quick: bool, ranks: int) -> xr.Dataset | None:
             v = VARIANTS[label]
             s = load_scene(scene).replace("mesh", steps_per_period=v.steps)
             where = out / "cfd-speed-runs" / f"{scene}-{dims}d-{i}"
-            n = ranks_for(s, dims, v.ranks)
+            n = ranks_for(v.ranks)
             case.generate(
                 s, where, n_subdomains=n, dims=dims, controls=v.controls, water=tiers.water()
             )

@@ -44,23 +44,14 @@ STEPS = Mesh().steps_per_period
 GRID_3D = {level: (STEPS,) for level in MESH_LEVELS_3D}
 QUICK_GRID_3D = {"coarse": (STEPS,)}
 CASES = {2: "case", 3: "case3d"}  # the case folder under runs/<scene> of each geometry
-# MPI ranks when none are asked for, by the case's cells: serial below TWO_RANKS_FROM. The
-# study `scaling` measured the quarter tank's coarse case (7509 cells) faster on one rank than
-# on two and its medium one (26669 cells) faster on two; the slice's 1668 serial too
-# (docs/results/cfd.md, "Serial or two ranks"). The threshold is the two levels' geometric mean.
-TWO_RANKS_FROM = 14_000
 GAP_KEPT = 0.85  # the largest share of H - A, the plate's lowest, a grown bed's CFD ran to
 
 
-def ranks_for(scene: Scene, dims: int, ranks: int | None) -> int:
-    """`ranks`, or when none are asked for 1 or 2 by the cells of the scene's case
-    (TWO_RANKS_FROM)."""
-    if ranks is not None:
-        return ranks
-    from pipeline.foam import case
-
-    cells = case.cell_count(case.case_parameters(scene, dims=dims, n_subdomains=1))
-    return 2 if cells >= TWO_RANKS_FROM else 1
+def ranks_for(ranks: int | None) -> int:
+    """`ranks`, or serial when none are asked for: the study `scaling` measured every level of
+    the quarter tank (7509 to 66348 cells) no faster on two ranks of this 2-core machine than
+    on one, the slice's too (docs/results/speed.md, "How a finer grid costs")."""
+    return 1 if ranks is None else ranks
 
 
 def case_dir(folder: RunFolder, dims: int, *, grown: bool = False) -> Path:
@@ -114,7 +105,7 @@ def generate(
     aside (`case.generate`)."""
     from pipeline.foam import case
 
-    ranks = ranks_for(scene, dims, ranks)
+    ranks = ranks_for(ranks)
     where = case_dir(folder, dims)
     check_case_path(where)
     start = time.perf_counter()
@@ -145,7 +136,7 @@ def solve(
     (default `ranks_for`)."""
     from pipeline.foam import case, runner
 
-    ranks = ranks_for(scene, dims, ranks)
+    ranks = ranks_for(ranks)
     where = case_dir(folder, dims)
     if not (where / case.CASE_JSON).is_file():
         tier = " --tier foam3d" if dims == 3 else ""
@@ -186,7 +177,7 @@ def run_grown(
     from pipeline.foam import case, runner
     from pipeline.foam.foamcase import FoamCase
 
-    ranks = ranks_for(scene, dims, ranks)
+    ranks = ranks_for(ranks)
     where = case_dir(folder, dims, grown=True)
     with folder.solving(where):  # the scratch case of each update: regenerated, then run
         last = FoamCase(where).times() if (where / case.CASE_JSON).is_file() else []
