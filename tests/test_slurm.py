@@ -60,11 +60,14 @@ def slurm() -> Cluster:
 
 def cluster_profile(folder: Path, partition: str) -> Path:
     """The packaged profile as the README tells a cluster user to edit it: this cluster's
-    partition, and no account (a Slurm without accounting has none to charge)."""
+    partition, and no account (a Slurm without accounting has none to charge). The plugin's
+    first status check comes 2 s after a submission, not 40: a one-node cluster with nothing
+    else queued answers at once (still well under MinJobAge / 3, scripts/slurm-up.sh)."""
     text = PROFILE.read_text()
     assert 'slurm_partition: "compute"' in text and 'slurm_account: "myproject"' in text
     text = text.replace('slurm_partition: "compute"', f'slurm_partition: "{partition}"')
     text = "\n".join(line for line in text.splitlines() if "slurm_account:" not in line)
+    text += "\nslurm-init-seconds-before-status-checks: 2"
     folder.mkdir()
     (folder / "config.yaml").write_text(text + "\n")
     return folder
