@@ -44,6 +44,28 @@ def heapfoam(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess
     )
 
 
+def in_process(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    """The CLI's `main` in this process, its output captured: what `heapfoam` runs, without
+    the 1-2 s of imports a fresh interpreter pays, for the tests whose subject is what the
+    commands keep and say, not the process (its exit on a signal, its start-up)."""
+    import contextlib
+    import io
+
+    from pipeline.cli import main
+
+    out, err, before = io.StringIO(), io.StringIO(), Path.cwd()
+    try:
+        os.chdir(cwd or before)
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                status = main(list(args))
+            except SystemExit as exc:  # argparse's usage errors
+                status = exc.code if isinstance(exc.code, int) else 1
+    finally:
+        os.chdir(before)
+    return subprocess.CompletedProcess(["heapfoam", *args], status, out.getvalue(), err.getvalue())
+
+
 def builtin_toml(name: str) -> str:
     """The text of a built-in scene file, for tests that edit it as a user would."""
     return (resources.files("pipeline") / "scenes" / f"{name}.toml").read_text()

@@ -14,14 +14,14 @@ import pytest
 from pipeline import archive
 from pipeline.runfolder import RunFolder
 from pipeline.scene import load_scene
-from tests.conftest import builtin_toml, heapfoam
+from tests.conftest import builtin_toml, heapfoam, in_process
 
 SAMPLE = Path(__file__).parent / "data" / "square-15hz-c1"
 SQUARE = load_scene("square-15hz")
 
 
 def run(*args: str, runs: Path) -> tuple[int, str, str]:
-    out = heapfoam(*args, "--runs", str(runs))
+    out = in_process(*args, "--runs", str(runs))
     return out.returncode, out.stdout, out.stderr
 
 
