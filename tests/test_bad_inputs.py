@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.conftest import builtin_toml, heapfoam
+from tests.conftest import builtin_toml, in_process
 
 SAMPLE = Path(__file__).parent / "data" / "square-15hz-c1"
 SMALL = ["--np", "1", "--set", "mesh.max_periods=2", "--set", "mesh.steps_per_period=24"]
@@ -43,7 +43,7 @@ def test_a_scene_file_not_in_utf8_is_one_line(tmp_path, reliability):
     (tmp_path / "utf16.toml").write_bytes(text.encode("utf-16"))
     (tmp_path / "binary.toml").write_bytes(bytes(range(256)))
     for name, says in (("utf16.toml", "UTF-16 byte-order mark"), ("binary.toml", "not UTF-8")):
-        line = one_line(heapfoam("show", name, cwd=tmp_path), 2)
+        line = one_line(in_process("show", name, cwd=tmp_path), 2)
         assert name in line and says in line and "UTF-8" in line, line
     reliability(
         tried="A scene file in UTF-16 or of binary bytes.",
@@ -54,9 +54,9 @@ def test_a_scene_file_not_in_utf8_is_one_line(tmp_path, reliability):
 
 def test_a_utf8_byte_order_mark_is_accepted(tmp_path, reliability):
     (tmp_path / "bom.toml").write_bytes(b"\xef\xbb\xbf" + builtin_toml("square-15hz").encode())
-    out = heapfoam("show", "bom.toml", "--json", cwd=tmp_path)
+    out = in_process("show", "bom.toml", "--json", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
-    builtin = heapfoam("show", "square-15hz", "--json", cwd=tmp_path)
+    builtin = in_process("show", "square-15hz", "--json", cwd=tmp_path)
     assert strict_json(out.stdout) == strict_json(builtin.stdout)
     reliability(
         tried="A built-in scene saved with a UTF-8 byte-order mark.",
@@ -68,7 +68,7 @@ def test_a_utf8_byte_order_mark_is_accepted(tmp_path, reliability):
 def test_an_array_nested_5000_deep_is_one_line(tmp_path, reliability):
     deep = "[" * 5000 + "]" * 5000
     (tmp_path / "deep.toml").write_text(builtin_toml("square-15hz") + f"\nx = {deep}\n")
-    line = one_line(heapfoam("show", "deep.toml", cwd=tmp_path), 2)
+    line = one_line(in_process("show", "deep.toml", cwd=tmp_path), 2)
     assert "deep.toml" in line and "nested too deeply" in line, line
     reliability(
         tried="A scene file holding an array nested 5000 deep (tomllib's RecursionError).",
@@ -87,7 +87,7 @@ def test_an_overrides_table_is_validated_as_set_is(tmp_path, reliability):
         ("section.toml", "no section [foo]; allowed"),
         ("date.toml", "TOML date; allowed: a number"),
     ):
-        line = one_line(heapfoam("show", name, "--json", cwd=tmp_path), 2)
+        line = one_line(in_process("show", name, "--json", cwd=tmp_path), 2)
         assert name in line and "[overrides]" in line and says in line, line
     reliability(
         tried="A scene file whose [overrides] name an unknown key, section or a date.",
@@ -98,7 +98,7 @@ def test_an_overrides_table_is_validated_as_set_is(tmp_path, reliability):
 
 def test_a_toml_date_or_time_in_set_is_one_line(tmp_path, reliability):
     for value, kind in (("1979-05-27", "date"), ("07:32:00", "time")):
-        out = heapfoam("show", "square-15hz", "--set", f"forcing.frequency={value}", cwd=tmp_path)
+        out = in_process("show", "square-15hz", "--set", f"forcing.frequency={value}", cwd=tmp_path)
         line = one_line(out, 2)
         assert f"forcing.frequency={value}" in line and f"TOML {kind};" in line, line
         assert "allowed: a number, a boolean, a string or an array of numbers" in line
@@ -113,7 +113,7 @@ def test_a_toml_date_or_time_in_set_is_one_line(tmp_path, reliability):
 
 
 def test_the_plate_figure_of_a_rigid_plate_is_refused(tmp_path, reliability):
-    line = one_line(heapfoam("show", "square-15hz", "--plate-figure", "x.png", cwd=tmp_path), 2)
+    line = one_line(in_process("show", "square-15hz", "--plate-figure", "x.png", cwd=tmp_path), 2)
     assert "--plate-figure x.png" in line and "rigid plate" in line and "flexible" in line
     assert not (tmp_path / "x.png").exists()
     reliability(
@@ -124,7 +124,7 @@ def test_the_plate_figure_of_a_rigid_plate_is_refused(tmp_path, reliability):
 
 
 def test_an_unknown_plate_figure_type_is_refused(tmp_path, reliability):
-    out = heapfoam("show", "flexible-60hz", "--plate-figure", "x.xyz", cwd=tmp_path)
+    out = in_process("show", "flexible-60hz", "--plate-figure", "x.xyz", cwd=tmp_path)
     line = one_line(out, 2)
     assert "x.xyz" in line and "'xyz'" in line and ".png" in line and ".pdf" in line, line
     assert not out.stdout and not list(tmp_path.iterdir())
@@ -138,7 +138,7 @@ def test_an_unknown_plate_figure_type_is_refused(tmp_path, reliability):
 def test_json_prints_null_for_nan(tmp_path, reliability, potential_run):
     # a bed that does not fail has no failure phase (NaN)
     still = ["--set", "forcing.amplitude=1e-5"]
-    out = heapfoam("show", "square-15hz", *still, "--json", cwd=tmp_path)
+    out = in_process("show", "square-15hz", *still, "--json", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     failure = strict_json(out.stdout)["derived"]["failure"]
     assert failure["fails"] is False and failure["phase_start"] is None
@@ -148,7 +148,7 @@ def test_json_prints_null_for_nan(tmp_path, reliability, potential_run):
     (stages,) = (tmp_path / "runs").glob("*/stages.json")
     recorded = json.loads(stages.read_text())
     stages.write_text(json.dumps(recorded | {"solve": {"change": float("nan")}}))
-    out = heapfoam("run", "square-15hz", *runs, "--json", cwd=tmp_path)
+    out = in_process("run", "square-15hz", *runs, "--json", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     assert strict_json(out.stdout)["stages"]["solve"]["change"] is None
     reliability(
@@ -159,16 +159,16 @@ def test_json_prints_null_for_nan(tmp_path, reliability, potential_run):
 
 
 def test_a_failure_depth_below_the_bed_is_clipped_there(tmp_path, reliability):
-    out = heapfoam("show", "flexible-60hz", "--json", cwd=tmp_path)
+    out = in_process("show", "flexible-60hz", "--json", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     data = strict_json(out.stdout)
     bed = data["scene"]["tank"]["bed_depth"]
     assert data["derived"]["failure"]["depth_m"] == bed
     assert data["derived"]["failure"]["depth_clipped_at_bed"] is True
-    square = strict_json(heapfoam("show", "square-15hz", "--json", cwd=tmp_path).stdout)
+    square = strict_json(in_process("show", "square-15hz", "--json", cwd=tmp_path).stdout)
     assert 0 < square["derived"]["failure"]["depth_m"] < square["scene"]["tank"]["bed_depth"]
     assert square["derived"]["failure"]["depth_clipped_at_bed"] is False
-    text = heapfoam("show", "flexible-60hz", cwd=tmp_path).stdout
+    text = in_process("show", "flexible-60hz", cwd=tmp_path).stdout
     assert "depth_clipped_at_bed = True" in text
     reliability(
         tried="show flexible-60hz, whose failure depth is 15.6 cm in a 5 cm bed.",
@@ -200,11 +200,11 @@ def test_a_missing_mpi_launcher_is_named(tmp_path, monkeypatch, reliability):
 
 def test_more_ranks_than_the_cells_allow_are_refused(tmp_path, reliability):
     runs = ["--runs", str(tmp_path / "runs")]
-    line = one_line(heapfoam("generate", "square-15hz", *runs, "--np", "100000"), 2)
+    line = one_line(in_process("generate", "square-15hz", *runs, "--np", "100000"), 2)
     assert "--np 100000" in line and "1668 cells" in line and "allowed: 1..39 ranks" in line
     assert not (tmp_path / "runs").exists()
-    assert heapfoam("generate", "square-15hz", *runs, "--np", "39").returncode == 0
-    line = one_line(heapfoam("solve", "square-15hz", *runs, "--np", "40"), 2)
+    assert in_process("generate", "square-15hz", *runs, "--np", "39").returncode == 0
+    line = one_line(in_process("solve", "square-15hz", *runs, "--np", "40"), 2)
     assert "--np 40" in line and "1668 cells" in line and "allowed: 1..39 ranks" in line
     reliability(
         tried="generate and solve --np 100000 (and 40) on the 1668-cell slice.",
@@ -227,12 +227,12 @@ def test_a_damaged_sampled_set_names_its_file(tmp_path, reliability):
     runs, case = sample_case(tmp_path)
     first = case / "postProcessing" / "bedSampling" / "0.071111111" / "bedSurface_p.xy"
     first.write_text("".join(first.read_text().splitlines(keepends=True)[:5]))
-    line = one_line(heapfoam("extract", "square-15hz", *runs), 1)
+    line = one_line(in_process("extract", "square-15hz", *runs), 1)
     assert str(first) in line and "cut short" in line and "heapfoam solve" in line, line
     middle = case / "postProcessing" / "bedSampling" / "0.12" / "bedDepth_p.xy"
     shutil.copy(SAMPLE / first.relative_to(case), first)
     middle.write_text(middle.read_text()[:200])  # cut inside a row
-    line = one_line(heapfoam("extract", "square-15hz", *runs), 1)
+    line = one_line(in_process("extract", "square-15hz", *runs), 1)
     assert str(middle) in line and "remove" in line and "heapfoam generate" in line, line
     reliability(
         tried="A solved case's sampled set file cut short before the last time.",
@@ -248,7 +248,7 @@ def probed_case(tmp_path: Path) -> tuple[list[str], Path, int]:
     from pipeline.foam.sampling import PROBE_DIR, probed_cells
 
     runs = ["--runs", str(tmp_path / "runs")]
-    assert heapfoam("generate", "square-15hz", *runs, *SMALL).returncode == 0
+    assert in_process("generate", "square-15hz", *runs, *SMALL).returncode == 0
     (case,) = (tmp_path / "runs").glob("*/case")
     params = FoamCase(case).parameters
     probes, steps = len(probed_cells(params)), int(params["stepsPerPeriod"])
@@ -271,14 +271,14 @@ def test_a_cut_short_probe_chunk_names_its_file(tmp_path, reliability):
     from pipeline.foam.sampling import PROBE_DIR
 
     runs, case, _ = probed_case(tmp_path)
-    assert heapfoam("extract", "square-15hz", *runs).returncode == 0
+    assert in_process("extract", "square-15hz", *runs).returncode == 0
     chunk = case / PROBE_DIR / "0" / "p"
     text = chunk.read_text().splitlines(keepends=True)
     chunk.write_text("".join(line for line in text if line.startswith("#")) + text[-10])
-    line = one_line(heapfoam("extract", "square-15hz", *runs), 1)
+    line = one_line(in_process("extract", "square-15hz", *runs), 1)
     assert str(chunk) in line and "steps missing" in line and "heapfoam solve" in line, line
     (case / PROBE_DIR / "0" / "p").unlink()
-    line = one_line(heapfoam("extract", "square-15hz", *runs), 1)
+    line = one_line(in_process("extract", "square-15hz", *runs), 1)
     assert f"{chunk}: missing" in line and "heapfoam generate" in line, line
     reliability(
         tried="A solved case's first probe chunk cut to one row, then missing.",
@@ -290,11 +290,11 @@ def test_a_cut_short_probe_chunk_names_its_file(tmp_path, reliability):
 def test_a_missing_parameters_file_is_named(tmp_path, reliability):
     runs, case, _ = probed_case(tmp_path)
     (case / "parameters").unlink()
-    line = one_line(heapfoam("extract", "square-15hz", *runs), 1)
+    line = one_line(in_process("extract", "square-15hz", *runs), 1)
     assert f"{case / 'parameters'}: missing" in line and "heapfoam generate" in line, line
     generate = [a for a in runs if a not in ("--tier", "foam")]
-    assert heapfoam("generate", "square-15hz", *generate, "--np", "1").returncode == 0
-    assert heapfoam("extract", "square-15hz", *runs).returncode == 0  # as the line says
+    assert in_process("generate", "square-15hz", *generate, "--np", "1").returncode == 0
+    assert in_process("extract", "square-15hz", *runs).returncode == 0  # as the line says
     reliability(
         tried="A solved case without its parameters file (KeyError: 'bedDepth').",
         status=1,

@@ -8,23 +8,23 @@ import pytest
 from pipeline import archive
 from pipeline.runfolder import RunFolder
 from pipeline.scene import builtin_names, load_scene
-from tests.conftest import builtin_toml, heapfoam
+from tests.conftest import builtin_toml, in_process
 
 
 def test_scenes_lists_every_builtin():
-    out = heapfoam("scenes")
+    out = in_process("scenes")
     assert out.returncode == 0
     assert [line.split()[0] for line in out.stdout.splitlines()] == builtin_names()
 
 
 def test_show_json_has_the_contract_keys(tmp_path):
-    data = json.loads(heapfoam("show", "square-15hz", "--json").stdout)
+    data = json.loads(in_process("show", "square-15hz", "--json").stdout)
     assert {"p0_pa", "tau_s", "epsilon", "repose_onset_t"} <= set(data["derived"])
     assert "plate_modes" not in data
-    first = heapfoam("show", "flexible-60hz", "--json", cwd=tmp_path)
+    first = in_process("show", "flexible-60hz", "--json", cwd=tmp_path)
     kept = RunFolder.of(load_scene("flexible-60hz"), tmp_path / "runs").plate_fem
     solved = kept.stat()
-    again = heapfoam("show", "flexible-60hz", "--json", cwd=tmp_path)  # the plate FEM read back
+    again = in_process("show", "flexible-60hz", "--json", cwd=tmp_path)  # the plate FEM read back
     assert again.stdout == first.stdout
     assert (kept.stat().st_ino, kept.stat().st_mtime_ns) == (solved.st_ino, solved.st_mtime_ns)
     flexible = json.loads(first.stdout)
@@ -38,9 +38,9 @@ def test_show_json_has_the_contract_keys(tmp_path):
 
 
 def test_show_prints_derived_numbers(tmp_path):
-    out = heapfoam("show", "square-15hz").stdout
+    out = in_process("show", "square-15hz").stdout
     assert "p0_pa = 352.98" in out and "repose_onset_t = 0.1934" in out
-    flexible = heapfoam("show", "flexible-90hz", cwd=tmp_path)  # the plate FEM kept in its runs/
+    flexible = in_process("show", "flexible-90hz", cwd=tmp_path)  # the plate FEM kept in its runs/
     assert flexible.returncode == 0, flexible.stderr
     assert "nearest_beam_mode = 1" in flexible.stdout
     assert "shape = fem" in flexible.stdout  # the scene's plate model: the plate FEM
@@ -64,7 +64,7 @@ def test_bad_input_is_one_line_and_status_2(tmp_path, edit, message, command):
     text = edit(builtin_toml("square-15hz"))
     if text is not None:
         path.write_text(text)
-    out = heapfoam(command, str(path), cwd=tmp_path)
+    out = in_process(command, str(path), cwd=tmp_path)
     assert out.returncode == 2
     assert out.stderr.startswith("heapfoam: error: ")
     assert len(out.stderr.strip().splitlines()) == 1, out.stderr
@@ -74,7 +74,7 @@ def test_bad_input_is_one_line_and_status_2(tmp_path, edit, message, command):
 
 
 def test_heap_writes_archive_and_plot(tmp_path):
-    out = heapfoam(
+    out = in_process(
         "heap",
         "square-15hz",
         "--model",
@@ -95,7 +95,7 @@ def test_heap_writes_archive_and_plot(tmp_path):
 
 
 def test_heap_default_archive_path_and_t_end(tmp_path):
-    out = heapfoam("heap", "square-15hz", "--t-end", "0.05", cwd=tmp_path)
+    out = in_process("heap", "square-15hz", "--t-end", "0.05", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     scene = load_scene("square-15hz").replace("heap", t_end=0.05)
     ds = archive.read(RunFolder.of(scene, tmp_path / "runs").heap("theory"))
@@ -106,7 +106,7 @@ def test_heap_past_repose_archives_both_regimes_and_figure_7a(tmp_path):
     """(2.1) with `exner` run on past the onset (`as-before`), 50 cells: the steady cone,
     h(0) = S (1 - dx/2) at the first cell centre; the archive, its figure and figure 7a in
     the run folder."""
-    out = heapfoam(
+    out = in_process(
         "heap", "square-15hz", "--model", "exner", "--cells", "50", "--past-repose",
         "--set", "heap.past_onset=as-before", cwd=tmp_path,
     )  # fmt: skip
@@ -127,7 +127,7 @@ def test_heap_past_repose_archives_both_regimes_and_figure_7a(tmp_path):
 
 
 def test_run_past_repose_compares_the_heaps_past_the_repose_slope(tmp_path):
-    out = heapfoam(
+    out = in_process(
         "run", "square-15hz", "--tier", "potential", "--past-repose", "--set", "heap.model=exner",
         "--set", "heap.cells=50", cwd=tmp_path,
     )  # fmt: skip
@@ -144,13 +144,13 @@ def test_run_past_repose_compares_the_heaps_past_the_repose_slope(tmp_path):
 
 
 def test_bad_options_are_refused(tmp_path):
-    out = heapfoam("heap", "square-15hz", "--out", str(tmp_path / "h.txt"))
+    out = in_process("heap", "square-15hz", "--out", str(tmp_path / "h.txt"))
     assert out.returncode == 2 and "must end in .nc" in out.stderr
-    out = heapfoam("heap", "square-15hz", "--cells", "3", cwd=tmp_path)
+    out = in_process("heap", "square-15hz", "--cells", "3", cwd=tmp_path)
     assert out.returncode == 2 and "cells = 3 is outside the allowed range" in out.stderr
-    out = heapfoam("heap", "square-15hz", "--scheme", "spectral")
+    out = in_process("heap", "square-15hz", "--scheme", "spectral")
     assert out.returncode == 2 and "invalid choice: 'spectral'" in out.stderr
-    out = heapfoam("run", "square-15hz", "--level", "fine", "--accuracy", "0.05", cwd=tmp_path)
+    out = in_process("run", "square-15hz", "--level", "fine", "--accuracy", "0.05", cwd=tmp_path)
     assert out.returncode == 2 and "--level and --accuracy both given" in out.stderr
     assert not (tmp_path / "runs").exists()
 
@@ -164,7 +164,7 @@ def test_show_a_filmed_plate_without_its_material(tmp_path):
     table = ["deflection_x = [0.0, 0.03, 0.06, 0.075]", "deflection_w = [1.0, 0.2, -0.5, -1.5]"]
     kept = [head + "[plate]", *table, *lines, "[" + rest]
     (tmp_path / "filmed.toml").write_text("\n".join(kept) + "\n")
-    out = heapfoam("show", "filmed.toml", "--json", cwd=tmp_path)
+    out = in_process("show", "filmed.toml", "--json", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout)
     assert data["drive"]["shape"] == "measured (deflection_x, deflection_w)"
@@ -172,7 +172,7 @@ def test_show_a_filmed_plate_without_its_material(tmp_path):
 
 
 def test_set_changes_the_scene_of_every_command_and_its_run_folder(tmp_path):
-    done = heapfoam(
+    done = in_process(
         "heap", "square-15hz", "--set", "forcing.frequency=20", "--set", "heap.cells=40",
         "--pressure", "theory", cwd=tmp_path,
     )  # fmt: skip
@@ -183,7 +183,7 @@ def test_set_changes_the_scene_of_every_command_and_its_run_folder(tmp_path):
     scene = json.loads(ds.attrs["scene"])
     assert scene["forcing"]["frequency"] == 20.0 and ds.sizes["x"] == 40
     assert scene["overrides"] == {"forcing.frequency": 20, "heap.cells": 40}
-    bad = heapfoam("show", "square-15hz", "--set", "forcing.frequency=2000", cwd=tmp_path)
+    bad = in_process("show", "square-15hz", "--set", "forcing.frequency=2000", cwd=tmp_path)
     assert bad.returncode == 2 and "frequency = 2000 Hz is outside" in bad.stderr
 
 
@@ -247,10 +247,10 @@ def test_a_template_loads_as_its_scene(name, tmp_path, capsys):
 def test_a_template_of_a_changed_scene_keeps_its_changes(tmp_path):
     from pipeline.scene import with_overrides
 
-    out = heapfoam("show", "square-15hz", "--set", "heap.cells=40", "--template")
+    out = in_process("show", "square-15hz", "--set", "heap.cells=40", "--template")
     assert out.returncode == 0, out.stderr
     (tmp_path / "mine.toml").write_text(out.stdout)
-    again = heapfoam("show", "mine.toml", "--json", cwd=tmp_path)
+    again = in_process("show", "mine.toml", "--json", cwd=tmp_path)
     assert again.returncode == 0, again.stderr
     changed = with_overrides(load_scene("square-15hz"), {"heap.cells": 40})
     assert json.loads(again.stdout)["scene"] == changed.to_dict()

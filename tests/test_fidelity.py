@@ -13,7 +13,7 @@ from pipeline import archive, fidelity
 from pipeline.errors import OptionError
 from pipeline.scene import load_scene
 from pipeline.studies.pareto import rigid_scenes
-from tests.conftest import heapfoam, require_openfoam, the_run_folder
+from tests.conftest import in_process, require_openfoam, the_run_folder
 
 SQUARE = load_scene("square-15hz")
 # The coarse CFD's projection is read off its surface to this much: its two second-order
@@ -28,7 +28,7 @@ def quick(tmp_path_factory):
     """The quick bench, run as a user runs it."""
     require_openfoam()
     cwd = tmp_path_factory.mktemp("bench")
-    done = heapfoam("bench", "--quick", "--np", "1", cwd=cwd)
+    done = in_process("bench", "--quick", "--np", "1", cwd=cwd)
     assert done.returncode == 0, done.stderr
     return cwd / "runs" / "bench"
 
@@ -161,7 +161,7 @@ def test_a_scene_not_benchmarked_gets_the_worst_case():
 
 
 def test_show_names_the_setting_for_an_accuracy_with_the_slice_counted(tmp_path):
-    done = heapfoam("show", "square-15hz", "--accuracy", "0.05", "--json", cwd=tmp_path)
+    done = in_process("show", "square-15hz", "--accuracy", "0.05", "--json", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     chosen = json.loads(done.stdout)["fidelity"]
     ds, _ = fidelity.load()
@@ -182,7 +182,7 @@ def test_run_with_an_accuracy_a_potential_tier_meets_runs_no_openfoam(tmp_path):
     table = credited(ds, "square-15hz")
     best = min(error for label, (_, error) in table.items() if label.startswith("potential"))
     accuracy = max(best, reference_change(ds, "square-15hz")) * 1.01
-    done = heapfoam("run", "square-15hz", "--accuracy", f"{accuracy:.6f}", cwd=tmp_path)
+    done = in_process("run", "square-15hz", "--accuracy", f"{accuracy:.6f}", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert "potential3d" in done.stdout.splitlines()[0]
     folder = the_run_folder(tmp_path / "runs")

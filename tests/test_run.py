@@ -3,7 +3,7 @@
 import pytest
 
 from pipeline import archive
-from tests.conftest import heapfoam, require_openfoam, scene_file, the_run_folder
+from tests.conftest import in_process, require_openfoam, scene_file, the_run_folder
 
 pytestmark = pytest.mark.foam
 
@@ -12,7 +12,7 @@ def test_run_every_stage_then_again_without_openfoam(tmp_path):
     require_openfoam()
     mesh = 'level = "coarse"\nmax_periods = 4\nperiodic_tolerance = 0.01'
     scene_file(tmp_path, "square-15hz", "square-e2e", mesh)
-    first = heapfoam("run", "scene.toml", "--np", "1", cwd=tmp_path)
+    first = in_process("run", "scene.toml", "--np", "1", cwd=tmp_path)
     assert first.returncode == 0, first.stderr[-3000:]
     folder = the_run_folder(tmp_path / "runs")
     root, heaps = folder.root, folder.heaps
@@ -30,7 +30,7 @@ def test_run_every_stage_then_again_without_openfoam(tmp_path):
     # the harmonic extension of the surface profile against the sampled porous zone: on this
     # mesh the stop times differ by 2.5 % and the centre heights by 6.5 % (measured), the
     # sampled field's vertical gradient at the surface being the less resolved
-    extension = heapfoam(
+    extension = in_process(
         "heap", "scene.toml", "--pressure", "foam", "--field", "extension", cwd=tmp_path
     )
     assert extension.returncode == 0, extension.stderr[-3000:]
@@ -39,7 +39,7 @@ def test_run_every_stage_then_again_without_openfoam(tmp_path):
     assert other["h"].values[-1, 0] == pytest.approx(heap["h"].values[-1, 0], rel=0.08)
     log = root / "case" / "log.pimpleFoam"
     before = (log.stat().st_mtime_ns, log.stat().st_size)
-    second = heapfoam("run", "scene.toml", "--np", "1", cwd=tmp_path)
+    second = in_process("run", "scene.toml", "--np", "1", cwd=tmp_path)
     assert second.returncode == 0, second.stderr[-3000:]
     assert (log.stat().st_mtime_ns, log.stat().st_size) == before  # no OpenFOAM the second time
     assert "| solve: pimpleFoam |" in folder.summary.read_text()

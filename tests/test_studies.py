@@ -5,7 +5,7 @@ not know and a page for a quick run, before it measures anything."""
 from __future__ import annotations
 
 from pipeline import archive
-from tests.conftest import heapfoam
+from tests.conftest import in_process
 from tests.test_docs import block_errors
 
 PAGE = """# A page
@@ -24,7 +24,7 @@ def test_bench_rewrites_the_block_of_the_study_it_runs_and_nothing_else(tmp_path
     pages = tmp_path / "pages"
     pages.mkdir()
     (pages / "page.md").write_text(PAGE)
-    done = heapfoam("bench", "--study", "cli-start", "--pages", str(pages), cwd=tmp_path)
+    done = in_process("bench", "--study", "cli-start", "--pages", str(pages), cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     text = (pages / "page.md").read_text()
     ds = archive.read(tmp_path / "runs" / "bench" / "cli-start.nc")
@@ -41,7 +41,7 @@ def test_bench_rewrites_the_block_of_the_study_it_runs_and_nothing_else(tmp_path
 
 
 def test_an_unknown_study_is_refused_on_one_line(tmp_path):
-    done = heapfoam("bench", "--study", "nope", cwd=tmp_path)
+    done = in_process("bench", "--study", "nope", cwd=tmp_path)
     assert done.returncode == 2
     assert done.stderr.count("\n") == 1
     assert "unknown study 'nope'; allowed: heap, gap-to-width" in done.stderr
@@ -51,7 +51,7 @@ def test_an_unknown_study_is_refused_on_one_line(tmp_path):
 def test_pages_are_refused_for_a_quick_run_and_a_study_without_its_block(tmp_path):
     (tmp_path / "page.md").write_text(PAGE)
     for args in (("--quick",), ("--study", "heap")):
-        done = heapfoam("bench", *args, "--pages", str(tmp_path), cwd=tmp_path)
+        done = in_process("bench", *args, "--pages", str(tmp_path), cwd=tmp_path)
         assert done.returncode == 2, args
         assert f"--pages {tmp_path}:" in done.stderr and "allowed: 1 each" in done.stderr
     assert (tmp_path / "page.md").read_text() == PAGE

@@ -16,7 +16,7 @@ from pipeline import archive
 from pipeline.sweep import figures
 from pipeline.sweep.point import read_status
 from pipeline.sweep.spec import spec_from_dict
-from tests.conftest import heapfoam
+from tests.conftest import in_process
 from tests.test_sweep import BASE, TIER, write_spec
 
 MAX_NAME = 80  # the longest point folder name
@@ -35,7 +35,7 @@ def test_retry_reruns_exactly_the_failed_points_and_keeps_their_reason(tmp_path,
     bad, good = points / "forcing_frequency-15.0", points / "forcing_frequency-12.0"
     # a fault in the point's folder: its stages.json cannot be written
     (bad / "stages.json").mkdir(parents=True)
-    first = heapfoam("sweep", "r.toml", "--cores", "2", cwd=tmp_path)
+    first = in_process("sweep", "r.toml", "--cores", "2", cwd=tmp_path)
     assert first.returncode == 1, first.stdout + first.stderr
     reason = read_status(points.parent, bad.name)["reason"]
     assert reason.startswith("IsADirectoryError") and "stages.json" in reason
@@ -44,7 +44,7 @@ def test_retry_reruns_exactly_the_failed_points_and_keeps_their_reason(tmp_path,
     # the retried job dies before it writes its status (a full disk, a killed job)
     (bad / "stages.json").rmdir()
     (bad / "status.json.tmp").mkdir()
-    second = heapfoam("sweep", "r.toml", "--cores", "2", "--retry", cwd=tmp_path)
+    second = in_process("sweep", "r.toml", "--cores", "2", "--retry", cwd=tmp_path)
     assert second.returncode == 1, second.stdout + second.stderr
     assert "snakemake failed" in second.stderr
     kept = read_status(points.parent, bad.name)
@@ -56,7 +56,7 @@ def test_retry_reruns_exactly_the_failed_points_and_keeps_their_reason(tmp_path,
     )
 
     (bad / "status.json.tmp").rmdir()
-    third = heapfoam("sweep", "r.toml", "--cores", "2", "--retry", cwd=tmp_path)
+    third = in_process("sweep", "r.toml", "--cores", "2", "--retry", cwd=tmp_path)
     assert third.returncode == 0, third.stdout + third.stderr
     assert "1 points run, 0 of 2 failed" in third.stdout
     assert read_status(points.parent, bad.name)["status"] == "ok"
@@ -93,7 +93,7 @@ def test_failed_points_are_not_drawn_as_zeros():
 
 def test_every_point_is_validated_as_a_scene_before_anything_runs(tmp_path, reliability):
     write_spec(tmp_path / "k.toml", "k", '"forcing.frequencyy" = [10.0, 20.0]')
-    done = heapfoam("sweep", "k.toml", "--dry-run", cwd=tmp_path)
+    done = in_process("sweep", "k.toml", "--dry-run", cwd=tmp_path)
     assert done.returncode == 2
     line = one_line(done)
     assert "point forcing_frequencyy-10.0" in line and "'frequencyy'" in line, line
@@ -106,7 +106,7 @@ def test_every_point_is_validated_as_a_scene_before_anything_runs(tmp_path, reli
 
     write_spec(tmp_path / "f.toml", "f", '"forcing.frequency" = [15.0, 5000.0]')
     for extra in (["--dry-run"], ["--cores", "1"]):
-        done = heapfoam("sweep", "f.toml", *extra, cwd=tmp_path)
+        done = in_process("sweep", "f.toml", *extra, cwd=tmp_path)
         assert done.returncode == 2
         line = one_line(done)
         assert "point forcing_frequency-5000.0" in line and "[0.1, 1000]" in line, line
@@ -146,7 +146,7 @@ def test_a_point_of_a_long_name_runs(tmp_path, reliability):
     }
     axes = "\n".join(f'"{k}" = [{math.nextafter(v, math.inf)!r}]' for k, v in values.items())
     write_spec(tmp_path / "long.toml", "long", axes)
-    done = heapfoam("sweep", "long.toml", "--cores", "1", cwd=tmp_path)
+    done = in_process("sweep", "long.toml", "--cores", "1", cwd=tmp_path)
     assert done.returncode == 0, done.stdout + done.stderr
     (folder,) = (tmp_path / "runs" / "sweeps" / "long" / "points").iterdir()
     assert len(folder.name) <= MAX_NAME and folder.name.startswith("forcing_frequency-15.0")
@@ -177,7 +177,7 @@ GOOD_SPEC = (
 )
 def test_a_spec_that_cannot_be_read_is_one_line(tmp_path, reliability, content, match):
     (tmp_path / "bad.toml").write_bytes(content)
-    done = heapfoam("sweep", "bad.toml", "--dry-run", cwd=tmp_path)
+    done = in_process("sweep", "bad.toml", "--dry-run", cwd=tmp_path)
     assert done.returncode == 2
     line = one_line(done)
     assert "bad.toml" in line and match in line, line
@@ -190,7 +190,7 @@ def test_a_spec_that_cannot_be_read_is_one_line(tmp_path, reliability, content, 
 
 def test_a_spec_with_a_utf8_byte_order_mark_is_read(tmp_path):
     (tmp_path / "bom.toml").write_bytes(b"\xef\xbb\xbf" + GOOD_SPEC.encode())
-    done = heapfoam("sweep", "bom.toml", "--dry-run", cwd=tmp_path)
+    done = in_process("sweep", "bom.toml", "--dry-run", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert "point=forcing_frequency-10.0" in done.stdout
 
@@ -199,7 +199,7 @@ def test_a_base_scene_that_is_not_utf8_is_one_line(tmp_path, reliability):
     (tmp_path / "scene.toml").write_bytes("name = 'x'\n".encode("utf-16"))
     spec = GOOD_SPEC.replace(f'base = "{BASE}"', 'base = "scene.toml"')
     (tmp_path / "s.toml").write_text(spec)
-    done = heapfoam("sweep", "s.toml", "--dry-run", cwd=tmp_path)
+    done = in_process("sweep", "s.toml", "--dry-run", cwd=tmp_path)
     assert done.returncode == 2
     line = one_line(done)
     assert "scene.toml" in line and "not UTF-8 text" in line, line
