@@ -51,11 +51,15 @@ def in_process(*args: str, cwd: Path | None = None) -> subprocess.CompletedProce
     import contextlib
     import io
 
+    import pipeline
     from pipeline.cli import main
 
-    out, err, before = io.StringIO(), io.StringIO(), Path.cwd()
+    program = Path(pipeline.__file__).with_name("__main__.py")  # sys.argv[0] of `-m pipeline`
+
+    out, err, before, argv = io.StringIO(), io.StringIO(), Path.cwd(), sys.argv
     try:
         os.chdir(cwd or before)
+        sys.argv = [str(program), *args]  # archives stamp `python -m pipeline ...`, as typed
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
             try:
                 status = main(list(args))
@@ -63,6 +67,7 @@ def in_process(*args: str, cwd: Path | None = None) -> subprocess.CompletedProce
                 status = exc.code if isinstance(exc.code, int) else 1
     finally:
         os.chdir(before)
+        sys.argv = argv
     return subprocess.CompletedProcess(["heapfoam", *args], status, out.getvalue(), err.getvalue())
 
 

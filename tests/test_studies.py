@@ -5,7 +5,7 @@ not know and a page for a quick run, before it measures anything."""
 from __future__ import annotations
 
 from pipeline import archive
-from tests.conftest import in_process
+from tests.conftest import heapfoam, in_process
 from tests.test_docs import block_errors
 
 PAGE = """# A page
@@ -24,7 +24,8 @@ def test_bench_rewrites_the_block_of_the_study_it_runs_and_nothing_else(tmp_path
     pages = tmp_path / "pages"
     pages.mkdir()
     (pages / "page.md").write_text(PAGE)
-    done = in_process("bench", "--study", "cli-start", "--pages", str(pages), cwd=tmp_path)
+    # a fresh process: the stamp names the command as it was typed (sys.argv)
+    done = heapfoam("bench", "--study", "cli-start", "--pages", str(pages), cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     text = (pages / "page.md").read_text()
     ds = archive.read(tmp_path / "runs" / "bench" / "cli-start.nc")
