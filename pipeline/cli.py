@@ -2,8 +2,8 @@
 
 Exit status: 0 success, 1 a failure at run time (a solver, I/O, a held lock), 2 bad usage or a
 bad scene, 130 interrupted. An error prints one line; a solver's keeps its log tail's lines.
-Each subcommand's options are added when it is used (`Deferred`) and each handler imports
-what it runs: `heapfoam --help` and `show` load no tier, no xarray and no matplotlib.
+A registry's choices are read when an option is checked or shown (`Names`) and each handler
+imports what it runs: `heapfoam --help` and `show` load no tier, no xarray and no matplotlib.
 """
 
 from __future__ import annotations
@@ -534,32 +534,6 @@ def with_set(cmd: argparse.ArgumentParser) -> None:
     )
 
 
-class Deferred(argparse.ArgumentParser):
-    """A subcommand's parser whose options (`options(parser)`) are added when it is first
-    parsed or its help shown: their choices come from registries that load the tiers."""
-
-    def __init__(self, *args: Any, options: Any = None, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)
-        self._options = options
-
-    def _add_options(self) -> None:
-        if self._options is not None:
-            options, self._options = self._options, None
-            options(self)
-
-    def parse_known_args(self, args: Any = None, namespace: Any = None) -> Any:
-        self._add_options()
-        return super().parse_known_args(args, namespace)
-
-    def format_help(self) -> str:
-        self._add_options()
-        return super().format_help()
-
-    def format_usage(self) -> str:
-        self._add_options()
-        return super().format_usage()
-
-
 class Names(Sequence[str]):
     """A registry's names as an option's `choices`, listed when first checked or shown (the
     option given, or --help): a command loads the tiers only once it needs them, so a bad
@@ -798,7 +772,7 @@ def parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help=f"the runs folder, runs/<scene> inside it (default: {DEFAULT_RUNS})",
     )
-    sub = p.add_subparsers(dest="command", required=True, parser_class=Deferred)
+    sub = p.add_subparsers(dest="command", required=True)
     for name, options, func, text in (
         ("scenes", None, cmd_scenes, "list the built-in scenes"),
         ("show", show_options, cmd_show, "resolved scene and derived numbers"),
@@ -812,7 +786,9 @@ def parser() -> argparse.ArgumentParser:
         ("sweep", sweep_options, cmd_sweep, "a parameter sweep through Snakemake: runs/sweeps/"),
         ("collect", collect_options, cmd_collect, "a sweep's points into runs/sweeps/<name>/"),
     ):
-        cmd = sub.add_parser(name, parents=[common], options=options, help=text)
+        cmd = sub.add_parser(name, parents=[common], help=text)
+        if options is not None:
+            options(cmd)
         cmd.set_defaults(func=func)
     return p
 

@@ -39,8 +39,8 @@ from pipeline.tiers import Setting
 XW = np.linspace(0.0, 1.0, 121)  # x/W of the compared profiles
 FILE, FILE_3D = "pareto.nc", "cfd3d.nc"  # the archives of the studies pareto and cfd3d
 SCALING = "scaling.nc"  # the study scaling's: the heap's answers on each of its grids
-PACKAGED = Path(__file__).parent / "data" / FILE
-PACKAGED_3D = Path(__file__).parent / "data" / FILE_3D
+DATA = Path(__file__).parent / "data"  # the packaged archives a fresh clone reads
+PACKAGED, PACKAGED_3D = DATA / FILE, DATA / FILE_3D
 HEAP_ANSWERS = ("t_onset_s", "h_onset", "final_ratio", "t_final_s")  # NaN where not reached
 
 
@@ -167,13 +167,20 @@ def load(bench: Path | None = None, file: str = FILE) -> tuple[xr.Dataset, Path]
     """The full bench's archive `file` in `bench` (default runs/bench) if there is one, else
     the packaged copy."""
     local = (bench_folder() if bench is None else Path(bench)) / file
-    packaged = Path(__file__).parent / "data" / file
+    packaged = DATA / file
     for path in (local, packaged):
         if path.is_file():
             ds = archive.read(path)
             if not ds.attrs.get("quick", 0) or path == packaged:
                 return ds, path
     raise OptionError(f"no measured data ({local} or {packaged}); run `make data`")
+
+
+def check_accuracy(accuracy: float) -> None:
+    if not 0.0 < accuracy < 1.0:
+        raise OptionError(
+            f"--accuracy = {accuracy:g}; allowed: a fraction between 0 and 1 (0.02 for 2 %)"
+        )
 
 
 def choose(
@@ -198,10 +205,7 @@ def choose(
     the potential tier) is credited with no less error than the tier's finest grid: where a
     coarse grid lands nearer the CFD, its discretisation error cancels the tier's missing
     physics, and nothing says it would elsewhere."""
-    if not 0.0 < accuracy < 1.0:
-        raise OptionError(
-            f"--accuracy = {accuracy:g}; allowed: a fraction between 0 and 1 (0.02 for 2 %)"
-        )
+    check_accuracy(accuracy)
     names = list(dict.fromkeys(pareto["scene"].values.tolist()))
     own = scene.name in names and scene.plate.kind == "rigid"
     basis = scene.name if own else "worst case over " + ", ".join(names)
@@ -286,10 +290,7 @@ def heap_grid(
     """The cheapest heap grid whose answers (`HEAP_ANSWERS` that the stage reaches) are
     within `accuracy` of the finest grid's, as the study scaling measured them on
     square-15hz. The finest grid's own error is not known, so it is never offered."""
-    if not 0.0 < accuracy < 1.0:
-        raise OptionError(
-            f"--accuracy = {accuracy:g}; allowed: a fraction between 0 and 1 (0.02 for 2 %)"
-        )
+    check_accuracy(accuracy)
     stage = heap_stage(dims, past_repose)
     rows = np.flatnonzero(scaling["stage"].values == stage)
     if len(rows) < 2:

@@ -4,8 +4,6 @@ accuracy of the finest grid the study scaling measured (the packaged archive), t
 
 from __future__ import annotations
 
-from importlib import resources
-
 import numpy as np
 import pytest
 
@@ -13,7 +11,7 @@ from pipeline import archive, fidelity
 from pipeline.errors import OptionError
 from tests.conftest import heapfoam
 
-SCALING = archive.read(resources.files("pipeline") / "data" / fidelity.SCALING)  # packaged
+SCALING = archive.read(fidelity.DATA / fidelity.SCALING)  # the packaged archive
 STAGES = [(dims, past) for dims in (2, 3) for past in (False, True)]
 
 

@@ -145,7 +145,7 @@ def packaged_cfd_rows(out: Path) -> list[dict[str, Any]]:
 
 def by(study: str, path: Path) -> str:
     """Who measured a row read from the archive at `path`: `study`, or its packaged copy."""
-    return f"{study} (packaged)" if path.parent.name == "data" else study
+    return f"{study} (packaged)" if path.parent == fidelity.DATA else study
 
 
 def per_period(ds: xr.Dataset, pick: xr.DataArray, stage: str, source: str) -> list[dict]:
